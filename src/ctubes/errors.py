@@ -1,0 +1,41 @@
+"""Exceptions raised at the public boundary.
+
+Every error is a :class:`ValueError` subclass, so ``except ValueError`` keeps
+working for callers that do not care which one it is.
+"""
+
+from __future__ import annotations
+
+
+class CTubeError(ValueError):
+    """Base class of the errors raised by ctubes for bad input."""
+
+
+class InvalidInputError(CTubeError):
+    """An array has the wrong shape, or holds NaN or inf."""
+
+
+class DegenerateConstructionError(CTubeError):
+    """The construction of Algorithm 1 is undefined for this input.
+
+    Attributes
+    ----------
+    j : int or None
+        Directrix index (construction step) where it happens.
+    i : int or None
+        Generatrix (gluing-curve) index where it happens.
+    reason : str
+        What is degenerate.
+    """
+
+    def __init__(self, reason: str, j: int | None = None, i: int | None = None):
+        self.j = j
+        self.i = i
+        self.reason = reason
+        where = []
+        if j is not None:
+            where.append(f"directrix index j={j}")
+        if i is not None:
+            where.append(f"generatrix index i={i}")
+        prefix = f"at {', '.join(where)}: " if where else ""
+        super().__init__(prefix + reason)
