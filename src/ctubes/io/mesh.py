@@ -65,7 +65,8 @@ def write_obj(path, tube, closed_generatrix: bool | None = None, directrix=None,
     if directrix is True:
         directrix = tube.directrix
     fmt = f"%.{precision}g"
-    lines = ["# ctubes C-tube: one group per developable strip", f"# strips {sum(g[0].startswith('strip') for g in groups)}"]
+    num_strips = sum(g[0].startswith("strip") for g in groups)
+    lines = ["# ctubes C-tube: one group per developable strip", f"# strips {num_strips}"]
     lines += ["v " + " ".join(fmt % c for c in p) for p in points]
     for name, a, b in groups:
         lines.append(f"g {name}")
