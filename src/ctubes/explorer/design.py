@@ -1,0 +1,255 @@
+"""The explorer's design: every value a control in the page can change.
+
+:class:`ExplorerDesign` is an immutable snapshot, so undo and redo are a list of
+snapshots and a change is ``design.replace(field=value)``. It converts to and
+from the optimizer's :class:`ctubes.optimize.TubeParams` when that package is
+present, and to a plain dict otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..curves import CURVES, sample_curve
+from ..errors import InvalidInputError
+from ..spline import sampling_matrix
+
+APEX_MODES = ("ones", "constant", "custom")
+NORMAL_MODES = ("bisector", "custom")
+SYMMETRIES = ("none", "rotation", "mirror")
+#: Limits the page enforces; a value outside raises :class:`InvalidInputError` naming the field.
+LIMITS = {
+    "M": (8, 5000),
+    "K": (3, 200),
+    "sides": (2, 24),
+    "radius": (1e-6, 1e6),
+    "apex_value": (-10.0, 10.0),
+    "symmetry_order": (1, 24),
+}
+
+
+def _frozen(a) -> np.ndarray | None:
+    if a is None:
+        return None
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class ExplorerDesign:
+    """One state of the page.
+
+    Attributes
+    ----------
+    control_points : (K, 3) float array
+        Spline control points of the directrix.
+    closed : bool
+        Closed (periodic) directrix.
+    M : int
+        Directrix samples.
+    sides : int
+        Vertices of the regular-polygon generatrix (2 gives an open generatrix, one strip).
+    radius : float
+        Circumradius of the generatrix.
+    theta : float
+        Rotation of the generatrix about the first edge, degrees.
+    apex_mode : str
+        ``"ones"`` (cylinders, an M-tube), ``"constant"`` (every ``a_j = apex_value``) or
+        ``"custom"`` (the array ``apex``, e.g. from an optimization).
+    normal_mode : str
+        ``"bisector"`` or ``"custom"`` (the array ``plane_normals``).
+    symmetry : str
+        ``"none"``, ``"rotation"`` (order ``symmetry_order`` about z) or ``"mirror"`` (plane x = 0).
+    weights : dict
+        Objective-term weights by term name.
+    stage : str
+        Name of the optimization stage to run.
+    """
+
+    control_points: np.ndarray
+    closed: bool = True
+    M: int = 200
+    sides: int = 3
+    radius: float = 0.3
+    theta: float = 0.0
+    apex_mode: str = "ones"
+    apex_value: float = 1.0
+    normal_mode: str = "bisector"
+    apex: np.ndarray | None = None
+    plane_normals: np.ndarray | None = None
+    symmetry: str = "none"
+    symmetry_order: int = 3
+    weights: dict = field(default_factory=dict)
+    stage: str = "closure"
+    name: str = "design"
+
+    def __post_init__(self):
+        object.__setattr__(self, "control_points", _frozen(self.control_points))
+        object.__setattr__(self, "apex", _frozen(self.apex))
+        object.__setattr__(self, "plane_normals", _frozen(self.plane_normals))
+        object.__setattr__(self, "weights", dict(self.weights))
+
+    @property
+    def K(self) -> int:
+        return int(self.control_points.shape[0])
+
+    def replace(self, **changes) -> ExplorerDesign:
+        """A copy with ``changes`` applied and checked (see :func:`check_design`)."""
+        new = dataclasses.replace(self, **changes)
+        check_design(new)
+        return new
+
+    def profile(self) -> np.ndarray:
+        """(N, 2) float array: the generatrix profile (a regular polygon, or a segment for ``sides == 2``)."""
+        if self.sides == 2:
+            return np.array([[self.radius, 0.0], [-self.radius, 0.0]])
+        angles = 2 * np.pi * np.arange(self.sides) / self.sides
+        return self.radius * np.c_[np.cos(angles), np.sin(angles)]
+
+    @property
+    def closed_generatrix(self) -> bool:
+        return self.sides >= 3
+
+    def directrix(self) -> np.ndarray:
+        """(M, 3) float array: spline samples of the control points."""
+        return sampling_matrix(self.K, self.M, self.closed) @ self.control_points
+
+    def apex_values(self) -> np.ndarray:
+        """(M,) float array for the current apex mode."""
+        if self.apex_mode == "custom" and self.apex is not None:
+            return np.asarray(self.apex)
+        value = self.apex_value if self.apex_mode == "constant" else 1.0
+        return np.full(self.M, float(value))
+
+    def equal(self, other: ExplorerDesign) -> bool:
+        """Exact equality, arrays included (dataclass ``==`` is ambiguous for arrays)."""
+        if not isinstance(other, ExplorerDesign):
+            return False
+        for f in dataclasses.fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or a.shape != b.shape or not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+
+def check_design(d: ExplorerDesign) -> None:
+    """Raise :class:`InvalidInputError` naming the first field that is out of range."""
+    Q = d.control_points
+    if Q.ndim != 2 or Q.shape[1] != 3:
+        raise InvalidInputError(f"control_points: expected shape (K, 3), received {Q.shape}")
+    if not np.isfinite(Q).all():
+        raise InvalidInputError("control_points: expected finite coordinates, received NaN or inf")
+    lo_k = 3 if d.closed else 2
+    if not lo_k <= d.K <= LIMITS["K"][1]:
+        raise InvalidInputError(f"K: expected {lo_k} <= K <= {LIMITS['K'][1]} control points, received {d.K}")
+    for name in ("M", "sides", "symmetry_order"):
+        value = getattr(d, name)
+        lo, hi = LIMITS[name]
+        if isinstance(value, bool) or int(value) != value or not lo <= value <= hi:
+            raise InvalidInputError(f"{name}: expected an integer in [{lo}, {hi}], received {value!r}")
+    for name in ("radius", "apex_value"):
+        value = getattr(d, name)
+        lo, hi = LIMITS[name]
+        if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
+            raise InvalidInputError(f"{name}: expected a number in [{lo:g}, {hi:g}], received {value!r}")
+    if not math.isfinite(d.theta):
+        raise InvalidInputError(f"theta: expected a finite angle in degrees, received {d.theta!r}")
+    if d.apex_mode not in APEX_MODES:
+        raise InvalidInputError(f"apex_mode: expected one of {APEX_MODES}, received {d.apex_mode!r}")
+    if d.normal_mode not in NORMAL_MODES:
+        raise InvalidInputError(f"normal_mode: expected one of {NORMAL_MODES}, received {d.normal_mode!r}")
+    if d.symmetry not in SYMMETRIES:
+        raise InvalidInputError(f"symmetry: expected one of {SYMMETRIES}, received {d.symmetry!r}")
+    if d.apex_mode == "custom" and (d.apex is None or d.apex.shape != (d.M,)):
+        shape = None if d.apex is None else d.apex.shape
+        raise InvalidInputError(f"apex: custom apex mode needs an array of shape ({d.M},), received {shape}")
+    if d.normal_mode == "custom":
+        P = d.plane_normals
+        N = d.sides
+        if P is None or P.shape not in {(d.M, 3), (d.M, N, 3)}:
+            raise InvalidInputError(f"plane_normals: custom normal mode needs shape ({d.M}, 3) or ({d.M}, {N}, 3), "
+                                    f"received {None if P is None else P.shape}")
+    for key, w in d.weights.items():
+        if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0):
+            raise InvalidInputError(f"weights[{key!r}]: expected a finite weight >= 0, received {w!r}")
+
+
+def resample_control_points(control_points, closed: bool, K: int) -> np.ndarray:
+    """Sample the spline through ``control_points`` at ``K`` new control-point parameters.
+
+    Parameters
+    ----------
+    control_points : (K0, 3) float array
+    closed : bool
+    K : int
+
+    Returns
+    -------
+    (K, 3) float array
+
+    Examples
+    --------
+    >>> Q = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    >>> resample_control_points(Q, False, 5)[:, 0].round(6).tolist()
+    [0.0, 0.5, 1.0, 1.5, 2.0]
+    """
+    Q = np.asarray(control_points, dtype=float)
+    K0 = Q.shape[0]
+    if closed:
+        # Periodic samples at t = k / K: sample densely on a grid that contains them.
+        fine = sampling_matrix(K0, K + 1, True) @ Q
+        return fine[:K]
+    return sampling_matrix(K0, K, False) @ Q
+
+
+def resample_along(values, M: int) -> np.ndarray | None:
+    """Linear resampling of per-sample arrays ``(M0, ...)`` to ``M`` samples, by parameter t in [0, 1]."""
+    if values is None:
+        return None
+    v = np.asarray(values, dtype=float)
+    t0 = np.linspace(0.0, 1.0, v.shape[0])
+    t = np.linspace(0.0, 1.0, M)
+    flat = v.reshape(v.shape[0], -1)
+    out = np.stack([np.interp(t, t0, flat[:, c]) for c in range(flat.shape[1])], axis=1)
+    return out.reshape((M,) + v.shape[1:])
+
+
+def with_K(d: ExplorerDesign, K: int) -> ExplorerDesign:
+    """Change the number of control points, keeping the curve's shape."""
+    return d.replace(control_points=resample_control_points(d.control_points, d.closed, int(K)))
+
+
+def with_M(d: ExplorerDesign, M: int) -> ExplorerDesign:
+    """Change the number of samples, resampling custom apex and normals."""
+    M = int(M)
+    lo, hi = LIMITS["M"]
+    if not lo <= M <= hi:
+        raise InvalidInputError(f"M: expected an integer in [{lo}, {hi}], received {M!r}")
+    return d.replace(M=M, apex=resample_along(d.apex, M), plane_normals=resample_along(d.plane_normals, M))
+
+
+def example_design(name: str = "trefoil", K: int = 12, M: int = 200, sides: int = 3, radius: float | None = None,
+                   **curve_params) -> ExplorerDesign:
+    """A design whose control points sample one of :data:`ctubes.curves.CURVES`.
+
+    Examples
+    --------
+    >>> d = example_design("trefoil", K=12, M=100)
+    >>> d.control_points.shape, d.closed, d.directrix().shape
+    ((12, 3), True, (100, 3))
+    """
+    if name not in CURVES:
+        raise InvalidInputError(f"example: expected one of {sorted(CURVES)}, received {name!r}")
+    Q = np.asarray(sample_curve(name, K, **curve_params), dtype=float)
+    closed = CURVES[name].closed
+    if radius is None:
+        radius = 0.04 * float(np.linalg.norm(np.ptp(Q, axis=0)))
+    return ExplorerDesign(control_points=Q, closed=closed, M=M, sides=sides, radius=radius, name=name)

@@ -1,0 +1,142 @@
+"""The metrics shown beside the view, each with the bound that turns it red."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_lengths
+from ..mtube import defect_angle
+from ..tube import Tube
+
+#: Bounds: planarity as the package guarantees, closure as a fabrication tolerance (relative to
+#: the cross-section size), defect angle within one degree of an angle that closes a regular n-gon.
+PLANARITY_MAX = 1e-10
+CLOSURE_MAX = 1e-3
+DEFECT_TOLERANCE_DEG = 1.0
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One displayed value.
+
+    Attributes
+    ----------
+    name, label : str
+    value : float
+    ok : bool
+        False turns it red.
+    text : str
+        Formatted value.
+    bound : str
+        Human-readable bound.
+    """
+
+    name: str
+    label: str
+    value: float
+    ok: bool
+    text: str
+    bound: str
+
+
+def self_intersections(tube: Tube, max_sections: int = 400) -> int:
+    """Pairs of directrix samples closer than the sum of their cross-section radii, not neighbours on the tube.
+
+    A cheap proxy for the tube passing through itself: two cross-sections overlap when
+    their centres are closer than their radii allow and they are farther apart along the
+    directrix than the overlap distance itself (so consecutive sections don't count).
+
+    Parameters
+    ----------
+    tube : ctubes.Tube
+    max_sections : int
+        Cross-sections examined (every ``ceil(M / max_sections)``-th one).
+
+    Returns
+    -------
+    int
+        Overlapping pairs among the examined sections.
+
+    Examples
+    --------
+    >>> from ctubes.explorer.design import example_design
+    >>> from ctubes.explorer.pipeline import build
+    >>> self_intersections(build(example_design("trefoil", M=150)).tube)
+    0
+    """
+    X, V = tube.directrix, tube.vertices
+    if tube.closed_directrix:
+        X, V = X[:-1], V[:-1]
+    # A few hundred sections suffice to see an overlap and keep this off the drag path's budget.
+    stride = max(1, -(-len(X) // max_sections))
+    X, V = X[::stride], V[::stride]
+    r = np.linalg.norm(V - X[:, None], axis=-1).max(axis=1)
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))]
+    total = arc[-1] + (np.linalg.norm(X[-1] - X[0]) if tube.closed_directrix else 0.0)
+    pairs = cKDTree(X).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if pairs.size == 0:
+        return 0
+    a, b = pairs[:, 0], pairs[:, 1]
+    dist = np.linalg.norm(X[a] - X[b], axis=1)
+    along = np.abs(arc[a] - arc[b])
+    if tube.closed_directrix:
+        along = np.minimum(along, total - along)
+    reach = r[a] + r[b]
+    # Along-curve separation beyond pi/2 times the reach: a bend that tight is a real overlap.
+    return int(np.count_nonzero((dist < reach) & (along > 0.5 * np.pi * reach)))
+
+
+def _nearest_closing_angle(phi_deg: float, n: int) -> float:
+    step = 360.0 / n
+    return abs((phi_deg + 0.5 * step) % step - 0.5 * step)
+
+
+def live_metrics(tube: Tube) -> list[Metric]:
+    """The page's metrics for ``tube``.
+
+    Returns
+    -------
+    list of Metric
+        closure error and defect angle (closed directrix only), minimal gluing-edge length,
+        planarity, self-intersections.
+    """
+    out = []
+    if tube.closed_directrix:
+        rep = closure_report(tube.vertices)
+        err = rep["closure_error"]
+        text = f"{err:.2e} (shift {rep['best_shift']})"
+        out.append(Metric("closure_error", "closure error", err, err <= CLOSURE_MAX, text, f"<= {CLOSURE_MAX:g}"))
+        phi = float(np.degrees(defect_angle(tube.directrix)))
+        if tube.closed_generatrix:
+            off = _nearest_closing_angle(phi, tube.N)
+            out.append(Metric("defect_angle", "defect angle", phi, off <= DEFECT_TOLERANCE_DEG,
+                              f"{phi:.2f}° ({off:.2f}° from k·{360 / tube.N:.4g}°)",
+                              f"within {DEFECT_TOLERANCE_DEG:g}° of k·360°/N"))
+        else:
+            out.append(Metric("defect_angle", "defect angle", phi, True, f"{phi:.2f}°", "-"))
+    lengths = np.asarray(signed_gluing_edge_lengths(tube.vertices, tube.directrix))
+    lmin = float(lengths.min())
+    out.append(Metric("min_gluing_edge_length", "min gluing edge", lmin, lmin > 0, f"{lmin:.3g}", "> 0"))
+    planar = max_quad_nonplanarity(tube.vertices, tube.closed_generatrix)
+    out.append(Metric("planarity", "max non-planarity", planar, planar <= PLANARITY_MAX, f"{planar:.1e}",
+                      f"<= {PLANARITY_MAX:g}"))
+    count = self_intersections(tube)
+    out.append(Metric("self_intersections", "self-intersections", float(count), count == 0, str(count), "0"))
+    return out
+
+
+def metrics_markdown(metrics: list[Metric], revision: int | None = None) -> str:
+    """An HTML table of ``metrics``, values out of bounds in red (viser renders it in the side panel)."""
+    rows = []
+    for m in metrics:
+        color = "#1a7f37" if m.ok else "#d1242f"
+        rows.append(f'<tr data-metric="{m.name}" data-ok="{str(m.ok).lower()}"><td>{m.label}</td>'
+                    f'<td style="color:{color};font-weight:600">{m.text}</td>'
+                    f'<td style="color:#888">{m.bound}</td></tr>')
+    rev = "" if revision is None else f' data-revision="{revision}"'
+    return (f'<table class="ctubes-metrics"{rev} style="font-size:12px;width:100%">' + "".join(rows) + "</table>"
+            + ("" if revision is None else f'<div class="ctubes-revision" style="font-size:10px;color:#888">'
+               f"revision {revision}</div>"))
