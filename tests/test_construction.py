@@ -5,9 +5,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import ctubes
-from ctubes.errors import DegenerateConstructionError
-
 from _random_tubes import admissible_normals, random_apex, smooth_directrix
+from ctubes.errors import DegenerateConstructionError
 
 seeds = st.integers(0, 2**32 - 1)
 common = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from _random_tubes import admissible_normals, random_apex
 
 import ctubes
+from _random_tubes import admissible_normals, random_apex
 from ctubes.generatrix import place_generatrix_jax
 from ctubes.spline import sampling_matrix
 

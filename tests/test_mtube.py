@@ -4,11 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from _random_tubes import smooth_directrix
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ctubes
+from _random_tubes import smooth_directrix
 from ctubes.curves import curve_function
 
 
