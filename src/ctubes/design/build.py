@@ -1,0 +1,198 @@
+"""From a validated design to the objects the library works with.
+
+``tube_params`` gives :class:`ctubes.optimize.TubeParams`, ``stages`` the
+:class:`ctubes.optimize.Stage` list, ``fabrication_options`` the
+:class:`ctubes.fabrication.FabricationOptions`.
+
+>>> from ctubes.design import load_design
+>>> p = tube_params(load_design("trefoil-lamp"))
+>>> p.control_points.shape, p.M, p.N, p.closed
+((18, 3), 199, 3, True)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..generatrix import regular_polygon
+from ..mtube import bisector_normals
+from .curves import DESIGN_CURVES, sample_design_curve
+from .schema import UNIT_FIELDS
+
+
+def resample_polyline(points, count: int, closed: bool) -> np.ndarray:
+    """``count`` points equispaced by arc length along a polyline.
+
+    A closed polyline's samples exclude the end point (periodic control points); a
+    repeated last point in ``points`` is ignored.
+
+    Parameters
+    ----------
+    points : (P, 3) float array
+    count : int
+    closed : bool
+
+    Returns
+    -------
+    (count, 3) float array
+
+    Examples
+    --------
+    >>> sq = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    >>> resample_polyline(sq, 8, closed=True)[:3].tolist()
+    [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0]]
+    """
+    P = np.asarray(points, dtype=float)
+    if closed:
+        if np.allclose(P[0], P[-1]):
+            P = P[:-1]
+        P = np.vstack([P, P[:1]])
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    if (seg <= 0).any():
+        k = int(np.flatnonzero(seg <= 0)[0])
+        raise InvalidInputError(f"directrix: consecutive points {k} and {k + 1} coincide")
+    s = np.r_[0.0, np.cumsum(seg)]
+    targets = (np.arange(count) / count if closed else np.linspace(0.0, 1.0, count)) * s[-1]
+    return np.stack([np.interp(targets, s, P[:, c]) for c in range(3)], -1)
+
+
+def control_points(design) -> tuple[np.ndarray, bool]:
+    """Spline control points ``Q`` of the initial directrix and whether it is closed.
+
+    Returns
+    -------
+    Q : (K, 3) float array
+    closed : bool
+    """
+    d = design.doc["directrix"]
+    K = d["K"]
+    if d["curve"]:
+        Q = sample_design_curve(d["curve"], K, **d["params"])
+        closed = DESIGN_CURVES[d["curve"]].closed
+    else:
+        if d["points"] is not None:
+            pts = np.asarray(d["points"], dtype=float)
+        else:
+            from ..curves import load_polyline
+            pts = load_polyline(d["file"])
+        closed = bool(d["closed"])
+        Q = pts if (len(pts) == K and not (closed and np.allclose(pts[0], pts[-1]))) else \
+            resample_polyline(pts, K, closed)
+    Q = Q * d["scale"] + np.asarray(d["offset"], dtype=float)
+    return Q, closed
+
+
+def profile(design) -> tuple[np.ndarray, bool]:
+    """The generatrix profile ``(N, 2)`` or ``(N, 3)`` and whether it is closed."""
+    g = design.doc["generatrix"]
+    if g["kind"] == "regular":
+        return regular_polygon(g["sides"], g["circumradius"], np.radians(g["phase"])), g["closed"]
+    return np.asarray(g["points"], dtype=float), g["closed"]
+
+
+def target_directrix(design) -> np.ndarray:
+    """The directrix of the design's initial control points, the fitting target ``X_target`` of eq. (5)."""
+    from ..spline import sampling_matrix
+    Q, closed = control_points(design)
+    return sampling_matrix(len(Q), design.doc["directrix"]["M"], closed) @ Q
+
+
+def tube_params(design, initial: bool = False):
+    """The design's :class:`ctubes.optimize.TubeParams`: from ``[state]`` if present (unless ``initial``)."""
+    from ..optimize.params import TubeParams
+
+    Q, closed = control_points(design)
+    prof, closed_g = profile(design)
+    d, g, t = design.doc["directrix"], design.doc["generatrix"], design.doc["tube"]
+    M = d["M"]
+    normals = None
+    if t["plane_normals"] == "bisector_per_vertex":
+        X = TubeParams(control_points=Q, closed=closed, M=M, profile=prof).directrix()
+        normals = np.repeat(bisector_normals(X)[:, None, :], len(prof), axis=1)
+    apex = None if t["apex"] == 1.0 else np.full(M, float(t["apex"]))
+    params = TubeParams(control_points=Q, closed=closed, M=M, profile=prof, closed_generatrix=closed_g,
+                        plane_normals=normals, apex=apex, theta=float(np.radians(g["theta"])),
+                        scale=float(g["scale"]))
+    state = design.doc.get("state")
+    if state and not initial:
+        changes = {k: (np.asarray(v, dtype=float) if isinstance(v, list) else float(v)) for k, v in state.items()}
+        params = params.replace(**changes)
+        params.__post_init__()  # re-validate the shapes of the restored arrays
+    return params
+
+
+def symmetry(design):
+    """The design's :class:`ctubes.optimize.Symmetry`, or None."""
+    s = design.doc["symmetry"]
+    if s is None:
+        return None
+    from ..optimize.symmetry import Symmetry
+    order = s["order"] if s["kind"] == "rotation" else 2
+    return Symmetry(s["kind"], order=order, axis=tuple(s["axis"]), center=tuple(s["center"]),
+                    plane_normal=tuple(s["plane_normal"]))
+
+
+def _resample_values(values, M: int, closed: bool) -> list[float]:
+    """Per-vertex values from a list of any length, linearly interpolated in ``t`` (periodic when closed)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) == M:
+        return v.tolist()
+    if len(v) == 1:
+        return np.full(M, v[0]).tolist()
+    t = np.linspace(0.0, 1.0, M)
+    if closed:
+        knots = np.arange(len(v) + 1) / len(v)
+        return np.interp(t, knots, np.r_[v, v[:1]]).tolist()
+    return np.interp(t, np.linspace(0.0, 1.0, len(v)), v).tolist()
+
+
+def term_args(design, term: dict) -> dict:
+    """A term's arguments as the optimizer takes them (per-vertex lists resampled to M)."""
+    args = dict(term["args"])
+    d = design.doc["directrix"]
+    _, closed = control_points(design)
+    if term["name"] == "diameter" and isinstance(args.get("target"), list):
+        args["target"] = _resample_values(args["target"], d["M"], closed)
+    return args
+
+
+def stages(design) -> list:
+    """The design's stages as :class:`ctubes.optimize.Stage` objects."""
+    from ..optimize import Stage, Term
+
+    sym = symmetry(design)
+    out = []
+    for n, s in enumerate(design.stages):
+        terms = [Term(t["name"], float(t["weight"]), term_args(design, t)) for t in s["terms"]]
+        out.append(Stage(name=s["name"] or f"stage-{n + 1}", variables=list(s["variables"]),
+                         freeze={k: list(v) for k, v in s["freeze"].items()}, terms=terms,
+                         symmetry=sym if s["symmetry"] else None, max_iterations=int(s["max_iterations"]),
+                         gtol=float(s["gtol"]), ftol=float(s["ftol"])))
+    return out
+
+
+def fabrication_options(doc: dict, **changes):
+    """The :class:`ctubes.fabrication.FabricationOptions` of a validated design document.
+
+    ``changes`` override single fields (e.g. ``max_segment_length``).
+    """
+    from ..fabrication.options import FabricationOptions
+
+    fab = {k: v for k, v in doc["fabrication"].items() if k not in ("enabled", "segments")}
+    for key, field in UNIT_FIELDS.items():
+        fab[field] = doc["units"][key]
+    fab.update(changes)
+    return FabricationOptions.from_dict(fab)
+
+
+def strip_lengths(tube) -> np.ndarray:
+    """Length of each strip's mid-line (mean of its two gluing curves), in design units.
+
+    Returns
+    -------
+    (S,) float array
+    """
+    S = tube.strips()  # (S, M, 2, 3)
+    mid = S.mean(axis=2)
+    return np.linalg.norm(np.diff(mid, axis=1), axis=-1).sum(axis=1)

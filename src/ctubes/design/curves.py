@@ -1,0 +1,176 @@
+"""Curves a design can name: the core's :data:`ctubes.curves.CURVES` plus the gallery's own shapes.
+
+Every curve maps parameters ``t`` in ``[0, 1]`` to points ``(n, 3)``; closed
+curves satisfy ``f(0) == f(1)``.
+
+>>> Q = sample_design_curve("zigzag_trefoil", 12)
+>>> Q.shape, design_curve_closed("zigzag_trefoil")
+((12, 3), True)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..curves import CURVES
+
+TAU = 2.0 * np.pi
+
+
+def _trefoil(s):
+    return np.stack([np.cos(s) + 2 * np.cos(2 * s), np.sin(s) - 2 * np.sin(2 * s), -np.sin(3 * s)], -1)
+
+
+def zigzag_trefoil(t, amplitude: float = 0.35, teeth: int = 12):
+    """Trefoil whose samples at ``t = k / teeth`` alternate inward and outward (Fig. 19).
+
+    Sampled at ``teeth`` points it is a zig-zag polyline that keeps the trefoil's
+    3-fold symmetry when ``teeth`` is a multiple of 6.
+    """
+    s = TAU * np.asarray(t, dtype=float)
+    p = _trefoil(s)
+    radial = p * np.array([1.0, 1.0, 0.0])
+    radial /= np.linalg.norm(radial, axis=-1, keepdims=True)
+    sign = np.cos(np.pi * teeth * np.asarray(t, dtype=float))  # +1, -1, ... at the samples
+    return p + amplitude * sign[..., None] * radial
+
+
+def enneper_boundary(t, radius: float = 1.2):
+    """Boundary of Enneper's minimal surface over the disc of ``radius`` (Fig. 17), see :func:`enneper_surface`."""
+    s = TAU * np.asarray(t, dtype=float)
+    r = radius
+    x = r * np.cos(s) - r**3 / 3 * np.cos(3 * s)
+    y = -r * np.sin(s) - r**3 / 3 * np.sin(3 * s)
+    z = r**2 * np.cos(2 * s)
+    return np.stack([x, y, z], -1)
+
+
+def enneper_surface(radius: float = 1.2, rings: int = 24, sectors: int = 96) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh of Enneper's surface over the polar disc ``r <= radius``.
+
+    Returns
+    -------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array
+    """
+    r = np.linspace(0.0, radius, rings + 1)[1:]
+    s = TAU * np.arange(sectors) / sectors
+    R, S = np.meshgrid(r, s, indexing="ij")
+    x = R * np.cos(S) - R**3 / 3 * np.cos(3 * S)
+    y = -R * np.sin(S) - R**3 / 3 * np.sin(3 * S)
+    z = R**2 * np.cos(2 * S)
+    verts = np.concatenate([np.zeros((1, 3)), np.stack([x, y, z], -1).reshape(-1, 3)])
+    faces = []
+    for k in range(sectors):
+        faces.append((0, 1 + k, 1 + (k + 1) % sectors))
+    for i in range(rings - 1):
+        for k in range(sectors):
+            a = 1 + i * sectors + k
+            b = 1 + i * sectors + (k + 1) % sectors
+            faces.append((a, a + sectors, b))
+            faces.append((b, a + sectors, b + sectors))
+    return verts, np.asarray(faces, dtype=np.int64)
+
+
+def _klein_bottle_surface(u, v):
+    """The 'bottle' immersion of the Klein bottle, ``u`` in [0, pi] along the tube, ``v`` around it."""
+    cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(v), np.sin(v)
+    x = -2 / 15 * cu * (3 * cv - 30 * su + 90 * cu**4 * su - 60 * cu**6 * su + 5 * cu * cv * su)
+    y = -1 / 15 * su * (3 * cv - 3 * cu**2 * cv - 48 * cu**4 * cv + 48 * cu**6 * cv - 60 * su
+                        + 5 * cu * cv * su - 5 * cu**3 * cv * su - 80 * cu**5 * cv * su + 80 * cu**7 * cv * su)
+    z = 2 / 15 * (3 + 5 * cu * su) * sv
+    return np.stack([x, y, z], -1)
+
+
+def klein_bottle_sections(t, samples: int = 64):
+    """Centre and mean radius of the Klein bottle's cross-section circles at ``t`` in [0, 1] (Fig. 14)."""
+    u = np.pi * np.asarray(t, dtype=float)[..., None]
+    v = TAU * np.arange(samples) / samples
+    pts = _klein_bottle_surface(u, v)
+    centre = pts.mean(axis=-2)
+    radius = np.linalg.norm(pts - centre[..., None, :], axis=-1).mean(axis=-1)
+    return centre, radius
+
+
+def klein_bottle(t):
+    """Centre line of the Klein bottle's tube (closed: the bottle's two ends meet, Fig. 14)."""
+    return klein_bottle_sections(t)[0]
+
+
+def rocking_chair(t, length: float = 2.4, width: float = 1.1, height: float = 2.2, rocker_radius: float = 2.6):
+    """A closed frame mirror-symmetric about ``y = 0`` (Fig. 15).
+
+    Left side: the rocker (an arc of ``rocker_radius`` under the seat) from front to back, up the backrest,
+    across the headrest to the right side, down the right backrest, along the right rocker, and
+    back to the left side in front.
+    """
+    t = np.asarray(t, dtype=float)
+    # A planar side loop (x, z) traversed once as a smooth closed curve; y goes from -w to +w and back.
+    s = TAU * t
+    half = length / 2
+    x = half * np.cos(s)
+    rocker = rocker_radius - np.sqrt(np.maximum(rocker_radius**2 - x**2, 0.0))
+    z = rocker + height * np.clip(np.sin(s), 0, None) ** 2 * (0.35 + 0.65 * np.clip(-np.cos(s), 0, 1))
+    y = width / 2 * np.sin(s / 2 + np.pi / 2) * np.sign(np.cos(s / 2)) * 0 - width / 2 * np.cos(s)
+    return np.stack([x, y, z], -1)
+
+
+def bridge(t, span: float = 4.0, rise: float = 1.0, loop: float = 0.45):
+    """An open arch with a loop in its middle that brings two parts of the tube close together (Fig. 16)."""
+    t = np.asarray(t, dtype=float)
+    s = TAU * t
+    x = span * (t - 0.5) - loop * np.sin(2 * s)
+    z = rise * np.sin(np.pi * t) + loop * (1 - np.cos(2 * s)) * 0.5
+    y = loop * np.sin(s) * 0.8
+    return np.stack([x, y, z], -1)
+
+
+@dataclass(frozen=True)
+class DesignCurve:
+    function: Callable
+    closed: bool
+    defaults: dict
+
+
+def _core(name):
+    spec = CURVES[name]
+    return DesignCurve(lambda t, **kw: np.asarray(spec.function(np.asarray(t, dtype=float), **kw)), spec.closed,
+                       dict(spec.defaults))
+
+
+DESIGN_CURVES: dict[str, DesignCurve] = {name: _core(name) for name in CURVES}
+DESIGN_CURVES.update({
+    "zigzag_trefoil": DesignCurve(zigzag_trefoil, True, {"amplitude": 0.35, "teeth": 12}),
+    "enneper_boundary": DesignCurve(enneper_boundary, True, {"radius": 1.2}),
+    "klein_bottle": DesignCurve(klein_bottle, True, {}),
+    "rocking_chair": DesignCurve(rocking_chair, True, {"length": 2.4, "width": 1.1, "height": 2.2,
+                                                       "rocker_radius": 2.6}),
+    "bridge": DesignCurve(bridge, False, {"span": 4.0, "rise": 1.0, "loop": 0.45}),
+})
+
+
+def design_curve_names() -> list[str]:
+    return list(DESIGN_CURVES)
+
+
+def design_curve_params(name: str) -> list[str]:
+    return list(DESIGN_CURVES[name].defaults)
+
+
+def design_curve_closed(name: str) -> bool:
+    return DESIGN_CURVES[name].closed
+
+
+def sample_design_curve(name: str, count: int, **params) -> np.ndarray:
+    """``count`` samples of a design curve; a closed curve's exclude ``t = 1``.
+
+    Returns
+    -------
+    (count, 3) float array
+    """
+    spec = DESIGN_CURVES[name]
+    t = np.arange(count) / count if spec.closed else np.linspace(0.0, 1.0, count)
+    return np.asarray(spec.function(t, **{**spec.defaults, **params}), dtype=float)

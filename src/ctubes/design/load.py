@@ -1,0 +1,385 @@
+"""Reading a design: TOML text -> validated :class:`Design`, with every cross-key rule checked.
+
+>>> d = load_design("trefoil-lamp")
+>>> d.name, d.doc["directrix"]["K"], d.doc["directrix"]["M"]
+('trefoil-lamp', 18, 199)
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CTubeError
+from . import gallery
+from .curves import design_curve_names, design_curve_params
+from .schema import UNIT_FIELDS, VARIABLES, DesignError, did_you_mean, validate
+
+
+@dataclass(frozen=True)
+class Design:
+    """A validated design.
+
+    Attributes
+    ----------
+    name : str
+        ``[design] name`` or the file's stem.
+    source : str
+        The path or example name it was read from (used in messages).
+    base_dir : Path
+        Folder that relative paths in the design are resolved against.
+    doc : dict
+        The design with every default filled in.
+    text : str
+        The TOML text as read.
+    """
+
+    name: str
+    source: str
+    base_dir: Path
+    doc: dict
+    text: str
+    raw: dict = None
+
+    @property
+    def stages(self) -> list[dict]:
+        return self.doc["stages"]
+
+
+def read_source(source) -> tuple[str, str, Path, str]:
+    """Resolve a path or an example name: ``(text, label, base_dir, stem)``."""
+    src = str(source)
+    path = Path(src).expanduser()
+    if path.is_file():
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise DesignError(src, [("", f"could not read the file: {exc}")]) from None
+        return text, src, path.resolve().parent, path.stem.removesuffix(".lock")
+    if src in gallery.names():
+        return gallery.text(src), src, gallery.EXAMPLES_DIR, src
+    if path.suffix or "/" in src or path.exists():
+        hint = did_you_mean(src, gallery.names())
+        raise DesignError(src, [("", f"no such design file{hint}")])
+    raise DesignError(src, [("", f"neither a design file nor a built-in example{did_you_mean(src, gallery.names())}"
+                                 f"; run `ctubes examples` for the list")])
+
+
+def parse_toml(text: str, label: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(label, [("", f"not valid TOML: {exc}")]) from None
+
+
+def apply_overrides(doc: dict, overrides, label: str) -> dict:
+    """Apply ``KEY.PATH=VALUE`` strings (VALUE in TOML syntax, bare words as strings) to a parsed design.
+
+    Integer path parts index arrays of tables: ``stages.0.max_iterations=5``.
+
+    >>> apply_overrides({"a": {"b": 1}}, ["a.b=2", "a.c=word"], "x")
+    {'a': {'b': 2, 'c': 'word'}}
+    """
+    doc = copy.deepcopy(doc)
+    for item in overrides or ():
+        if "=" not in item:
+            raise DesignError(label, [("", f"override {item!r}: expected KEY.PATH=VALUE")])
+        path, raw = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        parts = path.strip().split(".")
+        node = doc
+        for n, part in enumerate(parts[:-1]):
+            nxt = parts[n + 1]
+            if isinstance(node, list):
+                try:
+                    node = node[int(part)]
+                except (ValueError, IndexError):
+                    raise DesignError(label, [(path, f"override: no entry {part!r}")]) from None
+                continue
+            if part not in node:
+                node[part] = [] if nxt.isdigit() else {}
+            node = node[part]
+        last = parts[-1]
+        if isinstance(node, list):
+            try:
+                node[int(last)] = value
+            except (ValueError, IndexError):
+                raise DesignError(label, [(path, f"override: no entry {last!r}")]) from None
+        else:
+            node[last] = value
+    return doc
+
+
+def load_design(source, overrides=None, max_iterations: int | None = None) -> Design:
+    """Read, validate and check a design file or a built-in example.
+
+    Parameters
+    ----------
+    source : str or Path
+        A TOML file, or the name of a built-in example (``ctubes examples``).
+    overrides : list of str, optional
+        ``KEY.PATH=VALUE`` edits applied before validation (see :func:`apply_overrides`).
+    max_iterations : int, optional
+        Cap on every stage's ``max_iterations`` (quick runs, tests).
+
+    Raises
+    ------
+    DesignError
+        Listing the file, each key path and what was expected.
+    """
+    text, label, base_dir, stem = read_source(source)
+    raw = apply_overrides(parse_toml(text, label), overrides, label)
+    doc = validate(raw, label)
+    if max_iterations is not None:
+        for stage in doc["stages"]:
+            stage["max_iterations"] = min(stage["max_iterations"], int(max_iterations))
+    problems: list[tuple[str, str]] = []
+    _check_directrix(doc, base_dir, problems)
+    _check_generatrix(doc, problems)
+    _check_symmetry(doc, problems)
+    _check_stages(doc, problems)
+    _check_fabrication(doc, problems)
+    _check_state(doc, problems)
+    if problems:
+        raise DesignError(label, problems)
+    name = doc["design"]["name"] or stem
+    doc["design"]["name"] = name
+    if doc["directrix"]["file"]:
+        raw["directrix"]["file"] = doc["directrix"]["file"]  # absolute: the lock file lives elsewhere
+    return Design(name=name, source=label, base_dir=base_dir, doc=doc, text=text, raw=raw)
+
+
+def _check_directrix(doc, base_dir: Path, problems) -> None:
+    d = doc["directrix"]
+    given = [k for k in ("curve", "points", "file") if d[k] not in ("", None)]
+    if len(given) != 1:
+        problems.append(("directrix", "expected exactly one of curve, points, file; got "
+                         + (", ".join(given) if given else "none")))
+        return
+    if d["curve"]:
+        names = design_curve_names()
+        if d["curve"] not in names:
+            problems.append(("directrix.curve", f"unknown curve {d['curve']!r}{did_you_mean(d['curve'], names)}; "
+                             f"expected one of {', '.join(names)}"))
+        else:
+            allowed = design_curve_params(d["curve"])
+            for p, v in d["params"].items():
+                if p not in allowed:
+                    problems.append((f"directrix.params.{p}", f"unknown parameter of {d['curve']!r}"
+                                     f"{did_you_mean(p, allowed)}; expected some of {', '.join(allowed) or 'none'}"))
+                elif isinstance(v, bool) or not isinstance(v, int | float):
+                    problems.append((f"directrix.params.{p}", f"expected a number, got {v!r}"))
+    elif d["params"]:
+        problems.append(("directrix.params", "only valid with directrix.curve"))
+    if d["points"] is not None:
+        pts = np.asarray(d["points"], dtype=float) if _rectangular(d["points"]) else None
+        if pts is None or pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+            problems.append(("directrix.points", "expected a list of at least 2 [x, y, z] points"))
+    if d["file"]:
+        path = (base_dir / d["file"]).expanduser()
+        if not path.is_file():
+            problems.append(("directrix.file", f"file {str(path)!r} does not exist"))
+        else:
+            from ..curves import load_polyline
+            try:
+                load_polyline(path)
+            except CTubeError as exc:
+                problems.append(("directrix.file", str(exc)))
+        d["file"] = str(path)
+    if len(d["offset"]) != 3:
+        problems.append(("directrix.offset", f"expected 3 numbers, got {len(d['offset'])}"))
+    if d["M"] < d["K"]:
+        problems.append(("directrix.M", f"expected M >= K = {d['K']} (M samples of a K-point spline), got {d['M']}"))
+
+
+def _rectangular(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_generatrix(doc, problems) -> None:
+    g = doc["generatrix"]
+    if g["kind"] == "regular":
+        if g["points"] is not None:
+            problems.append(("generatrix.points", "only valid with kind = 'polygon' or 'offsets'"))
+        if not g["closed"] and g["sides"] < 2:
+            problems.append(("generatrix.sides", "expected at least 2"))
+        if g["closed"] and g["sides"] < 3:
+            problems.append(("generatrix.sides", f"expected at least 3 for a closed polygon, got {g['sides']}"))
+        return
+    width = 2 if g["kind"] == "polygon" else 3
+    pts = g["points"]
+    if pts is None:
+        problems.append(("generatrix.points", f"missing required key for kind = {g['kind']!r}: "
+                         f"a list of [{', '.join('xyz'[:width])}] points"))
+        return
+    arr = np.asarray(pts, dtype=float) if _rectangular(pts) else None
+    least = 3 if g["closed"] else 2
+    if arr is None or arr.ndim != 2 or arr.shape[1] != width or len(arr) < least:
+        problems.append(("generatrix.points", f"expected at least {least} points of {width} coordinates for "
+                         f"kind = {g['kind']!r}, got shape {None if arr is None else arr.shape}"))
+
+
+def _check_symmetry(doc, problems) -> None:
+    s = doc["symmetry"]
+    if s is None:
+        return
+    for key in ("axis", "center", "plane_normal"):
+        if len(s[key]) != 3:
+            problems.append((f"symmetry.{key}", f"expected 3 numbers, got {len(s[key])}"))
+    vec = "axis" if s["kind"] == "rotation" else "plane_normal"
+    if len(s[vec]) == 3 and np.linalg.norm(s[vec]) == 0:
+        problems.append((f"symmetry.{vec}", "expected a non-zero vector"))
+    if s["kind"] == "rotation":
+        d = doc["directrix"]
+        n = s["order"]
+        closed = _directrix_closed(d)
+        if closed and d["K"] % n:
+            problems.append(("directrix.K", f"expected a multiple of the symmetry order {n}, got {d['K']}"))
+        if closed and (d["M"] - 1) % n:
+            problems.append(("directrix.M", f"expected M - 1 to be a multiple of the symmetry order {n} "
+                             f"(e.g. {n * max(1, (d['M'] - 1) // n) + 1}), got {d['M']}"))
+
+
+def _directrix_closed(d) -> bool:
+    if d["curve"]:
+        from .curves import design_curve_closed
+        try:
+            return design_curve_closed(d["curve"])
+        except KeyError:
+            return False
+    return bool(d["closed"])
+
+
+def _term_registry():
+    try:
+        from ..optimize import TERMS
+    except ImportError:
+        return None
+    return TERMS
+
+
+def _arg_type_ok(spec_type, value) -> bool:
+    """Loose check of a term argument against its ``ArgInfo.type`` string (``"int"``, ``"float | list[float]"``)."""
+    if not isinstance(spec_type, str):
+        return True
+    ok = False
+    for alt in (a.strip() for a in spec_type.split(" | ")):
+        if alt == "int":
+            ok |= isinstance(value, int) and not isinstance(value, bool)
+        elif alt == "float":
+            ok |= isinstance(value, int | float) and not isinstance(value, bool)
+        elif alt == "bool":
+            ok |= isinstance(value, bool)
+        elif alt in ("str", "path"):
+            ok |= isinstance(value, str)
+        elif alt.startswith(("list", "[")):
+            ok |= isinstance(value, list)
+        elif alt == "null":
+            continue
+        else:
+            return True  # a type we do not know how to check
+    return ok
+
+
+def _check_stages(doc, problems) -> None:
+    terms = _term_registry()
+    d = doc["directrix"]
+    for n, stage in enumerate(doc["stages"]):
+        where = f"stages[{n}]"
+        for v in stage["variables"]:
+            if v not in VARIABLES:
+                problems.append((f"{where}.variables", f"unknown variable {v!r}{did_you_mean(v, VARIABLES)}; "
+                                 f"expected some of {', '.join(VARIABLES)}"))
+        if not stage["variables"]:
+            problems.append((f"{where}.variables", "expected at least one variable"))
+        for var, idx in stage["freeze"].items():
+            if var not in VARIABLES:
+                problems.append((f"{where}.freeze.{var}", f"unknown variable{did_you_mean(var, VARIABLES)}"))
+                continue
+            if var not in stage["variables"]:
+                problems.append((f"{where}.freeze.{var}", f"freezes {var!r}, which the stage does not free"))
+            if not isinstance(idx, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in idx):
+                problems.append((f"{where}.freeze.{var}", f"expected a list of integer indices, got {idx!r}"))
+                continue
+            size = {"control_points": d["K"], "plane_normals": d["M"], "apex": d["M"]}.get(var, 1)
+            for i in idx:
+                if not -size <= i < size:
+                    problems.append((f"{where}.freeze.{var}", f"index {i} out of range for {size} entries"))
+        if not stage["terms"]:
+            problems.append((f"{where}.terms", "expected at least one term"))
+        for m, term in enumerate(stage["terms"]):
+            _check_term(term, f"{where}.terms[{m}]", terms, problems)
+
+
+def _check_term(term, where, terms, problems) -> None:
+    if terms is None:
+        return  # optimizer not installed: names are checked when it is
+    name = term["name"]
+    if name not in terms:
+        problems.append((f"{where}.name", f"unknown term {name!r}{did_you_mean(name, terms)}; "
+                         f"expected one of {', '.join(terms)}"))
+        return
+    spec = terms[name].args
+    for arg, value in term["args"].items():
+        if arg not in spec:
+            problems.append((f"{where}.args.{arg}", f"unknown argument of {name!r}{did_you_mean(arg, spec)}; "
+                             f"expected some of {', '.join(spec) or 'none'}"))
+        elif not _arg_type_ok(getattr(spec[arg], "type", None), value):
+            problems.append((f"{where}.args.{arg}", f"expected {spec[arg].type}, got {value!r}"))
+    for arg, info in spec.items():
+        if getattr(info, "required", False) and arg not in term["args"]:
+            problems.append((f"{where}.args.{arg}", f"missing required argument of {name!r}: {info.doc}"))
+
+
+FORMATS = ("svg", "dxf", "pdf", "obj", "png", "supports")
+
+
+def _check_fabrication(doc, problems) -> None:
+    f = doc["fabrication"]
+    bad = False
+    for fmt in f["formats"]:
+        if fmt not in FORMATS:
+            bad = True
+            problems.append(("fabrication.formats", f"unknown format {fmt!r}{did_you_mean(fmt, FORMATS)}; "
+                             f"expected some of {', '.join(FORMATS)}"))
+    if bad:
+        return
+    from .build import fabrication_options
+    try:
+        fabrication_options(doc)
+    except CTubeError as exc:
+        text = str(exc)
+        path, _, msg = text.partition(": ")
+        if path.startswith("fabrication.") and msg:
+            name = path.split(".", 1)[1]
+            if name in UNIT_FIELDS.values():
+                path = "units." + next(k for k, v in UNIT_FIELDS.items() if v == name)
+            problems.append((path, msg))
+        else:
+            problems.append(("fabrication", text))
+
+
+def _check_state(doc, problems) -> None:
+    state = doc["state"]
+    if state is None:
+        return
+    d = doc["directrix"]
+    for key in state:
+        if key not in VARIABLES:
+            problems.append((f"state.{key}", f"unknown variable{did_you_mean(key, VARIABLES)}"))
+    if "control_points" in state:
+        q = np.asarray(state["control_points"], dtype=float) if _rectangular(state["control_points"]) else None
+        if q is None or q.shape != (d["K"], 3):
+            problems.append(("state.control_points", f"expected shape ({d['K']}, 3), got "
+                             f"{None if q is None else q.shape}"))

@@ -1,0 +1,95 @@
+"""``design.lock.toml``: the design as read plus a ``[state]`` table with the final variables.
+
+Floats are written with ``repr``, which round-trips exactly, so loading the lock file
+rebuilds the optimized tube bit for bit.
+
+>>> text = toml_dumps({"a": {"x": 0.1, "v": [[1.0, 2.0]], "s": "hi"}})
+>>> import tomllib; tomllib.loads(text) == {"a": {"x": 0.1, "v": [[1.0, 2.0]], "s": "hi"}}
+True
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        f = float(v)
+        if math.isnan(f):
+            return "nan"
+        if math.isinf(f):
+            return "inf" if f > 0 else "-inf"
+        return repr(f)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, np.ndarray):
+        return _value(v.tolist())
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else _value(k)
+
+
+def _is_table_array(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def toml_dumps(doc: dict, prefix: str = "") -> str:
+    """TOML text of a nested dict (tables, arrays of tables, scalars, numeric lists); None values are left out."""
+    lines = []
+    scalars = {k: v for k, v in doc.items() if v is not None and not isinstance(v, dict) and not _is_table_array(v)}
+    for k, v in scalars.items():
+        lines.append(f"{_key(k)} = {_value(v)}")
+    for k, v in doc.items():
+        name = f"{prefix}.{_key(k)}" if prefix else _key(k)
+        if isinstance(v, dict):
+            lines.append("")
+            lines.append(f"[{name}]")
+            lines.append(toml_dumps(v, name).strip("\n"))
+        elif _is_table_array(v):
+            for item in v:
+                lines.append("")
+                lines.append(f"[[{name}]]")
+                lines.append(toml_dumps(item, name).strip("\n"))
+    return "\n".join(line for line in lines if line is not None).strip("\n") + "\n"
+
+
+def lock_text(design, params) -> str:
+    """The lock file of ``design`` with the final ``params`` (a :class:`ctubes.optimize.TubeParams`).
+
+    The ``[state]`` table holds the variables; everything else is the design as read
+    (with command-line overrides applied and a curve file's path made absolute).
+    """
+    doc = {k: v for k, v in (design.raw or design.doc).items() if k != "state"}
+    doc = _strip_none(doc)
+    doc.setdefault("design", {})["name"] = design.name
+    state = {"control_points": np.asarray(params.control_points).tolist(), "theta": float(params.theta),
+             "scale": float(params.scale)}
+    if params.plane_normals is not None:
+        state["plane_normals"] = np.asarray(params.plane_normals).tolist()
+    if params.apex is not None:
+        state["apex"] = np.asarray(params.apex).tolist()
+    doc["state"] = state
+    head = (f"# Locked design {design.name!r}: the design as run, with the final variables in [state].\n"
+            f"# `ctubes run` on this file starts from [state]; `ctubes export` rebuilds the tube from it.\n\n")
+    return head + toml_dumps(doc)
+
+
+def _strip_none(v):
+    if isinstance(v, dict):
+        return {k: _strip_none(x) for k, x in v.items() if x is not None}
+    if isinstance(v, list):
+        return [_strip_none(x) for x in v]
+    return v

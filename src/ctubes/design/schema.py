@@ -1,0 +1,359 @@
+"""The design-file schema as data, and the validator that walks it.
+
+A design file is TOML. Its keys are described once, here, by a tree of
+:class:`Key` entries; the validator, the defaults and ``docs/design-files.md``
+all come from this tree, so they cannot disagree.
+
+>>> from ctubes.design.schema import validate
+>>> doc = validate({"directrix": {"curve": "trefoil"}}, source="x.toml")
+>>> doc["directrix"]["K"], doc["generatrix"]["sides"]
+(18, 3)
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import CTubeError
+
+REQUIRED = object()
+
+
+class DesignError(CTubeError):
+    """A design file is invalid.
+
+    Attributes
+    ----------
+    source : str
+        The file (or example name) that was read.
+    problems : list of (key_path, message)
+        Every problem found, in file order.
+    """
+
+    def __init__(self, source: str, problems: list[tuple[str, str]]):
+        self.source = source
+        self.problems = list(problems)
+        lines = [f"{source}: {path}: {msg}" if path else f"{source}: {msg}" for path, msg in self.problems]
+        super().__init__("\n".join(lines))
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of the schema.
+
+    ``kind`` is one of ``string``, ``integer``, ``float``, ``boolean``, ``choice``,
+    ``float-or-list``, ``strings``, ``integers``, ``floats``, ``array`` (nested numeric
+    lists), ``table`` (``children`` fixed), ``tables`` (array of tables with
+    ``children``), ``free-table`` (any keys, checked elsewhere), ``any``.
+    """
+
+    name: str
+    kind: str
+    doc: str
+    default: Any = None
+    choices: tuple = ()
+    minimum: float | None = None
+    exclusive_minimum: bool = False
+    maximum: float | None = None
+    children: tuple[Key, ...] = field(default_factory=tuple)
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+    def type_text(self) -> str:
+        text = {
+            "string": "string", "integer": "integer", "float": "number", "boolean": "boolean",
+            "choice": "one of " + ", ".join(f'"{c}"' for c in self.choices),
+            "float-or-list": "number or list of numbers",
+            "strings": "list of strings", "integers": "list of integers", "floats": "list of numbers",
+            "array": "array of numbers", "table": "table", "tables": "array of tables", "free-table": "table",
+            "any": "any",
+        }[self.kind]
+        if self.minimum is not None or self.maximum is not None:
+            lo = "" if self.minimum is None else (f"> {self.minimum:g}" if self.exclusive_minimum
+                                                  else f">= {self.minimum:g}")
+            hi = "" if self.maximum is None else f"<= {self.maximum:g}"
+            text += " (" + ", ".join(s for s in (lo, hi) if s) + ")"
+        return text
+
+
+def _k(name, kind, doc, default=None, **kw) -> Key:
+    if "children" in kw:
+        kw["children"] = tuple(kw["children"])
+    return Key(name, kind, doc, default, **kw)
+
+
+TERM_KEYS = (
+    _k("name", "string", "Objective term, one of the registry (see the term list below).", REQUIRED),
+    _k("weight", "float", "Dimensionless weight; the paper's normalizations are applied by the term.", 1.0,
+       minimum=0.0),
+    _k("args", "free-table", "Arguments of the term, checked against the term's argument list.", {}),
+)
+
+STAGE_KEYS = (
+    _k("name", "string", "Stage name, used for checkpoints and in the report.", ""),
+    _k("variables", "strings", "Variables the stage frees: any of control_points, plane_normals, apex, theta, "
+       "scale.", REQUIRED),
+    _k("freeze", "free-table", "Entries held fixed, per variable: `{control_points = [0, -1]}` (negative indices "
+       "count from the end).", {}),
+    _k("terms", "tables", "Objective terms; `gluing_edges` (eq. (8)) is always added by the optimizer.",
+       REQUIRED, children=TERM_KEYS),
+    _k("symmetry", "boolean", "Apply the design's `[symmetry]` in this stage.", True),
+    _k("max_iterations", "integer", "L-BFGS iteration limit.", 500, minimum=0),
+    _k("gtol", "float", "Gradient-norm tolerance (Table 1: 1e-5).", 1e-5, minimum=0.0, exclusive_minimum=True),
+    _k("ftol", "float", "Relative objective-reduction tolerance (Table 1: 1e-10).", 1e-10, minimum=0.0,
+       exclusive_minimum=True),
+)
+
+UNIT_FIELDS = {"length": "units", "scale": "scale", "target_length": "target_length",
+               "tube_radius": "tube_radius"}
+
+
+def _fabrication_keys() -> list[Key]:
+    """Schema keys of the ``[fabrication]`` table, one per :class:`FabricationOptions` field."""
+    from ..fabrication.options import FabricationOptions
+
+    keys = []
+    for name, info in FabricationOptions.FIELDS.items():
+        if name in UNIT_FIELDS.values():
+            continue
+        default = info["default"]
+        doc = info["doc"][:1].upper() + info["doc"][1:] + (f" ({info['unit']})." if info["unit"] else ".")
+        if info["choices"]:
+            keys.append(_k(name, "choice", doc, default, choices=tuple(info["choices"])))
+        elif isinstance(default, bool):
+            keys.append(_k(name, "boolean", doc, default))
+        elif isinstance(default, int):
+            keys.append(_k(name, "integer", doc, default))
+        elif isinstance(default, float):
+            keys.append(_k(name, "float", doc, default))
+        elif isinstance(default, tuple):
+            keys.append(_k(name, "strings", doc, list(default)))
+        else:
+            keys.append(_k(name, "string", doc, default))
+    return keys
+
+
+VARIABLES = ("control_points", "plane_normals", "apex", "theta", "scale")
+
+SCHEMA = _k("design file", "table", "", children=[
+    _k("design", "table", "What the design is.", {}, children=[
+        _k("name", "string", "Short name; the run folder is `ctubes-out/<name>/`. Defaults to the file's stem.",
+           ""),
+        _k("title", "string", "One-line title shown by `ctubes examples` and in the report.", ""),
+        _k("figure", "string", "Paper figure the design reproduces, if any.", ""),
+        _k("description", "string", "Longer free text for the report.", ""),
+    ]),
+    _k("directrix", "table", "The curve the tube follows: exactly one of `curve`, `points` or `file`.", REQUIRED,
+       children=[
+           _k("curve", "string", "Built-in curve: trefoil, figure_eight, torus_knot, helix, circle, ellipse, "
+              "zigzag_trefoil, klein_bottle, rocking_chair, bridge, enneper_boundary.", ""),
+           _k("params", "free-table", "Parameters of the built-in curve (e.g. `{p = 2, q = 7}` for torus_knot).",
+              {}),
+           _k("points", "array", "Inline polyline, a list of [x, y, z].", None),
+           _k("file", "string", "Polyline file (OBJ `v`/`l` lines, CSV or NPY), relative to the design file.",
+              ""),
+           _k("closed", "boolean", "For `points`/`file`: the curve is closed (a repeated last point is dropped). "
+              "Built-in curves know whether they are closed.", False),
+           _k("K", "integer", "Number of spline control points Q (eq. (4)); a polyline is resampled by arc length "
+              "to K points.", 18, minimum=2),
+           _k("M", "integer", "Number of directrix vertices (samples of the spline).", 199, minimum=3),
+           _k("scale", "float", "Uniform factor applied to the curve.", 1.0, minimum=0.0, exclusive_minimum=True),
+           _k("offset", "floats", "Translation [x, y, z] applied after scaling.", [0.0, 0.0, 0.0]),
+       ]),
+    _k("generatrix", "table", "The cross-section placed at the start of the directrix.", {}, children=[
+        _k("kind", "choice", "`regular`: regular polygon; `polygon`: 2D points; `offsets`: 3D points "
+           "(non-planar cross-section, Fig. 10).", "regular", choices=("regular", "polygon", "offsets")),
+        _k("sides", "integer", "Number of sides of the regular polygon.", 3, minimum=2),
+        _k("circumradius", "float", "Circumradius of the regular polygon, in design units.", 0.3, minimum=0.0,
+           exclusive_minimum=True),
+        _k("phase", "float", "Rotation of the regular polygon in its plane, degrees.", 0.0),
+        _k("points", "array", "Profile points: (N, 2) for `polygon`, (N, 3) for `offsets` (third coordinate "
+           "along the tangent).", None),
+        _k("closed", "boolean", "Closed cross-section (N strips) or open (N - 1 strips).", True),
+        _k("theta", "float", "Initial rotation about the first directrix edge, degrees.", 0.0),
+        _k("scale", "float", "Initial scale of the profile.", 1.0, minimum=0.0, exclusive_minimum=True),
+    ]),
+    _k("tube", "table", "Initial construction planes and apex function.", {}, children=[
+        _k("plane_normals", "choice", "`bisector`: bisecting planes, one normal per directrix vertex (an M-tube); "
+           "`bisector_per_vertex`: the same, stored per gluing-curve vertex (M, N, 3) so each can be freed.",
+           "bisector", choices=("bisector", "bisector_per_vertex")),
+        _k("apex", "float", "Initial value of the apex-locating function a (1 = M-tube).", 1.0),
+    ]),
+    _k("symmetry", "table", "Symmetry enforced by change of variables (section 4.2); omit for none.", None,
+       children=[
+           _k("kind", "choice", "Rotational (n-fold about an axis) or mirror (about a plane).", REQUIRED,
+              choices=("rotation", "mirror")),
+           _k("order", "integer", "Order n of the rotation.", 2, minimum=2),
+           _k("axis", "floats", "Rotation axis.", [0.0, 0.0, 1.0]),
+           _k("center", "floats", "A point on the axis or the mirror plane.", [0.0, 0.0, 0.0]),
+           _k("plane_normal", "floats", "Normal of the mirror plane.", [1.0, 0.0, 0.0]),
+       ]),
+    _k("units", "table", "Physical size of the built object (mapped onto `ctubes.fabrication.FabricationOptions`).",
+       {}, children=[
+           _k("length", "choice", "Drawing unit of every fabrication length and of the SVG, DXF and PDF files.",
+              "mm", choices=("mm", "in")),
+           _k("scale", "float", "Drawing units per design unit; 0 derives it from `target_length` or "
+              "`tube_radius` (1 when both are 0).", 0.0, minimum=0.0),
+           _k("target_length", "float", "Length of the built directrix, used when `scale` is 0.", 0.0,
+              minimum=0.0),
+           _k("tube_radius", "float", "Mean cross-section circumradius once built, used when `scale` and "
+              "`target_length` are 0.", 0.0, minimum=0.0),
+       ]),
+    _k("stages", "tables", "Optimization stages, run in order; each starts from the previous result. "
+       "Omit to only construct the initial tube.", [], children=STAGE_KEYS),
+    _k("fabrication", "table", "Flat strips for cutting. Every key but `enabled` and `segments` is a field of "
+       "`ctubes.fabrication.FabricationOptions`; lengths are in `units.length`.", {},
+       children=[_k("enabled", "boolean", "Write the fabrication files at all.", True),
+                 _k("segments", "integer", "Cut the continuous strips into about this many segments in total "
+                    "(sets `max_segment_length`; 0: leave it as given).", 0, minimum=0),
+                 *_fabrication_keys()]),
+    _k("state", "free-table", "Final variables of a previous run (written to `design.lock.toml`): "
+       "`control_points`, `plane_normals`, `apex`, `theta`, `scale`. When present the tube starts from them.",
+       None),
+])
+
+
+
+def did_you_mean(word: str, options) -> str:
+    """`` (did you mean 'x'?)`` for a close match among ``options``, else ``''``."""
+    match = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _describe(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_value(key: Key, value, path: str, problems: list) -> Any:
+    """Return the normalized value, appending to ``problems`` when it is invalid."""
+    kind = key.kind
+
+    def bad(expect):
+        problems.append((path, f"expected {expect}, got {_describe(value)}"))
+        return None
+
+    if kind == "string":
+        return value if isinstance(value, str) else bad("a string")
+    if kind == "boolean":
+        return value if isinstance(value, bool) else bad("true or false")
+    if kind == "choice":
+        if value not in key.choices:
+            problems.append((path, f"expected one of {', '.join(map(repr, key.choices))}, got {_describe(value)}"
+                             + did_you_mean(value, key.choices)))
+            return None
+        return value
+    if kind in ("integer", "float"):
+        if kind == "integer" and (not isinstance(value, int) or isinstance(value, bool)):
+            return bad("an integer")
+        if kind == "float" and not _is_number(value):
+            return bad("a number")
+        if not math.isfinite(value):
+            return bad("a finite number")
+        if key.minimum is not None and (value < key.minimum or (key.exclusive_minimum and value == key.minimum)):
+            op = ">" if key.exclusive_minimum else ">="
+            problems.append((path, f"expected a value {op} {key.minimum:g}, got {_describe(value)}"))
+            return None
+        if key.maximum is not None and value > key.maximum:
+            problems.append((path, f"expected a value <= {key.maximum:g}, got {_describe(value)}"))
+            return None
+        return float(value) if kind == "float" else value
+    if kind == "float-or-list":
+        if _is_number(value) or (isinstance(value, list) and all(_is_number(v) for v in value)):
+            return value
+        return bad("a number or a list of numbers")
+    if kind in ("strings", "integers", "floats"):
+        want = {"strings": (str,), "integers": (int,), "floats": (int, float)}[kind]
+        if not isinstance(value, list) or not all(isinstance(v, want) and not isinstance(v, bool) for v in value):
+            return bad(key.type_text().replace("list of", "a list of"))
+        return [float(v) for v in value] if kind == "floats" else list(value)
+    if kind == "array":
+        if not isinstance(value, list) or not _numeric_nested(value):
+            return bad("a (nested) list of numbers")
+        return value
+    if kind == "free-table":
+        return dict(value) if isinstance(value, dict) else bad("a table")
+    if kind == "table":
+        if not isinstance(value, dict):
+            return bad("a table")
+        return _check_table(key.children, value, path, problems)
+    if kind == "tables":
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            return bad("an array of tables ([[...]])")
+        return [_check_table(key.children, v, f"{path}[{n}]", problems) for n, v in enumerate(value)]
+    return value
+
+
+def _numeric_nested(value) -> bool:
+    if isinstance(value, list):
+        return all(_numeric_nested(v) for v in value)
+    return _is_number(value)
+
+
+def _check_table(children: tuple[Key, ...], table: dict, path: str, problems: list) -> dict:
+    names = [c.name for c in children]
+    out = {}
+    for name in table:
+        if name not in names:
+            where = f"{path}.{name}" if path else name
+            hint = did_you_mean(name, names)
+            listing = ("see docs/design-files.md" if (hint and len(names) > 12)
+                       else f"expected one of {', '.join(names)}")
+            problems.append((where, f"unknown key{hint}; {listing}"))
+    for child in children:
+        where = f"{path}.{child.name}" if path else child.name
+        if child.name in table:
+            out[child.name] = _check_value(child, table[child.name], where, problems)
+        elif child.required:
+            problems.append((where, f"missing required key ({child.type_text()}: {child.doc})"))
+        elif child.kind == "table" and child.default is not None:
+            out[child.name] = _check_table(child.children, {}, where, problems)
+        else:
+            out[child.name] = _copy(child.default)
+    return out
+
+
+def _copy(v):
+    if isinstance(v, list):
+        return [_copy(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _copy(x) for k, x in v.items()}
+    return v
+
+
+def validate(doc: dict, source: str = "<design>") -> dict:
+    """Check a parsed design against :data:`SCHEMA`; return it with every default filled in.
+
+    Only structure, types and ranges are checked here; cross-key rules (one of
+    ``curve``/``points``/``file``, term arguments) are in :mod:`ctubes.design.load`.
+
+    Raises
+    ------
+    DesignError
+        Naming ``source``, every offending key path and what was expected.
+    """
+    problems: list[tuple[str, str]] = []
+    if not isinstance(doc, dict):
+        raise DesignError(source, [("", "expected a TOML table at the top level")])
+    out = _check_table(SCHEMA.children, doc, "", problems)
+    if problems:
+        raise DesignError(source, problems)
+    return out
+
+
+def walk(key: Key = SCHEMA, prefix: str = ""):
+    """Yield ``(path, key)`` for every key of the schema, depth first, in declaration order."""
+    for child in key.children:
+        path = f"{prefix}.{child.name}" if prefix else child.name
+        yield path, child
+        if child.kind in ("table", "tables"):
+            yield from walk(child, path + ("[]" if child.kind == "tables" else ""))
