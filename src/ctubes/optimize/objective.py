@@ -1,0 +1,266 @@
+"""The objective of Algorithm 2 as one jitted map from the free-variable vector to (value, gradient).
+
+:class:`Problem` is built once per stage: it fixes which entries are free, the
+symmetry's change of variables (static index arrays and matrices), the terms'
+static data, and compiles ``x -> (J, dJ/dx, term values)``. Frozen entries and
+non-free variables are constants inside the compiled function.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..construction import construct_jax
+from ..errors import InvalidInputError
+from ..generatrix import place_generatrix_jax
+from ..mtube import bisector_normals_jax
+from ..spline import sampling_matrix
+from .params import TubeParams
+from .stage import Stage
+from .symmetry import (
+    APEX_INVERSE,
+    APEX_ONE,
+    Expansion,
+    apex_expansion,
+    control_point_expansion,
+    normal_expansion,
+    orient,
+)
+from .terms import TERMS
+
+
+@dataclass(frozen=True)
+class _Block:
+    name: str
+    expansion: Expansion | None  # None for theta and scale
+    kind: str  # point, vector, scalar, angle
+    base0: np.ndarray
+    free_rows: np.ndarray
+    offset: int
+
+    @property
+    def size(self) -> int:
+        return int(self.free_rows.size * int(np.prod(self.base0.shape[1:], dtype=int)))
+
+
+def _expand(e: Expansion, base, kind: str):
+    b = base[e.src]
+    if kind == "scalar":
+        modes = e.modes
+        if modes is not None and (modes != 0).any():
+            b = jnp.where(modes == APEX_INVERSE, 1.0 / b, jnp.where(modes == APEX_ONE, 1.0, b))
+        return b
+    if e.mats is None:
+        return b
+    mats = jnp.asarray(e.mats)
+    if b.ndim == 2:
+        out = jnp.einsum("fab,fb->fa", mats, b)
+    else:
+        out = jnp.einsum("fab,fnb->fna", mats, b)
+    if e.offsets is not None and np.any(e.offsets):
+        out = out + (e.offsets if out.ndim == 2 else e.offsets[:, None, :])
+    return out
+
+
+class Problem:
+    """A compiled optimization problem for one stage.
+
+    Parameters
+    ----------
+    params : TubeParams
+        Initial values (also the values of everything not free).
+    stage : Stage
+
+    Attributes
+    ----------
+    x0 : (n,) float array
+        Initial free-variable vector.
+    term_names : list of str
+    weights : (T,) float array
+    symmetry : Symmetry or None
+        The stage's symmetry, its rotation sense matched to the initial control points.
+    """
+
+    def __init__(self, params: TubeParams, stage: Stage):
+        if not isinstance(params, TubeParams):
+            raise InvalidInputError(f"params: expected TubeParams, received {type(params).__name__}")
+        self.params = params
+        self.stage = stage
+        self.M, self.N, self.K = params.M, params.N, params.K
+        self.closed = params.closed
+        self.symmetry = orient(stage.symmetry, params.control_points, params.closed)
+        sym = self.symmetry
+        self.S = jnp.asarray(sampling_matrix(self.K, self.M, self.closed))
+        self.profile = jnp.asarray(params.profile)
+        free = set(stage.variables)
+        X0 = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ params.control_points)
+
+        blocks, offset = [], 0
+
+        def add(name, expansion, kind, full0):
+            nonlocal offset
+            if expansion is None:
+                base0 = np.asarray([full0], dtype=float)
+                rows = np.arange(1)
+                frozen = set()
+                if stage.freeze.get(name):
+                    rows = np.arange(0)
+            else:
+                base0 = np.asarray(full0, dtype=float)[expansion.rep].copy()
+                frozen = {expansion.base_row(i) for i in stage.freeze.get(name, [])}
+                rows = np.array([b for b in range(expansion.base_size) if b not in frozen], dtype=int)
+            block = _Block(name, expansion, kind, base0, rows, offset)
+            offset += block.size
+            blocks.append(block)
+
+        self._P_mode = "bisector"
+        if "control_points" in free:
+            add("control_points", control_point_expansion(sym, self.K, self.closed), "point", params.control_points)
+        if params.plane_normals is not None or "plane_normals" in free:
+            P0 = params.plane_normals if params.plane_normals is not None else \
+                np.asarray(bisector_normals_jax(jnp.asarray(X0), self.closed))
+            self._P_mode = "free" if "plane_normals" in free else "fixed"
+            self._P_fixed = jnp.asarray(P0)
+            if "plane_normals" in free:
+                add("plane_normals", normal_expansion(sym, self.M, self.closed), "vector", P0)
+        a0 = params.apex if params.apex is not None else np.ones(self.M)
+        self._a_fixed = jnp.asarray(a0)
+        if "apex" in free:
+            add("apex", apex_expansion(sym, self.M, self.closed), "scalar", a0)
+        for name in ("theta", "scale"):
+            if name in free:
+                add(name, None, "angle", getattr(params, name))
+        self.blocks = blocks
+        self.size = offset
+        if offset == 0:
+            raise InvalidInputError(f"stage {stage.name!r}: every entry of the free variables is frozen")
+        self.x0 = np.concatenate([b.base0[b.free_rows].reshape(-1) for b in blocks])
+        self._Q_fixed = jnp.asarray(params.control_points)
+
+        # the terms' static data, from the initial tube
+        prof2 = np.asarray(params.profile)[:, :2]
+        self.D = float(np.linalg.norm(prof2.max(axis=0) - prof2.min(axis=0)) * abs(params.scale))
+        st0 = jax.jit(self.state)(jnp.asarray(self.x0))
+        self.piece_edges = (self.M - 1) // sym.order if sym is not None and sym.kind == "rotation" else None
+        ctx = SimpleNamespace(params=params, X0=np.asarray(st0["X"]), V0=np.asarray(st0["V"]), D=self.D,
+                              symmetry=sym, piece_edges=self.piece_edges, M=self.M, N=self.N, closed=self.closed,
+                              closed_generatrix=params.closed_generatrix)
+        self.terms = stage.all_terms()
+        self.term_names = [t.name for t in self.terms]
+        self.weights = np.array([t.weight for t in self.terms])
+        self._data = [TERMS[t.name].prepare(ctx, t.resolved_args()) for t in self.terms]
+        self._host = [(k, TERMS[t.name].host) for k, t in enumerate(self.terms) if TERMS[t.name].host is not None]
+        self._compiled = None
+        self._forward = None
+        self.compile_s = 0.0
+
+    # -- the map from x to the tube -----------------------------------------------------------------------------
+    def full_arrays(self, x):
+        """Full ``Q, P_raw (or None), a, theta, scale`` from the free vector (JAX)."""
+        Q, P, a = self._Q_fixed, None, self._a_fixed
+        if self._P_mode == "fixed":
+            P = self._P_fixed
+        theta, scale = jnp.asarray(self.params.theta), jnp.asarray(self.params.scale)
+        for b in self.blocks:
+            base = jnp.asarray(b.base0)
+            if b.free_rows.size:
+                part = x[b.offset:b.offset + b.size].reshape((b.free_rows.size,) + b.base0.shape[1:])
+                base = base.at[b.free_rows].set(part)
+            if b.expansion is None:
+                value = base[0]
+                if b.name == "theta":
+                    theta = value
+                else:
+                    scale = value
+                continue
+            full = _expand(b.expansion, base, b.kind)
+            if b.name == "control_points":
+                Q = full
+            elif b.name == "plane_normals":
+                P = full
+            else:
+                a = full
+        return Q, P, a, theta, scale
+
+    def state(self, x):
+        """Every array the terms see (JAX): ``Q, X, P_raw, P, a, theta, scale, G0, V``."""
+        Q, P_raw, a, theta, scale = self.full_arrays(x)
+        X = self.S @ Q
+        if P_raw is None:
+            P_raw = bisector_normals_jax(X, self.closed)
+        P = P_raw / jnp.linalg.norm(P_raw, axis=-1, keepdims=True)
+        G0 = place_generatrix_jax(X, self.profile, theta, scale, P[0])
+        V = construct_jax(X, G0, P, a)
+        return {"Q": Q, "X": X, "P_raw": P_raw, "P": P, "a": a, "theta": theta, "scale": scale, "G0": G0, "V": V}
+
+    def term_values(self, x, dyn=()):
+        """(T,) unweighted term values (JAX)."""
+        st = self.state(x)
+        dyn = dict(zip((k for k, _ in self._host), dyn, strict=True))
+        return jnp.stack([TERMS[t.name].evaluate(st, d, dyn.get(k)) for k, (t, d) in
+                          enumerate(zip(self.terms, self._data, strict=True))])
+
+    def objective(self, x, dyn=()):
+        """``(J, term values)``: J is the weighted sum."""
+        values = self.term_values(x, dyn)
+        return jnp.dot(jnp.asarray(self.weights), values), values
+
+    # -- compiled evaluation ---------------------------------------------------------------------------------
+    def compile(self) -> float:
+        """Compile the value-and-gradient (once); returns the seconds it took (small with a warm cache)."""
+        if self._compiled is None:
+            t0 = time.perf_counter()
+            vg = jax.jit(jax.value_and_grad(self.objective, has_aux=True))
+            dyn = self.host_data(self.x0)
+            self._compiled = vg.lower(jnp.asarray(self.x0), dyn).compile()
+            if self._host:
+                self._forward = jax.jit(lambda x: self.state(x)["V"]).lower(jnp.asarray(self.x0)).compile()
+            self.compile_s = time.perf_counter() - t0
+        return self.compile_s
+
+    def host_data(self, x) -> tuple:
+        """Outside-jit data for the current iterate (the closest triangles of the surface term)."""
+        if not self._host:
+            return ()
+        if self._forward is None:
+            V = np.asarray(jax.jit(lambda x: self.state(x)["V"])(jnp.asarray(x)))
+        else:
+            V = np.asarray(self._forward(jnp.asarray(x)))
+        return tuple(jnp.asarray(h(V, self._data[k])) for k, h in self._host)
+
+    def value_and_grad(self, x):
+        """``(J, grad (n,), term values (T,))`` as numpy, from the compiled function."""
+        self.compile()
+        x = jnp.asarray(np.asarray(x, dtype=float))
+        (J, values), g = self._compiled(x, self.host_data(x))
+        return float(J), np.asarray(g), np.asarray(values)
+
+    def values(self, x) -> dict:
+        """Term values by name at ``x`` (a term used twice gets ``name#2``)."""
+        _, _, v = self.value_and_grad(x)
+        return self.name_values(v)
+
+    def name_values(self, values) -> dict:
+        out = {}
+        for name, v in zip(self.term_names, values, strict=True):
+            key, k = name, 2
+            while key in out:
+                key, k = f"{name}#{k}", k + 1
+            out[key] = float(v)
+        return out
+
+    # -- back to parameters -----------------------------------------------------------------------------------
+    def params_from(self, x) -> TubeParams:
+        """TubeParams holding the full arrays for ``x``."""
+        Q, P, a, theta, scale = (None if v is None else np.asarray(v) for v in self.full_arrays(jnp.asarray(x)))
+        free = set(self.stage.variables)
+        plane_normals = P if self._P_mode != "bisector" else None
+        apex = a if ("apex" in free or self.params.apex is not None) else None
+        return self.params.replace(control_points=Q, plane_normals=plane_normals, apex=apex,
+                                   theta=float(theta), scale=float(scale))
