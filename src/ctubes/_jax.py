@@ -39,8 +39,8 @@ def _enable_cache() -> None:
     except OSError:
         return  # a read-only home must not stop the library from working
     jax.config.update("jax_compilation_cache_dir", str(path))
-    # Our kernels compile in well under a second; cache them all.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    # Tiny eager ops recompile faster than a cache read; the kernels worth caching take longer.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
