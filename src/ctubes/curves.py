@@ -112,7 +112,7 @@ def sample_curve(name: str, count: int, **params) -> np.ndarray:
     >>> Q = sample_curve("trefoil", 18)
     >>> Q.shape
     (18, 3)
-    >>> [round(float(v), 6) for v in Q[0]]
+    >>> [round(float(v), 6) + 0.0 for v in Q[0]]
     [3.0, 0.0, 0.0]
     """
     f, closed = curve_function(name, **params)

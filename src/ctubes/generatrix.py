@@ -120,7 +120,7 @@ def place_generatrix(directrix, profile, theta: float = 0.0, scale: float = 1.0,
     >>> X = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
     >>> G0 = place_generatrix(X, [[0.0, 1.0], [1.0, 0.0]], plane_normals=[[1, 1, 0], [1, 0, 0], [1, 0, 0]])
     >>> np.round(G0, 6).tolist()  # projected onto the plane x + y = 0
-    [[0.0, 0.0, 1.0], [-0.0, -1.0, 0.0]]
+    [[0.0, 0.0, 1.0], [-1.0, 1.0, 0.0]]
     """
     X = as_float_array("directrix", directrix, ("M", 3), min_sizes={0: 2})
     prof = np.asarray(profile, dtype=float)

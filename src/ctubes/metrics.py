@@ -78,7 +78,7 @@ def quad_nonplanarity(quads) -> np.ndarray:
     >>> q = np.array([[[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
     ...               [[0.0, 0, 0], [1, 0, 0], [1, 1, 1], [0, 1, 0]]])
     >>> np.round(quad_nonplanarity(q), 4).tolist()
-    [0.0, 0.3333]
+    [0.0, 0.2595]
     """
     q = np.asarray(quads, dtype=float)
     if q.ndim != 3 or q.shape[1:] != (4, 3):

@@ -105,6 +105,7 @@ def build_tube(directrix, profile, plane_normals=None, apex=None, theta: float =
     --------
     >>> from ctubes.curves import sample_curve
     >>> from ctubes.spline import sample_spline
+    >>> from ctubes.generatrix import regular_polygon
     >>> X = sample_spline(sample_curve("trefoil", 18), 199, closed=True)
     >>> tube = build_tube(X, regular_polygon(3, 0.3))
     >>> tube.vertices.shape, tube.num_strips
