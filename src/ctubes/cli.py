@@ -1,18 +1,219 @@
-"""The ``ctubes`` command (stub until the design-file CLI lands)."""
+"""The ``ctubes`` command: run, check, export designs and browse the built-in gallery.
+
+Exit codes: 0 ok, 2 bad input (invalid design, unreadable file, degenerate
+construction), 3 optimization failed or diverged, 130 interrupted (checkpoint kept).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
 from . import __version__
 
+EXIT_OK, EXIT_BAD_INPUT, EXIT_OPTIMIZATION, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ctubes", description="Design, optimize and fabricate C-tubes (tubes of exactly developable strips).",
+        epilog="Start with `ctubes run` (the trefoil lamp of Fig. 1) or `ctubes examples`.")
+    parser.add_argument("--version", action="version", version=f"ctubes {__version__}")
+    sub = parser.add_subparsers(dest="command")
+
+    def common(p, design=True):
+        if design:
+            p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                           help="change a design key before validation, e.g. --set stages.0.max_iterations=50 "
+                                "(repeatable; VALUE in TOML syntax)")
+        p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+        p.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
+
+    run = sub.add_parser("run", help="optimize every stage of a design and write the outputs")
+    run.add_argument("design", nargs="?", default=None,
+                     help="a design file or a built-in example name (default: the trefoil lamp)")
+    run.add_argument("--out", "-o", default=None, help="run folder (default: ./ctubes-out/<design-name>)")
+    run.add_argument("--resume", action="store_true", help="continue an interrupted run from its checkpoint")
+    run.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                     help="cap every stage's iteration limit (quick looks, tests)")
+    common(run)
+
+    check = sub.add_parser("check", help="validate a design and print what `run` would do")
+    check.add_argument("design", nargs="?", default=None)
+    check.add_argument("--max-iterations", type=int, default=None, metavar="N")
+    common(check)
+
+    export = sub.add_parser("export", help="re-export a saved run with other fabrication options, no optimization")
+    export.add_argument("result", help="a run folder, its result.json or a design.lock.toml")
+    export.add_argument("--out", "-o", default=None, help="where to write (default: the run folder)")
+    common(export)
+
+    ex = sub.add_parser("examples", help="list the built-in designs, or write one out to start from")
+    ex.add_argument("name", nargs="?", default=None)
+    ex.add_argument("--write", metavar="FILE", default=None, help="copy the design file to FILE")
+    common(ex, design=False)
+    return parser
+
+
+def _print_json(data) -> None:
+    from .run import _jsonable
+    print(json.dumps(_jsonable(data), indent=2))
+
+
+def _summary_table(result: dict, out_dir) -> str:
+    rows = [("design", result.get("design")), ("status", result.get("status")),
+            ("objective", result.get("objective")), ("closure error", result.get("closure_error")),
+            ("defect angle (deg)", result.get("defect_angle_deg")),
+            ("max quad non-planarity", result.get("max_quad_nonplanarity")),
+            ("min gluing edge", result.get("min_gluing_edge_length")),
+            ("strips", result.get("strips")), ("segments", result.get("segments")),
+            ("sheets", result.get("sheets")), ("time (s)", result.get("total_time_s"))]
+    lines = []
+    for n, s in enumerate(result.get("stages", [])):
+        lines.append(f"  stage {n + 1} {s['name']}: {s['status']}, {s['iterations']} it, {s['evaluations']} ev, "
+                     f"{s['time_s']:.2f} s, objective {s['objective']:.4g}")
+    for k, v in rows:
+        if isinstance(v, float):
+            v = f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
+        lines.append(f"  {k:<24} {'-' if v is None else v}")
+    for note in result.get("notes", []):
+        lines.append(f"  note: {note}")
+    lines.append(f"  outputs in {out_dir}/ (open report.html)")
+    return "\n".join(lines)
+
+
+def _describe(design, max_iterations=None) -> dict:
+    from .design import build
+    doc = design.doc
+    p = build.tube_params(design)
+    d, g = doc["directrix"], doc["generatrix"]
+    src = d["curve"] or ("inline points" if d["points"] is not None else d["file"])
+    info = {
+        "design": design.name, "title": doc["design"]["title"], "figure": doc["design"]["figure"],
+        "directrix": src, "closed": p.closed, "K": p.K, "M": p.M, "N": p.N,
+        "generatrix": g["kind"] + (f" {g['sides']}-gon r={g['circumradius']:g}" if g["kind"] == "regular" else ""),
+        "symmetry": None if doc["symmetry"] is None else (
+            f"{doc['symmetry']['kind']}" + (f" order {doc['symmetry']['order']}"
+                                            if doc["symmetry"]["kind"] == "rotation" else "")),
+        "starts_from_state": doc.get("state") is not None,
+        "stages": [{"name": s["name"], "variables": s["variables"],
+                    "terms": [f"{t['name']} (w={t['weight']:g})" for t in s["terms"]],
+                    "max_iterations": s["max_iterations"]} for s in design.stages],
+        "fabrication": doc["fabrication"]["enabled"],
+    }
+    tube = p.tube()
+    m = tube.metrics()
+    info["initial"] = {"max_quad_nonplanarity": m["max_quad_nonplanarity"],
+                       "closure_error": m.get("closure_error"), "defect_angle_deg": m.get("defect_angle_deg")}
+    return info
+
+
+def _check(args) -> int:
+    from .design import gallery, load_design
+    design = load_design(args.design or gallery.DEFAULT, overrides=args.overrides, max_iterations=args.max_iterations)
+    info = _describe(design)
+    if args.json:
+        _print_json({"valid": True, **info})
+        return EXIT_OK
+    if args.quiet:
+        return EXIT_OK
+    print(f"{design.source}: valid design {design.name!r}" + (f" (Fig. {info['figure']})" if info["figure"] else ""))
+    print(f"  directrix: {info['directrix']} ({'closed' if info['closed'] else 'open'}), K={info['K']}, "
+          f"M={info['M']}; generatrix: {info['generatrix']} (N={info['N']})")
+    if info["symmetry"]:
+        print(f"  symmetry: {info['symmetry']}")
+    ini = info["initial"]
+    extra = "" if ini["defect_angle_deg"] is None else (f", defect angle {ini['defect_angle_deg']:.2f} deg, "
+                                                        f"closure error {ini['closure_error']:.3g}")
+    print(f"  initial tube: max quad non-planarity {ini['max_quad_nonplanarity']:.2e}{extra}")
+    if not info["stages"]:
+        print("  no stages: `run` writes the initial tube")
+    for n, s in enumerate(info["stages"]):
+        print(f"  stage {n + 1} {s['name'] or ''}: free {', '.join(s['variables'])}; terms {', '.join(s['terms'])}; "
+              f"at most {s['max_iterations']} iterations")
+    print(f"  fabrication: {'on' if info['fabrication'] else 'off'}")
+    return EXIT_OK
+
+
+def _run(args) -> int:
+    from .design import gallery, load_design
+    from .run import run_design
+    design = load_design(args.design or gallery.DEFAULT, overrides=args.overrides, max_iterations=args.max_iterations)
+    if not args.quiet:
+        print(f"ctubes {__version__}: running {design.name!r} from {design.source}", file=sys.stderr)
+    outcome = run_design(design, args.out, resume=args.resume, quiet=args.quiet)
+    return _report(outcome, args)
+
+
+def _report(outcome, args) -> int:
+    if args.json:
+        _print_json({"status": outcome.status, "exit_code": outcome.exit_code, "message": outcome.message,
+                     "out_dir": str(outcome.out_dir), **{k: v for k, v in outcome.result.items()
+                                                         if k not in ("params",)}})
+    elif not args.quiet and outcome.result:
+        print(_summary_table(outcome.result, outcome.out_dir))
+    if outcome.exit_code and outcome.message:
+        print(f"ctubes: {outcome.message}", file=sys.stderr)
+    return outcome.exit_code
+
+
+def _export(args) -> int:
+    from .run import export_result
+    outcome = export_result(args.result, args.out, overrides=args.overrides, quiet=args.quiet)
+    return _report(outcome, args)
+
+
+def _examples(args) -> int:
+    from .design import gallery
+    from .design.schema import DesignError, did_you_mean
+    if args.name is None:
+        if args.json:
+            _print_json([{"name": n, "summary": gallery.summary(n), "default": n == gallery.DEFAULT}
+                         for n in gallery.names()])
+            return EXIT_OK
+        width = max(len(n) for n in gallery.names())
+        for n in gallery.names():
+            mark = " (default)" if n == gallery.DEFAULT else ""
+            print(f"{n:<{width}}  {gallery.summary(n)}{mark}")
+        return EXIT_OK
+    if args.name not in gallery.names():
+        raise DesignError(args.name, [("", f"no such example{did_you_mean(args.name, gallery.names())}; "
+                                           "run `ctubes examples` for the list")])
+    text = gallery.text(args.name)
+    if args.write:
+        from .io.atomic import atomic_write_text
+        atomic_write_text(Path(args.write), text)
+        if not args.quiet:
+            print(f"wrote {args.write}: edit it, then `ctubes run {args.write}`", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="ctubes", description=__doc__)
-    parser.add_argument("--version", action="version", version=f"ctubes {__version__}")
-    parser.parse_args(argv)
-    return 0
+    """Entry point of ``ctubes``; returns the exit code."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_OK
+    from .errors import CTubeError
+    handlers = {"run": _run, "check": _check, "export": _export, "examples": _examples}
+    try:
+        return handlers[args.command](args)
+    except KeyboardInterrupt:
+        print("ctubes: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except CTubeError as exc:
+        if getattr(args, "json", False):
+            _print_json({"status": "bad_input", "exit_code": EXIT_BAD_INPUT, "message": str(exc)})
+        print(f"ctubes: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"ctubes: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

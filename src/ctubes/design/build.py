@@ -147,13 +147,34 @@ def _resample_values(values, M: int, closed: bool) -> list[float]:
     return np.interp(t, np.linspace(0.0, 1.0, len(v)), v).tolist()
 
 
+BUILTIN_SURFACES = {"enneper": "enneper_surface"}
+
+
 def term_args(design, term: dict) -> dict:
-    """A term's arguments as the optimizer takes them (per-vertex lists resampled to M)."""
+    """A term's arguments as the optimizer takes them.
+
+    - ``target_fit`` and ``pointwise_fit`` without a ``target`` fit the design's initial
+      directrix (so a later stage or a restart from ``[state]`` keeps the original target);
+    - ``diameter.target`` lists of any length are resampled to M values;
+    - ``surface.mesh`` may name a generated surface (``"enneper"`` or ``"enneper:1.2"``, the
+      disc radius) instead of a file; a file path is relative to the design file.
+    """
     args = dict(term["args"])
     d = design.doc["directrix"]
     _, closed = control_points(design)
+    if term["name"] in ("target_fit", "pointwise_fit") and "target" not in args:
+        args["target"] = target_directrix(design).tolist()
     if term["name"] == "diameter" and isinstance(args.get("target"), list):
         args["target"] = _resample_values(args["target"], d["M"], closed)
+    if term["name"] == "surface" and isinstance(args.get("mesh"), str):
+        name, _, param = args["mesh"].partition(":")
+        if name in BUILTIN_SURFACES:
+            from . import curves
+            V, F = getattr(curves, BUILTIN_SURFACES[name])(*( [float(param)] if param else []))
+            del args["mesh"]
+            args["vertices"], args["faces"] = V.tolist(), F.tolist()
+        else:
+            args["mesh"] = str((design.base_dir / args["mesh"]).expanduser())
     return args
 
 

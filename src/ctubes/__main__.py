@@ -1,0 +1,7 @@
+"""``python -m ctubes``: the same as the ``ctubes`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,403 @@
+"""The run pipeline: optimize a design's stages, then write every output into a run folder.
+
+``run_design`` does the work and returns a :class:`RunOutcome`; the ``ctubes`` command
+turns its status into an exit code. Every file is written atomically. After each stage
+the state reached so far is saved (``progress.json`` and ``design.lock.toml``), so a
+failure or an interruption never loses what was computed.
+
+Run folder::
+
+    tube.obj  render.png  render_initial.png  history.png  result.json  design.lock.toml
+    report.html  strips_flat.obj  strips.svg  strips.dxf  strips.pdf  strips.png  supports.obj
+    progress.json  checkpoint/stage-<n>.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .design import build
+from .design.lock import lock_text
+from .errors import CTubeError
+from .io.atomic import atomic_write_text
+from .io.mesh import write_obj
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_OPTIMIZATION, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+# Fields of result.json that change from run to run (wall-clock times); everything else is reproducible.
+TIMING_KEYS = ("time_s", "compile_s", "total_time_s", "output_time_s")
+
+
+@dataclass
+class RunOutcome:
+    """What a run produced.
+
+    Attributes
+    ----------
+    status : str
+        ``ok``, ``failed`` (optimization failed or diverged) or ``interrupted``.
+    exit_code : int
+        0, 3 or 130 (bad input raises :class:`ctubes.errors.CTubeError` before any work).
+    out_dir : Path
+    result : dict
+        The content of ``result.json``.
+    message : str
+    """
+
+    status: str
+    exit_code: int
+    out_dir: Path
+    result: dict = field(default_factory=dict)
+    message: str = ""
+
+
+class _Log:
+    def __init__(self, quiet: bool, stream=None):
+        self.quiet = quiet
+        self.stream = stream or sys.stderr
+
+    def __call__(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=self.stream, flush=True)
+
+
+def default_out_dir(design, out=None) -> Path:
+    """``out`` if given, else ``./ctubes-out/<design name>``."""
+    return Path(out) if out is not None else Path("ctubes-out") / design.name
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, np.bool_ | bool):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating | float):
+        f = float(v)
+        return f if np.isfinite(f) else None
+    if isinstance(v, Path):
+        return str(v)
+    return v
+
+
+def write_json(path, data) -> None:
+    atomic_write_text(path, json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
+
+
+def _stage_record(stage_spec: dict, res) -> dict:
+    return {
+        "name": stage_spec["name"],
+        "variables": list(stage_spec["variables"]),
+        "terms": {k: float(v) for k, v in (res.terms or {}).items()},
+        "weights": {t["name"]: float(t["weight"]) for t in stage_spec["terms"]},
+        "objective": float(res.objective),
+        "iterations": int(res.iterations),
+        "evaluations": int(res.evaluations),
+        "compile_s": float(res.compile_s),
+        "time_s": float(res.time_s),
+        "status": res.status,
+        "message": res.message,
+        "history": [_jsonable(h) for h in (res.history or [])],
+    }
+
+
+def _optimizer():
+    try:
+        from .optimize import optimize
+    except ImportError:
+        return None
+    return optimize
+
+
+def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool = False, log=None):
+    """Run the design's stages in order, saving the state after each one.
+
+    Returns
+    -------
+    params : TubeParams
+        The last good state.
+    records : list of dict
+        One per stage that ran (or was restored from ``progress.json``).
+    status : str
+        ``ok``, ``failed`` or ``interrupted``.
+    message : str
+    """
+    log = log or _Log(quiet)
+    params = build.tube_params(design)
+    records: list[dict] = []
+    progress_path = out_dir / "progress.json"
+    done = 0
+    if resume and progress_path.is_file():
+        from .optimize.params import TubeParams
+        saved = json.loads(progress_path.read_text())
+        if saved.get("design") == design.name and saved.get("stages_total") == len(design.stages):
+            records = saved["stages"]
+            done = len(records)
+            params = TubeParams.from_dict(saved["params"])
+            log(f"resuming {design.name}: {done} of {len(design.stages)} stage(s) already done")
+    if not design.stages:
+        return params, records, "ok", "no optimization stages: the initial tube is the result"
+    optimize = _optimizer()
+    if optimize is None:
+        return params, records, "ok", "ctubes.optimize is not available: the initial tube is the result"
+    stage_objs = build.stages(design)
+    for n in range(done, len(stage_objs)):
+        spec, stage = design.stages[n], stage_objs[n]
+        ckpt = out_dir / "checkpoint" / f"stage-{n + 1}.json"
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
+        log(f"stage {n + 1}/{len(stage_objs)} {stage.name!r}: variables {', '.join(stage.variables)}; terms "
+            f"{', '.join(t.name for t in stage.terms)}; at most {stage.max_iterations} iterations")
+        try:
+            res = optimize(params, stage, progress=not quiet, checkpoint_path=ckpt,
+                           resume=resume and ckpt.is_file())
+        except KeyboardInterrupt:
+            return params, records, "interrupted", (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; "
+                                                   f"continue with `ctubes run {design.source} --resume`")
+        except CTubeError as exc:
+            _save_progress(design, out_dir, params, records)
+            return params, records, "failed", f"stage {n + 1} ({stage.name}) failed: {exc}; last good state " \
+                                              f"saved in {out_dir / 'design.lock.toml'}"
+        record = _stage_record(spec, res)
+        records.append(record)
+        if res.status == "interrupted":
+            params = res.params
+            _save_progress(design, out_dir, params, records[:-1])
+            return params, records, "interrupted", (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; "
+                                                   f"continue with `ctubes run {design.source} --resume`")
+        if res.status == "failed" or not np.isfinite(res.objective):
+            _save_progress(design, out_dir, params, records[:-1])
+            return params, records, "failed", (f"stage {n + 1} ({stage.name}) failed: {res.message}; last good "
+                                               f"state saved in {out_dir / 'design.lock.toml'}")
+        params = res.params
+        _save_progress(design, out_dir, params, records)
+        log(f"stage {n + 1} {res.status} after {res.iterations} iterations, objective {res.objective:.6g} "
+            f"({res.time_s:.1f} s)")
+    return params, records, "ok", ""
+
+
+def _save_progress(design, out_dir: Path, params, records) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "progress.json", {"design": design.name, "stages_total": len(design.stages),
+                                           "stages": records, "params": params.to_dict()})
+    atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
+
+
+def tube_metrics(tube) -> dict:
+    """The metrics result.json reports for a tube."""
+    m = tube.metrics()
+    out = {
+        "max_quad_nonplanarity": float(m["max_quad_nonplanarity"]),
+        "min_gluing_edge_length": float(m["min_gluing_edge_length"]),
+        "strips": int(m["strips"]),
+        "M": int(m["M"]),
+        "N": int(m["N"]),
+        "closure_error": None,
+        "defect_angle_deg": None,
+    }
+    if tube.closed_directrix:
+        out["closure_error"] = float(m["closure_error"])
+        out["closure_shift"] = int(m["best_shift"])
+        out["defect_angle_deg"] = float(m["defect_angle_deg"])
+    return out
+
+
+def _segment_length(design, tube, options) -> float | None:
+    """``max_segment_length`` that cuts the strips into about ``fabrication.segments`` parts."""
+    count = design.doc["fabrication"]["segments"]
+    if not count:
+        return None
+    import tempfile
+
+    from .fabrication import fabricate
+
+    with tempfile.TemporaryDirectory() as tmp:  # a dry run gives the drawing scale fabricate derives
+        dry = fabricate(tube, options.__class__.from_dict({**options.to_dict(), "formats": []}), tmp)
+    total = float(build.strip_lengths(tube).sum()) * float(dry.scale)
+    return total / count * 1.0001
+
+
+def write_outputs(design, params, records, out_dir: Path, *, log, status: str = "ok", message: str = "",
+                  fabrication=True, initial_params=None, started=None) -> dict:
+    """Write every output file of a run; return the result dict (also written to ``result.json``)."""
+    t0 = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files: dict[str, str] = {}
+    notes: list[str] = []
+    tube = params.tube()
+    write_obj(out_dir / "tube.obj", tube, directrix=True)
+    files["tube"] = "tube.obj"
+    atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
+    files["lock"] = "design.lock.toml"
+
+    try:
+        from .render import render_tube
+    except ImportError:
+        render_tube = None
+        notes.append("render.png skipped: ctubes.render is not available")
+    if render_tube is not None:
+        try:
+            render_tube(tube, out_dir / "render.png", size=(900, 700))
+            files["render"] = "render.png"
+            if initial_params is not None and records:
+                render_tube(initial_params.tube(), out_dir / "render_initial.png", size=(900, 700))
+                files["render_initial"] = "render_initial.png"
+        except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
+            notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
+
+    fab_summary = {"segments": None, "sheets": None}
+    if fabrication and design.doc["fabrication"]["enabled"]:
+        fab_summary = _fabricate(design, tube, out_dir, files, notes, log)
+
+    from .report import write_history_plot, write_report
+    if records:
+        try:
+            write_history_plot(records, out_dir / "history.png")
+            files["history"] = "history.png"
+        except Exception as exc:  # noqa: BLE001
+            notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
+
+    metrics = tube_metrics(tube)
+    objective = records[-1]["objective"] if records else None
+    result = {
+        "design": design.name,
+        "title": design.doc["design"]["title"],
+        "figure": design.doc["design"]["figure"],
+        "source": design.source,
+        "status": status,
+        "message": message,
+        "stages": records,
+        "objective": objective,
+        **metrics,
+        "segments": fab_summary.get("segments"),
+        "sheets": fab_summary.get("sheets"),
+        "fabrication": fab_summary,
+        "params": params.to_dict(),
+        "notes": notes,
+        "files": files,
+        "output_time_s": time.perf_counter() - t0,
+        "total_time_s": None if started is None else time.perf_counter() - started,
+    }
+    files["result"] = "result.json"
+    files["report"] = "report.html"
+    write_report(result, out_dir / "report.html")
+    write_json(out_dir / "result.json", result)
+    return result
+
+
+def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
+    try:
+        from .fabrication import fabricate
+    except ImportError:
+        notes.append("fabrication files skipped: ctubes.fabrication is not available")
+        return {"segments": None, "sheets": None}
+    try:
+        options = build.fabrication_options(design.doc)
+        seg = _segment_length(design, tube, options)
+        if seg is not None and not options.max_segment_length:
+            options = build.fabrication_options(design.doc, max_segment_length=seg)
+        res = fabricate(tube, options, out_dir)
+    except NotImplementedError as exc:
+        notes.append(f"fabrication files skipped: {exc}")
+        return {"segments": None, "sheets": None}
+    except CTubeError as exc:
+        notes.append(f"fabrication failed: {exc}")
+        log(f"warning: fabrication failed: {exc}")
+        return {"segments": None, "sheets": None}
+    summary = res.to_dict()
+    for kind, path in summary.pop("files").items():
+        p = Path(path)
+        files[kind] = str(p.relative_to(out_dir.resolve()) if p.is_absolute() and p.is_relative_to(
+            out_dir.resolve()) else (p.name if p.parent.resolve() == out_dir.resolve() else p))
+    for w in res.warnings:
+        notes.append(f"fabrication: {w}")
+    return summary
+
+
+def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None) -> RunOutcome:
+    """Optimize every stage of ``design`` and write the outputs.
+
+    Parameters
+    ----------
+    design : ctubes.design.Design
+    out : str or Path, optional
+        Run folder; default ``./ctubes-out/<design name>``.
+    resume : bool
+        Continue from ``progress.json`` and the interrupted stage's checkpoint.
+    quiet : bool
+        No progress output.
+
+    Returns
+    -------
+    RunOutcome
+
+    Raises
+    ------
+    CTubeError
+        Bad input found before any optimization (including a degenerate initial construction).
+    """
+    started = time.perf_counter()
+    log = _Log(quiet, stream)
+    out_dir = default_out_dir(design, out)
+    initial = build.tube_params(design)
+    initial.tube()  # a degenerate initial construction is bad input: fail before any work
+    out_dir.mkdir(parents=True, exist_ok=True)
+    params, records, status, message = optimize_stages(design, out_dir, resume=resume, quiet=quiet, log=log)
+    if status == "interrupted":
+        log(message)
+        return RunOutcome("interrupted", EXIT_INTERRUPTED, out_dir, {}, message)
+    if message and status == "ok":
+        log(message)
+    try:
+        result = write_outputs(design, params, records, out_dir, log=log, status=status, message=message,
+                               initial_params=build.tube_params(design, initial=True), started=started)
+    except CTubeError as exc:
+        msg = f"the optimized tube could not be built: {exc}; last state saved in {out_dir / 'design.lock.toml'}"
+        return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, {}, msg)
+    if status == "failed":
+        return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, result, message)
+    (out_dir / "progress.json").unlink(missing_ok=True)
+    return RunOutcome("ok", EXIT_OK, out_dir, result, message)
+
+
+def export_result(result_path, out=None, overrides=None, quiet: bool = False) -> RunOutcome:
+    """Re-export a saved run (its ``design.lock.toml``) with other fabrication options, without optimizing.
+
+    Parameters
+    ----------
+    result_path : str or Path
+        A run folder, its ``result.json`` or its ``design.lock.toml``.
+    out : str or Path, optional
+        Where to write; default the run folder itself.
+    overrides : list of str
+        ``KEY.PATH=VALUE`` edits, typically ``fabrication.*`` and ``units.*``.
+    """
+    from .design import load_design
+    from .design.schema import DesignError
+
+    p = Path(result_path)
+    lock = p / "design.lock.toml" if p.is_dir() else (p.parent / "design.lock.toml" if p.name == "result.json"
+                                                      else p)
+    if not lock.is_file():
+        raise DesignError(str(result_path), [("", "no design.lock.toml found: expected a run folder, its "
+                                                  "result.json or a lock file")])
+    design = load_design(lock, overrides=overrides)
+    out_dir = Path(out) if out is not None else lock.parent
+    old = {}
+    if (lock.parent / "result.json").is_file():
+        old = json.loads((lock.parent / "result.json").read_text())
+    params = build.tube_params(design)
+    records = old.get("stages", []) if old.get("design") == design.name else []
+    result = write_outputs(design, params, records, out_dir, log=_Log(quiet), status="ok",
+                           message="re-exported without optimizing", initial_params=None)
+    return RunOutcome("ok", EXIT_OK, out_dir, result, "re-exported")
