@@ -28,7 +28,7 @@ LIMITS = {
     "sides": (2, 24),
     "radius": (1e-6, 1e6),
     "apex_value": (-10.0, 10.0),
-    "symmetry_order": (1, 24),
+    "symmetry_order": (2, 24),
 }
 
 

@@ -1,0 +1,682 @@
+"""The viser page: 3D tube, draggable control points, controls, live metrics, optimize, flat view, files.
+
+:func:`start` returns a running :class:`ExplorerServer` (``.url``, ``.state``,
+``.stop()``); :func:`serve` prints the URL and blocks until Ctrl-C. The page is
+served on 127.0.0.1 at a free port unless told otherwise.
+
+The per-update path is: a control's callback -> :meth:`ExplorerState.apply` (or
+``preview`` while dragging) -> one jitted construction -> the strip meshes'
+vertex buffers replaced in place (same topology) in one atomic batch -> metrics.
+Drag events are coalesced: while one update runs, only the newest pending
+position is kept, so the view never lags behind the mouse by more than one update.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+import webbrowser
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CTubeError
+from ..metrics import closure_report
+from .design import APEX_MODES, NORMAL_MODES, SYMMETRIES, ExplorerDesign, example_design, with_K, with_M
+from .files import (
+    FeatureUnavailableError,
+    design_text,
+    export_fabrication,
+    from_tube_params,
+    save_design,
+    tube_params,
+    zip_files,
+)
+from .flat import flat_view_png
+from .live_metrics import live_metrics, metrics_markdown
+from .palette import strip_color
+from .snapshot import snapshot_html
+from .state import Change, ExplorerState
+from .symmetry import images, symmetric_move
+
+#: Stages offered when the design file has none: (variables, {term: weight}).
+PRESET_STAGES = {
+    "closure": (["control_points"], {"target_fit": 1.0, "closure": 1.0}),
+    "closure_exact": (["control_points"], {"target_fit": 1.0, "closure_exact": 1.0}),
+    "c-tube": (["control_points", "plane_normals", "apex"],
+               {"target_fit": 1.0, "closure": 1.0, "normal_smoothness": 0.1, "apex_smoothness": 0.1,
+                "unit_normals": 1.0}),
+}
+#: Term names shown with a weight input, in the page's order.
+WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "gluing_edges", "normal_smoothness",
+                "apex_smoothness", "unit_normals", "diameter", "surface", "orientation", "tangency",
+                "quad_distance", "self_repulsion", "end_match")
+#: Metrics are recomputed at most this often while dragging (seconds); always after a drag ends.
+METRICS_INTERVAL_DRAG = 0.15
+
+
+@dataclass
+class UpdateTiming:
+    """Server-side cost of one update, seconds: construction, scene update (mesh buffers queued), metrics."""
+
+    revision: int
+    build_s: float
+    scene_s: float
+    metrics_s: float
+    preview: bool
+
+
+def _strip_buffers(vertices: np.ndarray, closed_generatrix: bool) -> list[np.ndarray]:
+    """Per-strip vertex buffers ``(2M, 3)`` float32: rung ``j`` is rows ``2j`` (curve s) and ``2j + 1`` (curve s+1)."""
+    V = np.asarray(vertices, dtype=np.float32)
+    N = V.shape[1]
+    count = N if closed_generatrix else N - 1
+    return [np.stack([V[:, s], V[:, (s + 1) % N]], axis=1).reshape(-1, 3) for s in range(count)]
+
+
+def _strip_faces(M: int) -> np.ndarray:
+    j = np.arange(M - 1, dtype=np.uint32)[:, None]
+    a, b, c, d = 2 * j, 2 * j + 1, 2 * j + 3, 2 * j + 2
+    return np.concatenate([np.hstack([a, b, c]), np.hstack([a, c, d])], axis=0)
+
+
+class ExplorerServer:
+    """A running explorer.
+
+    Parameters
+    ----------
+    design : ExplorerDesign
+    host : str
+    port : int
+        0 picks a free port.
+    base : ctubes.design.Design, optional
+        The design file the page started from (its stages, fabrication and units are reused).
+    out_dir : str or Path
+        Where Save and Export write (``<name>.toml`` and ``<name>-fabrication/``).
+
+    Attributes
+    ----------
+    url : str
+    state : ExplorerState
+    timings : deque of UpdateTiming
+    """
+
+    def __init__(self, design: ExplorerDesign, host: str = "127.0.0.1", port: int = 0, base=None,
+                 out_dir=".", verbose: bool = False):
+        import viser
+
+        self.state = ExplorerState(design)
+        self.base = base
+        self.out_dir = Path(out_dir)
+        self.timings: deque[UpdateTiming] = deque(maxlen=1000)
+        self.last_saved: Path | None = None
+        self.last_export: dict | None = None
+        self.optimize_status = "idle"
+        self.objective_history: list[float] = []
+        self._syncing = False
+        self._topology = None
+        self._strip_handles = []
+        self._gizmos = []
+        self._dragging: int | None = None
+        self._partners = None
+        self._pending = None
+        self._pending_lock = threading.Lock()
+        self._drag_worker = threading.Lock()
+        self._last_metrics_t = 0.0
+        self._opt_thread: threading.Thread | None = None
+        self._stop_opt = threading.Event()
+        self.server = viser.ViserServer(host=host, port=port, label="ctubes explorer", verbose=verbose)
+        self.host = host
+        self.port = int(self.server.get_port())
+        self.url = f"http://{host}:{self.port}"
+        self.server.scene.set_up_direction("+z")
+        self._build_gui()
+        with self.state._lock:
+            self._render(Change(self.state.design, self.state.tube, None, 0, False, self.state.build_s))
+            self.state.subscribe(self._on_change)
+        self._set_camera_default()
+
+    # -- lifecycle ---------------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Stop a running optimization and the server."""
+        self._stop_opt.set()
+        if self._opt_thread is not None:
+            self._opt_thread.join(timeout=10)
+        self.server.stop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def _set_camera_default(self) -> None:
+        X = self.state.tube.directrix
+        c = 0.5 * (X.min(axis=0) + X.max(axis=0))
+        r = float(np.linalg.norm(np.ptp(X, axis=0)))
+        self.server.initial_camera.look_at = tuple(c)
+        self.server.initial_camera.position = tuple(c + r * np.array([0.6, -0.6, 0.45]))
+
+    # -- GUI ---------------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        d = self.state.design
+        size = float(np.linalg.norm(np.ptp(d.control_points, axis=0))) or 1.0
+        self._size = size
+        gui.configure_theme(control_width="large")
+        self.error_html = gui.add_html('<div id="ctubes-error"></div>')
+        self.metrics_html = gui.add_html("")
+        with gui.add_folder("History"):
+            self.undo_button = gui.add_button("Undo", icon=None, disabled=True)
+            self.redo_button = gui.add_button("Redo", disabled=True)
+        self.undo_button.on_click(lambda _: self.state.undo())
+        self.redo_button.on_click(lambda _: self.state.redo())
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Design"):
+            with gui.add_folder("Generatrix"):
+                self.sides = gui.add_slider("sides", 2, 12, 1, int(d.sides))
+                self.radius = gui.add_number("radius", float(d.radius), step=size * 1e-3)
+                self.theta = gui.add_slider("rotation (deg)", -180.0, 180.0, 1.0, float(d.theta))
+            with gui.add_folder("Directrix"):
+                self.K = gui.add_slider("K", 3 if d.closed else 2, 60, 1, int(d.K))
+                self.M = gui.add_number("M", int(d.M), step=1)
+                self.show_handles = gui.add_checkbox("drag handles", True)
+            with gui.add_folder("Construction"):
+                self.apex_mode = gui.add_dropdown("apex mode", APEX_MODES, initial_value=d.apex_mode)
+                self.apex_value = gui.add_slider("apex value", 0.0, 2.0, 0.01, float(d.apex_value))
+                self.normal_mode = gui.add_dropdown("plane normals", NORMAL_MODES, initial_value=d.normal_mode)
+                self.symmetry = gui.add_dropdown("symmetry", SYMMETRIES, initial_value=d.symmetry)
+                self.symmetry_order = gui.add_slider("symmetry order", 2, 12, 1, int(d.symmetry_order))
+        with tabs.add_tab("Optimize"):
+            stages = self._stage_names()
+            self.stage = gui.add_dropdown("stage", stages, initial_value=d.stage if d.stage in stages else stages[0])
+            self.max_iterations = gui.add_number("max iterations", 200, min=1, step=1)
+            self.update_every = gui.add_number("view every (iterations)", 5, min=1, step=1)
+            with gui.add_folder("Term weights"):
+                self.weights = {name: gui.add_number(name, float(d.weights.get(name, 0.0)), min=0.0, step=0.1)
+                                for name in WEIGHT_TERMS}
+            self.optimize_button = gui.add_button("Optimize", color="green")
+            self.stop_button = gui.add_button("Stop", color="red", disabled=True)
+            self.optimize_html = gui.add_html('<div id="ctubes-optimize">idle</div>')
+        with tabs.add_tab("Flat"):
+            self.flat_auto = gui.add_checkbox("update after each change", True)
+            self.flat_refresh = gui.add_button("Refresh flat view")
+            self.flat_image = gui.add_image(np.full((8, 8, 3), 255, dtype=np.uint8), label="unrolled strips",
+                                            format="png")
+        with tabs.add_tab("Files"):
+            self.save_path = gui.add_text("design file", str(self.out_dir / f"{d.name}.toml"))
+            self.export_dir = gui.add_text("export folder", str(self.out_dir / f"{d.name}-fabrication"))
+            self.save_button = gui.add_button("Save design")
+            self.export_button = gui.add_button("Export fabrication files")
+            self.download_design = gui.add_button("Download design file")
+            self.download_export = gui.add_button("Download fabrication files (zip)")
+            self.download_snapshot = gui.add_button("Download HTML snapshot")
+            self.files_html = gui.add_html('<div id="ctubes-files"></div>')
+        if not self.state.design.weights:
+            self._apply_stage_weights(self.stage.value, record=False)
+
+        def on(handle, fn):
+            @handle.on_update
+            def _(_event):
+                if not self._syncing:
+                    fn(handle.value)
+
+        on(self.sides, lambda v: self.state.apply(sides=int(v)))
+        on(self.radius, lambda v: self.state.apply(radius=float(v)))
+        on(self.theta, lambda v: self.state.apply(theta=float(v)))
+        on(self.K, lambda v: self.state.apply(lambda d: with_K(d, int(v))))
+        on(self.M, lambda v: self.state.apply(lambda d: with_M(d, v)))
+        on(self.apex_mode, lambda v: self.state.apply(apex_mode=v))
+        on(self.apex_value, lambda v: self.state.apply(apex_value=float(v)))
+        on(self.normal_mode, lambda v: self.state.apply(normal_mode=v))
+        on(self.symmetry, lambda v: self.state.apply(symmetry=v))
+        on(self.symmetry_order, lambda v: self.state.apply(symmetry_order=int(v)))
+        on(self.stage, lambda v: self._apply_stage_weights(v))
+        on(self.show_handles, lambda v: self._set_handles_visible(bool(v)))
+        for name, handle in self.weights.items():
+            on(handle, lambda v, name=name: self.state.apply(weights={**self.state.design.weights, name: float(v)}))
+        self.optimize_button.on_click(lambda _: self.start_optimize())
+        self.stop_button.on_click(lambda _: self._stop_opt.set())
+        self.flat_refresh.on_click(lambda _: self._update_flat())
+        self.save_button.on_click(lambda _: self.save())
+        self.export_button.on_click(lambda _: self.export())
+        self.download_design.on_click(lambda e: self._download_design(e.client))
+        self.download_export.on_click(lambda e: self._download_export(e.client))
+        self.download_snapshot.on_click(lambda e: self._download_snapshot(e.client))
+
+    def _stage_names(self) -> list[str]:
+        names = []
+        if self.base is not None:
+            names = [s.get("name") or f"stage-{n + 1}" for n, s in enumerate(self.base.stages)]
+        return names + [n for n in PRESET_STAGES if n not in names]
+
+    def _stage_spec(self, name: str) -> tuple[list[str], dict[str, float], dict[str, dict], int | None]:
+        """Variables, default weights, term args and max iterations of stage ``name``."""
+        if self.base is not None:
+            for n, s in enumerate(self.base.stages):
+                if (s.get("name") or f"stage-{n + 1}") == name:
+                    weights = {t["name"]: float(t["weight"]) for t in s["terms"]}
+                    args = {t["name"]: dict(t.get("args") or {}) for t in s["terms"]}
+                    return list(s["variables"]), weights, args, int(s.get("max_iterations", 200))
+        variables, weights = PRESET_STAGES[name]
+        return list(variables), dict(weights), {}, None
+
+    def _apply_stage_weights(self, name: str, record: bool = True) -> None:
+        _, weights, _, iterations = self._stage_spec(name)
+        full = {t: float(weights.get(t, 0.0)) for t in WEIGHT_TERMS}
+        if iterations:
+            self.max_iterations.value = iterations
+        if record:
+            self.state.apply(weights=full, stage=name)
+        else:
+            self.state.design = self.state.design.replace(weights=full, stage=name)
+            self._sync_gui(self.state.design)
+
+    def _set_handles_visible(self, visible: bool) -> None:
+        for g in self._gizmos:
+            g.visible = visible
+
+    def _sync_gui(self, d: ExplorerDesign) -> None:
+        self._syncing = True
+        try:
+            self.sides.value = int(d.sides)
+            self.radius.value = float(d.radius)
+            self.theta.value = float(np.clip(d.theta, -180, 180))
+            self.K.value = int(d.K)
+            self.M.value = int(d.M)
+            self.apex_mode.value = d.apex_mode
+            self.apex_value.value = float(np.clip(d.apex_value, 0.0, 2.0))
+            self.normal_mode.value = d.normal_mode
+            self.symmetry.value = d.symmetry
+            self.symmetry_order.value = int(d.symmetry_order)
+            if d.stage in self.stage.options:
+                self.stage.value = d.stage
+            for name, handle in self.weights.items():
+                handle.value = float(d.weights.get(name, 0.0))
+            self.undo_button.disabled = not self.state.can_undo
+            self.redo_button.disabled = not self.state.can_redo
+        finally:
+            self._syncing = False
+
+    # -- scene -------------------------------------------------------------------------------------
+    def _on_change(self, change: Change) -> None:
+        self._render(change)
+
+    def _render(self, change: Change) -> None:
+        t0 = time.perf_counter()
+        if change.error is not None:
+            self.error_html.content = (f'<div id="ctubes-error" style="color:#d1242f;font-size:12px">'
+                                       f"{_escape(change.error)}</div>")
+            if not change.preview:
+                self._sync_gui(change.design)  # put the rejected control back to the last good value
+            return
+        self.error_html.content = '<div id="ctubes-error"></div>'
+        tube, design = change.tube, change.design
+        with self.server.atomic():
+            self._update_meshes(tube)
+            self._update_directrix(tube, design)
+        scene_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        metrics_s = 0.0
+        if not change.preview or t1 - self._last_metrics_t > METRICS_INTERVAL_DRAG:
+            self.metrics_html.content = metrics_markdown(live_metrics(tube), revision=change.revision)
+            self._last_metrics_t = time.perf_counter()
+            metrics_s = self._last_metrics_t - t1
+        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, metrics_s, change.preview))
+        if not change.preview:
+            self._sync_gui(design)
+            if self.flat_auto.value and self._opt_thread is None:
+                self._update_flat()
+
+    def _update_meshes(self, tube) -> None:
+        buffers = _strip_buffers(tube.vertices, tube.closed_generatrix)
+        topology = (tube.M, len(buffers))
+        if topology == self._topology:
+            for handle, buf in zip(self._strip_handles, buffers, strict=True):
+                handle.vertices = buf
+            return
+        for handle in self._strip_handles:
+            handle.remove()
+        faces = _strip_faces(tube.M)
+        self._strip_handles = [
+            self.server.scene.add_mesh_simple(f"/tube/strip_{s}", buf, faces, color=strip_color(s), side="double",
+                                              flat_shading=False, cast_shadow=False, receive_shadow=False)
+            for s, buf in enumerate(buffers)]
+        self._topology = topology
+
+    def _update_directrix(self, tube, design: ExplorerDesign) -> None:
+        X = tube.directrix.astype(np.float32)
+        segments = np.stack([X[:-1], X[1:]], axis=1)
+        self.server.scene.add_line_segments("/directrix", segments, (40, 40, 40), thickness=2.0,
+                                            thickness_units="screen")
+        Q = np.asarray(design.control_points, dtype=np.float32)
+        self.server.scene.add_point_cloud("/control_points", Q, (220, 30, 30), point_size=0.012 * self._size,
+                                          point_shape="circle", precision="float32")
+        if len(self._gizmos) != len(Q):
+            for g in self._gizmos:
+                g.remove()
+            self._gizmos = [self._add_gizmo(k, q) for k, q in enumerate(Q)]
+            return
+        self._syncing = True
+        try:
+            for k, (g, q) in enumerate(zip(self._gizmos, Q, strict=True)):
+                if k != self._dragging:
+                    g.position = tuple(float(v) for v in q)
+        finally:
+            self._syncing = False
+
+    def _add_gizmo(self, k: int, q):
+        g = self.server.scene.add_transform_controls(
+            f"/handles/q{k}", scale=0.05 * self._size, disable_rotations=True, depth_test=False, opacity=0.8,
+            position=tuple(float(v) for v in q), visible=bool(self.show_handles.value))
+
+        @g.on_drag_start
+        def _(_event):
+            d = self.state.design
+            self._dragging = k
+            self._partners = images(d.control_points, k, d.symmetry, d.symmetry_order)
+
+        @g.on_update
+        def _(_event):
+            if self._syncing or self._opt_thread is not None:
+                return
+            self.drag_to(k, np.array(g.position, dtype=float))
+
+        @g.on_drag_end
+        def _(_event):
+            self._drain_drag()
+            self._dragging = None
+            self._partners = None
+            self.state.commit_preview()
+
+        return g
+
+    def drag_to(self, k: int, position) -> None:
+        """Move control point ``k`` as a drag does (a preview; :meth:`ExplorerState.commit_preview` ends it)."""
+        with self._pending_lock:
+            self._pending = (int(k), np.asarray(position, dtype=float))
+        self._drain_drag()
+
+    def _drain_drag(self) -> None:
+        while True:
+            if not self._drag_worker.acquire(blocking=False):
+                return  # the running worker picks up the newest position
+            try:
+                while True:
+                    with self._pending_lock:
+                        item, self._pending = self._pending, None
+                    if item is None:
+                        break
+                    k, pos = item
+                    d = self.state.design
+                    Q = symmetric_move(d.control_points, k, pos, d.symmetry, d.symmetry_order, self._partners)
+                    self.state.preview(control_points=Q)
+            finally:
+                self._drag_worker.release()
+            with self._pending_lock:
+                if self._pending is None:
+                    return
+
+    def _update_flat(self) -> None:
+        try:
+            png = flat_view_png(self.state.tube.vertices, self.state.tube.closed_generatrix)
+        except (ValueError, FloatingPointError, ZeroDivisionError) as exc:
+            self.files_html.content = f'<div style="color:#d1242f">flat view failed: {_escape(str(exc))}</div>'
+            return
+        from io import BytesIO
+
+        from PIL import Image
+
+        self.flat_image.image = np.asarray(Image.open(BytesIO(png)).convert("RGB"))
+
+    # -- optimize ----------------------------------------------------------------------------------
+    def make_stage(self):
+        """The :class:`ctubes.optimize.Stage` for the page's stage, weights, symmetry and iteration limit."""
+        try:
+            from ..optimize import Stage, Symmetry, Term
+        except ImportError as exc:
+            raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
+        d = self.state.design
+        variables, _, args, _ = self._stage_spec(d.stage)
+        terms = []
+        for name, w in d.weights.items():
+            if w <= 0:
+                continue
+            a = dict(args.get(name, {}))
+            if name == "closure_exact" and "shift" not in a and self.state.tube.closed_directrix:
+                a["shift"] = int(closure_report(self.state.tube.vertices)["best_shift"])
+            terms.append(Term(name, float(w), a))
+        if not terms:
+            raise FeatureUnavailableError("optimize: every term weight is 0; give at least one term a weight")
+        symmetry = None
+        if d.symmetry == "rotation":
+            symmetry = Symmetry("rotation", order=int(d.symmetry_order), axis=(0.0, 0.0, 1.0), center=(0.0, 0.0, 0.0))
+        elif d.symmetry == "mirror":
+            symmetry = Symmetry("mirror", plane_normal=(1.0, 0.0, 0.0), center=(0.0, 0.0, 0.0))
+        return Stage(name=d.stage, variables=variables, terms=terms, symmetry=symmetry,
+                     max_iterations=int(self.max_iterations.value))
+
+    def start_optimize(self) -> bool:
+        """Run the current stage in the background; False (and a message in the page) if it cannot start."""
+        if self._opt_thread is not None:
+            return False
+        try:
+            from ..optimize import optimize
+            stage = self.make_stage()
+            params = tube_params(self.state.design)
+            if "plane_normals" in stage.variables and params.plane_normals is None:
+                params = params.replace(plane_normals=np.array(self.state.tube.plane_normals))
+            if "apex" in stage.variables and params.apex is None:
+                params = params.replace(apex=np.ones(params.M))
+        except (ImportError, CTubeError) as exc:
+            self._set_optimize_status("failed", str(exc))
+            return False
+        self._stop_opt.clear()
+        self.objective_history = []
+        self.optimize_button.disabled = True
+        self.stop_button.disabled = False
+        self._set_optimize_status("running", f"stage {stage.name}: compiling ...")
+        self._opt_thread = threading.Thread(target=self._run_optimize, args=(optimize, params, stage),
+                                            name="ctubes-explorer-optimize", daemon=True)
+        self._opt_thread.start()
+        return True
+
+    def _run_optimize(self, optimize, params, stage) -> None:
+        start = self.state.design
+        every = max(1, int(self.update_every.value))
+
+        def callback(iteration, p, info):
+            objective = float(info.get("objective", np.nan)) if isinstance(info, dict) else np.nan
+            self.objective_history.append(objective)
+            if iteration % every == 0:
+                with contextlib.suppress(CTubeError):
+                    self.state.preview(from_tube_params(p, start))
+                self._set_optimize_status("running", f"iteration {iteration}: objective {objective:.6g}")
+            return self._stop_opt.is_set()
+
+        try:
+            result = optimize(params, stage, callback=callback, progress=False)
+            self.state.preview(from_tube_params(result.params, start))
+            self.state.commit_preview()
+            self._set_optimize_status(result.status, f"{result.status} after {result.iterations} iterations: "
+                                      f"objective {result.objective:.6g} ({result.time_s:.1f} s)")
+        except Exception as exc:  # noqa: BLE001  (the server must survive a failing optimization)
+            self.state.commit_preview()
+            self._set_optimize_status("failed", f"{type(exc).__name__}: {exc}")
+        finally:
+            self._opt_thread = None
+            self.optimize_button.disabled = False
+            self.stop_button.disabled = True
+            if self.flat_auto.value:
+                self._update_flat()
+
+    def _set_optimize_status(self, status: str, text: str) -> None:
+        self.optimize_status = status
+        color = {"failed": "#d1242f", "running": "#0969da"}.get(status, "#1a7f37")
+        self.optimize_html.content = (f'<div id="ctubes-optimize" data-status="{status}" '
+                                      f'style="color:{color};font-size:12px">{_escape(text)}</div>')
+
+    # -- files -------------------------------------------------------------------------------------
+    def _files_message(self, text: str, ok: bool = True) -> None:
+        color = "#1a7f37" if ok else "#d1242f"
+        self.files_html.content = (f'<div id="ctubes-files" data-ok="{str(ok).lower()}" '
+                                   f'style="color:{color};font-size:12px">{_escape(text)}</div>')
+
+    def save(self, path=None) -> Path | None:
+        """Write the design file (the TOML the CLI reads); the path defaults to the page's field."""
+        path = Path(path or self.save_path.value)
+        try:
+            save_design(self.state.design, path, self.base)
+        except (CTubeError, OSError) as exc:
+            self._files_message(f"save failed: {exc}", ok=False)
+            return None
+        self.last_saved = path
+        self._files_message(f"saved {path}")
+        return path
+
+    def export(self, out_dir=None) -> dict | None:
+        """Write the fabrication files; the folder defaults to the page's field."""
+        out_dir = Path(out_dir or self.export_dir.value)
+        try:
+            files = export_fabrication(self.state.tube, out_dir, self.base)
+        except (CTubeError, OSError) as exc:
+            self._files_message(f"export failed: {exc}", ok=False)
+            return None
+        self.last_export = files
+        self._files_message(f"exported {len(files)} files to {out_dir}")
+        return files
+
+    def _download_design(self, client) -> None:
+        try:
+            text = design_text(self.state.design, self.base)
+        except CTubeError as exc:
+            self._files_message(f"download failed: {exc}", ok=False)
+            return
+        if client is not None:
+            client.send_file_download(f"{self.state.design.name}.toml", text.encode("utf-8"))
+
+    def _download_export(self, client) -> None:
+        files = self.export()
+        if files and client is not None:
+            client.send_file_download(f"{self.state.design.name}-fabrication.zip", zip_files(files))
+
+    def _download_snapshot(self, client) -> None:
+        if client is not None:
+            html = snapshot_html(self.state.tube, title=self.state.design.name)
+            client.send_file_download(f"{self.state.design.name}.html", html.encode("utf-8"))
+
+
+def _escape(text: str) -> str:
+    import html
+
+    return html.escape(text)
+
+
+def resolve_design(source=None):
+    """An :class:`ExplorerDesign` and the design file (or None) from what the CLI passes.
+
+    Parameters
+    ----------
+    source : None, str, Path, ExplorerDesign, ctubes.design.Design or ctubes.optimize.TubeParams
+        A design file, a gallery example name, a built-in curve name (``trefoil``), or a
+        design object; None gives the trefoil.
+
+    Returns
+    -------
+    (ExplorerDesign, ctubes.design.Design or None)
+    """
+    if source is None:
+        return example_design("trefoil", K=18, M=199, radius=0.3), None
+    if isinstance(source, ExplorerDesign):
+        return source, None
+    if hasattr(source, "control_points") and hasattr(source, "profile"):
+        return _from_params(source, "design"), None
+    if hasattr(source, "doc") and hasattr(source, "stages"):
+        return _from_design_file(source), source
+    from ..curves import CURVES
+
+    text = str(source)
+    if text in CURVES and not Path(text).is_file():
+        return example_design(text, K=18, M=199), None
+    try:
+        from ..design import load_design
+    except ImportError as exc:
+        raise FeatureUnavailableError(f"design files are not available ({exc}); pass a curve name") from None
+    base = load_design(text)
+    return _from_design_file(base), base
+
+
+def _from_params(params, name: str) -> ExplorerDesign:
+    prof = np.asarray(params.profile, dtype=float)
+    sides = len(prof) if params.closed_generatrix else 2
+    radius = float(np.linalg.norm(prof[:, :2], axis=1).mean() * params.scale)
+    like = ExplorerDesign(control_points=params.control_points, closed=params.closed, M=params.M, sides=sides,
+                          radius=radius, name=name)
+    return from_tube_params(params.replace(scale=1.0) if hasattr(params, "replace") else params, like)
+
+
+def _from_design_file(base) -> ExplorerDesign:
+    from ..design import tube_params as design_tube_params
+
+    params = design_tube_params(base)
+    d = _from_params(params, base.name)
+    g = base.doc.get("generatrix", {})
+    if g.get("kind") == "regular":
+        d = d.replace(sides=int(g["sides"]), radius=float(g["circumradius"]) * float(g.get("scale", 1.0)))
+    s = base.doc.get("symmetry")
+    if s:
+        d = d.replace(symmetry=s["kind"], symmetry_order=int(s.get("order") or 2) if s["kind"] == "rotation" else 2)
+    t = base.doc.get("tube", {})
+    if float(t.get("apex", 1.0)) != 1.0 and d.apex_mode == "custom" and np.allclose(d.apex, d.apex[0]):
+        d = d.replace(apex_mode="constant", apex_value=float(d.apex[0]), apex=None)
+    if base.stages:
+        d = d.replace(stage=base.stages[0].get("name") or "stage-1")
+    return d
+
+
+def start(design=None, host: str = "127.0.0.1", port: int = 0, open_browser: bool = False, out_dir=".",
+          verbose: bool = False) -> ExplorerServer:
+    """Start the explorer and return at once.
+
+    Parameters
+    ----------
+    design : see :func:`resolve_design`
+    host : str
+        127.0.0.1 by default: the page is local.
+    port : int
+        0 picks a free port; read it back from ``.url``.
+    open_browser : bool
+        Open the page in the default browser.
+    out_dir : str or Path
+        Default folder of Save and Export.
+
+    Returns
+    -------
+    ExplorerServer
+        Call ``.stop()`` when done (or use it as a context manager).
+    """
+    explorer_design, base = resolve_design(design)
+    server = ExplorerServer(explorer_design, host=host, port=port, base=base, out_dir=out_dir, verbose=verbose)
+    if open_browser:
+        webbrowser.open(server.url)
+    return server
+
+
+def serve(design_or_params=None, host: str = "127.0.0.1", port: int = 0, open_browser: bool = False,
+          out_dir=".") -> None:
+    """Start the explorer, print its URL and block until Ctrl-C.
+
+    Parameters are those of :func:`start`. Returns after Ctrl-C, with the server stopped.
+    """
+    server = start(design_or_params, host=host, port=port, open_browser=open_browser, out_dir=out_dir)
+    print(f"ctubes explorer: {server.url}  (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
