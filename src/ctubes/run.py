@@ -15,6 +15,7 @@ Run folder::
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -228,7 +229,7 @@ def _segment_length(design, tube, options) -> float | None:
 
 
 def write_outputs(design, params, records, out_dir: Path, *, log, status: str = "ok", message: str = "",
-                  fabrication=True, initial_params=None, started=None) -> dict:
+                  fabrication=True, initial_params=None, started=None, render_size=(900, 700)) -> dict:
     """Write every output file of a run; return the result dict (also written to ``result.json``)."""
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -247,10 +248,10 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
         notes.append("render.png skipped: ctubes.render is not available")
     if render_tube is not None:
         try:
-            render_tube(tube, out_dir / "render.png", size=(900, 700))
+            render_tube(tube, out_dir / "render.png", size=render_size)
             files["render"] = "render.png"
             if initial_params is not None and records:
-                render_tube(initial_params.tube(), out_dir / "render_initial.png", size=(900, 700))
+                render_tube(initial_params.tube(), out_dir / "render_initial.png", size=render_size)
                 files["render_initial"] = "render_initial.png"
         except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
             notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
@@ -324,7 +325,8 @@ def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
     return summary
 
 
-def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None) -> RunOutcome:
+def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None,
+               render_size=(900, 700)) -> RunOutcome:
     """Optimize every stage of ``design`` and write the outputs.
 
     Parameters
@@ -336,6 +338,8 @@ def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, s
         Continue from ``progress.json`` and the interrupted stage's checkpoint.
     quiet : bool
         No progress output.
+    render_size : (int, int)
+        Pixels of ``render.png`` and ``render_initial.png``.
 
     Returns
     -------
@@ -360,13 +364,15 @@ def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, s
         log(message)
     try:
         result = write_outputs(design, params, records, out_dir, log=log, status=status, message=message,
-                               initial_params=build.tube_params(design, initial=True), started=started)
+                               initial_params=build.tube_params(design, initial=True), started=started,
+                               render_size=render_size)
     except CTubeError as exc:
         msg = f"the optimized tube could not be built: {exc}; last state saved in {out_dir / 'design.lock.toml'}"
         return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, {}, msg)
     if status == "failed":
         return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, result, message)
     (out_dir / "progress.json").unlink(missing_ok=True)
+    shutil.rmtree(out_dir / "checkpoint", ignore_errors=True)  # finished: nothing to resume
     return RunOutcome("ok", EXIT_OK, out_dir, result, message)
 
 

@@ -1,0 +1,236 @@
+"""Design files: validation messages, builders, lock files, the generated documentation."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ctubes.design import DesignError, gallery, load_design, lock_text, stages, tube_params
+from ctubes.design.build import fabrication_options, resample_polyline
+from ctubes.design.docs import DEFAULT_PATH, render
+from ctubes.design.lock import toml_dumps
+
+BASE = """
+[directrix]
+curve = "trefoil"
+K = 18
+M = 199
+
+[generatrix]
+sides = 3
+circumradius = 0.3
+
+[[stages]]
+variables = ["control_points"]
+[[stages.terms]]
+name = "target_fit"
+[[stages.terms]]
+name = "closure"
+weight = 10.0
+"""
+
+
+def write(tmp_path, text, name="d.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def problems_of(tmp_path, text):
+    p = write(tmp_path, text)
+    with pytest.raises(DesignError) as info:
+        load_design(p)
+    err = info.value
+    assert str(p) in str(err)  # the message names the file
+    return dict(err.problems), str(err)
+
+
+def test_base_design_loads(tmp_path):
+    d = load_design(write(tmp_path, BASE))
+    assert d.name == "d"
+    assert d.doc["directrix"]["K"] == 18
+    assert d.doc["stages"][0]["max_iterations"] == 500
+    assert d.doc["stages"][0]["terms"][1]["weight"] == 10.0
+
+
+def test_unknown_key_did_you_mean(tmp_path):
+    probs, text = problems_of(tmp_path, BASE.replace("circumradius", "circumradus"))
+    assert "generatrix.circumradus" in probs
+    assert "did you mean 'circumradius'" in probs["generatrix.circumradus"]
+
+
+def test_unknown_top_level_table(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE + "\n[fabricaton]\nkerf = 0.1\n")
+    assert "did you mean 'fabrication'" in probs["fabricaton"]
+
+
+def test_wrong_type_names_path_and_expectation(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace("K = 18", 'K = "eighteen"'))
+    assert probs["directrix.K"] == "expected an integer, got 'eighteen'"
+
+
+def test_wrong_type_in_array_of_tables(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace("weight = 10.0", 'weight = "ten"'))
+    assert probs["stages[0].terms[1].weight"] == "expected a number, got 'ten'"
+
+
+def test_impossible_value(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace("circumradius = 0.3", "circumradius = -1.0"))
+    assert "expected a value > 0" in probs["generatrix.circumradius"]
+    probs, _ = problems_of(tmp_path, BASE.replace("M = 199", "M = 10"))
+    assert "M >= K" in probs["directrix.M"]
+
+
+def test_symmetry_needs_compatible_discretization(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE + '\n[symmetry]\nkind = "rotation"\norder = 3\n'.replace(
+        "order = 3", "order = 4"))
+    assert "multiple of the symmetry order 4" in probs["directrix.M"]
+
+
+def test_unknown_term_and_variable(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace('name = "closure"', 'name = "closur"').replace(
+        '"control_points"]', '"control_point"]'))
+    assert "did you mean 'closure'" in probs["stages[0].terms[1].name"]
+    assert "did you mean 'control_points'" in probs["stages[0].variables"]
+
+
+def test_missing_required_term_argument(tmp_path):
+    text = BASE + '[[stages.terms]]\nname = "self_repulsion"\n'
+    probs, _ = problems_of(tmp_path, text)
+    assert probs["stages[0].terms[2].args.distance"].startswith("missing required argument of 'self_repulsion'")
+
+
+def test_wrong_term_argument_type_and_name(tmp_path):
+    text = BASE + '[[stages.terms]]\nname = "closure_exact"\nargs = {shift = "one", shfit = 1}\n'
+    probs, _ = problems_of(tmp_path, text)
+    assert "expected int" in probs["stages[0].terms[2].args.shift"]
+    assert "did you mean 'shift'" in probs["stages[0].terms[2].args.shfit"]
+
+
+def test_missing_directrix_and_all_problems_reported(tmp_path):
+    probs, text = problems_of(tmp_path, '[generatrix]\nsides = "x"\n[design]\nnmae = "a"\n')
+    assert "missing required key" in probs["directrix"]
+    assert "generatrix.sides" in probs and "design.nmae" in probs
+    assert text.count("\n") >= 2  # one line per problem
+
+
+def test_exactly_one_directrix_source(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace('curve = "trefoil"', 'curve = "trefoil"\npoints = [[0,0,0],[1,0,0]]'))
+    assert "exactly one of curve, points, file" in probs["directrix"]
+
+
+def test_missing_curve_file(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace('curve = "trefoil"', 'file = "nowhere.obj"\nclosed = true'))
+    assert "does not exist" in probs["directrix.file"]
+
+
+def test_unknown_curve_and_param(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE.replace('"trefoil"', '"trefoli"'))
+    assert "did you mean 'trefoil'" in probs["directrix.curve"]
+    probs, _ = problems_of(tmp_path, BASE.replace('curve = "trefoil"', 'curve = "torus_knot"\nparams = {qq = 3}'))
+    assert "did you mean 'q'" in probs["directrix.params.qq"]
+
+
+def test_fabrication_option_checked(tmp_path):
+    probs, _ = problems_of(tmp_path, BASE + "\n[fabrication]\nmargin = 300.0\n")
+    assert "margin" in " ".join(probs)
+    probs, _ = problems_of(tmp_path, BASE + '\n[fabrication]\nformats = ["svg", "dxff"]\n')
+    assert "did you mean 'dxf'" in probs["fabrication.formats"]
+
+
+def test_invalid_toml_names_file(tmp_path):
+    probs, text = problems_of(tmp_path, "[directrix\ncurve = 1")
+    assert "not valid TOML" in text
+
+
+def test_unknown_example_name():
+    with pytest.raises(DesignError, match="did you mean 'trefoil-lamp'"):
+        load_design("trefoil-lmap")
+
+
+def test_overrides_and_max_iterations():
+    d = load_design(gallery.DEFAULT, overrides=["generatrix.circumradius=0.25", "stages.0.max_iterations=7"])
+    assert d.doc["generatrix"]["circumradius"] == 0.25
+    assert d.doc["stages"][0]["max_iterations"] == 7
+    d = load_design(gallery.DEFAULT, max_iterations=3)
+    assert d.doc["stages"][0]["max_iterations"] == 3
+
+
+def test_builders_match_core_construction():
+    d = load_design(gallery.DEFAULT)
+    p = tube_params(d)
+    from ctubes import regular_polygon, sample_curve
+    np.testing.assert_array_equal(p.control_points, sample_curve("trefoil", 18))
+    np.testing.assert_allclose(p.profile, regular_polygon(3, 0.3))
+    (stage,) = stages(d)
+    assert stage.variables == ["control_points"]
+    assert stage.symmetry is not None and stage.symmetry.order == 3
+    assert [t.name for t in stage.terms] == ["target_fit", "closure"]
+    opts = fabrication_options(d.doc)
+    assert opts.joining == "tabs" and opts.tube_radius == 40.0
+
+
+def test_lock_file_round_trip_is_exact(tmp_path):
+    d = load_design(gallery.DEFAULT)
+    rng = np.random.default_rng(0)
+    p = tube_params(d)
+    p = p.replace(control_points=p.control_points + rng.normal(scale=1e-3, size=p.control_points.shape),
+                  apex=1 + rng.normal(scale=1e-2, size=p.M), theta=0.123456789012345)
+    lock = write(tmp_path, lock_text(d, p), "x.lock.toml")
+    d2 = load_design(lock)
+    assert d2.name == "trefoil-lamp"
+    p2 = tube_params(d2)
+    assert p2 == p
+    assert p2.tube().vertices.tobytes() == p.tube().vertices.tobytes()
+    # the initial (unlocked) parameters are still those of the design
+    np.testing.assert_array_equal(tube_params(d2, initial=True).control_points, tube_params(d).control_points)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.dictionaries(st.from_regex(r"[a-z][a-z_]{0,8}", fullmatch=True),
+                       st.one_of(st.floats(allow_nan=False, allow_infinity=False), st.integers(-10**9, 10**9),
+                                 st.booleans(), st.text(max_size=12),
+                                 st.lists(st.floats(allow_nan=False, allow_infinity=False), max_size=4)),
+                       max_size=6))
+def test_toml_writer_round_trips(table):
+    doc = {"t": table}
+    assert tomllib.loads(toml_dumps(doc)) == doc
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(3, 40), st.integers(4, 30), st.booleans())
+def test_resample_polyline_is_equispaced(count, P, closed):
+    s = np.linspace(0, 2 * np.pi, P, endpoint=not closed)
+    pts = np.c_[np.cos(s), 2 * np.sin(s), 0 * s]
+    Q = resample_polyline(pts, count, closed)
+    assert Q.shape == (count, 3)
+    np.testing.assert_allclose(Q[0], pts[0])
+    if not closed:
+        np.testing.assert_allclose(Q[-1], pts[-1])
+    seg = np.linalg.norm(np.diff(np.vstack([Q, Q[:1]]) if closed else Q, axis=0), axis=1)
+    assert seg.max() <= 2.0 * seg.min() + 1e-9  # chords of equal arcs of a convex polyline
+
+
+def test_every_gallery_design_validates():
+    for name in gallery.names():
+        d = load_design(name)
+        assert d.name == name
+        assert gallery.summary(name)
+
+
+def test_docs_are_current():
+    assert DEFAULT_PATH.read_text(encoding="utf-8") == render(), "run `python -m ctubes.design.docs`"
+
+
+def test_docs_cover_every_key():
+    from ctubes.design.schema import walk
+    text = render()
+    for path, _key in walk():
+        if "." in path:
+            assert f"`{path}`" in text
+        else:
+            assert f"## `[{path}]`" in text or f"## `[[{path}]]`" in text
