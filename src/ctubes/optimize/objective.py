@@ -49,6 +49,18 @@ class _Block:
         return int(self.free_rows.size * int(np.prod(self.base0.shape[1:], dtype=int)))
 
 
+def _split(data: dict) -> tuple[dict, dict]:
+    """Term data: floats become arguments of the compiled function (so the persistent cache hits
+    across designs with other numbers); ints, bools, strings and index arrays stay static."""
+    static, dynamic = {}, {}
+    for k, v in data.items():
+        if isinstance(v, bool | int | str | type(None)) or (isinstance(v, np.ndarray) and v.dtype.kind in "iub"):
+            static[k] = v
+        else:
+            dynamic[k] = jnp.asarray(v, dtype=float)
+    return static, dynamic
+
+
 def _expand(e: Expansion, base, kind: str):
     b = base[e.src]
     if kind == "scalar":
@@ -146,29 +158,69 @@ class Problem:
         # the terms' static data, from the initial tube
         prof2 = np.asarray(params.profile)[:, :2]
         self.D = float(np.linalg.norm(prof2.max(axis=0) - prof2.min(axis=0)) * abs(params.scale))
-        st0 = jax.jit(self.state)(jnp.asarray(self.x0))
+        Q0, P0, _, theta0, scale0 = self._full_numpy()
+        X0s = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ Q0)
+        if P0 is None:
+            P0 = np.asarray(bisector_normals_jax(jnp.asarray(X0s), self.closed))
+        P0 = P0 / np.linalg.norm(P0, axis=-1, keepdims=True)
+        G0 = np.asarray(place_generatrix_jax(jnp.asarray(X0s), params.profile, theta0, scale0, jnp.asarray(P0[0])))
         self.piece_edges = (self.M - 1) // sym.order if sym is not None and sym.kind == "rotation" else None
-        ctx = SimpleNamespace(params=params, X0=np.asarray(st0["X"]), V0=np.asarray(st0["V"]), D=self.D,
+        ctx = SimpleNamespace(params=params, X0=X0s, G0=G0, D=self.D,
                               symmetry=sym, piece_edges=self.piece_edges, M=self.M, N=self.N, closed=self.closed,
                               closed_generatrix=params.closed_generatrix)
         self.terms = stage.all_terms()
         self.term_names = [t.name for t in self.terms]
         self.weights = np.array([t.weight for t in self.terms])
         self._data = [TERMS[t.name].prepare(ctx, t.resolved_args()) for t in self.terms]
+        split = [_split(d) for d in self._data]
+        self._static = [a for a, _ in split]
+        self.consts = {
+            "base0": [jnp.asarray(b.base0) for b in blocks],
+            "Q": jnp.asarray(params.control_points),
+            "P": self._P_fixed if self._P_mode == "fixed" else jnp.zeros(()),
+            "a": jnp.asarray(a0),
+            "theta": jnp.asarray(params.theta),
+            "scale": jnp.asarray(params.scale),
+            "profile": jnp.asarray(params.profile),
+            "weights": jnp.asarray(self.weights),
+            "terms": [b for _, b in split],
+        }
         self._host = [(k, TERMS[t.name].host) for k, t in enumerate(self.terms) if TERMS[t.name].host is not None]
         self._compiled = None
         self._forward = None
         self.compile_s = 0.0
 
     # -- the map from x to the tube -----------------------------------------------------------------------------
-    def full_arrays(self, x):
-        """Full ``Q, P_raw (or None), a, theta, scale`` from the free vector (JAX)."""
-        Q, P, a = self._Q_fixed, None, self._a_fixed
+    def _full_numpy(self):
+        """Full initial arrays (numpy), symmetrized."""
+        Q, P, a = self.params.control_points, None, None
         if self._P_mode == "fixed":
-            P = self._P_fixed
-        theta, scale = jnp.asarray(self.params.theta), jnp.asarray(self.params.scale)
+            P = np.asarray(self._P_fixed)
+        theta, scale = self.params.theta, self.params.scale
         for b in self.blocks:
-            base = jnp.asarray(b.base0)
+            if b.expansion is None:
+                if b.name == "theta":
+                    theta = float(b.base0[0])
+                else:
+                    scale = float(b.base0[0])
+                continue
+            full = b.expansion.apply_numpy(b.base0)
+            if b.name == "control_points":
+                Q = full
+            elif b.name == "plane_normals":
+                P = full
+            else:
+                a = full
+        return Q, P, a, theta, scale
+
+    def full_arrays(self, x, consts=None):
+        """Full ``Q, P_raw (or None), a, theta, scale`` from the free vector (JAX)."""
+        c = self.consts if consts is None else consts
+        Q, P, a = c["Q"], None, c["a"]
+        if self._P_mode == "fixed":
+            P = c["P"]
+        theta, scale = c["theta"], c["scale"]
+        for b, base in zip(self.blocks, c["base0"], strict=True):
             if b.free_rows.size:
                 part = x[b.offset:b.offset + b.size].reshape((b.free_rows.size,) + b.base0.shape[1:])
                 base = base.at[b.free_rows].set(part)
@@ -188,28 +240,32 @@ class Problem:
                 a = full
         return Q, P, a, theta, scale
 
-    def state(self, x):
+    def state(self, x, consts=None):
         """Every array the terms see (JAX): ``Q, X, P_raw, P, a, theta, scale, G0, V``."""
-        Q, P_raw, a, theta, scale = self.full_arrays(x)
+        c = self.consts if consts is None else consts
+        Q, P_raw, a, theta, scale = self.full_arrays(x, c)
         X = self.S @ Q
         if P_raw is None:
             P_raw = bisector_normals_jax(X, self.closed)
         P = P_raw / jnp.linalg.norm(P_raw, axis=-1, keepdims=True)
-        G0 = place_generatrix_jax(X, self.profile, theta, scale, P[0])
+        G0 = place_generatrix_jax(X, c["profile"], theta, scale, P[0])
         V = construct_jax(X, G0, P, a)
         return {"Q": Q, "X": X, "P_raw": P_raw, "P": P, "a": a, "theta": theta, "scale": scale, "G0": G0, "V": V}
 
-    def term_values(self, x, dyn=()):
+    def term_values(self, x, dyn=(), consts=None):
         """(T,) unweighted term values (JAX)."""
-        st = self.state(x)
+        c = self.consts if consts is None else consts
+        st = self.state(x, c)
         dyn = dict(zip((k for k, _ in self._host), dyn, strict=True))
-        return jnp.stack([TERMS[t.name].evaluate(st, d, dyn.get(k)) for k, (t, d) in
-                          enumerate(zip(self.terms, self._data, strict=True))])
+        out = []
+        for k, (t, static, data) in enumerate(zip(self.terms, self._static, c["terms"], strict=True)):
+            out.append(TERMS[t.name].evaluate(st, {**static, **data}, dyn.get(k)))
+        return jnp.stack(out)
 
-    def objective(self, x, dyn=()):
+    def objective(self, x, consts, dyn=()):
         """``(J, term values)``: J is the weighted sum."""
-        values = self.term_values(x, dyn)
-        return jnp.dot(jnp.asarray(self.weights), values), values
+        values = self.term_values(x, dyn, consts)
+        return jnp.dot(consts["weights"], values), values
 
     # -- compiled evaluation ---------------------------------------------------------------------------------
     def compile(self) -> float:
@@ -218,9 +274,10 @@ class Problem:
             t0 = time.perf_counter()
             vg = jax.jit(jax.value_and_grad(self.objective, has_aux=True))
             dyn = self.host_data(self.x0)
-            self._compiled = vg.lower(jnp.asarray(self.x0), dyn).compile()
+            self._compiled = vg.lower(jnp.asarray(self.x0), self.consts, dyn).compile()
             if self._host:
-                self._forward = jax.jit(lambda x: self.state(x)["V"]).lower(jnp.asarray(self.x0)).compile()
+                self._forward = jax.jit(lambda x, c: self.state(x, c)["V"]).lower(
+                    jnp.asarray(self.x0), self.consts).compile()
             self.compile_s = time.perf_counter() - t0
         return self.compile_s
 
@@ -229,16 +286,16 @@ class Problem:
         if not self._host:
             return ()
         if self._forward is None:
-            V = np.asarray(jax.jit(lambda x: self.state(x)["V"])(jnp.asarray(x)))
+            V = np.asarray(jax.jit(lambda x, c: self.state(x, c)["V"])(jnp.asarray(x), self.consts))
         else:
-            V = np.asarray(self._forward(jnp.asarray(x)))
+            V = np.asarray(self._forward(jnp.asarray(x), self.consts))
         return tuple(jnp.asarray(h(V, self._data[k])) for k, h in self._host)
 
     def value_and_grad(self, x):
         """``(J, grad (n,), term values (T,))`` as numpy, from the compiled function."""
         self.compile()
         x = jnp.asarray(np.asarray(x, dtype=float))
-        (J, values), g = self._compiled(x, self.host_data(x))
+        (J, values), g = self._compiled(x, self.consts, self.host_data(x))
         return float(J), np.asarray(g), np.asarray(values)
 
     def values(self, x) -> dict:

@@ -14,6 +14,7 @@ from scipy.optimize import minimize
 
 from ..errors import InvalidInputError
 from ..io.atomic import atomic_write_text
+from ._blas import single_threaded_blas
 from .objective import Problem
 from .params import TubeParams
 from .stage import Stage
@@ -242,9 +243,10 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         status, message = "max_iterations", "no iterations left"
     else:
         try:
-            res = minimize(fun, x0, jac=True, method="L-BFGS-B", callback=on_iteration,
-                           options={"maxiter": max_iter, "maxfun": max(15000, 20 * max_iter), "gtol": stage.gtol,
-                                    "ftol": stage.ftol, "maxcor": 10})
+            with single_threaded_blas():
+                res = minimize(fun, x0, jac=True, method="L-BFGS-B", callback=on_iteration,
+                               options={"maxiter": max_iter, "maxfun": max(15000, 20 * max_iter),
+                                        "gtol": stage.gtol, "ftol": stage.ftol, "maxcor": 10})
             message = str(res.message)
             if state["stopped"]:
                 status, message = "interrupted", state["stopped"]

@@ -286,7 +286,8 @@ def cross_section_diameters(vertices, directrix, closed: bool) -> np.ndarray:
 def _prep_diameter(ctx, args):
     target = args["target"]
     if target is None:
-        target = float(cross_section_diameters(ctx.V0, ctx.X0, ctx.closed)[0])
+        first = np.repeat(ctx.G0[None], ctx.M, axis=0)  # only row 0 is meaningful
+        target = float(cross_section_diameters(first, ctx.X0, ctx.closed)[0])
     t = np.asarray(target, dtype=float)
     if t.ndim == 0:
         t = np.full(ctx.M, float(t))
