@@ -94,8 +94,31 @@ def _nearest_closing_angle(phi_deg: float, n: int) -> float:
     return abs((phi_deg + 0.5 * step) % step - 0.5 * step)
 
 
-def live_metrics(tube: Tube) -> list[Metric]:
+#: Quads up to which the exact self-intersection test (:mod:`ctubes.intersections`) runs on committed changes.
+EXACT_INTERSECTION_QUADS = 2400
+
+
+def intersection_count(tube: Tube, exact: bool) -> tuple[int, str]:
+    """Self-intersections and how they were counted (``"exact"`` quad pairs or ``"approx."`` section pairs)."""
+    if exact and (tube.M - 1) * tube.num_strips <= EXACT_INTERSECTION_QUADS:
+        try:
+            from ..intersections import self_intersections as exact_self_intersections
+        except ImportError:
+            pass
+        else:
+            return len(exact_self_intersections(tube)), "exact"
+    return self_intersections(tube), "approx."
+
+
+def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
     """The page's metrics for ``tube``.
+
+    Parameters
+    ----------
+    tube : ctubes.Tube
+    exact : bool
+        Use the exact quad-pair intersection test when the tube is small enough
+        (:data:`EXACT_INTERSECTION_QUADS`); the cheap section-pair proxy otherwise.
 
     Returns
     -------
@@ -123,8 +146,9 @@ def live_metrics(tube: Tube) -> list[Metric]:
     planar = max_quad_nonplanarity(tube.vertices, tube.closed_generatrix)
     out.append(Metric("planarity", "max non-planarity", planar, planar <= PLANARITY_MAX, f"{planar:.1e}",
                       f"<= {PLANARITY_MAX:g}"))
-    count = self_intersections(tube)
-    out.append(Metric("self_intersections", "self-intersections", float(count), count == 0, str(count), "0"))
+    count, how = intersection_count(tube, exact)
+    out.append(Metric("self_intersections", "self-intersections", float(count), count == 0, f"{count} ({how})",
+                      "0"))
     return out
 
 

@@ -18,6 +18,7 @@ import threading
 import time
 import webbrowser
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -125,6 +126,7 @@ class ExplorerServer:
         self._pending = None
         self._pending_lock = threading.Lock()
         self._drag_worker = threading.Lock()
+        self._drag_exec = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-explorer-drag")
         self._last_metrics_t = 0.0
         self._opt_thread: threading.Thread | None = None
         self._stop_opt = threading.Event()
@@ -145,6 +147,7 @@ class ExplorerServer:
         self._stop_opt.set()
         if self._opt_thread is not None:
             self._opt_thread.join(timeout=10)
+        self._drag_exec.shutdown(wait=True, cancel_futures=True)
         self.server.stop()
 
     def __enter__(self):
@@ -322,7 +325,8 @@ class ExplorerServer:
         t1 = time.perf_counter()
         metrics_s = 0.0
         if not change.preview or t1 - self._last_metrics_t > METRICS_INTERVAL_DRAG:
-            self.metrics_html.content = metrics_markdown(live_metrics(tube), revision=change.revision)
+            self.metrics_html.content = metrics_markdown(live_metrics(tube, exact=not change.preview),
+                                                         revision=change.revision)
             self._last_metrics_t = time.perf_counter()
             metrics_s = self._last_metrics_t - t1
         self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, metrics_s, change.preview))
@@ -373,26 +377,33 @@ class ExplorerServer:
             f"/handles/q{k}", scale=0.05 * self._size, disable_rotations=True, depth_test=False, opacity=0.8,
             position=tuple(float(v) for v in q), visible=bool(self.show_handles.value))
 
-        @g.on_drag_start
-        def _(_event):
-            d = self.state.design
-            self._dragging = k
-            self._partners = images(d.control_points, k, d.symmetry, d.symmetry_order)
-
+        # An async handler runs on the event loop in arrival order; the work goes to one worker thread,
+        # so start, updates and end are processed in order and the loop is never blocked by a build.
         @g.on_update
-        def _(_event):
+        async def _(event):
             if self._syncing or self._opt_thread is not None:
                 return
-            self.drag_to(k, np.array(g.position, dtype=float))
-
-        @g.on_drag_end
-        def _(_event):
-            self._drain_drag()
-            self._dragging = None
-            self._partners = None
-            self.state.commit_preview()
+            if event.phase == "start":
+                self._drag_exec.submit(self._drag_begin, k)
+            elif event.phase == "update":
+                with self._pending_lock:
+                    self._pending = (k, np.array(event.target.position, dtype=float))
+                self._drag_exec.submit(self._drain_drag)
+            elif event.phase == "end":
+                self._drag_exec.submit(self._drag_end)
 
         return g
+
+    def _drag_begin(self, k: int) -> None:
+        d = self.state.design
+        self._dragging = k
+        self._partners = images(d.control_points, k, d.symmetry, d.symmetry_order)
+
+    def _drag_end(self) -> None:
+        self._drain_drag()
+        self._dragging = None
+        self._partners = None
+        self.state.commit_preview()
 
     def drag_to(self, k: int, position) -> None:
         """Move control point ``k`` as a drag does (a preview; :meth:`ExplorerState.commit_preview` ends it)."""
@@ -401,24 +412,16 @@ class ExplorerServer:
         self._drain_drag()
 
     def _drain_drag(self) -> None:
-        while True:
-            if not self._drag_worker.acquire(blocking=False):
-                return  # the running worker picks up the newest position
-            try:
-                while True:
-                    with self._pending_lock:
-                        item, self._pending = self._pending, None
-                    if item is None:
-                        break
-                    k, pos = item
-                    d = self.state.design
-                    Q = symmetric_move(d.control_points, k, pos, d.symmetry, d.symmetry_order, self._partners)
-                    self.state.preview(control_points=Q)
-            finally:
-                self._drag_worker.release()
+        """Build the newest pending position only: older ones are dropped, so the view keeps up with the mouse."""
+        with self._drag_worker:
             with self._pending_lock:
-                if self._pending is None:
-                    return
+                item, self._pending = self._pending, None
+            if item is None:
+                return
+            k, pos = item
+            d = self.state.design
+            Q = symmetric_move(d.control_points, k, pos, d.symmetry, d.symmetry_order, self._partners)
+            self.state.preview(control_points=Q)
 
     def _update_flat(self) -> None:
         try:

@@ -1,0 +1,350 @@
+"""Explorer without a browser: design checks, the jitted pipeline, undo/redo, flat view, snapshot, server state."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import ctubes
+from ctubes.errors import CTubeError, InvalidInputError
+from ctubes.explorer.design import (
+    ExplorerDesign,
+    example_design,
+    resample_control_points,
+    with_K,
+    with_M,
+)
+from ctubes.explorer.flat import flat_view_png, layout, unroll_strip, unrolled_strips
+from ctubes.explorer.live_metrics import live_metrics, metrics_markdown, self_intersections
+from ctubes.explorer.pipeline import build
+from ctubes.explorer.snapshot import snapshot_html, write_html
+from ctubes.explorer.state import ExplorerState
+from ctubes.explorer.symmetry import images, symmetric_move
+
+GOLDEN = Path(__file__).parent / "golden" / "explorer"
+FAST = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def trefoil(**kw) -> ExplorerDesign:
+    return example_design("trefoil", K=18, M=kw.pop("M", 120), radius=kw.pop("radius", 0.3), **kw)
+
+
+# -- design --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("field, value, needle", [
+    ("radius", -1.0, "radius: expected a number"),
+    ("radius", float("nan"), "radius"),
+    ("M", 3, "M: expected an integer in [8, 5000]"),
+    ("sides", 1, "sides"),
+    ("apex_mode", "wobbly", "apex_mode: expected one of"),
+    ("symmetry", "glide", "symmetry"),
+    ("weights", {"closure": -2.0}, "weights['closure']"),
+])
+def test_out_of_range_values_name_the_field(field, value, needle):
+    with pytest.raises(InvalidInputError) as info:
+        trefoil().replace(**{field: value})
+    assert needle in str(info.value)
+
+
+def test_custom_modes_need_arrays_of_the_right_shape():
+    d = trefoil()
+    with pytest.raises(InvalidInputError, match=r"apex: custom apex mode needs an array of shape \(120,\)"):
+        d.replace(apex_mode="custom")
+    with pytest.raises(InvalidInputError, match="plane_normals"):
+        d.replace(normal_mode="custom", plane_normals=np.ones((7, 3)))
+
+
+@given(K=st.integers(4, 30), closed=st.booleans(), seed=st.integers(0, 10_000))
+@FAST
+def test_resampling_to_the_same_K_is_the_identity(K, closed, seed):
+    Q = np.random.default_rng(seed).normal(size=(K, 3))
+    assert np.allclose(resample_control_points(Q, closed, K), Q, atol=1e-12)
+
+
+def test_changing_K_keeps_the_curve_and_M_resamples_custom_arrays():
+    d = trefoil()
+    d2 = with_K(d, 36)
+    assert d2.K == 36
+    # The denser spline passes through the old curve: its samples stay close to it.
+    X, X2 = d.directrix(), d2.directrix()
+    dist = np.min(np.linalg.norm(X2[:, None] - X[None], axis=-1), axis=1)
+    assert dist.max() < 0.05 * np.linalg.norm(np.ptp(X, axis=0))
+    d3 = d.replace(apex_mode="custom", apex=np.linspace(1.0, 1.1, 120))
+    d4 = with_M(d3, 240)
+    assert d4.apex.shape == (240,) and np.isclose(d4.apex[0], 1.0) and np.isclose(d4.apex[-1], 1.1)
+    with pytest.raises(InvalidInputError, match="M"):
+        with_M(d, 2)
+
+
+# -- pipeline ------------------------------------------------------------------------------------------
+@given(theta=st.floats(-180, 180), radius=st.floats(0.05, 0.5), sides=st.integers(2, 7),
+       apex=st.floats(0.9, 1.1))
+@FAST
+def test_jitted_pipeline_matches_build_tube_and_is_planar(theta, radius, sides, apex):
+    d = trefoil(M=90).replace(theta=theta, radius=radius, sides=sides, apex_mode="constant", apex_value=apex)
+    try:
+        ref = ctubes.build_tube(d.directrix(), d.profile(), apex=d.apex_values(), theta=np.radians(theta),
+                                closed_generatrix=d.closed_generatrix)
+    except CTubeError:
+        with pytest.raises(CTubeError):
+            build(d)
+        return
+    tube = build(d).tube
+    assert np.allclose(tube.vertices, ref.vertices, atol=1e-9 * (1 + np.abs(ref.vertices).max()))
+    assert ctubes.max_quad_nonplanarity(tube.vertices, tube.closed_generatrix) < 1e-10
+
+
+def degenerate_normals(d: ExplorerDesign, j: int = 10) -> np.ndarray:
+    """Bisector normals with plane ``j`` containing its incoming edge: eq. (3) is undefined (Fig. 7, right)."""
+    P = build(d).tube.plane_normals.copy()
+    X = d.directrix()
+    e = X[j] - X[j - 1]
+    P[j] = np.cross(e, [0.0, 0.0, 1.0])
+    return P
+
+
+def test_pipeline_reports_degenerate_planes_like_construct():
+    d = trefoil()
+    d = d.replace(normal_mode="custom", plane_normals=degenerate_normals(d))
+    with pytest.raises(ctubes.DegenerateConstructionError, match=r"eq\. \(3\) denominator") as info:
+        build(d)
+    assert info.value.j == 10
+    with pytest.raises(ctubes.DegenerateConstructionError):
+        ctubes.construct(d.directrix(), ctubes.place_generatrix(d.directrix(), d.profile(),
+                                                                 plane_normals=d.plane_normals), d.plane_normals)
+
+
+def test_pipeline_custom_normals_reproduce_bisectors():
+    d = trefoil()
+    tube = build(d).tube
+    custom = build(d.replace(normal_mode="custom", plane_normals=tube.plane_normals * 3.0)).tube
+    assert np.allclose(custom.vertices, tube.vertices, atol=1e-12)
+
+
+# -- state ---------------------------------------------------------------------------------------------
+def test_undo_redo_and_rejected_changes_keep_the_last_good_tube():
+    s = ExplorerState(trefoil())
+    good = s.tube.vertices.copy()
+    assert s.apply(radius=0.4)
+    after = s.tube.vertices.copy()
+    assert not s.apply(normal_mode="custom", plane_normals=degenerate_normals(s.design))
+    assert "denominator" in s.error and np.array_equal(s.tube.vertices, after)
+    assert not s.apply(M=1)
+    assert s.error.startswith("M:") and s.design.radius == 0.4
+    assert s.apply(theta=30.0) and s.error is None
+    assert s.undo() and s.design.theta == 0.0 and s.design.radius == 0.4
+    assert s.undo() and np.array_equal(s.tube.vertices, good)
+    assert not s.undo()
+    assert s.redo() and s.redo() and s.design.theta == 30.0
+    assert not s.redo()
+    s.apply(sides=4)
+    assert not s.can_redo  # a new change clears the redo list
+
+
+def test_a_drag_is_one_undo_step():
+    s = ExplorerState(trefoil())
+    Q0 = s.design.control_points.copy()
+    seen = []
+    s.subscribe(lambda change: seen.append(change.preview))
+    for dz in np.linspace(0.0, 0.5, 6):
+        Q = Q0.copy()
+        Q[3, 2] += dz
+        s.preview(control_points=Q)
+    s.commit_preview()
+    assert seen == [True] * 6 + [False]
+    assert s.design.control_points[3, 2] == pytest.approx(Q0[3, 2] + 0.5)
+    assert s.undo() and np.array_equal(s.design.control_points, Q0)
+    assert not s.can_undo
+
+
+# -- symmetry ------------------------------------------------------------------------------------------
+@given(angle=st.floats(0, 2 * np.pi), order=st.integers(2, 6), z=st.floats(-1, 1), seed=st.integers(0, 999))
+@FAST
+def test_symmetric_move_keeps_a_rotational_design_symmetric(angle, order, z, seed):
+    rng = np.random.default_rng(seed)
+    base = np.array([np.cos(angle), np.sin(angle), z]) * (1 + rng.random())
+    R = lambda m: np.array([[np.cos(2 * np.pi * m / order), -np.sin(2 * np.pi * m / order), 0],  # noqa: E731
+                            [np.sin(2 * np.pi * m / order), np.cos(2 * np.pi * m / order), 0], [0, 0, 1]])
+    Q = np.array([R(m) @ base for m in range(order)])
+    target = base + rng.normal(scale=0.1, size=3)
+    moved = symmetric_move(Q, 0, target, "rotation", order)
+    assert np.allclose(moved[0], target)
+    for m in range(order):
+        assert np.allclose(moved[m], R(m) @ target, atol=1e-12)
+
+
+def test_mirror_partner_follows_and_points_on_the_plane_stay_there():
+    Q = np.array([[1.0, 0, 0], [0.0, 1, 0], [-1.0, 0, 0], [0.0, -1, 0]])
+    moved = symmetric_move(Q, 0, [1.5, 0.2, 0.1], "mirror")
+    assert np.allclose(moved[2], [-1.5, 0.2, 0.1])
+    moved = symmetric_move(Q, 1, [0.3, 1.2, 0.0], "mirror")
+    assert moved[1, 0] == 0.0
+    assert images(Q, 0, "none") == []
+
+
+# -- metrics -------------------------------------------------------------------------------------------
+def test_live_metrics_match_golden_values_for_the_trefoil():
+    tube = build(example_design("trefoil", K=18, M=199, radius=0.3)).tube
+    got = {m.name: (m.value, m.ok) for m in live_metrics(tube, exact=True)}
+    golden = json.loads((GOLDEN / "trefoil_metrics.json").read_text())
+    for name, (value, ok) in golden.items():
+        assert got[name][1] == ok, name
+        assert got[name][0] == pytest.approx(value, rel=1e-6, abs=1e-12), name
+
+
+def test_fat_tube_is_flagged_as_self_intersecting():
+    fat = build(trefoil(radius=1.0)).tube
+    assert self_intersections(fat) > 0
+    by_name = {m.name: m for m in live_metrics(fat, exact=True)}
+    assert not by_name["self_intersections"].ok and "exact" in by_name["self_intersections"].text
+    html = metrics_markdown(live_metrics(fat), revision=7)
+    assert 'data-revision="7"' in html and 'data-metric="self_intersections" data-ok="false"' in html
+
+
+# -- flat view -----------------------------------------------------------------------------------------
+@given(theta=st.floats(-90, 90), sides=st.integers(3, 6), apex=st.floats(0.95, 1.05))
+@FAST
+def test_unrolling_keeps_every_edge_and_diagonal(theta, sides, apex):
+    tube = build(trefoil(M=80).replace(theta=theta, sides=sides, apex_mode="constant", apex_value=apex)).tube
+    V = tube.vertices
+    scale = np.ptp(V.reshape(-1, 3), axis=0).max()
+    for s, (a2, b2) in enumerate(unrolled_strips(V, True)):
+        A, B = V[:, s], V[:, (s + 1) % V.shape[1]]
+        pairs3 = [(A[1:], A[:-1]), (B[1:], B[:-1]), (A, B), (A[1:], B[:-1]), (B[1:], A[:-1])]
+        pairs2 = [(a2[1:], a2[:-1]), (b2[1:], b2[:-1]), (a2, b2), (a2[1:], b2[:-1]), (b2[1:], a2[:-1])]
+        for (p, q), (u, v) in zip(pairs3, pairs2, strict=True):
+            assert np.abs(np.linalg.norm(p - q, axis=1) - np.linalg.norm(u - v, axis=1)).max() < 1e-9 * scale
+
+
+def test_unrolled_quads_do_not_fold_over():
+    a2, b2 = unroll_strip(*[build(trefoil()).tube.vertices[:, i] for i in (0, 1)])
+    # Consecutive quads keep one orientation (signed area of each quad has one sign).
+    quads = np.stack([a2[:-1], b2[:-1], b2[1:], a2[1:]], axis=1)
+    x, y = quads[..., 0], quads[..., 1]
+    area = 0.5 * np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+    assert np.all(area > 0) or np.all(area < 0)
+
+
+def test_flat_view_png_shows_every_strip():
+    tube = build(trefoil()).tube
+    outlines = layout(unrolled_strips(tube.vertices, True))
+    assert len(outlines) == 3
+    png = flat_view_png(tube.vertices, True)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    from io import BytesIO
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(BytesIO(png)).convert("RGB")).reshape(-1, 3)
+    from ctubes.explorer.palette import strip_color
+
+    for s in range(3):
+        assert np.any(np.all(img == strip_color(s), axis=1)), f"strip {s} colour missing"
+
+
+# -- snapshot ------------------------------------------------------------------------------------------
+def test_snapshot_is_self_contained_and_holds_the_tube(tmp_path):
+    tube = build(trefoil(M=60)).tube
+    path = tmp_path / "snap.html"
+    write_html(tube, path, title="trefoil <test>")
+    text = path.read_text()
+    assert "<title>trefoil &lt;test&gt;</title>" in text
+    assert not re.search(r"(src|href)\s*=\s*[\"']?https?:", text)
+    data = json.loads(re.search(r'<script type="application/json" id="ctubes-data">(.*?)</script>', text,
+                                re.S).group(1))
+    assert (data["M"], data["N"]) == (60, 3)
+    assert np.allclose(np.reshape(data["vertices"], (60, 3, 3)), tube.vertices, rtol=1e-5, atol=1e-6)
+    with pytest.raises(InvalidInputError):
+        snapshot_html(type("T", (), {"vertices": np.zeros((3, 3)), "directrix": np.zeros((3, 3)),
+                                     "closed_generatrix": True})())
+
+
+# -- server (no browser) -------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def explorer(tmp_path_factory):
+    from ctubes.explorer import start
+
+    out = tmp_path_factory.mktemp("explorer")
+    server = start("trefoil-lamp", out_dir=out)
+    yield server
+    server.stop()
+
+
+def test_server_binds_localhost_on_a_free_port(explorer):
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+", explorer.url) and explorer.port > 0
+    assert explorer.state.design.name == "trefoil-lamp" and explorer.state.design.K == 18
+    assert explorer.state.design.symmetry == "rotation" and explorer.state.design.symmetry_order == 3
+
+
+def test_server_updates_mesh_buffers_in_place(explorer):
+    handles = list(explorer._strip_handles)
+    before = handles[0].vertices.copy()
+    assert explorer.state.apply(theta=15.0)
+    assert explorer._strip_handles == handles  # same topology: buffers replaced, nodes kept
+    assert not np.allclose(handles[0].vertices, before)
+    assert np.allclose(handles[0].vertices[::2], explorer.state.tube.vertices[:, 0], atol=1e-5)
+    assert explorer.state.apply(sides=4)
+    assert len(explorer._strip_handles) == 4
+    explorer.state.undo()
+    explorer.state.undo()
+
+
+def test_server_shows_errors_and_keeps_the_tube(explorer):
+    vertices = explorer.state.tube.vertices.copy()
+    explorer.state.apply(radius=-1.0)
+    assert "radius: expected a number" in explorer.error_html.content
+    assert np.array_equal(explorer.state.tube.vertices, vertices)
+    assert explorer.radius.value == explorer.state.design.radius  # the control snaps back
+    explorer.state.apply(theta=1.0)
+    assert "radius" not in explorer.error_html.content
+    explorer.state.undo()
+
+
+def test_server_drag_is_symmetric_and_one_undo_step(explorer):
+    d = explorer.state.design
+    Q0 = d.control_points.copy()
+    explorer._partners = images(Q0, 0, d.symmetry, d.symmetry_order)
+    explorer._dragging = 0
+    for dz in (0.1, 0.2, 0.3):
+        explorer.drag_to(0, Q0[0] + [0, 0, dz])
+    explorer._dragging = None
+    explorer.state.commit_preview()
+    Q = explorer.state.design.control_points
+    moved = np.flatnonzero(np.linalg.norm(Q - Q0, axis=1) > 1e-9)
+    assert len(moved) == 3 and 0 in moved  # the point and its two images under the 3-fold rotation
+    assert explorer.state.undo() and np.array_equal(explorer.state.design.control_points, Q0)
+
+
+def test_server_save_round_trips_through_the_design_loader(explorer, tmp_path):
+    from ctubes.design import load_design, tube_params
+
+    explorer.state.apply(theta=12.5)
+    path = explorer.save(tmp_path / "saved.toml")
+    assert path is not None, explorer.files_html.content
+    rebuilt = tube_params(load_design(str(path))).tube()
+    assert np.allclose(rebuilt.vertices, explorer.state.tube.vertices, atol=1e-12)
+    (tmp_path / "a-file").write_text("")
+    assert explorer.save(tmp_path / "a-file" / "bad.toml") is None  # parent is not a folder
+    assert 'data-ok="false"' in explorer.files_html.content
+    explorer.state.undo()
+
+
+def test_server_optimize_lowers_the_objective(explorer):
+    explorer.max_iterations.value = 15
+    explorer.update_every.value = 1
+    assert explorer.start_optimize()
+    assert not explorer.start_optimize()  # one run at a time
+    deadline = time.time() + 120
+    while explorer._opt_thread is not None and time.time() < deadline:
+        time.sleep(0.2)
+    assert explorer.optimize_status in {"converged", "max_iterations"}, explorer.optimize_html.content
+    hist = explorer.objective_history
+    assert len(hist) >= 2 and hist[-1] < hist[0]
+    assert explorer.state.can_undo  # the whole run is one undo step
+    explorer.state.undo()
