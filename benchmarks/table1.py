@@ -1,0 +1,193 @@
+"""Reproduce the designs of Table 1 that need no outside data, and print a table shaped like it.
+
+    python benchmarks/table1.py [--json FILE] [--only fig9] [--max-iterations N]
+
+Each row: design, iterations, evaluations, K, M, N, variables, terms (equation
+numbers), wall time of the whole optimization (compilation included), compile
+time, mean value-and-gradient time, final objective, closure error, defect
+angle, and the acceptance checks of issue 3. Numbers taken on a loaded machine
+are inflated; re-run to compare. Run twice to see warm-cache times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from ctubes.io.atomic import atomic_write_text
+from ctubes.metrics import max_quad_nonplanarity
+from ctubes.mtube import defect_angle
+from ctubes.optimize import TERMS, Symmetry, run_stages
+from ctubes.optimize.designs import (
+    all_designs,
+    closing_minor_radius,
+    closure_error,
+    cross_section_diameters,
+    fig11_scaling,
+    gluing_ratio,
+)
+
+SHORT = {"control_points": "Q", "plane_normals": "P", "apex": "a", "theta": "theta", "scale": "scale"}
+
+
+def _equation(name: str) -> str:
+    eq = TERMS[name].equation
+    return eq.replace("eq. (", "").split(")")[0] if eq.startswith("eq. (") else name
+
+
+def _defect_deg(directrix, reference_deg: float) -> float:
+    """Defect angle in degrees, unwrapped to within 180 of the reference (so 0 near 232.6 reads 360)."""
+    phi = np.degrees(defect_angle(directrix))
+    return float(phi + 360.0 * np.round((reference_deg - phi) / 360.0))
+
+
+def run_design(design, results: dict) -> dict:
+    params = results[design.start_from].params if design.start_from else design.params
+    initial_tube = design.params.tube()
+    t0 = time.perf_counter()
+    stage_results = run_stages(params, design.stages, progress=False)
+    wall = time.perf_counter() - t0
+    final = stage_results[-1]
+    results[design.name] = final
+    tube = final.params.tube()
+    stage = design.stages[-1]
+    names = sorted({t.name for s in design.stages for t in s.all_terms()} - {"gluing_edges", "unit_normals"})
+    row = {
+        "design": design.name,
+        "iterations": sum(r.iterations for r in stage_results),
+        "evaluations": sum(r.evaluations for r in stage_results),
+        "K": final.params.K, "M": final.params.M, "N": final.params.N,
+        "variables": ", ".join(SHORT[v] for v in stage.variables),
+        "terms": ", ".join(sorted({_equation(n) for n in names}, key=lambda s: (len(s), s))),
+        "time_s": wall,
+        "compile_s": sum(r.compile_s for r in stage_results),
+        "eval_ms": float(np.mean([r.eval_ms for r in stage_results])),
+        "objective": final.objective,
+        "status": final.status,
+        "closure_error": None,
+        "defect_angle_deg": None,
+        "max_quad_nonplanarity": max_quad_nonplanarity(tube.vertices, tube.closed_generatrix),
+        "final_terms": final.terms,
+    }
+    if final.params.closed:
+        row["closure_error"] = closure_error(tube, design.shift)
+        ref = np.degrees(defect_angle(initial_tube.directrix))
+        row["defect_angle_deg"] = _defect_deg(tube.directrix, ref)
+        row["initial_defect_angle_deg"] = float(ref)
+    checks = {}
+    name = design.name
+    if name == "fig9-1":
+        checks["defect 240 +-0.1"] = abs(row["defect_angle_deg"] - 240.0) <= 0.1
+        checks["closure_error <= 1e-4"] = row["closure_error"] <= 1e-4
+    elif name == "fig9-2":
+        checks["defect 360 +-0.1"] = abs(row["defect_angle_deg"] - 360.0) <= 0.1
+        checks["closure_error <= 1e-5"] = row["closure_error"] <= 1e-5
+    elif name == "fig9-3":
+        checks["directrix unchanged"] = bool(np.array_equal(tube.directrix, initial_tube.directrix))
+        checks["closure_error <= 1e-4"] = row["closure_error"] <= 1e-4
+    elif name == "fig9-4":
+        d = cross_section_diameters(tube.vertices, tube.directrix, True)
+        target = cross_section_diameters(initial_tube.vertices, initial_tube.directrix, True)[0]
+        row["max_diameter_deviation"] = float(np.abs(d / target - 1).max())
+        checks["diameters within 2%"] = row["max_diameter_deviation"] <= 0.02
+        checks["closure_error <= 1e-3"] = row["closure_error"] <= 1e-3
+    elif name.startswith("fig10"):
+        ratio = gluing_ratio(tube)
+        row["initial_negative_gluing_edges"] = design.notes["mtube_negative_gluing_edges"]
+        row["min_gluing_ratio"] = float(ratio.min())
+        row["R"] = final.terms["gluing_edges"]
+        checks["M-tube folds over"] = design.notes["mtube_negative_gluing_edges"] > 0
+        checks["R = 0"] = final.terms["gluing_edges"] == 0.0
+    elif name == "fig11":
+        s = fig11_scaling(tube.M)
+        d = cross_section_diameters(tube.vertices, tube.directrix, False)
+        d0 = cross_section_diameters(initial_tube.vertices, initial_tube.directrix, False)
+        row["naive_max_quad_nonplanarity"] = design.notes["naive_max_quad_nonplanarity"]
+        row["max_diameter_deviation"] = float(np.abs(d / (s * d0) - 1).max())
+        checks["naive scaling non-planar (> 1e-4)"] = design.notes["naive_max_quad_nonplanarity"] > 1e-4
+        checks["planarity <= 1e-10"] = row["max_quad_nonplanarity"] <= 1e-10
+        checks["scaled diameters within 2%"] = row["max_diameter_deviation"] <= 0.02
+    elif name.startswith("fig12"):
+        sym = Symmetry("rotation", 7)
+        Mp, k = (tube.M - 1) // 7, design.notes["lobe_shift"]
+        V = tube.vertices
+        err = max(np.linalg.norm(np.roll(sym.transform_points(V[j]), -k, axis=0) - V[j + Mp], axis=1).max()
+                  for j in range(tube.M - Mp))
+        D = np.linalg.norm(np.ptp(V[0], axis=0))
+        row["lobe_congruence_error"] = float(err / D)
+        row["mtube_closure_error"] = design.notes["mtube_closure_error"]
+        row["lobe_turn_deg"] = 90.0 * k
+        checks["closure_error <= 1e-4"] = row["closure_error"] <= 1e-4
+        checks["lobes congruent <= 1e-4"] = row["lobe_congruence_error"] <= 1e-4
+    row["checks"] = checks
+    return row
+
+
+def bisection_row() -> dict:
+    t0 = time.perf_counter()
+    r, steps = closing_minor_radius()
+    return {"design": "fig12-mtube-bisection", "minor_radius": r, "bisection_steps": steps,
+            "time_s": time.perf_counter() - t0}
+
+
+def _fmt(v, spec):
+    return "-" if v is None else format(v, spec)
+
+
+def print_table(rows, stream=sys.stdout):
+    head = (f"{'design':18s} {'iters':>6s} {'evals':>6s} {'K':>4s} {'M':>4s} {'N':>2s} {'vars':>6s} {'terms':>10s} "
+            f"{'time s':>7s} {'comp s':>7s} {'eval ms':>7s} {'objective':>10s} {'closure':>9s} {'defect':>8s}  checks")
+    print(head, file=stream)
+    print("-" * len(head), file=stream)
+    for r in rows:
+        if "iterations" not in r:
+            print(f"{r['design']:18s} minor radius {r['minor_radius']:.6f} after {r['bisection_steps']} bisection "
+                  f"steps ({r['time_s']:.2f} s)", file=stream)
+            continue
+        checks = " ".join(("ok " if v else "FAIL ") + k for k, v in r["checks"].items())
+        print(f"{r['design']:18s} {r['iterations']:6d} {r['evaluations']:6d} {r['K']:4d} {r['M']:4d} {r['N']:2d} "
+              f"{r['variables']:>6s} {r['terms']:>10s} {r['time_s']:7.2f} {r['compile_s']:7.2f} {r['eval_ms']:7.3f} "
+              f"{r['objective']:10.3e} {_fmt(r['closure_error'], '9.2e')} {_fmt(r['defect_angle_deg'], '8.2f')}  "
+              f"{checks}", file=stream)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", help="write the rows as JSON to this file")
+    ap.add_argument("--only", nargs="*", help="design name prefixes to run (e.g. fig9 fig12-r0.2)")
+    ap.add_argument("--max-iterations", type=int, default=None, help="cap every stage (quick runs)")
+    args = ap.parse_args(argv)
+    designs = all_designs(args.max_iterations)
+    wanted = set()
+    if args.only:
+        for d in designs:
+            if any(d.name.startswith(p) for p in args.only):
+                wanted.add(d.name)
+                if d.start_from:
+                    wanted.add(d.start_from)
+    rows, results = [], {}
+    t0 = time.perf_counter()
+    for d in designs:
+        if args.only and d.name not in wanted:
+            continue
+        rows.append(run_design(d, results))
+        print(f"... {d.name}: {rows[-1]['time_s']:.2f} s", file=sys.stderr, flush=True)
+    if not args.only or any("fig12".startswith(p) or p.startswith("fig12") for p in args.only):
+        rows.append(bisection_row())
+    total = time.perf_counter() - t0
+    print_table(rows)
+    fig9 = [r for r in rows if r["design"].startswith("fig9")]
+    if len(fig9) == 4:
+        print(f"\nFig. 9 (1)-(4) together: {sum(r['time_s'] for r in fig9):.2f} s (measured under shared load)")
+    print(f"all: {total:.2f} s")
+    if args.json:
+        atomic_write_text(args.json, json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
