@@ -2,10 +2,324 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from ..errors import InvalidInputError
+from .chain import Chain, chain_rulings, seam_chains
+from .drawing import SheetDrawing, Text, transform
+from .geometry import offset_polygon, polygon_area
+from .labels import LabelPlacer, chain_name, direction, side_frame
+from .nest import default_cell, grow_cells, nest
 from .options import FabricationOptions
+from .overlap import first_partner, self_overlaps
 from .result import FabricationResult
+from .segments import Segment, fit_angle, split_chain
+from .supports import support_strips, write_supports_obj
+from .tabs import hole_positions, runs, tab_carriers, tab_is_clear, tab_polygon
+from .unroll import unroll_quads, unrolled_quads
+
+
+@dataclass
+class FlatChain:
+    """A chain unrolled: 3D quads, their flat images (model units) and where they come from."""
+
+    name: str
+    kind: str  # strip | support
+    chain: Chain
+    near: np.ndarray  # (Q, 2, 3)
+    far: np.ndarray
+    flat_near: np.ndarray  # (Q, 2, 2) model units
+    flat_far: np.ndarray
+    quad_strip: np.ndarray
+    quad_j: np.ndarray
+
+    def rulings(self, scale: float = 1.0) -> np.ndarray:
+        """(Q + 1, 2, 2) flat rulings, ``scale`` applied."""
+        return scale * np.concatenate([self.flat_near[:1], self.flat_far], axis=0)
+
+
+def resolve_scale(tube, options: FabricationOptions) -> float:
+    """Drawing units per model unit from ``scale``, ``target_length`` or ``tube_radius`` (first non-zero)."""
+    if options.scale > 0:
+        return float(options.scale)
+    if options.target_length > 0:
+        L = float(np.linalg.norm(np.diff(tube.directrix, axis=0), axis=1).sum())
+        return options.target_length / L
+    if options.tube_radius > 0:
+        r = float(np.linalg.norm(tube.vertices - tube.directrix[:, None, :], axis=-1).mean())
+        return options.tube_radius / r
+    return 1.0
+
+
+def unroll_chains(tube, options: FabricationOptions):
+    """Seam chains of the tube (and support patches when asked), unrolled in model units."""
+    chains, shift, error = seam_chains(tube, options.chain_seams, options.closure_tolerance)
+    S3 = tube.strips()
+    out = []
+    for c, chain in enumerate(chains):
+        near, far, qs, qj = chain_rulings(S3, chain)
+        fn, ff = unroll_quads(near, far)
+        out.append(FlatChain(chain_name(c), "strip", chain, near, far, fn, ff, qs, qj))
+    if options.supports:
+        P = support_strips(tube.directrix, tube.vertices)
+        for i in range(tube.N):
+            chain = Chain((i,), False)
+            near, far, qs, qj = chain_rulings(P, chain)
+            fn, ff = unroll_quads(near, far)
+            out.append(FlatChain(f"P{i + 1}-", "support", chain, near, far, fn, ff, qs, qj))
+    return out, shift, error
+
+
+def _usable(options: FabricationOptions) -> tuple[float, float, float]:
+    reserve = options.calibration_square + options.spacing if options.calibration_square > 0 else 0.0
+    W = options.sheet_width - 2 * options.margin
+    H = options.sheet_height - 2 * options.margin - reserve
+    return W, H, reserve
+
+
+def _pad(options: FabricationOptions) -> float:
+    """Room kept around a segment when fitting it: tabs, offsets and the nesting grid's growth."""
+    pad = max(options.outline_offset, 0.0) + (0.5 * options.kerf if options.kerf_compensation else 0.0)
+    if options.joining == "tabs":
+        pad += options.tab_width
+    W, H, _ = _usable(options)
+    cell = default_cell(W, H)
+    return pad + (grow_cells(options.spacing + options.kerf, cell) + 1) * cell
+
+
+def segment_chains(flat_chains, options: FabricationOptions, scale: float):
+    """Split every chain into segments; returns the segments and the self-overlap report."""
+    W, H, _ = _usable(options)
+    segments, overlaps = [], []
+    for c, fc in enumerate(flat_chains):
+        R = fc.rulings(scale)
+        quads = unrolled_quads(scale * fc.flat_near, scale * fc.flat_far)
+        pairs = self_overlaps(quads, loop=fc.chain.loop)
+        partner = first_partner(pairs, len(quads)) if options.split_overlaps else None
+        ranges = split_chain(R, W, H, rotation=options.rotation, max_length=options.max_segment_length,
+                             first_partner=partner, pad=_pad(options))
+        if len(pairs):
+            cuts = {b for _, b in ranges}
+            for qa, qb in pairs[:: max(1, len(pairs) // 50)]:
+                overlaps.append({"chain": fc.name, "quads": (int(qa), int(qb)),
+                                 "at": [(int(fc.quad_strip[q]), int(fc.quad_j[q])) for q in (qa, qb)],
+                                 "split": bool(options.split_overlaps and any(qa < x <= qb for x in cuts))})
+        pad = _pad(options)
+        for k, (q0, q1) in enumerate(ranges):
+            seg = Segment(id=f"{fc.name}{k + 1}", chain=c, kind=fc.kind, q0=q0, q1=q1,
+                          quad_strip=fc.quad_strip[q0:q1], quad_j=fc.quad_j[q0:q1], rulings=R[q0:q1 + 1])
+            seg.fit_angle = fit_angle(seg.rulings.reshape(-1, 2), W - 2 * pad, H - 2 * pad, options.rotation,
+                                      seg.chord_angle())
+            segments.append(seg)
+    return segments, overlaps
+
+
+def _ruling_j(seg: Segment) -> np.ndarray:
+    return np.concatenate([seg.quad_j, seg.quad_j[-1:] + 1])
+
+
+def _segment_lookup(segments, num_strips: int, M: int) -> np.ndarray:
+    """``(S, M - 1)`` index of the strip segment holding each 3D quad."""
+    table = np.full((num_strips, M - 1), -1, dtype=int)
+    for k, seg in enumerate(segments):
+        if seg.kind == "strip":
+            table[seg.quad_strip, seg.quad_j] = k
+    return table
+
+
+def build_parts(segments, tube, options: FabricationOptions, scale: float) -> tuple[int, int]:
+    """Outlines, tabs, holes, fold lines and labels of every segment; returns (labels placed, skipped)."""
+    N, S, M = tube.N, tube.num_strips, tube.M
+    closed = tube.closed_generatrix
+    lookup = _segment_lookup(segments, S, M)
+    arc = np.concatenate([np.zeros((1, N)), np.cumsum(np.linalg.norm(np.diff(tube.vertices, axis=0), axis=-1),
+                                                      axis=0)]) * scale  # (M, N)
+    placed = skipped = 0
+    for seg in segments:
+        R = seg.rulings
+        n = seg.num_quads
+        A, B = R[:, 0], R[:, 1]
+        is_strip = seg.kind == "strip"
+        glued = {}
+        if is_strip:
+            s = seg.quad_strip
+            glued[0] = np.ones(n, bool) if closed else s > 0
+            glued[1] = np.ones(n, bool) if closed else s + 1 < S
+            nb = {0: (s - 1) % N, 1: (s + 1) % N}
+            seg.neighbours = {side: np.where(glued[side], lookup[np.clip(nb[side], 0, S - 1), seg.quad_j], -1)
+                              for side in (0, 1)}
+        body = np.concatenate([B, A[::-1]])
+        seg.body = body if polygon_area(body) > 0 else body[::-1].copy()
+        inward = {0: B - A, 1: A - B}
+        for side in (0, 1):
+            inward[side] = inward[side] / np.maximum(np.linalg.norm(inward[side], axis=1, keepdims=True), 1e-300)
+        # Tabs, spliced into each side's polyline.
+        tabs = {0: [], 1: []}
+        if is_strip and options.joining == "tabs":
+            tab_polys = []
+            for side in (0, 1):
+                carry = tab_carriers(seg.quad_strip, seg.quad_j, side, S, N, closed, options.tab_quads,
+                                     options.tab_side)
+                key = seg.quad_strip * (M + 1) + seg.quad_j // options.tab_quads
+                for a, b in runs(carry):
+                    for a2, b2 in runs_by_key(key[a:b]):
+                        k0, k1 = a + a2, a + b2
+                        base = R[k0:k1 + 1, side]
+                        w = options.tab_width
+                        for _ in range(3):
+                            corners = tab_polygon(base, inward[side][k0:k1 + 1].mean(axis=0), w, options.tab_angle)
+                            if corners is not None and tab_is_clear(base, *corners, seg.body, tab_polys):
+                                tabs[side].append((k0, k1, corners))
+                                tab_polys.append(np.r_[base, [corners[1], corners[0]]])
+                                seg.folds.append(base.copy())
+                                break
+                            w *= 0.5
+        paths = {}
+        for side in (0, 1):
+            P, k, starts = [R[0, side]], 0, {t[0]: t for t in tabs[side]}
+            while k < n:
+                if k in starts:
+                    k0, k1, (o0, o1) = starts[k]
+                    P += [o0, o1, R[k1, side]]
+                    k = k1
+                else:
+                    P.append(R[k + 1, side])
+                    k += 1
+            paths[side] = np.array(P)
+        outline = np.concatenate([paths[1], paths[0][::-1]])
+        if polygon_area(outline) < 0:
+            outline = outline[::-1].copy()
+        grow = options.outline_offset + (0.5 * options.kerf if options.kerf_compensation else 0.0)
+        seg.outline = offset_polygon(outline, grow) if grow else outline
+        # Stitching holes at matching gluing-curve arc lengths on both parts.
+        if is_strip and options.joining == "holes":
+            r_hole = 0.5 * options.hole_diameter - (0.5 * options.kerf if options.kerf_compensation else 0.0)
+            for side in (0, 1):
+                g = (seg.quad_strip + side) % N
+                step = np.linalg.norm(np.diff(R[:, side], axis=0), axis=1)
+                start = arc[seg.quad_j, g]
+                for run_a, run_b in runs(glued[side]):
+                    pts = hole_positions(R[run_a:run_b + 1, side], start[run_a:run_b], step[run_a:run_b],
+                                         options.hole_spacing, options.hole_inset, inward[side][run_a:run_b + 1],
+                                         options.hole_inset + options.hole_diameter)
+                    seg.holes += [(float(x), float(y), max(r_hole, 1e-3)) for x, y in pts]
+        if options.fold_lines:
+            seg.folds += [R[r].copy() for r in range(1, n)]
+        if options.labels:
+            p, s_ = _label_segment(seg, options, segments, inward)
+            placed += p
+            skipped += s_
+    return placed, skipped
+
+
+def runs_by_key(key) -> list[tuple[int, int]]:
+    """Runs of equal consecutive values ``[a, b)``."""
+    key = np.asarray(key)
+    if not len(key):
+        return []
+    cut = np.flatnonzero(np.diff(key) != 0) + 1
+    edges = np.r_[0, cut, len(key)]
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
+
+
+def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) -> tuple[int, int]:
+    R = seg.rulings
+    n = seg.num_quads
+    placer = LabelPlacer(R, seg.holes, options.label_height, options.min_label_height)
+    mid = n // 2
+    step = max(n // 8, 1)
+    tries = [0] + [d for k in range(1, 5) for d in (k * step, -k * step)]
+    placer.place(seg.id, mid, lambda r, h: R[r].mean(axis=0), lambda r: direction(R, r), "id", tries=tries)
+    if seg.kind != "strip":
+        return len(placer.placed), placer.skipped
+    jr = _ruling_j(seg)
+    gap = 0.25 * options.label_height
+    hole_band = options.hole_inset + options.hole_diameter if options.joining == "holes" else 0.0
+    small = 0.6 * options.label_height
+    for side in (0, 1):
+        nbrs = seg.neighbours[side]
+        # Index ticks every few quads, at the same directrix index on both parts of a glued edge.
+        ticks = [r for r in range(1, n)
+                 if options.tick_every and jr[r] % options.tick_every == 0 and nbrs[min(r, n - 1)] >= 0]
+        for r in ticks:
+            p, u, L = side_frame(R, r, side)
+            t0 = 0.05 * L
+            tl = min(options.tick_length, 0.3 * L)
+            line = np.array([p + t0 * u, p + (t0 + tl) * u])
+            if seg.holes and np.min(np.hypot(*(np.array(seg.holes)[:, :2] - line[1]).T)) < 2 * options.hole_diameter:
+                continue
+            seg.engrave.append(line)
+            along = np.array([np.cos(direction(R, r)), np.sin(direction(R, r))])
+            text = str(int(jr[r]))
+
+            def where(rr, h, p=p, u=u, along=along, text=text, t0=t0, tl=tl):
+                return p + u * (t0 + max(0.5 * tl, 0.5 * h + 0.1 * h)) + along * (0.5 * 0.7 * h * len(text) + 0.4 * h)
+
+            placer.place(text, r, where, direction(R, r), "index", max_height=small)
+        # The neighbour's id along each run of quads glued to the same segment.
+        for a, b in runs_by_key(nbrs):
+            if nbrs[a] < 0:
+                continue
+            r = (a + b) // 2
+            if options.tick_every:
+                # Between two ticks so the texts do not collide.
+                r = min(max(a, r - (jr[r] % options.tick_every) + options.tick_every // 2), b)
+            text = "to " + segments[nbrs[a]].id
+
+            def where(rr, h, side=side):
+                p, u, L = side_frame(R, rr, side)
+                return p + u * (max(options.tick_length, hole_band) + gap + 0.5 * h)
+
+            span = max((b - a) // 4, 1)
+            placer.place(text, r, where, lambda rr: direction(R, rr), "neighbour",
+                         tries=[0, span, -span, 2 * span, -2 * span])
+    seg.labels = placer.placed
+    return len(placer.placed), placer.skipped
+
+
+def pack_segments(segments, options: FabricationOptions) -> int:
+    """Orient and place every segment on a sheet (:func:`ctubes.fabrication.nest.nest`); returns the sheet count."""
+    W, H, reserve = _usable(options)
+    places = nest([seg.outline for seg in segments], W, H, gap=options.spacing + options.kerf,
+                  rotation=options.rotation, chord_angles=[seg.chord_angle() for seg in segments],
+                  fit_angles=[seg.fit_angle for seg in segments])
+    for seg, pl in zip(segments, places, strict=True):
+        seg.angle = pl.angle
+        seg.offset = (options.margin + pl.offset[0], options.margin + reserve + pl.offset[1])
+        seg.sheet = pl.sheet
+    return 1 + max((s.sheet for s in segments), default=-1)
+
+
+def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: float) -> list[SheetDrawing]:
+    """Sheet drawings: placed outlines, holes, fold lines, labels, calibration square."""
+    sheets = [SheetDrawing(k, options.sheet_width, options.sheet_height) for k in range(num_sheets)]
+    for seg in segments:
+        sh = sheets[seg.sheet]
+        T = lambda P, seg=seg: transform(P, seg.angle, seg.offset)  # noqa: E731
+        sh.outlines.append(T(seg.outline))
+        sh.parts.append(seg.id)
+        sh.part_area += abs(polygon_area(seg.outline))
+        for x, y, r in seg.holes:
+            cx, cy = T(np.array([x, y]))
+            sh.circles.append((float(cx), float(cy), r))
+        sh.score += [T(P) for P in seg.folds]
+        sh.engrave += [T(P) for P in seg.engrave]
+        for lab in seg.labels:
+            x, y = T(np.array([lab.x, lab.y]))
+            sh.texts.append(Text(lab.text, float(x), float(y), float(np.degrees(lab.angle + seg.angle)), lab.height))
+    c = options.calibration_square
+    for sh in sheets:
+        m = options.margin
+        if c > 0:
+            sh.outlines.append(np.array([[m, m], [m + c, m], [m + c, m + c], [m, m + c]], dtype=float))
+            h = min(0.5 * c, options.label_height * 1.5)
+            note = (f"{c:g} {options.units} square | sheet {sh.index + 1}/{num_sheets} | scale {scale:.6g} "
+                    f"{options.units}/model unit")
+            sh.texts.append(Text(note, m + c + options.spacing + 0.5 * 0.7 * h * len(note), m + 0.5 * c, 0.0, h))
+    return sheets
 
 
 def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> FabricationResult:
@@ -25,7 +339,95 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
     Returns
     -------
     FabricationResult
+
+    Examples
+    --------
+    >>> import tempfile, ctubes
+    >>> X = ctubes.sample_spline(ctubes.sample_curve("circle", 12), 61, closed=True)
+    >>> tube = ctubes.build_tube(X, ctubes.regular_polygon(4, 0.2))
+    >>> res = fabricate(tube, FabricationOptions(scale=40, formats=("svg",)), tempfile.mkdtemp())
+    >>> res.strips, res.chains, res.sheets, sorted(res.files)
+    (4, 4, 1, ['svg'])
     """
     options = FabricationOptions() if options is None else options
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    raise NotImplementedError("fabricate: being written (issue 4)")
+    if not hasattr(tube, "vertices") or not hasattr(tube, "directrix"):
+        raise InvalidInputError(f"tube: expected a ctubes.Tube, received {type(tube).__name__}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = plan(tube, options)
+    segments, sheets, flat_chains = result.pop("segments"), result.pop("drawings"), result.pop("flat_chains")
+    res: FabricationResult = result.pop("result")
+    colors = {"cut": options.cut_color, "score": options.score_color, "engrave": options.engrave_color}
+    fmts = set(options.formats)
+    if "svg" in fmts:
+        from .svg import write_svg
+
+        res.files["svg"] = out / "strips.svg"
+        write_svg(res.files["svg"], sheets, options.units, colors, options.stroke_width, options.mm_per_unit)
+    if "dxf" in fmts:
+        from .dxf import write_dxf
+
+        res.files["dxf"] = out / "strips.dxf"
+        write_dxf(res.files["dxf"], sheets, options.units, colors, options.dxf_version)
+    if "pdf" in fmts:
+        from .pdf import write_pdf
+
+        res.files["pdf"] = out / "strips.pdf"
+        write_pdf(res.files["pdf"], sheets, colors, options.mm_per_unit)
+    if "png" in fmts:
+        from .pdf import write_png
+
+        res.files["png"] = out / "strips.png"
+        write_png(res.files["png"], sheets, colors, options.mm_per_unit, options.png_dpi)
+    if "obj" in fmts:
+        from .flatobj import strip_rulings_from_chain, write_flat_obj
+
+        flats, names, y = [], [], 0.0
+        for fc in flat_chains:
+            R = fc.rulings()
+            shift = np.array([-R[..., 0].min(), y - R[..., 1].min()])
+            y += float(np.ptp(R[..., 1])) * 1.05 + 1e-9
+            for s in sorted(set(fc.chain.strips)):
+                F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s) + shift
+                flats.append((fc.kind, s, F))
+        flats.sort(key=lambda t: (t[0] != "strip", t[1]))
+        names = [f"strip_{s}" if kind == "strip" else f"support_{s}" for kind, s, _ in flats]
+        res.files["obj"] = out / "strips_flat.obj"
+        write_flat_obj(res.files["obj"], [F for _, _, F in flats], names)
+    if "supports" in fmts:
+        res.files["supports"] = out / "supports.obj"
+        write_supports_obj(res.files["supports"], tube.directrix, tube.vertices, options.beam_width / res.scale,
+                           options.beam_height / res.scale)
+    del segments
+    return res
+
+
+def plan(tube, options: FabricationOptions) -> dict:
+    """Everything :func:`fabricate` computes before writing: chains, segments, sheet drawings, result.
+
+    Returns
+    -------
+    dict
+        ``flat_chains`` (list of FlatChain), ``segments`` (list of Segment), ``drawings``
+        (list of SheetDrawing) and ``result`` (FabricationResult without files).
+    """
+    scale = resolve_scale(tube, options)
+    flat_chains, shift, error = unroll_chains(tube, options)
+    segments, overlaps = segment_chains(flat_chains, options, scale)
+    placed, skipped = build_parts(segments, tube, options, scale)
+    num_sheets = pack_segments(segments, options)
+    drawings = draw_sheets(segments, num_sheets, options, scale)
+    warnings = []
+    if tube.closed_directrix and shift is None and options.chain_seams and error is not None:
+        warnings.append(f"closed directrix but the ends do not match (closure error {error:.3g} > "
+                        f"{options.closure_tolerance:g}): strips not chained across the seam")
+    if overlaps and not options.split_overlaps:
+        warnings.append(f"{len(overlaps)} self-overlap(s) in flat strips left unsplit (split_overlaps = false)")
+    if skipped:
+        warnings.append(f"{skipped} label(s) did not fit at min_label_height and were left out")
+    res = FabricationResult(strips=tube.num_strips, chains=sum(fc.kind == "strip" for fc in flat_chains),
+                            segments=len(segments), sheets=num_sheets,
+                            material_use=tuple(round(d.material_use, 6) for d in drawings), scale=scale,
+                            units=options.units, shift=shift, overlaps=overlaps, labels=placed,
+                            labels_skipped=skipped, warnings=warnings)
+    return {"flat_chains": flat_chains, "segments": segments, "drawings": drawings, "result": res}

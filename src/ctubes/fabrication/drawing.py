@@ -1,0 +1,91 @@
+"""Sheet drawings: the placed primitives every writer (SVG, DXF, PDF, PNG) draws.
+
+Layers are operations: ``cut`` (closed outlines, holes), ``score`` (dashed fold
+lines) and ``engrave`` (labels, ticks). Coordinates are drawing units with the
+origin at the sheet's lower-left corner, y up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+LAYERS = ("cut", "score", "engrave")
+
+
+@dataclass(frozen=True)
+class Text:
+    """Text centred at ``(x, y)``, rotated ``angle_deg`` counter-clockwise, em ``height``."""
+
+    text: str
+    x: float
+    y: float
+    angle_deg: float
+    height: float
+
+
+@dataclass
+class SheetDrawing:
+    """Everything on one sheet.
+
+    Attributes
+    ----------
+    width, height : float
+    outlines : list of (P, 2) arrays
+        Closed cut polygons (the last point is not repeated).
+    circles : list of (x, y, r)
+        Cut holes.
+    score : list of (k, 2) arrays
+        Open dashed fold polylines.
+    engrave : list of (k, 2) arrays
+        Open engraved polylines (ticks, calibration marks).
+    texts : list of Text
+    parts : list of str
+        Ids of the segments on this sheet.
+    part_area : float
+    """
+
+    index: int
+    width: float
+    height: float
+    outlines: list = field(default_factory=list)
+    circles: list = field(default_factory=list)
+    score: list = field(default_factory=list)
+    engrave: list = field(default_factory=list)
+    texts: list = field(default_factory=list)
+    parts: list = field(default_factory=list)
+    part_area: float = 0.0
+
+    @property
+    def material_use(self) -> float:
+        return self.part_area / (self.width * self.height)
+
+
+def upright(angle_deg: float) -> float:
+    """The same text direction turned so it never reads upside down: in (-90, 90].
+
+    >>> upright(180.0), upright(-120.0), upright(45.0)
+    (0.0, 60.0, 45.0)
+    """
+    a = (angle_deg + 180.0) % 360.0 - 180.0
+    if a > 90.0:
+        a -= 180.0
+    elif a <= -90.0:
+        a += 180.0
+    return float(a)
+
+
+def hex_to_rgb(color: str) -> tuple[int, int, int]:
+    """``#rrggbb`` to an integer triple."""
+    c = color.lstrip("#")
+    if len(c) == 3:
+        c = "".join(ch * 2 for ch in c)
+    return int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)
+
+
+def transform(points, angle: float, offset) -> np.ndarray:
+    """``R(angle) p + offset`` for ``points (..., 2)``."""
+    c, s = np.cos(angle), np.sin(angle)
+    p = np.asarray(points, dtype=float)
+    return np.stack([c * p[..., 0] - s * p[..., 1] + offset[0], s * p[..., 0] + c * p[..., 1] + offset[1]], axis=-1)

@@ -1,0 +1,160 @@
+"""Readable labels on the parts: segment ids, neighbour ids along glued edges and index ticks.
+
+Text boxes are modelled as ``CHAR_WIDTH * height`` per character by ``height``: a
+conservative box for a monospace font at that em size (SVG ``font-size``, the PDF's
+font size, DXF text scaled to it). A label is kept only if its whole box lies
+inside the part's strip, crosses no cut and keeps clear of stitching holes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import box_corners, box_inside
+
+#: Advance of one character over the text height (monospace fonts are about 0.6).
+CHAR_WIDTH = 0.7
+#: Each retry shrinks a label by this factor until it fits or reaches the smallest height.
+SHRINK = 0.8
+
+
+@dataclass(frozen=True)
+class Label:
+    """Engraved text, centred at ``(x, y)``, baseline along ``angle`` (radians)."""
+
+    text: str
+    x: float
+    y: float
+    angle: float
+    height: float
+    kind: str = "id"  # id | neighbour | index
+
+    def box(self) -> np.ndarray:
+        """(4, 2) corners of the text's box."""
+        return box_corners((self.x, self.y), self.angle, CHAR_WIDTH * self.height * len(self.text), self.height)
+
+
+def chain_name(k: int) -> str:
+    """Letters for chain ``k``: A ... Z, AA, AB ...
+
+    >>> [chain_name(k) for k in (0, 25, 26, 27)]
+    ['A', 'Z', 'AA', 'AB']
+    """
+    name = ""
+    k += 1
+    while k > 0:
+        k, r = divmod(k - 1, 26)
+        name = chr(65 + r) + name
+    return name
+
+
+def _window(rulings, s, r: int, half: float):
+    """Polygon of the rulings around ruling ``r`` reaching ``half`` along the mid-line each way."""
+    n = len(rulings) - 1
+    lo = int(np.searchsorted(s, s[r] - half, side="right")) - 1
+    hi = int(np.searchsorted(s, s[r] + half, side="left"))
+    lo, hi = max(lo, 0), min(hi, n)
+    if hi <= lo:
+        hi = min(lo + 1, n)
+        lo = max(hi - 1, 0)
+    A, B = rulings[lo:hi + 1, 0], rulings[lo:hi + 1, 1]
+    return np.concatenate([B, A[::-1]])
+
+
+def _clear_of_holes(corners, holes, clearance: float) -> bool:
+    if not len(holes):
+        return True
+    c = corners.mean(axis=0)
+    u = corners[1] - corners[0]
+    v = corners[3] - corners[0]
+    hw, hh = 0.5 * np.hypot(*u), 0.5 * np.hypot(*v)
+    u, v = u / max(2 * hw, 1e-300), v / max(2 * hh, 1e-300)
+    h = np.asarray(holes)
+    d = h[:, :2] - c
+    du = np.clip(np.abs(d @ u) - hw, 0, None)
+    dv = np.clip(np.abs(d @ v) - hh, 0, None)
+    return bool(np.all(np.hypot(du, dv) > h[:, 2] + clearance))
+
+
+class LabelPlacer:
+    """Fits labels into one segment.
+
+    Parameters
+    ----------
+    rulings : (n + 1, 2, 2) float array
+        The segment's flat rulings.
+    holes : (H, 3) float array
+        Stitching holes ``(x, y, radius)``; labels keep clear of them.
+    max_height, min_height : float
+    """
+
+    def __init__(self, rulings, holes, max_height: float, min_height: float):
+        self.R = np.asarray(rulings, dtype=float)
+        m = self.R.mean(axis=1)
+        self.s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(m, axis=0), axis=1))])
+        self.holes = np.asarray(holes, dtype=float).reshape(-1, 3)
+        self.max_height, self.min_height = max_height, min_height
+        self.placed: list[Label] = []
+        self.skipped = 0
+
+    def fits(self, label: Label, r: int) -> bool:
+        corners = label.box()
+        half = 0.5 * np.hypot(CHAR_WIDTH * label.height * len(label.text), label.height) + label.height
+        poly = _window(self.R, self.s, r, half)
+        return box_inside(corners, poly) and _clear_of_holes(corners, self.holes, 0.25 * label.height)
+
+    def place(self, text: str, r: int, where, angle: float, kind: str, max_height: float | None = None,
+              tries=(0,)) -> Label | None:
+        """Place ``text`` near ruling ``r``, at ``where(r, height) -> (x, y)``, largest height that fits.
+
+        ``tries`` are ruling offsets from ``r`` to try in turn.
+        """
+        h = self.max_height if max_height is None else max_height
+        n = len(self.R) - 1
+        while h >= self.min_height * (1 - 1e-9):
+            for dr in tries:
+                rr = r + dr
+                if not 0 <= rr <= n:
+                    continue
+                x, y = where(rr, h)
+                lab = Label(text, float(x), float(y), float(angle if not callable(angle) else angle(rr)), h, kind)
+                if self.fits(lab, rr) and not self._collides(lab):
+                    self.placed.append(lab)
+                    return lab
+            h *= SHRINK
+        self.skipped += 1
+        return None
+
+    def _collides(self, lab: Label) -> bool:
+        from .geometry import triangles_overlap
+
+        b = lab.box()
+        tb = np.array([[b[0], b[1], b[2]], [b[0], b[2], b[3]]])
+        for other in self.placed[-8:]:
+            if abs(other.x - lab.x) + abs(other.y - lab.y) > 2 * (len(other.text) + len(lab.text)) * max(
+                    other.height, lab.height):
+                continue
+            o = other.box()
+            to = np.array([[o[0], o[1], o[2]], [o[0], o[2], o[3]]])
+            if triangles_overlap(np.repeat(tb, 2, axis=0), np.tile(to, (2, 1, 1))).any():
+                return True
+        return False
+
+
+def direction(rulings, r: int) -> float:
+    """Angle of the mid-line at ruling ``r``."""
+    m = rulings.mean(axis=1)
+    a, b = max(r - 1, 0), min(r + 1, len(m) - 1)
+    d = m[b] - m[a]
+    return float(np.arctan2(d[1], d[0]))
+
+
+def side_frame(rulings, r: int, side: int):
+    """Point on ``side`` at ruling ``r``, unit vector into the part along the ruling, ruling length."""
+    p = rulings[r, side]
+    q = rulings[r, 1 - side]
+    d = q - p
+    L = float(np.hypot(*d))
+    return p, d / max(L, 1e-300), L

@@ -1,0 +1,158 @@
+"""Nesting parts on sheets: bottom-left placement of conservative raster masks.
+
+Each part, in each allowed orientation, is rasterized onto a grid of cells and
+grown by half the part spacing (plus a cell, for safety); two parts whose grown
+masks share no cell are at least ``gap`` apart, so parts never overlap. Where a
+mask fits on a sheet follows for every position at once from one correlation
+(FFT) with the sheet's occupancy. Curved strips nest into each other's bends,
+which bounding boxes cannot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.path import Path
+from scipy.ndimage import binary_dilation
+from scipy.signal import fftconvolve
+
+from ..errors import CTubeError
+from .drawing import transform
+from .geometry import min_area_angle
+
+
+@dataclass(frozen=True)
+class Placed:
+    """A part on ``sheet``: sheet point = ``R(angle) p + offset`` (usable-area coordinates)."""
+
+    sheet: int
+    angle: float
+    offset: tuple
+
+
+def part_mask(outline, angle: float, cell: float, grow: int):
+    """Cells covered by ``outline`` rotated by ``angle``, grown by ``grow`` cells.
+
+    Returns
+    -------
+    mask : (kx, ky) bool array
+    lo : (2,) float array
+        Position of the mask's corner in the rotated part's coordinates.
+    """
+    P = transform(outline, angle, (0.0, 0.0))
+    lo = P.min(axis=0) - grow * cell
+    hi = P.max(axis=0) + grow * cell
+    shape = np.maximum(np.ceil((hi - lo) / cell).astype(int), 1)
+    xs = lo[0] + (np.arange(shape[0]) + 0.5) * cell
+    ys = lo[1] + (np.arange(shape[1]) + 0.5) * cell
+    cx, cy = np.meshgrid(xs, ys, indexing="ij")
+    inside = Path(P).contains_points(np.c_[cx.ravel(), cy.ravel()]).reshape(shape)
+    # Thin parts may pass between cell centres: mark the cells of points sampled along the boundary too.
+    seg = np.roll(P, -1, axis=0) - P
+    steps = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / (0.5 * cell)).astype(int), 1)
+    t = np.concatenate([np.arange(k) / k for k in steps])
+    base = np.repeat(P, steps, axis=0) + t[:, None] * np.repeat(seg, steps, axis=0)
+    idx = np.clip(((base - lo) / cell).astype(int), 0, shape - 1)
+    inside[idx[:, 0], idx[:, 1]] = True
+    if grow > 0:
+        inside = binary_dilation(inside, structure=np.ones((3, 3), bool), iterations=grow)
+    return inside, lo
+
+
+def default_cell(width: float, height: float) -> float:
+    """Grid cell of :func:`nest` for a usable area."""
+    return min(width, height) / 120.0
+
+
+def grow_cells(gap: float, cell: float) -> int:
+    """Cells a mask grows by so that disjoint masks keep ``gap`` apart."""
+    return int(np.ceil(0.5 * gap / cell)) + 1
+
+
+def nest(outlines, width: float, height: float, gap: float, rotation: str = "free", chord_angles=None,
+         fit_angles=None, cell: float | None = None) -> list[Placed]:
+    """Place every outline on as few ``width x height`` sheets as the greedy order allows.
+
+    Parameters
+    ----------
+    outlines : list of (P, 2) float arrays
+    width, height : float
+        Usable area of a sheet.
+    gap : float
+        Smallest distance between two parts.
+    rotation : {"free", "grain"}
+        ``free`` tries the part's smallest-rectangle orientation turned by 0, 90, 180 and
+        270 degrees; ``grain`` only its chord direction (``chord_angles``) and its reverse.
+    chord_angles : list of float, optional
+    fit_angles : list of float or None, optional
+        Per part, an angle ``a`` known to fit (``rotate(P, -a)`` within the area), tried as well (free rotation).
+    cell : float, optional
+        Grid cell size; default ``min(width, height) / 200``.
+
+    Returns
+    -------
+    list of Placed, in the input order
+
+    Examples
+    --------
+    >>> sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], dtype=float)
+    >>> out = nest([sq, sq, sq], 25, 12, gap=1)
+    >>> [p.sheet for p in out]
+    [0, 0, 1]
+    """
+    c = default_cell(width, height) if cell is None else float(cell)
+    grow = grow_cells(gap, c)
+    gx, gy = int(np.floor(width / c)), int(np.floor(height / c))
+    sheets: list[np.ndarray] = []
+    order = sorted(range(len(outlines)), key=lambda k: -_area(outlines[k]))
+    out: list[Placed | None] = [None] * len(outlines)
+    for k in order:
+        P = np.asarray(outlines[k], dtype=float)
+        if rotation == "grain":
+            a0 = 0.0 if chord_angles is None else float(chord_angles[k])
+            candidates = [-a0, -a0 + np.pi]
+        else:
+            a0 = min_area_angle(P)
+            candidates = [-a0 + q * np.pi / 2 for q in range(4)]
+            if fit_angles is not None and fit_angles[k] is not None:
+                candidates += [-fit_angles[k], -fit_angles[k] + np.pi]
+        masks = []
+        for ang in candidates:
+            m, lo = part_mask(P, ang, c, grow)
+            if m.shape[0] <= gx and m.shape[1] <= gy:
+                masks.append((ang, m, lo))
+        if not masks:
+            raise CTubeError(f"nest: part {k} does not fit a {width:.4g} x {height:.4g} area in any allowed "
+                             "orientation")
+        placed = None
+        for s in range(len(sheets) + 1):
+            if s == len(sheets):
+                sheets.append(np.zeros((gx, gy), dtype=np.float32))
+            G = sheets[s]
+            best = None
+            free = G.size - float(G.sum())
+            for ang, m, lo in masks:
+                if m.sum() > free:
+                    continue
+                hits = fftconvolve(G, m[::-1, ::-1].astype(np.float32), mode="valid")
+                ok = np.argwhere(hits < 0.5)
+                if not len(ok):
+                    continue
+                # Bottom-left: lowest top edge first, then leftmost.
+                score = (ok[:, 1] + m.shape[1]) * (gx + 1) + ok[:, 0]
+                i = int(np.argmin(score))
+                if best is None or score[i] < best[0]:
+                    best = (score[i], ok[i], ang, m, lo)
+            if best is not None:
+                _, (ix, iy), ang, m, lo = best
+                G[ix:ix + m.shape[0], iy:iy + m.shape[1]] += m
+                placed = Placed(s, float(ang), (float(ix * c - lo[0]), float(iy * c - lo[1])))
+                break
+        out[k] = placed
+    return out  # type: ignore[return-value]
+
+
+def _area(P) -> float:
+    p = np.asarray(P, dtype=float)
+    return abs(float(0.5 * (np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1)))))

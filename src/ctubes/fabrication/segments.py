@@ -1,0 +1,185 @@
+"""Splitting flat chains into segments that fit a sheet, at quad boundaries."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import CTubeError
+from .geometry import convex_hull, extents, hull_angles
+
+#: Extra orientations tried (besides the hull's edge directions) when rotation is free.
+_FREE_ANGLES = np.radians(np.arange(0.0, 180.0, 7.5))
+
+
+class SheetTooSmallError(CTubeError):
+    """A single quad of a strip does not fit on the sheet."""
+
+
+@dataclass
+class Segment:
+    """One part to cut: quads ``[q0, q1)`` of a flat chain, and what is drawn on it.
+
+    Coordinates are in drawing units, in the chain's flat frame; ``angle`` and
+    ``offset`` place the part on sheet ``sheet`` (``p_sheet = R(angle) p + offset``).
+    """
+
+    id: str
+    chain: int
+    kind: str
+    q0: int
+    q1: int
+    quad_strip: np.ndarray
+    quad_j: np.ndarray
+    rulings: np.ndarray  # (n + 1, 2, 2)
+    outline: np.ndarray | None = None  # (P, 2) closed cut polygon, counter-clockwise
+    body: np.ndarray | None = None  # (P, 2) the strip itself, without tabs or offsets
+    holes: list = field(default_factory=list)  # (x, y, radius)
+    folds: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) score lines
+    engrave: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) engraved lines (ticks)
+    labels: list = field(default_factory=list)  # Label
+    neighbours: dict = field(default_factory=dict)  # side (0: A, 1: B) -> (n,) array of neighbour ids
+    fit_angle: float | None = None  # an orientation known to fit the sheet, see fit_angle()
+    angle: float = 0.0
+    offset: tuple = (0.0, 0.0)
+    sheet: int = -1
+
+    @property
+    def num_quads(self) -> int:
+        return self.q1 - self.q0
+
+    def area(self) -> float:
+        from .geometry import polygon_area
+
+        return abs(polygon_area(self.outline if self.outline is not None else self.body))
+
+    def chord_angle(self) -> float:
+        """Direction from the first ruling's midpoint to the last one's."""
+        m = self.rulings.mean(axis=1)
+        d = m[-1] - m[0]
+        if np.hypot(*d) < 1e-12:
+            d = m[len(m) // 2] - m[0]
+        return float(np.arctan2(d[1], d[0]))
+
+
+def fit_angle(points, width: float, height: float, rotation: str = "free", chord_angle: float = 0.0):
+    """An orientation that fits ``points`` into a ``width x height`` box, or None.
+
+    Parameters
+    ----------
+    points : (K, 2) float array
+    width, height : float
+    rotation : {"free", "grain"}
+        ``grain`` only tries ``chord_angle`` (and its 180-degree turn, which has the same extent).
+    chord_angle : float
+        The strip's own direction, radians.
+
+    Returns
+    -------
+    float or None
+        ``a`` such that ``rotate(points, -a)`` fits (x within width, y within height).
+
+    Examples
+    --------
+    >>> pts = np.array([[0, 0], [10, 10], [9, 11], [-1, 1]], dtype=float)
+    >>> fit_angle(pts, 15, 2) is not None, fit_angle(pts, 12, 12, "grain", 0.0) is not None
+    (True, True)
+    >>> fit_angle(pts, 10, 2, "grain", 0.0) is None
+    True
+    """
+    hull = convex_hull(points)
+    if rotation == "grain":
+        candidates = np.array([chord_angle])
+    else:
+        base = hull_angles(hull)
+        candidates = np.concatenate([base, base + np.pi / 2, _FREE_ANGLES])
+    w, h = extents(hull, candidates)
+    slack = np.minimum(width - w, height - h)
+    ok = (w <= width) & (h <= height)
+    if not ok.any():
+        return None
+    return float(candidates[np.argmax(np.where(ok, slack, -np.inf))])
+
+
+def ruling_arclength(rulings) -> np.ndarray:
+    """Cumulative length of the strip's mid-line at each ruling: ``(R,)``."""
+    m = np.asarray(rulings).mean(axis=1)
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(m, axis=0), axis=1))])
+
+
+def split_chain(rulings, width: float, height: float, *, rotation: str = "free", max_length: float = 0.0,
+                first_partner=None, pad: float = 0.0, balance: bool = True) -> list[tuple[int, int]]:
+    """Cut positions along a flat chain so that every segment fits the sheet.
+
+    Parameters
+    ----------
+    rulings : (Q + 1, 2, 2) float array
+        Flat rulings of the chain in drawing units.
+    width, height : float
+        Usable sheet area.
+    rotation : {"free", "grain"}
+    max_length : float
+        Longest mid-line length of a segment; 0 for no limit.
+    first_partner : (Q,) int array, optional
+        From :func:`ctubes.fabrication.overlap.first_partner`; segments never hold both quads of an
+        overlapping pair.
+    pad : float
+        Room kept around each segment (tabs, offsets), subtracted from both sheet sizes twice.
+    balance : bool
+        Once the smallest count is known, move the cuts to even out segment lengths where they still fit.
+
+    Returns
+    -------
+    list of (q0, q1)
+        Quad ranges covering ``0..Q`` in order.
+
+    Examples
+    --------
+    >>> x = np.linspace(0, 100, 101)
+    >>> R = np.stack([np.c_[x, 0 * x], np.c_[x, 0 * x + 5]], axis=1)
+    >>> split_chain(R, 30, 10)
+    [(0, 25), (25, 50), (50, 75), (75, 100)]
+    """
+    R = np.asarray(rulings, dtype=float)
+    Q = len(R) - 1
+    W, H = width - 2 * pad, height - 2 * pad
+    if W <= 0 or H <= 0:
+        raise SheetTooSmallError(f"sheet: usable area {width} x {height} leaves nothing after a pad of {pad}")
+    s = ruling_arclength(R)
+    partner = np.full(Q, Q + 1) if first_partner is None else np.asarray(first_partner)
+    m = R.mean(axis=1)
+
+    def ok(q0, q1):
+        if max_length > 0 and s[q1] - s[q0] > max_length * (1 + 1e-12) and q1 - q0 > 1:
+            return False
+        if q1 - q0 > 1 and partner[q0:q1].min() < q1:
+            return False
+        pts = R[q0:q1 + 1].reshape(-1, 2)
+        d = m[q1] - m[q0]
+        return fit_angle(pts, W, H, rotation, float(np.arctan2(d[1], d[0]))) is not None
+
+    cuts = [0]
+    while cuts[-1] < Q:
+        q0 = cuts[-1]
+        if not ok(q0, q0 + 1):
+            raise SheetTooSmallError(f"sheet: quad {q0} of the strip does not fit on a {width} x {height} area "
+                                     f"(pad {pad}); enlarge the sheet or reduce the scale")
+        lo, hi = q0 + 1, Q
+        if ok(q0, hi):
+            lo = hi
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if ok(q0, mid):
+                lo = mid
+            else:
+                hi = mid - 1
+        cuts.append(lo)
+    n = len(cuts) - 1
+    if balance and n > 1:
+        target = s[-1] * np.arange(n + 1) / n
+        even = np.unique(np.clip(np.searchsorted(s, target), 0, Q))
+        even[0], even[-1] = 0, Q
+        if len(even) == n + 1 and all(ok(a, b) for a, b in zip(even[:-1], even[1:], strict=True)):
+            cuts = [int(c) for c in even]
+    return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]

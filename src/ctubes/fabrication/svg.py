@@ -1,0 +1,82 @@
+"""SVG output with the standard library: one layer (group) per operation, sizes in real units."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+from ..io.atomic import atomic_write_bytes
+from .drawing import LAYERS, upright
+
+SVG_NS = "http://www.w3.org/2000/svg"
+INKSCAPE_NS = "http://www.inkscape.org/namespaces/inkscape"
+#: Rendered advance per character over the font size, forced with ``textLength`` so the text stays inside the
+#: label box that :mod:`ctubes.fabrication.labels` checked (``CHAR_WIDTH`` per character).
+TEXT_ADVANCE = 0.6
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4f}".rstrip("0").rstrip(".")
+
+
+def svg_document(sheets, units: str, colors: dict, stroke_width_mm: float, mm_per_unit: float,
+                 gap: float = 20.0) -> bytes:
+    """SVG bytes of ``sheets`` (SheetDrawing) stacked top to bottom, ``gap`` apart.
+
+    ``width``/``height`` carry the unit (``mm`` or ``in``) and the ``viewBox`` is in the
+    same unit, so one user unit is one millimetre (or inch). Layers are top-level
+    groups ``cut``, ``score``, ``engrave`` (Inkscape layers too) with their own stroke
+    colour and hairline width; sheet borders go in a separate ``sheet`` group.
+    """
+    ET.register_namespace("", SVG_NS)
+    ET.register_namespace("inkscape", INKSCAPE_NS)
+    W = max(s.width for s in sheets)
+    offsets, y = [], 0.0
+    for s in sheets:
+        offsets.append(y)
+        y += s.height + gap
+    H = y - gap
+    root = ET.Element(f"{{{SVG_NS}}}svg", {"width": f"{_fmt(W)}{units}", "height": f"{_fmt(H)}{units}",
+                                            "viewBox": f"0 0 {_fmt(W)} {_fmt(H)}", "version": "1.1"})
+    ET.SubElement(root, f"{{{SVG_NS}}}title").text = "ctubes fabrication layout"
+    sw = _fmt(stroke_width_mm / mm_per_unit)
+    groups = {}
+    for name in ("sheet",) + LAYERS:
+        attrs = {"id": name, f"{{{INKSCAPE_NS}}}groupmode": "layer", f"{{{INKSCAPE_NS}}}label": name,
+                 "fill": "none", "stroke": colors.get(name, "#cccccc"), "stroke-width": sw}
+        if name == "score":
+            attrs["stroke-dasharray"] = f"{_fmt(2.0 / mm_per_unit)} {_fmt(1.5 / mm_per_unit)}"
+        groups[name] = ET.SubElement(root, f"{{{SVG_NS}}}g", attrs)
+
+    for s, top in zip(sheets, offsets, strict=True):
+        def Y(v, s=s, top=top):
+            return top + s.height - v
+
+        def path(P, closed, s=s, top=top):
+            d = "M " + " L ".join(f"{_fmt(x)} {_fmt(Y(y))}" for x, y in P)
+            return d + (" Z" if closed else "")
+
+        ET.SubElement(groups["sheet"], f"{{{SVG_NS}}}rect", {
+            "id": f"sheet{s.index + 1}", "x": "0", "y": _fmt(top), "width": _fmt(s.width), "height": _fmt(s.height)})
+        for k, P in enumerate(s.outlines):
+            ET.SubElement(groups["cut"], f"{{{SVG_NS}}}path", {"d": path(P, True), "id": f"s{s.index + 1}-cut{k}"})
+        for x, y_, r in s.circles:
+            ET.SubElement(groups["cut"], f"{{{SVG_NS}}}circle", {"cx": _fmt(x), "cy": _fmt(Y(y_)), "r": _fmt(r)})
+        for P in s.score:
+            ET.SubElement(groups["score"], f"{{{SVG_NS}}}path", {"d": path(P, False)})
+        for P in s.engrave:
+            ET.SubElement(groups["engrave"], f"{{{SVG_NS}}}path", {"d": path(P, False)})
+        for t in s.texts:
+            a = upright(t.angle_deg)
+            x, y_ = _fmt(t.x), _fmt(Y(t.y))
+            el = ET.SubElement(groups["engrave"], f"{{{SVG_NS}}}text", {
+                "x": x, "y": y_, "font-size": _fmt(t.height), "font-family": "monospace",
+                "text-anchor": "middle", "dominant-baseline": "central", "stroke": "none",
+                "fill": colors["engrave"], "transform": f"rotate({_fmt(-a)} {x} {y_})",
+                "textLength": _fmt(TEXT_ADVANCE * t.height * len(t.text)), "lengthAdjust": "spacingAndGlyphs"})
+            el.text = t.text
+    return ET.tostring(root, xml_declaration=True, encoding="utf-8")
+
+
+def write_svg(path, sheets, units: str, colors: dict, stroke_width_mm: float, mm_per_unit: float) -> None:
+    """Write :func:`svg_document` atomically."""
+    atomic_write_bytes(path, svg_document(sheets, units, colors, stroke_width_mm, mm_per_unit))

@@ -1,0 +1,133 @@
+"""Glue tabs and stitching holes along the glued edges of a segment."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import points_in_polygon, segments_cross
+
+
+def tab_carriers(quad_strip, quad_j, side: int, num_strips: int, N: int, closed_generatrix: bool,
+                 tab_quads: int, tab_side: str) -> np.ndarray:
+    """Which quads carry a tab on ``side`` (0: side A = gluing curve ``s``, 1: side B = curve ``s + 1``).
+
+    ``one_sided`` puts every tab on side B (so each glued edge has tabs on exactly one part);
+    ``alternate`` switches part every ``tab_quads`` quads along the gluing curve, the same way
+    on both parts so that the tabs of one meet the plain edge of the other.
+
+    Returns
+    -------
+    (n,) bool array
+    """
+    s = np.asarray(quad_strip)
+    glued = np.ones(len(s), dtype=bool) if closed_generatrix else (s > 0 if side == 0 else s + 1 < num_strips)
+    if tab_side == "one_sided":
+        return glued & (side == 1)
+    group = np.asarray(quad_j) // tab_quads
+    # Gluing curve g: even groups on strip g - 1's side B, odd groups on strip g's side A.
+    return glued & ((group % 2 == 0) if side == 1 else (group % 2 == 1))
+
+
+def runs(mask) -> list[tuple[int, int]]:
+    """Maximal runs ``[a, b)`` of True in a 1-D bool array.
+
+    >>> runs(np.array([0, 1, 1, 0, 1], dtype=bool))
+    [(1, 3), (4, 5)]
+    """
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    d = np.diff(m.astype(int))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def tab_polygon(base, inward, width: float, angle_deg: float):
+    """Outer corners of a trapezoidal tab on the polyline ``base (k, 2)``.
+
+    Returns ``(o0, o1)``, the corners next to ``base[0]`` and ``base[-1]``, or None when the
+    edge is too short for the slanted ends.
+    """
+    c = base[-1] - base[0]
+    L = float(np.hypot(*c))
+    if L <= 1e-12:
+        return None
+    t = c / L
+    n = np.array([t[1], -t[0]])
+    if np.dot(n, inward) > 0:
+        n = -n
+    inset = width / np.tan(np.radians(angle_deg))
+    if 2 * inset >= 0.9 * L:
+        return None
+    # The tab's outer edge sits ``width`` beyond the farthest outward bulge of the base.
+    bulge = max(float(np.max((base - base[0]) @ n)), 0.0)
+    o0 = base[0] + (width + bulge) * n + (inset + bulge / np.tan(np.radians(angle_deg))) * t
+    o1 = base[-1] + (width + bulge) * n - (inset + bulge / np.tan(np.radians(angle_deg))) * t
+    if np.dot(o1 - o0, t) <= 0:
+        return None
+    return o0, o1
+
+
+def tab_is_clear(base, o0, o1, body, others) -> bool:
+    """A tab with corners ``o0, o1`` on ``base`` crosses neither the body nor another tab."""
+    path = np.array([base[0], o0, o1, base[-1]])
+    p0, p1 = path[:-1], path[1:]
+    if points_in_polygon(np.array([o0, o1, 0.5 * (o0 + o1)]), body).any():
+        return False
+    a, b = body, np.roll(body, -1, axis=0)
+    # Only body edges near the tab can cross it.
+    lo, hi = path.min(axis=0), path.max(axis=0)
+    near = ~((np.maximum(a, b) < lo).any(axis=1) | (np.minimum(a, b) > hi).any(axis=1))
+    a, b = a[near], b[near]
+    # Only the base's own end points may touch the body.
+    size = max(float(np.ptp(body, axis=0).max()), 1e-300)
+    for poly in others:
+        if points_in_polygon(path, poly).any() or points_in_polygon(poly, np.r_[path, base[::-1][1:-1]]).any():
+            return False
+        q = np.asarray(poly)
+        if segments_cross(p0, p1, q, np.roll(q, -1, axis=0), eps=1e-9 * size).any():
+            return False
+    return True
+
+
+def hole_positions(side_points, arc_start: float, arc_step, spacing: float, inset: float, inward,
+                   margin: float) -> np.ndarray:
+    """Stitching holes along a segment side at gluing-curve arc lengths ``spacing * (m + 1/2)``.
+
+    Both parts glued along a gluing curve measure its length from the tube's start, so their
+    holes land on the same 3D points.
+
+    Parameters
+    ----------
+    side_points : (n + 1, 2) float array
+        Flat side polyline.
+    arc_start : (n,) float array
+        3D arc length (drawing units) of the gluing curve at each edge's start.
+    arc_step : (n,) float array
+        Length of each edge.
+    spacing, inset : float
+    inward : (n + 1, 2) float array
+        Unit vectors into the part at each side point.
+    margin : float
+        Holes closer than this to either end of the segment (along the side) are dropped.
+
+    Returns
+    -------
+    (H, 2) float array
+    """
+    out = []
+    local = np.concatenate([[0.0], np.cumsum(arc_step)])
+    total = local[-1]
+    for k in range(len(arc_step)):
+        a, L = arc_start[k], arc_step[k]
+        m0 = int(np.ceil(a / spacing - 0.5))
+        for m in range(m0, m0 + int(L / spacing) + 2):
+            pos = spacing * (m + 0.5)
+            if not (a <= pos < a + L):
+                continue
+            f = (pos - a) / L
+            s_local = local[k] + f * L
+            if s_local < margin or s_local > total - margin:
+                continue
+            p = (1 - f) * side_points[k] + f * side_points[k + 1]
+            u = (1 - f) * inward[k] + f * inward[k + 1]
+            u = u / max(np.hypot(*u), 1e-300)
+            out.append(p + inset * u)
+    return np.array(out).reshape(-1, 2)
