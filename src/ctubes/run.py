@@ -326,7 +326,7 @@ def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
 
 
 def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None,
-               render_size=(900, 700)) -> RunOutcome:
+               render_size=(900, 700), fabrication: bool = True) -> RunOutcome:
     """Optimize every stage of ``design`` and write the outputs.
 
     Parameters
@@ -340,6 +340,8 @@ def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, s
         No progress output.
     render_size : (int, int)
         Pixels of ``render.png`` and ``render_initial.png``.
+    fabrication : bool
+        False skips the fabrication files whatever the design says.
 
     Returns
     -------
@@ -365,7 +367,7 @@ def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, s
     try:
         result = write_outputs(design, params, records, out_dir, log=log, status=status, message=message,
                                initial_params=build.tube_params(design, initial=True), started=started,
-                               render_size=render_size)
+                               render_size=render_size, fabrication=fabrication)
     except CTubeError as exc:
         msg = f"the optimized tube could not be built: {exc}; last state saved in {out_dir / 'design.lock.toml'}"
         return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, {}, msg)

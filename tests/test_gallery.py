@@ -1,0 +1,73 @@
+"""Every built-in design runs end to end (few iterations) and matches the golden values kept beside the test.
+
+Regenerate the golden files after an intended change with
+``CTUBES_UPDATE_GOLDEN=1 pytest tests/test_gallery.py``; full-size runs are in
+``benchmarks/gallery.py`` and in the ``slow`` tests below.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from ctubes.design import gallery, load_design
+from ctubes.run import run_design
+
+GOLDEN = Path(__file__).parent / "golden" / "gallery"
+UPDATE = os.environ.get("CTUBES_UPDATE_GOLDEN") == "1"
+QUICK_ITERATIONS = 4
+METRICS = ("objective", "closure_error", "defect_angle_deg", "min_gluing_edge_length", "strips", "M", "N")
+
+
+def summary(result: dict) -> dict:
+    return {
+        **{k: result.get(k) for k in METRICS},
+        "stages": [{"name": s["name"], "variables": s["variables"], "iterations": s["iterations"],
+                    "terms": s["terms"]} for s in result["stages"]],
+    }
+
+
+def close(a, b, path="") -> None:
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for n, (x, y) in enumerate(zip(a, b, strict=True)):
+            close(x, y, f"{path}[{n}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        # few L-BFGS steps are deterministic on one machine; allow for BLAS differences elsewhere
+        assert math.isclose(a, b, rel_tol=1e-5, abs_tol=1e-10), f"{path}: {a} != golden {b}"
+    else:
+        assert a == b, f"{path}: {a!r} != golden {b!r}"
+
+
+@pytest.mark.parametrize("name", gallery.names())
+def test_gallery_design_runs(name, tmp_path):
+    design = load_design(name, max_iterations=QUICK_ITERATIONS)
+    outcome = run_design(design, tmp_path / name, quiet=True, render_size=(160, 120), fabrication=False)
+    assert outcome.exit_code == 0, outcome.message
+    result = outcome.result
+    assert result["max_quad_nonplanarity"] < 1e-10  # exact developability, whatever the design
+    assert (tmp_path / name / "tube.obj").is_file() and (tmp_path / name / "render.png").is_file()
+    got = summary(result)
+    path = GOLDEN / f"{name}.json"
+    if UPDATE or not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(got, indent=2) + "\n")
+        if not UPDATE:
+            pytest.fail(f"golden file {path} was missing and has been written; check it in")
+    close(got, json.loads(path.read_text()))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", gallery.names())
+def test_gallery_design_full_size(name, tmp_path):
+    outcome = run_design(load_design(name), tmp_path / name, quiet=True)
+    assert outcome.exit_code == 0, outcome.message
+    assert outcome.result["max_quad_nonplanarity"] < 1e-10
