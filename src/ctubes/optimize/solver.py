@@ -273,8 +273,9 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         objective=f_best, terms=problem.name_values(values), history=history,
         eval_ms=1e3 * state["eval_time"] / max(evals, 1), nonfinite_evaluations=state["nonfinite"], stage=stage.name)
     if ckpt_path is not None:
-        _checkpoint(ckpt_path, problem, initial, x_best, state["k"], result.evaluations, f_best, history,
-                    done=result.summary())
+        # an interrupted run stays resumable; a finished one is returned as it is on resume
+        done = None if status == "interrupted" else result.summary()
+        _checkpoint(ckpt_path, problem, initial, x_best, state["k"], result.evaluations, f_best, history, done=done)
     return result
 
 
