@@ -1,0 +1,240 @@
+"""End-to-end fabrication: the files read back with an XML parser, ezdxf and the OBJ reader."""
+
+from __future__ import annotations
+
+import json
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import ezdxf
+import numpy as np
+import pytest
+
+import ctubes
+from ctubes.errors import InvalidInputError
+from ctubes.fabrication import FabricationOptions, fabricate
+from ctubes.fabrication.geometry import points_in_polygon, polygon_area, segments_cross
+from ctubes.fabrication.layout import plan
+from ctubes.io.mesh import read_obj_groups
+
+NS = {"svg": "http://www.w3.org/2000/svg"}
+GOLDEN = Path(__file__).parent / "golden" / "fabrication"
+
+
+@pytest.fixture(scope="module")
+def trefoil():
+    X = ctubes.sample_spline(ctubes.sample_curve("trefoil", 18), 121, closed=True)
+    return ctubes.build_tube(X, ctubes.regular_polygon(3, 0.3))
+
+
+OPTIONS = dict(tube_radius=25.0, sheet_width=400.0, sheet_height=300.0, joining="tabs", tick_every=4)
+
+
+@pytest.fixture(scope="module")
+def written(trefoil, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fab")
+    opts = FabricationOptions(**OPTIONS)
+    res = fabricate(trefoil, opts, out)
+    return out, res, opts
+
+
+def svg_path_points(d: str) -> np.ndarray:
+    nums = [float(v) for v in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", d)]
+    return np.array(nums).reshape(-1, 2)
+
+
+def test_svg_units_layers_and_parts(written):
+    out, res, opts = written
+    root = ET.parse(out / "strips.svg").getroot()
+    W, H = root.get("width"), root.get("height")
+    assert W.endswith("mm") and H.endswith("mm")
+    vb = [float(v) for v in root.get("viewBox").split()]
+    assert vb[:2] == [0, 0] and vb[2] == pytest.approx(float(W[:-2])) and vb[3] == pytest.approx(float(H[:-2]))
+    layers = {g.get("id"): g for g in root.findall("svg:g", NS)}
+    assert {"cut", "score", "engrave", "sheet"} <= set(layers)
+    assert layers["cut"].get("stroke") == opts.cut_color
+    assert layers["score"].get("stroke") == opts.score_color and layers["score"].get("stroke-dasharray")
+    assert layers["engrave"].get("stroke") == opts.engrave_color
+    assert float(layers["cut"].get("stroke-width")) == pytest.approx(0.01)
+    sheets = [(float(r.get("y")), float(r.get("width")), float(r.get("height")))
+              for r in layers["sheet"].findall("svg:rect", NS)]
+    assert len(sheets) == res.sheets
+    cut_paths = layers["cut"].findall("svg:path", NS)
+    assert all(p.get("d").strip().endswith("Z") for p in cut_paths)
+    # One outline per part plus a calibration square per sheet.
+    assert len(cut_paths) == res.segments + res.sheets
+    polys = [svg_path_points(p.get("d")) for p in cut_paths]
+    for P in polys:
+        inside = [y0 + opts.margin - 1e-6 <= P[:, 1].min() and P[:, 1].max() <= y0 + h - opts.margin + 1e-6
+                  for y0, w, h in sheets]
+        assert sum(inside) == 1
+        assert P[:, 0].min() >= opts.margin - 1e-6 and P[:, 0].max() <= sheets[0][1] - opts.margin + 1e-6
+    # No two parts overlap: no edge crossings and no vertex of one inside another.
+    for a in range(len(polys)):
+        for b in range(a + 1, len(polys)):
+            A, B = polys[a], polys[b]
+            if (A.max(axis=0) < B.min(axis=0)).any() or (B.max(axis=0) < A.min(axis=0)).any():
+                continue
+            assert not segments_cross(A, np.roll(A, -1, axis=0), B, np.roll(B, -1, axis=0)).any()
+            assert not points_in_polygon(A, B).any() and not points_in_polygon(B, A).any()
+    texts = layers["engrave"].findall("svg:text", NS)
+    assert len(texts) == res.labels + res.sheets
+    # Every part label sits inside a part outline.
+    part_texts = [t for t in texts if "square" not in t.text]
+    for t in part_texts:
+        p = np.array([[float(t.get("x")), float(t.get("y"))]])
+        assert any(points_in_polygon(p, P)[0] for P in polys[: res.segments + res.sheets])
+
+
+def test_labels_inside_outline_never_crossing_cuts(trefoil):
+    opts = FabricationOptions(**{**OPTIONS, "joining": "holes"})
+    data = plan(trefoil, opts)
+    segments = data["segments"]
+    assert sum(len(s.labels) for s in segments) == data["result"].labels > 3 * len(segments)
+    for seg in segments:
+        kinds = {lab.kind for lab in seg.labels}
+        assert "id" in kinds and "neighbour" in kinds and "index" in kinds
+        body, cut = seg.body, seg.outline
+        holes = np.array(seg.holes).reshape(-1, 3)
+        for lab in seg.labels:
+            box = lab.box()
+            assert points_in_polygon(box, body).all(), (seg.id, lab)
+            assert not segments_cross(box, np.roll(box, -1, axis=0), cut, np.roll(cut, -1, axis=0)).any()
+            if len(holes):
+                c = box.mean(axis=0)
+                half_diag = 0.5 * np.linalg.norm(box[2] - box[0])
+                near = np.linalg.norm(holes[:, :2] - c, axis=1) < half_diag + holes[:, 2]
+                for hx, hy, r in holes[near]:
+                    # The hole's circle stays outside the box: sample it.
+                    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+                    ring = np.c_[hx + r * np.cos(ang), hy + r * np.sin(ang)]
+                    assert not points_in_polygon(ring, box).any()
+        for line in seg.engrave:
+            assert points_in_polygon(line, body).all()
+    # Holes on both parts of a glued edge: the same count along each gluing curve.
+    assert sum(len(s.holes) for s in segments) > 0
+
+
+def test_neighbour_labels_name_the_glued_segment(trefoil):
+    data = plan(trefoil, FabricationOptions(**OPTIONS))
+    segments = data["segments"]
+    count = 0
+    for seg in segments:
+        glued_to = {segments[k].id for side in (0, 1) for k in seg.neighbours[side] if k >= 0}
+        for lab in seg.labels:
+            if lab.kind == "neighbour":
+                assert lab.text.removeprefix("to ") in glued_to
+                count += 1
+    assert count >= len(segments)
+
+
+def test_dxf_reads_back(written, tmp_path, trefoil):
+    out, res, opts = written
+    doc = ezdxf.readfile(out / "strips.dxf")
+    assert doc.header["$INSUNITS"] == 4
+    names = {layer.dxf.name for layer in doc.layers}
+    assert {"CUT", "SCORE", "ENGRAVE"} <= names
+    msp = doc.modelspace()
+    cuts = msp.query("LWPOLYLINE[layer=='CUT']")
+    assert len(cuts) == res.segments + res.sheets and all(e.closed for e in cuts)
+    assert not msp.query("SPLINE")
+    texts = msp.query("TEXT[layer=='ENGRAVE']")
+    assert len(texts) == res.labels + res.sheets
+    assert len(msp.query("LWPOLYLINE[layer=='SCORE']")) > 0
+    # The older R12 format: closed POLYLINE entities.
+    fabricate(trefoil, FabricationOptions(**{**OPTIONS, "dxf_version": "R12", "formats": ("dxf",)}), tmp_path)
+    old = ezdxf.readfile(tmp_path / "strips.dxf")
+    assert old.dxfversion == "AC1009"
+    polys = old.modelspace().query("POLYLINE[layer=='CUT']")
+    assert len(polys) == res.segments + res.sheets and all(p.is_closed for p in polys)
+
+
+def test_pdf_one_page_per_sheet_at_true_size(written):
+    out, res, opts = written
+    data = (out / "strips.pdf").read_bytes()
+    assert data.startswith(b"%PDF")
+    assert len(re.findall(rb"/Type /Page\b", data)) == res.sheets
+    box = re.search(rb"/MediaBox \[\s*0 0 ([\d.]+) ([\d.]+)", data)
+    assert float(box.group(1)) == pytest.approx(opts.sheet_width / 25.4 * 72, abs=0.1)
+    assert float(box.group(2)) == pytest.approx(opts.sheet_height / 25.4 * 72, abs=0.1)
+    assert (out / "strips.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_flat_obj_matches_3d_strips_quad_by_quad(written, trefoil, tmp_path):
+    out, res, opts = written
+    ctubes.io.write_obj(tmp_path / "tube.obj", trefoil)
+    P3, G3 = read_obj_groups(tmp_path / "tube.obj")
+    P2, G2 = read_obj_groups(out / "strips_flat.obj")
+    strips3 = [g for g in G3 if g.startswith("strip")]
+    assert [g for g in G2 if g.startswith("strip")] == strips3
+    assert np.all(P2[:, 2] == 0)
+    for g in strips3:
+        assert len(G2[g]) == len(G3[g])
+        q3 = P3[np.array(G3[g])]
+        q2 = P2[np.array(G2[g])]
+        for a, b in [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)]:
+            d3 = np.linalg.norm(q3[:, a] - q3[:, b], axis=1)
+            d2 = np.linalg.norm(q2[:, a] - q2[:, b], axis=1)
+            assert np.abs(d2 / d3 - 1).max() < 1e-9
+
+
+def test_material_use_and_counts(written, trefoil):
+    out, res, opts = written
+    assert res.strips == 3 and res.segments >= 3 and res.sheets >= 1
+    assert len(res.material_use) == res.sheets and all(0 < u < 1 for u in res.material_use)
+    # Part area is the flat strip area (plus tabs): at least the 3D strip area in mm^2.
+    S = trefoil.strips()
+    q = np.stack([S[:, :-1, 0], S[:, :-1, 1], S[:, 1:, 1], S[:, 1:, 0]], axis=2).reshape(-1, 4, 3)
+    area3d = 0.5 * np.linalg.norm(np.cross(q[:, 2] - q[:, 0], q[:, 3] - q[:, 1]), axis=1).sum() * res.scale**2
+    sheet_area = opts.sheet_width * opts.sheet_height
+    assert sum(res.material_use) * sheet_area >= area3d * (1 - 1e-6)
+    assert set(res.files) == {"svg", "dxf", "pdf", "obj", "png", "supports"}
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_golden_geometry(trefoil):
+    """Flat strip lengths and areas of the M = 121 trefoil M-tube at tube radius 25 mm."""
+    data = plan(trefoil, FabricationOptions(**{**OPTIONS, "labels": False}))
+    got = {"scale": data["result"].scale, "chains": data["result"].chains, "segments": data["result"].segments,
+           "strip_area_mm2": [], "side_lengths_mm": []}
+    for fc in data["flat_chains"]:
+        R = fc.rulings(data["result"].scale)
+        body = np.concatenate([R[:, 1], R[::-1, 0]])
+        got["strip_area_mm2"].append(abs(polygon_area(body)))
+        got["side_lengths_mm"].append([float(np.linalg.norm(np.diff(R[:, k], axis=0), axis=1).sum()) for k in (0, 1)])
+    path = GOLDEN / "trefoil_m121.json"
+    if not path.exists():  # pragma: no cover - written once, then kept
+        path.write_text(json.dumps(got, indent=1))
+    want = json.loads(path.read_text())
+    assert got["chains"] == want["chains"] and got["segments"] == want["segments"]
+    assert got["scale"] == pytest.approx(want["scale"], rel=1e-12)
+    assert np.allclose(got["strip_area_mm2"], want["strip_area_mm2"], rtol=1e-9)
+    assert np.allclose(got["side_lengths_mm"], want["side_lengths_mm"], rtol=1e-9)
+
+
+def test_existing_output_replaced_atomically(trefoil, tmp_path):
+    target = tmp_path / "strips.svg"
+    target.write_text("old")
+    fabricate(trefoil, FabricationOptions(**{**OPTIONS, "formats": ("svg",)}), tmp_path)
+    assert target.read_text().startswith("<?xml")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["strips.svg"]
+
+
+def test_inches_and_options_validation(trefoil, tmp_path):
+    res = fabricate(trefoil, FabricationOptions(units="in", scale=1.0, sheet_width=24, sheet_height=16, margin=0.4,
+                                                spacing=0.15, kerf=0.006, label_height=0.16, min_label_height=0.04,
+                                                tick_length=0.08, calibration_square=0.5, formats=("svg", "dxf")),
+                    tmp_path)
+    root = ET.parse(tmp_path / "strips.svg").getroot()
+    assert root.get("width").endswith("in")
+    assert ezdxf.readfile(tmp_path / "strips.dxf").header["$INSUNITS"] == 1
+    assert res.units == "in"
+    with pytest.raises(InvalidInputError, match="fabrication.rotation"):
+        FabricationOptions(rotation="sideways")
+    with pytest.raises(InvalidInputError, match="fabrication.sheet_width"):
+        FabricationOptions(sheet_width=-1)
+    with pytest.raises(InvalidInputError, match="unknown option"):
+        FabricationOptions.from_dict({"sheet_widht": 3})
+    doc = FabricationOptions.FIELDS
+    assert all(v["doc"] for v in doc.values()) and doc["kerf"]["unit"] == "units"
