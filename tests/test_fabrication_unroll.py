@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _random_tubes import admissible_normals, smooth_directrix
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import ctubes
+from _random_tubes import admissible_normals, smooth_directrix
 from ctubes.errors import DegenerateConstructionError
 from ctubes.fabrication import FabricationOptions
 from ctubes.fabrication.chain import Chain, chain_rulings, seam_chains, seam_cycles
