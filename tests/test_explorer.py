@@ -295,6 +295,15 @@ def test_server_updates_mesh_buffers_in_place(explorer):
     explorer.state.undo()
 
 
+def test_server_metrics_follow_the_newest_revision(explorer):
+    assert explorer.state.apply(theta=7.0)
+    assert explorer.wait_idle(30)
+    assert explorer.metrics_revision == explorer.state.revision
+    assert f'data-revision="{explorer.state.revision}"' in explorer.metrics_html.content
+    assert 'data-metric="planarity" data-ok="true"' in explorer.metrics_html.content
+    explorer.state.undo()
+
+
 def test_server_shows_errors_and_keeps_the_tube(explorer):
     vertices = explorer.state.tube.vertices.copy()
     explorer.state.apply(radius=-1.0)

@@ -55,19 +55,60 @@ PRESET_STAGES = {
 WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "gluing_edges", "normal_smoothness",
                 "apex_smoothness", "unit_normals", "diameter", "surface", "orientation", "tangency",
                 "quad_distance", "self_repulsion", "end_match")
-#: Metrics are recomputed at most this often while dragging (seconds); always after a drag ends.
-METRICS_INTERVAL_DRAG = 0.15
 
 
 @dataclass
 class UpdateTiming:
-    """Server-side cost of one update, seconds: construction, scene update (mesh buffers queued), metrics."""
+    """Server-side cost of one update, seconds: construction and scene update (mesh buffers sent)."""
 
     revision: int
     build_s: float
     scene_s: float
-    metrics_s: float
     preview: bool
+
+
+class LatestWorker:
+    """A thread that runs the most recently submitted job; older pending jobs are dropped."""
+
+    def __init__(self, name: str):
+        self._cv = threading.Condition()
+        self._job = None
+        self._busy = False
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, job) -> None:
+        with self._cv:
+            self._job = job
+            self._cv.notify_all()
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while self._job is None and not self._stopped:
+                    self._cv.wait()
+                if self._stopped:
+                    return
+                job, self._job, self._busy = self._job, None, True
+            try:
+                job()
+            except Exception as exc:  # noqa: BLE001  (a failing preview must not kill the worker)
+                print(f"ctubes explorer: background job failed: {type(exc).__name__}: {exc}", flush=True)
+            finally:
+                with self._cv:
+                    self._busy = False
+                    self._cv.notify_all()
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        with self._cv:
+            return self._cv.wait_for(lambda: self._job is None and not self._busy, timeout)
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stopped = True
+            self._cv.notify_all()
+        self._thread.join(timeout=10)
 
 
 def _strip_buffers(vertices: np.ndarray, closed_generatrix: bool) -> list[np.ndarray]:
@@ -127,7 +168,10 @@ class ExplorerServer:
         self._pending_lock = threading.Lock()
         self._drag_worker = threading.Lock()
         self._drag_exec = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-explorer-drag")
-        self._last_metrics_t = 0.0
+        self.metrics_timings: deque[float] = deque(maxlen=1000)
+        self.metrics_revision = -1
+        self._metrics_worker = LatestWorker("ctubes-explorer-metrics")
+        self._flat_worker = LatestWorker("ctubes-explorer-flat")
         self._opt_thread: threading.Thread | None = None
         self._stop_opt = threading.Event()
         self.server = viser.ViserServer(host=host, port=port, label="ctubes explorer", verbose=verbose)
@@ -135,6 +179,8 @@ class ExplorerServer:
         self.port = int(self.server.get_port())
         self.url = f"http://{host}:{self.port}"
         self.server.scene.set_up_direction("+z")
+        # Shadows cost a second render pass per frame and add nothing to judging a tube's shape.
+        self.server.scene.configure_default_lights(True, cast_shadow=False)
         self._build_gui()
         with self.state._lock:
             self._render(Change(self.state.design, self.state.tube, None, 0, False, self.state.build_s))
@@ -148,6 +194,8 @@ class ExplorerServer:
         if self._opt_thread is not None:
             self._opt_thread.join(timeout=10)
         self._drag_exec.shutdown(wait=True, cancel_futures=True)
+        self._metrics_worker.stop()
+        self._flat_worker.stop()
         self.server.stop()
 
     def __enter__(self):
@@ -243,7 +291,7 @@ class ExplorerServer:
             on(handle, lambda v, name=name: self.state.apply(weights={**self.state.design.weights, name: float(v)}))
         self.optimize_button.on_click(lambda _: self.start_optimize())
         self.stop_button.on_click(lambda _: self._stop_opt.set())
-        self.flat_refresh.on_click(lambda _: self._update_flat())
+        self.flat_refresh.on_click(lambda _: self._flat_worker.submit(self._update_flat))
         self.save_button.on_click(lambda _: self.save())
         self.export_button.on_click(lambda _: self.export())
         self.download_design.on_click(lambda e: self._download_design(e.client))
@@ -321,19 +369,25 @@ class ExplorerServer:
         with self.server.atomic():
             self._update_meshes(tube)
             self._update_directrix(tube, design)
+        self.server.flush()  # send now rather than at the end of viser's 1/60 s message window
         scene_s = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        metrics_s = 0.0
-        if not change.preview or t1 - self._last_metrics_t > METRICS_INTERVAL_DRAG:
-            self.metrics_html.content = metrics_markdown(live_metrics(tube, exact=not change.preview),
-                                                         revision=change.revision)
-            self._last_metrics_t = time.perf_counter()
-            metrics_s = self._last_metrics_t - t1
-        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, metrics_s, change.preview))
+        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, change.preview))
+        # Metrics and the flat view run on their own threads, newest tube only: they never hold up the next edit.
+        self._metrics_worker.submit(lambda: self._update_metrics(tube, change.revision, exact=not change.preview))
         if not change.preview:
             self._sync_gui(design)
             if self.flat_auto.value and self._opt_thread is None:
-                self._update_flat()
+                self._flat_worker.submit(self._update_flat)
+
+    def _update_metrics(self, tube, revision: int, exact: bool) -> None:
+        t0 = time.perf_counter()
+        self.metrics_html.content = metrics_markdown(live_metrics(tube, exact=exact), revision=revision)
+        self.metrics_timings.append(time.perf_counter() - t0)
+        self.metrics_revision = revision
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Wait until the metrics and flat-view threads have caught up (tests, scripts)."""
+        return self._metrics_worker.wait_idle(timeout) and self._flat_worker.wait_idle(timeout)
 
     def _update_meshes(self, tube) -> None:
         buffers = _strip_buffers(tube.vertices, tube.closed_generatrix)
@@ -514,7 +568,7 @@ class ExplorerServer:
             self.optimize_button.disabled = False
             self.stop_button.disabled = True
             if self.flat_auto.value:
-                self._update_flat()
+                self._flat_worker.submit(self._update_flat)
 
     def _set_optimize_status(self, status: str, text: str) -> None:
         self.optimize_status = status
@@ -559,17 +613,20 @@ class ExplorerServer:
             self._files_message(f"download failed: {exc}", ok=False)
             return
         if client is not None:
-            client.send_file_download(f"{self.state.design.name}.toml", text.encode("utf-8"))
+            client.send_file_download(f"{self.state.design.name}.toml", text.encode("utf-8"),
+                                      save_immediately=True)
 
     def _download_export(self, client) -> None:
         files = self.export()
         if files and client is not None:
-            client.send_file_download(f"{self.state.design.name}-fabrication.zip", zip_files(files))
+            client.send_file_download(f"{self.state.design.name}-fabrication.zip", zip_files(files),
+                                      save_immediately=True)
 
     def _download_snapshot(self, client) -> None:
         if client is not None:
             html = snapshot_html(self.state.tube, title=self.state.design.name)
-            client.send_file_download(f"{self.state.design.name}.html", html.encode("utf-8"))
+            client.send_file_download(f"{self.state.design.name}.html", html.encode("utf-8"),
+                                      save_immediately=True)
 
 
 def _escape(text: str) -> str:

@@ -1,0 +1,235 @@
+"""The explorer in a real browser: Debian's headless Chromium driven by playwright.
+
+Each test keeps a screenshot in ``test-artifacts/`` when it fails. Latencies measured
+from the page (input event -> the new revision in the page's metrics, plus one
+animation frame) are printed; run with ``-s`` to see them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+
+pytestmark = pytest.mark.browser
+
+if not Path(CHROMIUM).exists():
+    pytest.skip(f"headless Chromium not found at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
+
+#: JavaScript that timestamps every key press and every change of the metrics' revision.
+PROBE = """
+() => {
+  window.__ctubes = {t0: null, latencies: [], revision: null};
+  const read = () => {
+    const el = document.querySelector('.ctubes-revision');
+    return el ? el.textContent : null;
+  };
+  window.__ctubes.revision = read();
+  const mark = () => { window.__ctubes.t0 = performance.now(); };
+  document.addEventListener('keydown', mark, true);
+  document.addEventListener('pointerdown', mark, true);
+  new MutationObserver(() => {
+    const r = read();
+    if (r !== null && r !== window.__ctubes.revision) {
+      window.__ctubes.revision = r;
+      if (window.__ctubes.t0 !== null) {
+        const t0 = window.__ctubes.t0;
+        requestAnimationFrame(() => window.__ctubes.latencies.push(performance.now() - t0));
+        window.__ctubes.t0 = null;
+      }
+    }
+  }).observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def explorer(tmp_path_factory):
+    from ctubes.explorer import start
+
+    server = start("trefoil-lamp", out_dir=tmp_path_factory.mktemp("explorer-browser"))
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def browser_context():
+    profile = tempfile.mkdtemp(prefix="ctubes-chromium-")
+    with sync_api.sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
+                                                   viewport={"width": 1280, "height": 800}, accept_downloads=True)
+        yield ctx
+        ctx.close()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def page(browser_context, explorer):
+    """One page for the module (loading it costs seconds on a small machine); tests pick their tab."""
+    page = browser_context.new_page()
+    with artifact_on_failure(page, "page-load"):
+        page.goto(explorer.url)
+        page.wait_for_selector(".ctubes-revision", timeout=60_000)
+        page.wait_for_timeout(500)  # first frame of the scene
+    yield page
+    page.close()
+
+
+def show_tab(page, name: str) -> None:
+    page.get_by_role("tab", name=name).click()
+    page.wait_for_timeout(200)
+
+
+@contextlib.contextmanager
+def artifact_on_failure(page, name: str):
+    """Keep a screenshot of the page when the block raises."""
+    try:
+        yield
+    except BaseException:
+        ARTIFACTS.mkdir(exist_ok=True)
+        with contextlib.suppress(Exception):
+            page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
+        raise
+
+
+def canvas_pixels(page) -> np.ndarray:
+    from PIL import Image
+
+    png = page.locator("canvas").first.screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+
+
+def wait_revision(explorer, revision: int, timeout: float = 30.0) -> None:
+    deadline = time.time() + timeout
+    while explorer.state.revision <= revision and time.time() < deadline:
+        time.sleep(0.02)
+    assert explorer.state.revision > revision, "the server did not accept the change"
+
+
+def test_slider_changes_the_tube(page, explorer):
+    with artifact_on_failure(page, "slider_changes_the_tube"):
+        show_tab(page, "Design")
+        before = canvas_pixels(page)
+        sides0 = explorer.state.design.sides
+        revision = explorer.state.revision
+        page.evaluate(PROBE)
+        thumb = page.locator(f"[role=slider][aria-valuemin='2'][aria-valuemax='12'][aria-valuenow='{sides0}']").first
+        thumb.focus()
+        page.keyboard.press("ArrowRight")
+        wait_revision(explorer, revision)
+        assert explorer.state.design.sides == sides0 + 1
+        assert explorer.state.tube.N == sides0 + 1
+        page.wait_for_function("() => window.__ctubes.latencies.length > 0", timeout=30_000)
+        page.wait_for_timeout(500)
+        after = canvas_pixels(page)
+        changed = np.mean(np.any(np.abs(after - before) > 24, axis=-1))
+        assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
+        latency = page.evaluate("() => window.__ctubes.latencies[0]")
+        print(f"\nslider -> new tube in page (M={explorer.state.design.M}): {latency:.1f} ms")
+        explorer.state.undo()
+
+
+@pytest.mark.slow
+def test_latency_from_the_page_at_M_2000(page, explorer):
+    with artifact_on_failure(page, "latency_at_M_2000"):
+        show_tab(page, "Design")
+        m_input = page.get_by_label("M", exact=True)
+        m_input.fill("2000")
+        m_input.press("Enter")
+        deadline = time.time() + 60
+        while explorer.state.design.M != 2000 and time.time() < deadline:
+            time.sleep(0.05)
+        assert explorer.state.design.M == 2000
+        page.wait_for_timeout(1500)
+        page.evaluate(PROBE)
+        thumb = page.locator("[role=slider][aria-valuemin='-180']").first
+        thumb.focus()
+        latencies = []
+        for n in range(8):
+            revision = explorer.state.revision
+            page.keyboard.press("ArrowRight")
+            wait_revision(explorer, revision)
+            page.wait_for_function(f"() => window.__ctubes.latencies.length > {n}", timeout=30_000)
+            latencies.append(page.evaluate(f"() => window.__ctubes.latencies[{n}]"))
+        server_side = [t.build_s + t.scene_s for t in list(explorer.timings)[-8:]]
+        print(f"\nM=2000 slider -> new revision in page (+1 frame), ms: median {np.median(latencies):.1f}, "
+              f"max {np.max(latencies):.1f}; server build+scene median {1e3 * np.median(server_side):.1f} ms "
+              "(measured under shared load)")
+        assert len(latencies) == 8 and all(v > 0 for v in latencies)
+        assert explorer.state.tube.M == 2000
+        while explorer.state.design.M == 2000 and explorer.state.undo():
+            pass
+
+
+def test_bad_value_shows_a_message_and_keeps_the_tube(page, explorer):
+    with artifact_on_failure(page, "bad_value"):
+        show_tab(page, "Design")
+        vertices = explorer.state.tube.vertices.copy()
+        radius = explorer.state.design.radius
+        field = page.get_by_label("radius", exact=True)
+        field.fill("-1")
+        field.press("Enter")
+        page.wait_for_function("() => (document.querySelector('#ctubes-error') || {}).textContent"
+                               " && document.querySelector('#ctubes-error').textContent.includes('radius')",
+                               timeout=30_000)
+        text = page.locator("#ctubes-error").inner_text()
+        assert re.search(r"radius: expected a number in \[1e-06, 1e\+06\], received -1", text), text
+        assert explorer.state.design.radius == radius
+        assert np.array_equal(explorer.state.tube.vertices, vertices)
+        pixels = canvas_pixels(page)
+        assert np.mean(np.any(pixels < 200, axis=-1)) > 0.005  # the tube is still drawn
+        revision = explorer.state.revision
+        explorer.state.apply(theta=2.0)
+        assert explorer.state.revision == revision + 1 and explorer.state.error is None
+        explorer.state.undo()
+
+
+def test_optimize_lowers_the_objective(page, explorer):
+    with artifact_on_failure(page, "optimize"):
+        show_tab(page, "Optimize")
+        iters = page.get_by_label("max iterations", exact=True)
+        iters.fill("15")
+        iters.press("Enter")
+        page.wait_for_timeout(300)
+        page.get_by_role("button", name="Optimize", exact=True).click()
+        done = "#ctubes-optimize[data-status='converged'], #ctubes-optimize[data-status='max_iterations']"
+        page.wait_for_selector(done, timeout=180_000)
+        hist = explorer.objective_history
+        assert len(hist) >= 2 and hist[-1] < hist[0], hist
+        text = page.locator("#ctubes-optimize").inner_text()
+        assert "objective" in text
+        explorer.state.undo()
+
+
+def test_save_writes_a_design_file_that_rebuilds_the_tube(page, explorer, tmp_path):
+    from ctubes.design import load_design, tube_params
+
+    with artifact_on_failure(page, "save"):
+        show_tab(page, "Files")
+        target = tmp_path / "from-the-page.toml"
+        field = page.locator("xpath=//*[text()='design file']/ancestor::div[.//input][1]//input").first
+        field.fill(str(target))
+        field.press("Enter")
+        page.wait_for_timeout(300)
+        page.get_by_role("button", name="Save design", exact=True).click()
+        page.wait_for_selector("#ctubes-files[data-ok='true']", timeout=30_000)
+        assert target.is_file()
+        rebuilt = tube_params(load_design(str(target))).tube()
+        assert np.allclose(rebuilt.vertices, explorer.state.tube.vertices, atol=1e-12)
+        with page.expect_download(timeout=30_000) as info:
+            page.get_by_role("button", name="Download design file", exact=True).click()
+        downloaded = Path(info.value.path()).read_text()
+        assert downloaded == target.read_text()
