@@ -357,3 +357,39 @@ def test_server_optimize_lowers_the_objective(explorer):
     assert len(hist) >= 2 and hist[-1] < hist[0]
     assert explorer.state.can_undo  # the whole run is one undo step
     explorer.state.undo()
+
+
+# -- command line --------------------------------------------------------------------------------------
+def test_module_entry_point_prints_the_url_and_serves_the_page(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "ctubes.explorer", "trefoil", "--out", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        line = proc.stdout.readline()
+        match = re.search(r"http://127\.0\.0\.1:(\d+)", line)
+        assert match, line + proc.stderr.read()
+        with urllib.request.urlopen(match.group(0), timeout=30) as response:
+            assert response.status == 200 and b"<html" in response.read().lower()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0
+
+
+def test_module_entry_point_writes_a_snapshot_and_reports_bad_designs(tmp_path, capsys):
+    from ctubes.explorer.__main__ import main
+
+    out = tmp_path / "lamp.html"
+    assert main(["trefoil-lamp", "--snapshot", str(out)]) == 0
+    assert "ctubes-data" in out.read_text()
+    assert main([str(tmp_path / "missing.toml"), "--snapshot", str(out)]) == 2
+    assert "no such design file" in capsys.readouterr().err

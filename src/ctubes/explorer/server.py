@@ -174,7 +174,9 @@ class ExplorerServer:
         self._flat_worker = LatestWorker("ctubes-explorer-flat")
         self._opt_thread: threading.Thread | None = None
         self._stop_opt = threading.Event()
-        self.server = viser.ViserServer(host=host, port=port, label="ctubes explorer", verbose=verbose)
+        self.verbose = verbose
+        with self._quiet():  # viser prints a banner; serve() prints the one line the user needs
+            self.server = viser.ViserServer(host=host, port=port, label="ctubes explorer", verbose=verbose)
         self.host = host
         self.port = int(self.server.get_port())
         self.url = f"http://{host}:{self.port}"
@@ -196,7 +198,13 @@ class ExplorerServer:
         self._drag_exec.shutdown(wait=True, cancel_futures=True)
         self._metrics_worker.stop()
         self._flat_worker.stop()
-        self.server.stop()
+        with self._quiet():
+            self.server.stop()
+
+    def _quiet(self):
+        import io
+
+        return contextlib.nullcontext() if self.verbose else contextlib.redirect_stdout(io.StringIO())
 
     def __enter__(self):
         return self
