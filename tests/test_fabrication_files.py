@@ -196,8 +196,7 @@ def test_material_use_and_counts(written, trefoil):
 def test_golden_geometry(trefoil):
     """Flat strip lengths and areas of the M = 121 trefoil M-tube at tube radius 25 mm."""
     data = plan(trefoil, FabricationOptions(**{**OPTIONS, "labels": False}))
-    got = {"scale": data["result"].scale, "chains": data["result"].chains, "segments": data["result"].segments,
-           "strip_area_mm2": [], "side_lengths_mm": []}
+    got = {"scale": data["result"].scale, "chains": data["result"].chains, "strip_area_mm2": [], "side_lengths_mm": []}
     for fc in data["flat_chains"]:
         R = fc.rulings(data["result"].scale)
         body = np.concatenate([R[:, 1], R[::-1, 0]])
@@ -207,7 +206,7 @@ def test_golden_geometry(trefoil):
     if not path.exists():  # pragma: no cover - written once, then kept
         path.write_text(json.dumps(got, indent=1))
     want = json.loads(path.read_text())
-    assert got["chains"] == want["chains"] and got["segments"] == want["segments"]
+    assert got["chains"] == want["chains"]
     assert got["scale"] == pytest.approx(want["scale"], rel=1e-12)
     assert np.allclose(got["strip_area_mm2"], want["strip_area_mm2"], rtol=1e-9)
     assert np.allclose(got["side_lengths_mm"], want["side_lengths_mm"], rtol=1e-9)

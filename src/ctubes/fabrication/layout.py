@@ -10,13 +10,14 @@ import numpy as np
 from ..errors import InvalidInputError
 from .chain import Chain, chain_rulings, seam_chains
 from .drawing import SheetDrawing, Text, transform
-from .geometry import offset_polygon, polygon_area
+from .geometry import extent, min_area_angle, offset_polygon, polygon_area
 from .labels import LabelPlacer, chain_name, direction, side_frame
 from .nest import default_cell, grow_cells, nest
 from .options import FabricationOptions
 from .overlap import first_partner, self_overlaps
+from .pack import pack_rectangles
 from .result import FabricationResult
-from .segments import Segment, fit_angle, split_chain
+from .segments import Segment, SheetTooSmallError, fit_angle, split_chain
 from .supports import support_strips, write_supports_obj
 from .tabs import hole_positions, runs, tab_carriers, tab_is_clear, tab_polygon
 from .unroll import unroll_quads, unrolled_quads
@@ -91,23 +92,59 @@ def _pad(options: FabricationOptions) -> float:
 
 
 def segment_chains(flat_chains, options: FabricationOptions, scale: float):
-    """Split every chain into segments; returns the segments and the self-overlap report."""
+    """Split every chain into segments; returns the segments and the self-overlap report.
+
+    Segments as large as a sheet are curved arcs that leave most of their sheet
+    empty, so the cut positions are chosen for rows too: segments limited to a
+    ``W x H / k`` box for ``k = 1 .. 4``, keeping the ``k`` whose rectangle packing
+    needs the fewest sheets (then the fewest segments).
+    """
     W, H, _ = _usable(options)
-    segments, overlaps = [], []
-    for c, fc in enumerate(flat_chains):
+    pad = _pad(options)
+    prepared, overlaps = [], []
+    for fc in flat_chains:
         R = fc.rulings(scale)
         quads = unrolled_quads(scale * fc.flat_near, scale * fc.flat_far)
         pairs = self_overlaps(quads, loop=fc.chain.loop)
         partner = first_partner(pairs, len(quads)) if options.split_overlaps else None
-        ranges = split_chain(R, W, H, rotation=options.rotation, max_length=options.max_segment_length,
-                             first_partner=partner, pad=_pad(options))
+        width = float(np.linalg.norm(R[:, 1] - R[:, 0], axis=1).max())
+        prepared.append((fc, R, pairs, partner, width))
+    best = None
+    for rows in (1, 2, 3, 4):
+        h = H / rows
+        if rows > 1 and h - 2 * pad < 1.5 * max(p[4] for p in prepared):
+            break
+        try:
+            ranges = [split_chain(R, W, h, rotation=options.rotation,
+                                  max_length=options.max_segment_length, first_partner=partner, pad=pad)
+                      for _, R, _, partner, _ in prepared]
+        except SheetTooSmallError:
+            if rows == 1:
+                raise
+            break
+        sizes = []
+        for (_, R, _, _, _), rr in zip(prepared, ranges, strict=True):
+            for q0, q1 in rr:
+                pts = R[q0:q1 + 1].reshape(-1, 2)
+                a = _chord(R[q0:q1 + 1]) if options.rotation == "grain" else min_area_angle(pts)
+                w, h_ = extent(pts, a)
+                if not ((w <= W - 2 * pad and h_ <= H - 2 * pad) or (h_ <= W - 2 * pad and w <= H - 2 * pad)):
+                    a = fit_angle(pts, W - 2 * pad, H - 2 * pad, options.rotation, _chord(R[q0:q1 + 1]))
+                    w, h_ = extent(pts, 0.0 if a is None else a)
+                sizes.append(np.array([w, h_]) + 2 * pad)
+        sheets = 1 + max(p.sheet for p in pack_rectangles(sizes, W, H, gap=options.spacing + options.kerf,
+                                                          allow_turn=options.rotation == "free"))
+        score = (sheets, len(sizes))
+        if best is None or score < best[0]:
+            best = (score, ranges)
+    segments = []
+    for c, ((fc, R, pairs, _, _), ranges) in enumerate(zip(prepared, best[1], strict=True)):
         if len(pairs):
             cuts = {b for _, b in ranges}
-            for qa, qb in pairs[:: max(1, len(pairs) // 50)]:
+            for qa, qb in _overlap_regions(pairs):
                 overlaps.append({"chain": fc.name, "quads": (int(qa), int(qb)),
                                  "at": [(int(fc.quad_strip[q]), int(fc.quad_j[q])) for q in (qa, qb)],
                                  "split": bool(options.split_overlaps and any(qa < x <= qb for x in cuts))})
-        pad = _pad(options)
         for k, (q0, q1) in enumerate(ranges):
             seg = Segment(id=f"{fc.name}{k + 1}", chain=c, kind=fc.kind, q0=q0, q1=q1,
                           quad_strip=fc.quad_strip[q0:q1], quad_j=fc.quad_j[q0:q1], rulings=R[q0:q1 + 1])
@@ -115,6 +152,32 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
                                       seg.chord_angle())
             segments.append(seg)
     return segments, overlaps
+
+
+def _chord(R) -> float:
+    m = R.mean(axis=1)
+    d = m[-1] - m[0]
+    return float(np.arctan2(d[1], d[0]))
+
+
+def _overlap_regions(pairs) -> list[tuple[int, int]]:
+    """One representative pair per cluster of overlapping quad pairs (the closest pair of each)."""
+    P = np.asarray(pairs)
+    order = np.lexsort((P[:, 1], P[:, 0]))
+    P = P[order]
+    out, current = [], None
+    for qa, qb in P:
+        if current is not None and qa <= current[2] + 1 and abs(qb - current[3]) <= 2 + (qa - current[2]):
+            current[2], current[3] = max(current[2], qa), qb
+            if qb - qa < current[1] - current[0]:
+                current[0], current[1] = qa, qb
+            continue
+        if current is not None:
+            out.append((current[0], current[1]))
+        current = [qa, qb, qa, qb]
+    if current is not None:
+        out.append((current[0], current[1]))
+    return out
 
 
 def _ruling_j(seg: Segment) -> np.ndarray:

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.path import Path
+from scipy.fft import irfft2, next_fast_len, rfft2
 from scipy.ndimage import binary_dilation
-from scipy.signal import fftconvolve
 
 from ..errors import CTubeError
 from .drawing import transform
@@ -71,8 +71,8 @@ def grow_cells(gap: float, cell: float) -> int:
 
 
 def nest(outlines, width: float, height: float, gap: float, rotation: str = "free", chord_angles=None,
-         fit_angles=None, cell: float | None = None) -> list[Placed]:
-    """Place every outline on as few ``width x height`` sheets as the greedy order allows.
+         fit_angles=None, cell: float | None = None, lookback: int = 4) -> list[Placed]:
+    """Place every outline on sheets of ``width x height``, largest parts first, bottom-left.
 
     Parameters
     ----------
@@ -82,13 +82,15 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     gap : float
         Smallest distance between two parts.
     rotation : {"free", "grain"}
-        ``free`` tries the part's smallest-rectangle orientation turned by 0, 90, 180 and
-        270 degrees; ``grain`` only its chord direction (``chord_angles``) and its reverse.
+        ``free`` tries the part's smallest-rectangle orientation and its half turn (plus
+        ``fit_angles``); ``grain`` only its chord direction (``chord_angles``) and its reverse.
     chord_angles : list of float, optional
     fit_angles : list of float or None, optional
         Per part, an angle ``a`` known to fit (``rotate(P, -a)`` within the area), tried as well (free rotation).
     cell : float, optional
-        Grid cell size; default ``min(width, height) / 200``.
+        Grid cell size; default :func:`default_cell`.
+    lookback : int
+        Only the last ``lookback`` sheets are tried before opening a new one (keeps the cost linear).
 
     Returns
     -------
@@ -104,7 +106,9 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     c = default_cell(width, height) if cell is None else float(cell)
     grow = grow_cells(gap, c)
     gx, gy = int(np.floor(width / c)), int(np.floor(height / c))
+    shape = (next_fast_len(2 * gx, real=True), next_fast_len(2 * gy, real=True))
     sheets: list[np.ndarray] = []
+    spectra: list[np.ndarray] = []
     order = sorted(range(len(outlines)), key=lambda k: -_area(outlines[k]))
     out: list[Placed | None] = [None] * len(outlines)
     for k in order:
@@ -114,28 +118,36 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
             candidates = [-a0, -a0 + np.pi]
         else:
             a0 = min_area_angle(P)
-            candidates = [-a0 + q * np.pi / 2 for q in range(4)]
-            if fit_angles is not None and fit_angles[k] is not None:
-                candidates += [-fit_angles[k], -fit_angles[k] + np.pi]
+            candidates = [-a0, -a0 + np.pi, -a0 + np.pi / 2, -a0 - np.pi / 2]
+            if fit_angles is not None and fit_angles[k] is not None and not any(
+                    abs(np.angle(np.exp(1j * (-fit_angles[k] - a)))) < 1e-3 for a in candidates):
+                candidates += [-fit_angles[k]]
         masks = []
         for ang in candidates:
             m, lo = part_mask(P, ang, c, grow)
             if m.shape[0] <= gx and m.shape[1] <= gy:
-                masks.append((ang, m, lo))
+                # Correlation with the sheet = convolution with the flipped mask.
+                masks.append((ang, m, lo, rfft2(m[::-1, ::-1].astype(np.float64), shape), float(m.sum())))
         if not masks:
             raise CTubeError(f"nest: part {k} does not fit a {width:.4g} x {height:.4g} area in any allowed "
                              "orientation")
         placed = None
-        for s in range(len(sheets) + 1):
+        first = max(len(sheets) - lookback, 0)
+        for s in range(first, len(sheets) + 1):
             if s == len(sheets):
-                sheets.append(np.zeros((gx, gy), dtype=np.float32))
+                sheets.append(np.zeros((gx, gy), dtype=np.float64))
+                spectra.append(None)
             G = sheets[s]
-            best = None
             free = G.size - float(G.sum())
-            for ang, m, lo in masks:
-                if m.sum() > free:
+            best = None
+            for ang, m, lo, F, area in masks:
+                if area > free:
                     continue
-                hits = fftconvolve(G, m[::-1, ::-1].astype(np.float32), mode="valid")
+                if spectra[s] is None:
+                    hits = np.zeros((gx - m.shape[0] + 1, gy - m.shape[1] + 1))
+                else:
+                    full = irfft2(spectra[s] * F, shape)
+                    hits = full[m.shape[0] - 1:gx, m.shape[1] - 1:gy]
                 ok = np.argwhere(hits < 0.5)
                 if not len(ok):
                     continue
@@ -147,6 +159,7 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
             if best is not None:
                 _, (ix, iy), ang, m, lo = best
                 G[ix:ix + m.shape[0], iy:iy + m.shape[1]] += m
+                spectra[s] = rfft2(G, shape)
                 placed = Placed(s, float(ang), (float(ix * c - lo[0]), float(iy * c - lo[1])))
                 break
         out[k] = placed
