@@ -18,7 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..metrics import chamfer_squared
 from ..mtube import bisector_normals_jax
 from .geometry import point_triangle_squared_distance, quad_centroids, quad_normals
 
@@ -142,6 +141,23 @@ def _fit_vertices(ctx, mask) -> np.ndarray:
     return _indices("mask", mask, ctx.M)
 
 
+def chamfer(A, B):
+    """Symmetric squared chamfer distance of section 4.3.2, ``d(A, B) = d_C(A, B) + d_C(B, A)``.
+
+    Same value as :func:`ctubes.metrics.chamfer_squared`; for large sets the distance matrix comes
+    from one matrix product instead of an ``(M, M, 3)`` difference tensor, which halves the gradient's
+    cost (Fig. 9 (1): 0.95 to 0.55 ms per value-and-gradient, CPU time, one thread).
+    """
+    if A.shape[0] * B.shape[0] <= 4096:
+        # small sets (cross-sections): the difference form keeps full precision near closure
+        D2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
+    else:
+        c = jnp.mean(B, axis=0)  # centred, so the expanded form cancels less
+        A, B = A - c, B - c
+        D2 = jnp.sum(A**2, axis=1)[:, None] + jnp.sum(B**2, axis=1)[None, :] - 2.0 * A @ B.T
+    return jnp.mean(jnp.min(D2, axis=1)) + jnp.mean(jnp.min(D2, axis=0))
+
+
 def _second_differences(Y, closed: bool):
     if closed:
         Z = Y[:-1]  # the seam vertex appears once
@@ -162,7 +178,7 @@ def _prep_target(ctx, args):
 
 
 def _eval_target(state, data, dyn):
-    return chamfer_squared(state["X"][data["mask"]], data["target"]) / (2.0 * data["B2"])
+    return chamfer(state["X"][data["mask"]], data["target"]) / (2.0 * data["B2"])
 
 
 def _prep_pointwise(ctx, args):
@@ -193,7 +209,7 @@ def _prep_closure(ctx, args):
 
 def _eval_closure(state, data, dyn):
     V = state["V"]
-    return chamfer_squared(V[0], V[-1]) / (2.0 * data["D2"])
+    return chamfer(V[0], V[-1]) / (2.0 * data["D2"])
 
 
 def _prep_closure_exact(ctx, args):

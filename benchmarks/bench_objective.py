@@ -1,0 +1,66 @@
+"""Time one value-and-gradient of the Table 1 objectives, and its parts.
+
+    python benchmarks/bench_objective.py [--repeats 300] [--threads 1]
+
+Prints, per design: free variables, compile time (tracing + lowering + XLA or
+cache load), and the median wall time of the forward construction, of the
+objective value, and of value-and-gradient through :class:`ctubes.optimize.Problem`
+(including the host round trip the solver pays). ``--threads 1`` pins XLA to one
+thread (set before JAX starts). Numbers taken on a loaded machine are inflated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=300)
+    ap.add_argument("--threads", type=int, default=1, help="XLA CPU threads (0: JAX default)")
+    ap.add_argument("--only", nargs="*", help="design name prefixes")
+    args = ap.parse_args(argv)
+    if args.threads:
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false "
+                                   f"intra_op_parallelism_threads={args.threads}").strip()
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ctubes.optimize import Problem
+    from ctubes.optimize.designs import fig9_designs, fig12_designs
+
+    designs = fig9_designs() + fig12_designs((0.205,))
+    if args.only:
+        designs = [d for d in designs if any(d.name.startswith(p) for p in args.only)]
+
+    def median_ms(fn, n):
+        fn()
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return 1e3 * float(np.median(times))
+
+    print(f"{'design':14s} {'free':>5s} {'compile s':>9s} {'forward ms':>10s} {'value ms':>9s} {'val+grad ms':>11s}")
+    for d in designs:
+        p = d.params
+        prob = Problem(p, d.stages[0])
+        compile_s = prob.compile()
+        x = jnp.asarray(prob.x0)
+        forward = jax.jit(lambda x, c, prob=prob: prob.state(x, c)["V"])
+        value = jax.jit(lambda x, c, prob=prob: prob.objective(x, c)[0])
+        t_fwd = median_ms(lambda: forward(x, prob.consts).block_until_ready(), args.repeats)
+        t_val = median_ms(lambda: value(x, prob.consts).block_until_ready(), args.repeats)
+        t_vg = median_ms(lambda: prob.value_and_grad(prob.x0), args.repeats)
+        print(f"{d.name:14s} {prob.x0.size:5d} {compile_s:9.2f} {t_fwd:10.3f} {t_val:9.3f} {t_vg:11.3f}")
+    print("(median of", args.repeats, "calls; measured under whatever load the machine has)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
