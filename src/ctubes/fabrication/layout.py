@@ -296,6 +296,7 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
     step = max(n // 8, 1)
     tries = [0] + [d for k in range(1, 5) for d in (k * step, -k * step)]
     placer.place(seg.id, mid, lambda r, h: R[r].mean(axis=0), lambda r: direction(R, r), "id", tries=tries)
+    seg.labels = placer.placed  # the same list: later placements land in it too
     if seg.kind != "strip":
         return len(placer.placed), placer.skipped
     jr = _ruling_j(seg)
@@ -339,7 +340,6 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
             span = max((b - a) // 4, 1)
             placer.place(text, r, where, lambda rr: direction(R, rr), "neighbour",
                          tries=[0, span, -span, 2 * span, -2 * span])
-    seg.labels = placer.placed
     return len(placer.placed), placer.skipped
 
 
