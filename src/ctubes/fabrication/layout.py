@@ -36,6 +36,7 @@ class FlatChain:
     flat_far: np.ndarray
     quad_strip: np.ndarray
     quad_j: np.ndarray
+    tube: int = 0
 
     def rulings(self, scale: float = 1.0) -> np.ndarray:
         """(Q + 1, 2, 2) flat rulings, ``scale`` applied."""
@@ -55,22 +56,27 @@ def resolve_scale(tube, options: FabricationOptions) -> float:
     return 1.0
 
 
-def unroll_chains(tube, options: FabricationOptions):
-    """Seam chains of the tube (and support patches when asked), unrolled in model units."""
+def unroll_chains(tube, options: FabricationOptions, first_chain: int = 0, tube_index: int | None = None):
+    """Seam chains of the tube (and support patches when asked), unrolled in model units.
+
+    ``first_chain`` offsets the chain letters; ``tube_index`` (several tubes) prefixes support ids.
+    """
     chains, shift, error = seam_chains(tube, options.chain_seams, options.closure_tolerance)
     S3 = tube.strips()
     out = []
+    t = 0 if tube_index is None else tube_index
     for c, chain in enumerate(chains):
         near, far, qs, qj = chain_rulings(S3, chain)
         fn, ff = unroll_quads(near, far)
-        out.append(FlatChain(chain_name(c), "strip", chain, near, far, fn, ff, qs, qj))
+        out.append(FlatChain(chain_name(first_chain + c), "strip", chain, near, far, fn, ff, qs, qj, t))
     if options.supports:
         P = support_strips(tube.directrix, tube.vertices)
+        prefix = "P" if tube_index is None else f"P{tube_index + 1}."
         for i in range(tube.N):
             chain = Chain((i,), False)
             near, far, qs, qj = chain_rulings(P, chain)
             fn, ff = unroll_quads(near, far)
-            out.append(FlatChain(f"P{i + 1}-", "support", chain, near, far, fn, ff, qs, qj))
+            out.append(FlatChain(f"{prefix}{i + 1}-", "support", chain, near, far, fn, ff, qs, qj, t))
     return out, shift, error
 
 
@@ -146,7 +152,7 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
                                  "at": [(int(fc.quad_strip[q]), int(fc.quad_j[q])) for q in (qa, qb)],
                                  "split": bool(options.split_overlaps and any(qa < x <= qb for x in cuts))})
         for k, (q0, q1) in enumerate(ranges):
-            seg = Segment(id=f"{fc.name}{k + 1}", chain=c, kind=fc.kind, q0=q0, q1=q1,
+            seg = Segment(id=f"{fc.name}{k + 1}", chain=c, kind=fc.kind, q0=q0, q1=q1, tube=fc.tube,
                           quad_strip=fc.quad_strip[q0:q1], quad_j=fc.quad_j[q0:q1], rulings=R[q0:q1 + 1])
             seg.fit_angle = fit_angle(seg.rulings.reshape(-1, 2), W - 2 * pad, H - 2 * pad, options.rotation,
                                       seg.chord_angle())
@@ -184,24 +190,31 @@ def _ruling_j(seg: Segment) -> np.ndarray:
     return np.concatenate([seg.quad_j, seg.quad_j[-1:] + 1])
 
 
-def _segment_lookup(segments, num_strips: int, M: int) -> np.ndarray:
-    """``(S, M - 1)`` index of the strip segment holding each 3D quad."""
+def _segment_lookup(segments, num_strips: int, M: int, tube: int = 0) -> np.ndarray:
+    """``(S, M - 1)`` index (into ``segments``) of the strip segment of tube ``tube`` holding each 3D quad."""
     table = np.full((num_strips, M - 1), -1, dtype=int)
     for k, seg in enumerate(segments):
-        if seg.kind == "strip":
+        if seg.kind == "strip" and seg.tube == tube:
             table[seg.quad_strip, seg.quad_j] = k
     return table
 
 
-def build_parts(segments, tube, options: FabricationOptions, scale: float) -> tuple[int, int]:
-    """Outlines, tabs, holes, fold lines and labels of every segment; returns (labels placed, skipped)."""
+def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_index: int = 0) -> tuple[int, int]:
+    """Outlines, tabs, holes, fold lines and labels of the segments of tube ``tube_index``.
+
+    Returns
+    -------
+    (labels placed, labels skipped)
+    """
     N, S, M = tube.N, tube.num_strips, tube.M
     closed = tube.closed_generatrix
-    lookup = _segment_lookup(segments, S, M)
+    lookup = _segment_lookup(segments, S, M, tube_index)
     arc = np.concatenate([np.zeros((1, N)), np.cumsum(np.linalg.norm(np.diff(tube.vertices, axis=0), axis=-1),
                                                       axis=0)]) * scale  # (M, N)
     placed = skipped = 0
     for seg in segments:
+        if seg.tube != tube_index:
+            continue
         R = seg.rulings
         n = seg.num_quads
         A, B = R[:, 0], R[:, 1]
@@ -394,7 +407,9 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
 
     Parameters
     ----------
-    tube : ctubes.Tube
+    tube : ctubes.Tube or list of ctubes.Tube
+        Several tubes (a network) share the sheets; each gets its own ``supports_tube<k>.obj``
+        and ``tube<k>_`` prefixed groups in ``strips_flat.obj``.
     options : FabricationOptions, optional
     out_dir : str or Path
         Created if missing.
@@ -413,12 +428,12 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
     (4, 4, 1, ['svg'])
     """
     options = FabricationOptions() if options is None else options
-    if not hasattr(tube, "vertices") or not hasattr(tube, "directrix"):
-        raise InvalidInputError(f"tube: expected a ctubes.Tube, received {type(tube).__name__}")
+    tubes = _as_tubes(tube)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result = plan(tube, options)
+    result = plan(tubes, options)
     segments, sheets, flat_chains = result.pop("segments"), result.pop("drawings"), result.pop("flat_chains")
+    many = len(tubes) > 1
     res: FabricationResult = result.pop("result")
     colors = {"cut": options.cut_color, "score": options.score_color, "engrave": options.engrave_color}
     fmts = set(options.formats)
@@ -452,21 +467,38 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
             y += float(np.ptp(R[..., 1])) * 1.05 + 1e-9
             for s in sorted(set(fc.chain.strips)):
                 F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s) + shift
-                flats.append((fc.kind, s, F))
-        flats.sort(key=lambda t: (t[0] != "strip", t[1]))
-        names = [f"strip_{s}" if kind == "strip" else f"support_{s}" for kind, s, _ in flats]
+                flats.append((fc.tube, fc.kind, s, F))
+        flats.sort(key=lambda t: (t[0], t[1] != "strip", t[2]))
+        names = [(f"tube{t}_" if many else "") + (f"strip_{s}" if kind == "strip" else f"support_{s}")
+                 for t, kind, s, _ in flats]
         res.files["obj"] = out / "strips_flat.obj"
-        write_flat_obj(res.files["obj"], [F for _, _, F in flats], names)
+        write_flat_obj(res.files["obj"], [F for *_, F in flats], names)
     if "supports" in fmts:
-        res.files["supports"] = out / "supports.obj"
-        write_supports_obj(res.files["supports"], tube.directrix, tube.vertices, options.beam_width / res.scale,
-                           options.beam_height / res.scale)
+        for t, tb in enumerate(tubes):
+            name = f"supports_tube{t}.obj" if many else "supports.obj"
+            res.files[name.removesuffix(".obj") if many else "supports"] = out / name
+            write_supports_obj(out / name, tb.directrix, tb.vertices, options.beam_width / res.scale,
+                               options.beam_height / res.scale)
     del segments
     return res
 
 
+def _as_tubes(tube) -> list:
+    tubes = [tube] if hasattr(tube, "vertices") else list(tube)
+    if not tubes or not all(hasattr(t, "vertices") and hasattr(t, "directrix") for t in tubes):
+        raise InvalidInputError(f"tube: expected a ctubes.Tube or a non-empty list of them, received "
+                                f"{type(tube).__name__}")
+    return tubes
+
+
 def plan(tube, options: FabricationOptions) -> dict:
     """Everything :func:`fabricate` computes before writing: chains, segments, sheet drawings, result.
+
+    Parameters
+    ----------
+    tube : ctubes.Tube or list of ctubes.Tube
+        Several tubes (a network) share the sheets; their chains are lettered on.
+    options : FabricationOptions
 
     Returns
     -------
@@ -474,23 +506,34 @@ def plan(tube, options: FabricationOptions) -> dict:
         ``flat_chains`` (list of FlatChain), ``segments`` (list of Segment), ``drawings``
         (list of SheetDrawing) and ``result`` (FabricationResult without files).
     """
-    scale = resolve_scale(tube, options)
-    flat_chains, shift, error = unroll_chains(tube, options)
+    tubes = _as_tubes(tube)
+    many = len(tubes) > 1
+    scale = resolve_scale(tubes[0], options)
+    flat_chains, shifts, warnings = [], [], []
+    for t, tb in enumerate(tubes):
+        first = sum(fc.kind == "strip" for fc in flat_chains)
+        fcs, shift, error = unroll_chains(tb, options, first, t if many else None)
+        flat_chains += fcs
+        shifts.append(shift)
+        if tb.closed_directrix and shift is None and options.chain_seams and error is not None:
+            warnings.append(f"{f'tube {t + 1}: ' if many else ''}closed directrix but the ends do not match "
+                            f"(closure error {error:.3g} > {options.closure_tolerance:g}): strips not chained "
+                            "across the seam")
     segments, overlaps = segment_chains(flat_chains, options, scale)
-    placed, skipped = build_parts(segments, tube, options, scale)
+    placed = skipped = 0
+    for t, tb in enumerate(tubes):
+        p, k = build_parts(segments, tb, options, scale, t)
+        placed, skipped = placed + p, skipped + k
     num_sheets = pack_segments(segments, options)
     drawings = draw_sheets(segments, num_sheets, options, scale)
-    warnings = []
-    if tube.closed_directrix and shift is None and options.chain_seams and error is not None:
-        warnings.append(f"closed directrix but the ends do not match (closure error {error:.3g} > "
-                        f"{options.closure_tolerance:g}): strips not chained across the seam")
     if overlaps and not options.split_overlaps:
         warnings.append(f"{len(overlaps)} self-overlap(s) in flat strips left unsplit (split_overlaps = false)")
     if skipped:
         warnings.append(f"{skipped} label(s) did not fit at min_label_height and were left out")
-    res = FabricationResult(strips=tube.num_strips, chains=sum(fc.kind == "strip" for fc in flat_chains),
+    res = FabricationResult(strips=sum(tb.num_strips for tb in tubes),
+                            chains=sum(fc.kind == "strip" for fc in flat_chains),
                             segments=len(segments), sheets=num_sheets,
                             material_use=tuple(round(d.material_use, 6) for d in drawings), scale=scale,
-                            units=options.units, shift=shift, overlaps=overlaps, labels=placed,
-                            labels_skipped=skipped, warnings=warnings)
-    return {"flat_chains": flat_chains, "segments": segments, "drawings": drawings, "result": res}
+                            units=options.units, shift=shifts[0] if not many else None, overlaps=overlaps,
+                            labels=placed, labels_skipped=skipped, warnings=warnings)
+    return {"flat_chains": flat_chains, "segments": segments, "drawings": drawings, "result": res, "tubes": tubes}

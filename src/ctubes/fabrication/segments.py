@@ -33,6 +33,7 @@ class Segment:
     quad_strip: np.ndarray
     quad_j: np.ndarray
     rulings: np.ndarray  # (n + 1, 2, 2)
+    tube: int = 0
     outline: np.ndarray | None = None  # (P, 2) closed cut polygon, counter-clockwise
     body: np.ndarray | None = None  # (P, 2) the strip itself, without tabs or offsets
     holes: list = field(default_factory=list)  # (x, y, radius)
