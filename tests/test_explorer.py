@@ -344,6 +344,23 @@ def test_server_save_round_trips_through_the_design_loader(explorer, tmp_path):
     explorer.state.undo()
 
 
+def test_server_export_and_sheet_layout_use_the_fabrication_pipeline(explorer, tmp_path):
+    import zipfile
+    from io import BytesIO
+
+    from ctubes.explorer.files import zip_files
+
+    files = explorer.export(tmp_path / "fab")
+    assert files, explorer.files_html.content
+    assert {"svg", "dxf"} <= set(files) and all(Path(p).is_file() for p in files.values())
+    assert 'data-ok="true"' in explorer.files_html.content
+    names = zipfile.ZipFile(BytesIO(zip_files(files))).namelist()
+    assert sorted(names) == sorted(Path(p).name for p in files.values())
+    assert explorer.update_sheets()
+    match = re.search(r'data-sheets="(\d+)"', explorer.sheets_html.content)
+    assert match and int(match.group(1)) >= 1 and "data:image/png;base64," in explorer.sheets_html.content
+
+
 def test_server_optimize_lowers_the_objective(explorer):
     explorer.max_iterations.value = 15
     explorer.update_every.value = 1

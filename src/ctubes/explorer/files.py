@@ -146,16 +146,9 @@ def save_design(d: ExplorerDesign, path, base=None) -> Path:
     return path
 
 
-def export_fabrication(tube, out_dir, base=None) -> dict:
-    """Write the fabrication files of ``tube`` into ``out_dir``: ``{kind: path}``.
-
-    Raises
-    ------
-    FeatureUnavailableError
-        ``ctubes.fabrication`` is missing or not finished.
-    """
+def _fabricate(tube, out_dir, base, **changes):
     try:
-        from ..fabrication import fabricate
+        from ..fabrication import FabricationOptions, fabricate
     except ImportError as exc:
         raise FeatureUnavailableError(f"fabrication is not available: {exc}") from None
     options = None
@@ -163,14 +156,42 @@ def export_fabrication(tube, out_dir, base=None) -> dict:
         try:
             from ..design import fabrication_options
 
-            options = fabrication_options(base.doc)
+            options = fabrication_options(base.doc, **changes)
         except (ImportError, CTubeError, KeyError, TypeError):
             options = None
+    if options is None and changes:
+        options = FabricationOptions(**changes)
     try:
-        result = fabricate(tube, options, out_dir=out_dir)
+        return fabricate(tube, options, out_dir=out_dir)
     except NotImplementedError as exc:
         raise FeatureUnavailableError(f"fabrication is not available yet: {exc}") from None
+
+
+def export_fabrication(tube, out_dir, base=None) -> dict:
+    """Write the fabrication files of ``tube`` into ``out_dir``: ``{kind: path}``.
+
+    Uses the fabrication options of the design file the page started from, if any.
+
+    Raises
+    ------
+    FeatureUnavailableError
+        ``ctubes.fabrication`` is missing or not finished.
+    """
+    result = _fabricate(tube, out_dir, base)
     return {k: Path(v) for k, v in result.files.items()}
+
+
+def sheets_png(tube, base=None) -> tuple[bytes, object]:
+    """The fabrication layout as a PNG (every sheet with its parts and labels) and the FabricationResult.
+
+    Written to a temporary folder and read back, so nothing is left on disk.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="ctubes-sheets-") as tmp:
+        result = _fabricate(tube, tmp, base, formats=("png",))
+        png = Path(result.files["png"]).read_bytes()
+    return png, result
 
 
 def zip_files(files: dict) -> bytes:

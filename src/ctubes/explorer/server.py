@@ -33,6 +33,7 @@ from .files import (
     export_fabrication,
     from_tube_params,
     save_design,
+    sheets_png,
     tube_params,
     zip_files,
 )
@@ -265,6 +266,8 @@ class ExplorerServer:
             self.flat_refresh = gui.add_button("Refresh flat view")
             self.flat_image = gui.add_image(np.full((8, 8, 3), 255, dtype=np.uint8), label="unrolled strips",
                                             format="png")
+            self.sheets_button = gui.add_button("Lay out on sheets (fabrication)")
+            self.sheets_html = gui.add_html('<div id="ctubes-sheets"></div>')
         with tabs.add_tab("Files"):
             self.save_path = gui.add_text("design file", str(self.out_dir / f"{d.name}.toml"))
             self.export_dir = gui.add_text("export folder", str(self.out_dir / f"{d.name}-fabrication"))
@@ -300,6 +303,7 @@ class ExplorerServer:
         self.optimize_button.on_click(lambda _: self.start_optimize())
         self.stop_button.on_click(lambda _: self._stop_opt.set())
         self.flat_refresh.on_click(lambda _: self._flat_worker.submit(self._update_flat))
+        self.sheets_button.on_click(lambda _: self._flat_worker.submit(self.update_sheets))
         self.save_button.on_click(lambda _: self.save())
         self.export_button.on_click(lambda _: self.export())
         self.download_design.on_click(lambda e: self._download_design(e.client))
@@ -496,6 +500,26 @@ class ExplorerServer:
         from PIL import Image
 
         self.flat_image.image = np.asarray(Image.open(BytesIO(png)).convert("RGB"))
+
+    def update_sheets(self) -> bool:
+        """Lay the current tube out on sheets with ``ctubes.fabrication`` and show them (labels included)."""
+        import base64
+
+        self.sheets_html.content = '<div id="ctubes-sheets" data-state="running">laying out ...</div>'
+        try:
+            png, result = sheets_png(self.state.tube, self.base)
+        except (CTubeError, OSError) as exc:
+            self.sheets_html.content = (f'<div id="ctubes-sheets" data-state="failed" style="color:#d1242f;'
+                                        f'font-size:12px">sheet layout failed: {_escape(str(exc))}</div>')
+            return False
+        data = base64.b64encode(png).decode("ascii")
+        summary = (f"{result.sheets} sheet(s), {result.segments} part(s) from {result.chains} chain(s) of "
+                   f"{result.strips} strips; scroll sideways")
+        self.sheets_html.content = (
+            f'<div id="ctubes-sheets" data-state="done" data-sheets="{result.sheets}" style="font-size:12px">'
+            f'{_escape(summary)}<div style="overflow-x:auto;border:1px solid #ddd;background:#fff">'
+            f'<img alt="sheets" src="data:image/png;base64,{data}" style="height:300px;max-width:none"></div></div>')
+        return True
 
     # -- optimize ----------------------------------------------------------------------------------
     def make_stage(self):
