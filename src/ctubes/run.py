@@ -177,6 +177,8 @@ def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool 
             return params, records, "interrupted", (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; "
                                                    f"continue with `ctubes run {design.source} --resume`")
         if res.status == "failed" or not np.isfinite(res.objective):
+            if np.isfinite(res.objective) and res.params is not None:
+                params = res.params  # the optimizer keeps its best finite state: that is the last good one
             _save_progress(design, out_dir, params, records[:-1])
             return params, records, "failed", (f"stage {n + 1} ({stage.name}) failed: {res.message}; last good "
                                                f"state saved in {out_dir / 'design.lock.toml'}")

@@ -48,7 +48,7 @@ def enneper_boundary(t, radius: float = 1.2):
     return np.stack([x, y, z], -1)
 
 
-def enneper_surface(radius: float = 1.2, rings: int = 24, sectors: int = 96) -> tuple[np.ndarray, np.ndarray]:
+def enneper_surface(radius: float = 1.2, rings: int = 60, sectors: int = 240) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh of Enneper's surface over the polar disc ``r <= radius``.
 
     Returns
