@@ -168,7 +168,8 @@ class ExplorerServer:
         self._pending = None
         self._pending_lock = threading.Lock()
         self._drag_worker = threading.Lock()
-        self._drag_exec = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-explorer-drag")
+        # Every edit from the page (controls, drags, undo/redo) runs on this one thread, in order.
+        self._edits = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-explorer-edits")
         self.metrics_timings: deque[float] = deque(maxlen=1000)
         self.metrics_revision = -1
         self._metrics_worker = LatestWorker("ctubes-explorer-metrics")
@@ -196,7 +197,7 @@ class ExplorerServer:
         self._stop_opt.set()
         if self._opt_thread is not None:
             self._opt_thread.join(timeout=10)
-        self._drag_exec.shutdown(wait=True, cancel_futures=True)
+        self._edits.shutdown(wait=True, cancel_futures=True)
         self._metrics_worker.stop()
         self._flat_worker.stop()
         with self._quiet():
@@ -232,8 +233,8 @@ class ExplorerServer:
         with gui.add_folder("History"):
             self.undo_button = gui.add_button("Undo", icon=None, disabled=True)
             self.redo_button = gui.add_button("Redo", disabled=True)
-        self.undo_button.on_click(lambda _: self.state.undo())
-        self.redo_button.on_click(lambda _: self.state.redo())
+        self.undo_button.on_click(lambda _: self._edits.submit(_guarded, lambda _v: self.state.undo(), None))
+        self.redo_button.on_click(lambda _: self._edits.submit(_guarded, lambda _v: self.state.redo(), None))
         tabs = gui.add_tab_group()
         with tabs.add_tab("Design"):
             with gui.add_folder("Generatrix"):
@@ -281,10 +282,13 @@ class ExplorerServer:
             self._apply_stage_weights(self.stage.value, record=False)
 
         def on(handle, fn):
+            # Async: runs on the event loop in arrival order and hands the edit to the one edit worker, so
+            # quick slider moves are applied in order. Events without a client are the server's own syncs.
             @handle.on_update
-            def _(_event):
-                if not self._syncing:
-                    fn(handle.value)
+            async def _(event):
+                if event.client is None or self._syncing:
+                    return
+                self._edits.submit(_guarded, fn, event.target.value)
 
         on(self.sides, lambda v: self.state.apply(sides=int(v)))
         on(self.radius, lambda v: self.state.apply(radius=float(v)))
@@ -450,13 +454,13 @@ class ExplorerServer:
             if self._syncing or self._opt_thread is not None:
                 return
             if event.phase == "start":
-                self._drag_exec.submit(self._drag_begin, k)
+                self._edits.submit(self._drag_begin, k)
             elif event.phase == "update":
                 with self._pending_lock:
                     self._pending = (k, np.array(event.target.position, dtype=float))
-                self._drag_exec.submit(self._drain_drag)
+                self._edits.submit(self._drain_drag)
             elif event.phase == "end":
-                self._drag_exec.submit(self._drag_end)
+                self._edits.submit(self._drag_end)
 
         return g
 
@@ -659,6 +663,13 @@ class ExplorerServer:
             html = snapshot_html(self.state.tube, title=self.state.design.name)
             client.send_file_download(f"{self.state.design.name}.html", html.encode("utf-8"),
                                       save_immediately=True)
+
+
+def _guarded(fn, value) -> None:
+    try:
+        fn(value)
+    except Exception as exc:  # noqa: BLE001  (an unexpected failure in one edit must not stop the edit worker)
+        print(f"ctubes explorer: edit failed: {type(exc).__name__}: {exc}", flush=True)
 
 
 def _escape(text: str) -> str:
