@@ -9,6 +9,7 @@ non-free variables are constants inside the compiled function.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from types import SimpleNamespace
 
@@ -49,6 +50,48 @@ class _Block:
         return int(self.free_rows.size * int(np.prod(self.base0.shape[1:], dtype=int)))
 
 
+def _put(value):
+    """float64 numpy to device without the per-shape compilation ``jnp.asarray`` costs the first time."""
+    return jax.device_put(np.asarray(value, dtype=float))
+
+
+_EXECUTABLES: OrderedDict = OrderedDict()
+_MAX_EXECUTABLES = 32
+
+
+def _freeze(v):
+    """Hashable form of static data (arrays by value)."""
+    if isinstance(v, np.ndarray):
+        return ("array", v.dtype.str, v.shape, v.tobytes())
+    if isinstance(v, dict):
+        return tuple(sorted((k, _freeze(x)) for k, x in v.items()))
+    if isinstance(v, list | tuple):
+        return tuple(_freeze(x) for x in v)
+    return v
+
+
+class _Context(SimpleNamespace):
+    """What the terms' ``prepare`` may read; the placed generatrix ``G0`` is computed on first use."""
+
+    @property
+    def G0(self) -> np.ndarray:
+        if not hasattr(self, "_G0"):
+            from ..generatrix import place_generatrix
+
+            self._G0 = place_generatrix(self.X0, self.params.profile, self.theta0, self.scale0,
+                                        plane_normals=self.P0)
+        return self._G0
+
+
+def _bisectors_numpy(X: np.ndarray, closed: bool) -> np.ndarray:
+    """numpy twin of :func:`ctubes.mtube.bisector_normals_jax` (no JAX dispatch while a problem is built)."""
+    E = np.diff(X, axis=0)
+    T = E / np.linalg.norm(E, axis=1, keepdims=True)
+    ends = (T[-1] + T[0],) * 2 if closed else (T[0], T[-1])
+    P = np.vstack([ends[0], T[:-1] + T[1:], ends[1]])
+    return P / np.linalg.norm(P, axis=1, keepdims=True)
+
+
 def _split(data: dict) -> tuple[dict, dict]:
     """Term data: floats become arguments of the compiled function (so the persistent cache hits
     across designs with other numbers); ints, bools, strings and index arrays stay static."""
@@ -57,7 +100,7 @@ def _split(data: dict) -> tuple[dict, dict]:
         if isinstance(v, bool | int | str | type(None)) or (isinstance(v, np.ndarray) and v.dtype.kind in "iub"):
             static[k] = v
         else:
-            dynamic[k] = jnp.asarray(v, dtype=float)
+            dynamic[k] = _put(v)
     return static, dynamic
 
 
@@ -108,8 +151,8 @@ class Problem:
         self.closed = params.closed
         self.symmetry = orient(stage.symmetry, params.control_points, params.closed)
         sym = self.symmetry
-        self.S = jnp.asarray(sampling_matrix(self.K, self.M, self.closed))
-        self.profile = jnp.asarray(params.profile)
+        self.S = np.asarray(sampling_matrix(self.K, self.M, self.closed))
+        self.profile = _put(params.profile)
         free = set(stage.variables)
         X0 = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ params.control_points)
 
@@ -136,13 +179,13 @@ class Problem:
             add("control_points", control_point_expansion(sym, self.K, self.closed), "point", params.control_points)
         if params.plane_normals is not None or "plane_normals" in free:
             P0 = params.plane_normals if params.plane_normals is not None else \
-                np.asarray(bisector_normals_jax(jnp.asarray(X0), self.closed))
+                _bisectors_numpy(X0, self.closed)
             self._P_mode = "free" if "plane_normals" in free else "fixed"
-            self._P_fixed = jnp.asarray(P0)
+            self._P_fixed = _put(P0)
             if "plane_normals" in free:
                 add("plane_normals", normal_expansion(sym, self.M, self.closed), "vector", P0)
         a0 = params.apex if params.apex is not None else np.ones(self.M)
-        self._a_fixed = jnp.asarray(a0)
+        self._a_fixed = _put(a0)
         if "apex" in free:
             add("apex", apex_expansion(sym, self.M, self.closed), "scalar", a0)
         for name in ("theta", "scale"):
@@ -153,7 +196,7 @@ class Problem:
         if offset == 0:
             raise InvalidInputError(f"stage {stage.name!r}: every entry of the free variables is frozen")
         self.x0 = np.concatenate([b.base0[b.free_rows].reshape(-1) for b in blocks])
-        self._Q_fixed = jnp.asarray(params.control_points)
+        self._Q_fixed = _put(params.control_points)
 
         # the terms' static data, from the initial tube
         prof2 = np.asarray(params.profile)[:, :2]
@@ -161,11 +204,10 @@ class Problem:
         Q0, P0, _, theta0, scale0 = self._full_numpy()
         X0s = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ Q0)
         if P0 is None:
-            P0 = np.asarray(bisector_normals_jax(jnp.asarray(X0s), self.closed))
+            P0 = _bisectors_numpy(X0s, self.closed)
         P0 = P0 / np.linalg.norm(P0, axis=-1, keepdims=True)
-        G0 = np.asarray(place_generatrix_jax(jnp.asarray(X0s), params.profile, theta0, scale0, jnp.asarray(P0[0])))
         self.piece_edges = (self.M - 1) // sym.order if sym is not None and sym.kind == "rotation" else None
-        ctx = SimpleNamespace(params=params, X0=X0s, G0=G0, D=self.D,
+        ctx = _Context(params=params, X0=X0s, P0=P0, theta0=theta0, scale0=scale0, D=self.D,
                               symmetry=sym, piece_edges=self.piece_edges, M=self.M, N=self.N, closed=self.closed,
                               closed_generatrix=params.closed_generatrix)
         self.terms = stage.all_terms()
@@ -175,14 +217,14 @@ class Problem:
         split = [_split(d) for d in self._data]
         self._static = [a for a, _ in split]
         self.consts = {
-            "base0": [jnp.asarray(b.base0) for b in blocks],
-            "Q": jnp.asarray(params.control_points),
+            "base0": [_put(b.base0) for b in blocks],
+            "Q": _put(params.control_points),
             "P": self._P_fixed if self._P_mode == "fixed" else jnp.zeros(()),
-            "a": jnp.asarray(a0),
-            "theta": jnp.asarray(params.theta),
-            "scale": jnp.asarray(params.scale),
-            "profile": jnp.asarray(params.profile),
-            "weights": jnp.asarray(self.weights),
+            "a": _put(a0),
+            "theta": _put(params.theta),
+            "scale": _put(params.scale),
+            "profile": _put(params.profile),
+            "weights": _put(self.weights),
             "terms": [b for _, b in split],
         }
         self._host = [(k, TERMS[t.name].host) for k, t in enumerate(self.terms) if TERMS[t.name].host is not None]
@@ -191,20 +233,25 @@ class Problem:
         self.compile_s = 0.0
 
     # -- the map from x to the tube -----------------------------------------------------------------------------
-    def _full_numpy(self):
-        """Full initial arrays (numpy), symmetrized."""
-        Q, P, a = self.params.control_points, None, None
+    def _full_numpy(self, x=None):
+        """Full arrays (numpy, symmetrized) for ``x``, by default the initial values."""
+        Q, P, a = self.params.control_points, None, self.params.apex
         if self._P_mode == "fixed":
             P = np.asarray(self._P_fixed)
         theta, scale = self.params.theta, self.params.scale
         for b in self.blocks:
+            base = b.base0
+            if x is not None and b.free_rows.size:
+                base = base.copy()
+                base[b.free_rows] = np.asarray(x[b.offset:b.offset + b.size]).reshape(
+                    (b.free_rows.size,) + b.base0.shape[1:])
             if b.expansion is None:
                 if b.name == "theta":
-                    theta = float(b.base0[0])
+                    theta = float(base[0])
                 else:
-                    scale = float(b.base0[0])
+                    scale = float(base[0])
                 continue
-            full = b.expansion.apply_numpy(b.base0)
+            full = b.expansion.apply_numpy(base)
             if b.name == "control_points":
                 Q = full
             elif b.name == "plane_normals":
@@ -268,16 +315,40 @@ class Problem:
         return jnp.dot(consts["weights"], values), values
 
     # -- compiled evaluation ---------------------------------------------------------------------------------
+    def structure_key(self) -> tuple:
+        """Everything the compiled function depends on besides its arguments: equal keys share an executable."""
+        blocks = tuple((b.name, b.kind, _freeze(b.free_rows), b.base0.shape,
+                        None if b.expansion is None else _freeze(vars(b.expansion))) for b in self.blocks)
+        shapes = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), self.consts)
+        return (self.K, self.M, self.N, self.closed, self._P_mode, blocks, tuple(self.term_names),
+                _freeze(self._static), tuple(k for k, _ in self._host), _freeze(shapes))
+
     def compile(self) -> float:
-        """Compile the value-and-gradient (once); returns the seconds it took (small with a warm cache)."""
+        """Compile the value-and-gradient (once); returns the seconds it took.
+
+        Executables are shared in-process between problems of the same structure (same shapes,
+        frozen entries, symmetry and terms, other numbers), so re-running a stage with new values
+        costs no tracing; across processes the persistent compilation cache serves XLA's part.
+        """
         if self._compiled is None:
             t0 = time.perf_counter()
-            vg = jax.jit(jax.value_and_grad(self.objective, has_aux=True))
-            dyn = self.host_data(self.x0)
-            self._compiled = vg.lower(jnp.asarray(self.x0), self.consts, dyn).compile()
-            if self._host:
-                self._forward = jax.jit(lambda x, c: self.state(x, c)["V"]).lower(
-                    jnp.asarray(self.x0), self.consts).compile()
+            key = self.structure_key()
+            hit = _EXECUTABLES.get(key)
+            if hit is None:
+                vg = jax.jit(jax.value_and_grad(self.objective, has_aux=True))
+                dyn = self.host_data(self.x0)
+                compiled = vg.lower(_put(self.x0), self.consts, dyn).compile()
+                forward = None
+                if self._host:
+                    forward = jax.jit(lambda x, c: self.state(x, c)["V"]).lower(
+                        _put(self.x0), self.consts).compile()
+                hit = (compiled, forward)
+                _EXECUTABLES[key] = hit
+                while len(_EXECUTABLES) > _MAX_EXECUTABLES:
+                    _EXECUTABLES.popitem(last=False)
+            else:
+                _EXECUTABLES.move_to_end(key)
+            self._compiled, self._forward = hit
             self.compile_s = time.perf_counter() - t0
         return self.compile_s
 
@@ -286,15 +357,15 @@ class Problem:
         if not self._host:
             return ()
         if self._forward is None:
-            V = np.asarray(jax.jit(lambda x, c: self.state(x, c)["V"])(jnp.asarray(x), self.consts))
+            V = np.asarray(jax.jit(lambda x, c: self.state(x, c)["V"])(_put(x), self.consts))
         else:
-            V = np.asarray(self._forward(jnp.asarray(x), self.consts))
-        return tuple(jnp.asarray(h(V, self._data[k])) for k, h in self._host)
+            V = np.asarray(self._forward(_put(x), self.consts))
+        return tuple(jax.device_put(np.asarray(h(V, self._data[k]))) for k, h in self._host)
 
     def value_and_grad(self, x):
         """``(J, grad (n,), term values (T,))`` as numpy, from the compiled function."""
         self.compile()
-        x = jnp.asarray(np.asarray(x, dtype=float))
+        x = _put(np.asarray(x, dtype=float))
         (J, values), g = self._compiled(x, self.consts, self.host_data(x))
         return float(J), np.asarray(g), np.asarray(values)
 
@@ -315,9 +386,8 @@ class Problem:
     # -- back to parameters -----------------------------------------------------------------------------------
     def params_from(self, x) -> TubeParams:
         """TubeParams holding the full arrays for ``x``."""
-        Q, P, a, theta, scale = (None if v is None else np.asarray(v) for v in self.full_arrays(jnp.asarray(x)))
-        free = set(self.stage.variables)
+        Q, P, a, theta, scale = self._full_numpy(np.asarray(x, dtype=float))
         plane_normals = P if self._P_mode != "bisector" else None
-        apex = a if ("apex" in free or self.params.apex is not None) else None
-        return self.params.replace(control_points=Q, plane_normals=plane_normals, apex=apex,
+        return self.params.replace(control_points=np.array(Q), plane_normals=None if plane_normals is None else
+                                   np.array(plane_normals), apex=None if a is None else np.array(a),
                                    theta=float(theta), scale=float(scale))

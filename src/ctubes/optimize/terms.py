@@ -174,7 +174,7 @@ def _prep_target(ctx, args):
     else:
         target = _points("target_fit.target", args["target"], "(T, 3)")
     B = _bbox_diag(target)
-    return {"mask": mask, "target": jnp.asarray(target), "B2": B * B}
+    return {"mask": mask, "target": np.asarray(target), "B2": B * B}
 
 
 def _eval_target(state, data, dyn):
@@ -191,7 +191,7 @@ def _prep_pointwise(ctx, args):
             raise InvalidInputError(f"pointwise_fit.target: expected {ctx.M} points (one per directrix vertex), "
                                     f"received {target.shape[0]}")
     B = _bbox_diag(target[mask])
-    return {"mask": mask, "target": jnp.asarray(target[mask]), "B2": B * B}
+    return {"mask": mask, "target": np.asarray(target[mask]), "B2": B * B}
 
 
 def _eval_pointwise(state, data, dyn):
@@ -310,7 +310,7 @@ def _prep_diameter(ctx, args):
     if t.shape != (ctx.M,) or not np.isfinite(t).all() or (t <= 0).any():
         raise InvalidInputError(f"diameter.target: expected a positive number or {ctx.M} positive numbers, "
                                 f"received shape {t.shape}")
-    return {"target": jnp.asarray(t), "closed": ctx.closed}
+    return {"target": np.asarray(t), "closed": ctx.closed}
 
 
 def _eval_diameter(state, data, dyn):
@@ -341,7 +341,7 @@ def _prep_surface(ctx, args):
         raise InvalidInputError("surface.faces: index out of range of the vertices")
     curves = _indices("surface.curves", args["curves"], ctx.N)
     tris = Vm[Fm]
-    return {"curves": curves, "tris": jnp.asarray(tris), "V_mesh": np.ascontiguousarray(Vm),
+    return {"curves": curves, "tris": np.asarray(tris), "V_mesh": np.ascontiguousarray(Vm),
             "F_mesh": np.ascontiguousarray(Fm.astype(np.int32)), "D2": ctx.D**2}
 
 
@@ -372,7 +372,7 @@ def _prep_orientation(ctx, args):
         raise InvalidInputError(f"orientation.directions: expected one non-zero (3,) direction or {len(j)} of them, "
                                 f"received shape {d.shape}")
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    return {"strip": s, "j": j, "dirs": jnp.asarray(d), "cg": ctx.closed_generatrix}
+    return {"strip": s, "j": j, "dirs": np.asarray(d), "cg": ctx.closed_generatrix}
 
 
 def _eval_orientation(state, data, dyn):
@@ -479,7 +479,7 @@ def _prep_end_match(ctx, args):
             b = c - A @ c
     shift = int(args["shift"])
     return {"index": index, "perm": np.roll(np.arange(ctx.N), -shift), "mode": mode,
-            "target": None if target is None else jnp.asarray(target), "A": jnp.asarray(A), "b": jnp.asarray(b),
+            "target": None if target is None else np.asarray(target), "A": np.asarray(A), "b": np.asarray(b),
             "D2": ctx.D**2}
 
 
