@@ -87,22 +87,35 @@ def box_corners(center, angle: float, width: float, height: float) -> np.ndarray
 
 
 def box_inside(corners, poly, edges=None) -> bool:
-    """A convex box lies inside a polygon and crosses none of its edges (nor extra ``edges``).
+    """A rectangle lies inside a simple polygon, touching none of its edges (nor extra ``edges``).
+
+    For a simple polygon this holds exactly when the four corners are inside and
+    no polygon vertex lies in the rectangle: an edge crossing the rectangle's
+    boundary with both corners inside would need a notch, hence a vertex, within it.
 
     Parameters
     ----------
     corners : (4, 2) float array
+        Rectangle corners in order.
     poly : (n, 2) float array
     edges : tuple of two (E, 2) arrays, optional
         Extra cut segments the box must not touch.
+
+    >>> sq = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
+    >>> box_inside(sq * 0.5 + 1, sq), box_inside(sq * 0.5 + 3, sq)
+    (True, False)
     """
-    if not points_in_polygon(corners, poly).all():
+    c = np.asarray(corners, dtype=float)
+    p = np.asarray(poly, dtype=float)
+    if not Path(p).contains_points(c).all():
         return False
-    a, b = polygon_edges(poly)
-    c0, c1 = polygon_edges(corners)
-    if segments_cross(c0, c1, a, b).any():
+    u, v = c[1] - c[0], c[3] - c[0]
+    d = p - c[0]
+    a, b = d @ u / (u @ u), d @ v / (v @ v)
+    if np.any((a >= 0) & (a <= 1) & (b >= 0) & (b <= 1)):
         return False
     if edges is not None and len(edges[0]):
+        c0, c1 = polygon_edges(c)
         if segments_cross(c0, c1, edges[0], edges[1]).any():
             return False
     return True

@@ -97,10 +97,11 @@ class LabelPlacer:
         self.holes = np.asarray(holes, dtype=float).reshape(-1, 3)
         self.max_height, self.min_height = max_height, min_height
         self.placed: list[Label] = []
+        self._boxes: list[np.ndarray] = []
         self.skipped = 0
 
-    def fits(self, label: Label, r: int) -> bool:
-        corners = label.box()
+    def fits(self, label: Label, r: int, corners=None) -> bool:
+        corners = label.box() if corners is None else corners
         half = 0.5 * np.hypot(CHAR_WIDTH * label.height * len(label.text), label.height) + label.height
         poly = _window(self.R, self.s, r, half)
         return box_inside(corners, poly) and _clear_of_holes(corners, self.holes, 0.25 * label.height)
@@ -120,27 +121,41 @@ class LabelPlacer:
                     continue
                 x, y = where(rr, h)
                 lab = Label(text, float(x), float(y), float(angle if not callable(angle) else angle(rr)), h, kind)
-                if self.fits(lab, rr) and not self._collides(lab):
+                box = lab.box()
+                if not self._collides(box) and self.fits(lab, rr, box):
                     self.placed.append(lab)
+                    self._boxes.append(box)
                     return lab
             h *= SHRINK
         self.skipped += 1
         return None
 
-    def _collides(self, lab: Label) -> bool:
-        from .geometry import triangles_overlap
+    def _collides(self, b) -> bool:
+        if not self._boxes:
+            return False
+        recent = np.asarray(self._boxes[-8:])
+        cb = 0.5 * (b[0] + b[2])
+        rb = 0.5 * float(np.hypot(*(b[2] - b[0])))
+        co = 0.5 * (recent[:, 0] + recent[:, 2])
+        ro = 0.5 * np.hypot(*(recent[:, 2] - recent[:, 0]).T)
+        # Circumscribed circles apart: those boxes cannot meet.
+        near = np.flatnonzero(np.hypot(*(co - cb).T) <= rb + ro)
+        return any(rectangles_overlap(b, recent[k]) for k in near)
 
-        b = lab.box()
-        tb = np.array([[b[0], b[1], b[2]], [b[0], b[2], b[3]]])
-        for other in self.placed[-8:]:
-            if abs(other.x - lab.x) + abs(other.y - lab.y) > 2 * (len(other.text) + len(lab.text)) * max(
-                    other.height, lab.height):
-                continue
-            o = other.box()
-            to = np.array([[o[0], o[1], o[2]], [o[0], o[2], o[3]]])
-            if triangles_overlap(np.repeat(tb, 2, axis=0), np.tile(to, (2, 1, 1))).any():
-                return True
-        return False
+
+def rectangles_overlap(a, b) -> bool:
+    """Whether two rectangles ``(4, 2)`` (corners in order) overlap, by separating axes.
+
+    >>> sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    >>> rectangles_overlap(sq, sq + 0.5), rectangles_overlap(sq, sq + 1.5)
+    (True, False)
+    """
+    for r in (a, b):
+        for e in (r[1] - r[0], r[3] - r[0]):
+            pa, pb = a @ e, b @ e
+            if pa.max() <= pb.min() or pb.max() <= pa.min():
+                return False
+    return True
 
 
 def direction(rulings, r: int) -> float:

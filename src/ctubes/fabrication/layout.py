@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.path import Path as MplPath
 
 from ..errors import InvalidInputError
 from .chain import Chain, chain_rulings, seam_chains
@@ -236,6 +237,7 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
         tabs = {0: [], 1: []}
         if is_strip and options.joining == "tabs":
             tab_polys = []
+            body_path = MplPath(seg.body)
             for side in (0, 1):
                 carry = tab_carriers(seg.quad_strip, seg.quad_j, side, S, N, closed, options.tab_quads,
                                      options.tab_side)
@@ -247,7 +249,7 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
                         w = options.tab_width
                         for _ in range(3):
                             corners = tab_polygon(base, inward[side][k0:k1 + 1].mean(axis=0), w, options.tab_angle)
-                            if corners is not None and tab_is_clear(base, *corners, seg.body, tab_polys):
+                            if corners is not None and tab_is_clear(base, *corners, seg.body, tab_polys, body_path):
                                 tabs[side].append((k0, k1, corners))
                                 tab_polys.append(np.r_[base, [corners[1], corners[0]]])
                                 seg.folds.append(base.copy())

@@ -118,16 +118,14 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
             candidates = [-a0, -a0 + np.pi]
         else:
             a0 = min_area_angle(P)
-            candidates = [-a0, -a0 + np.pi, -a0 + np.pi / 2, -a0 - np.pi / 2]
-            if fit_angles is not None and fit_angles[k] is not None and not any(
-                    abs(np.angle(np.exp(1j * (-fit_angles[k] - a)))) < 1e-3 for a in candidates):
-                candidates += [-fit_angles[k]]
-        masks = []
-        for ang in candidates:
-            m, lo = part_mask(P, ang, c, grow)
-            if m.shape[0] <= gx and m.shape[1] <= gy:
-                # Correlation with the sheet = convolution with the flipped mask.
-                masks.append((ang, m, lo, rfft2(m[::-1, ::-1].astype(np.float64), shape), float(m.sum())))
+            # Long side along the sheet's x first; quarter turns and the known fit only when needed.
+            candidates = [-a0, -a0 + np.pi]
+            fallback = [-a0 + np.pi / 2, -a0 - np.pi / 2]
+            if fit_angles is not None and fit_angles[k] is not None:
+                fallback += [-fit_angles[k], -fit_angles[k] + np.pi]
+        masks = _masks(P, candidates, c, grow, gx, gy, shape)
+        if not masks and rotation != "grain":
+            masks = _masks(P, fallback, c, grow, gx, gy, shape)
         if not masks:
             raise CTubeError(f"nest: part {k} does not fit a {width:.4g} x {height:.4g} area in any allowed "
                              "orientation")
@@ -164,6 +162,16 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
                 break
         out[k] = placed
     return out  # type: ignore[return-value]
+
+
+def _masks(P, angles, c, grow, gx, gy, shape):
+    out = []
+    for ang in angles:
+        m, lo = part_mask(P, ang, c, grow)
+        if m.shape[0] <= gx and m.shape[1] <= gy:
+            # Correlation with the sheet = convolution with the flipped mask.
+            out.append((ang, m, lo, rfft2(m[::-1, ::-1].astype(np.float64), shape), float(m.sum())))
+    return out
 
 
 def _area(P) -> float:

@@ -65,23 +65,45 @@ def tab_polygon(base, inward, width: float, angle_deg: float):
     return o0, o1
 
 
-def tab_is_clear(base, o0, o1, body, others) -> bool:
-    """A tab with corners ``o0, o1`` on ``base`` crosses neither the body nor another tab."""
+def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
+    """A tab with corners ``o0, o1`` on ``base`` crosses neither the body nor another tab.
+
+    Parameters
+    ----------
+    base : (k, 2) float array
+    o0, o1 : (2,) float arrays
+    body : (P, 2) float array
+        The part's strip outline.
+    others : list of (Q, 2) float arrays
+        Tabs already on the part.
+    body_path : matplotlib.path.Path, optional
+        ``Path(body)``, to skip rebuilding it for every tab.
+    """
     path = np.array([base[0], o0, o1, base[-1]])
     p0, p1 = path[:-1], path[1:]
-    if points_in_polygon(np.array([o0, o1, 0.5 * (o0 + o1)]), body).any():
+    lo, hi = path.min(axis=0), path.max(axis=0)
+    if body_path is None:
+        inside = points_in_polygon(np.array([o0, o1, 0.5 * (o0 + o1)]), body)
+    else:
+        inside = body_path.contains_points(np.array([o0, o1, 0.5 * (o0 + o1)]))
+    if inside.any():
         return False
     a, b = body, np.roll(body, -1, axis=0)
     # Only body edges near the tab can cross it.
-    lo, hi = path.min(axis=0), path.max(axis=0)
     near = ~((np.maximum(a, b) < lo).any(axis=1) | (np.minimum(a, b) > hi).any(axis=1))
     a, b = a[near], b[near]
     # Only the base's own end points may touch the body.
     size = max(float(np.ptp(body, axis=0).max()), 1e-300)
+    if segments_cross(p0, p1, a, b, eps=1e-9 * size).any():
+        return False
+    if segments_cross(p0[1:2], p1[1:2], a, b).any():
+        return False
     for poly in others:
-        if points_in_polygon(path, poly).any() or points_in_polygon(poly, np.r_[path, base[::-1][1:-1]]).any():
-            return False
         q = np.asarray(poly)
+        if (q.max(axis=0) < lo).any() or (q.min(axis=0) > hi).any():
+            continue
+        if points_in_polygon(path, q).any() or points_in_polygon(q, np.r_[path, base[::-1][1:-1]]).any():
+            return False
         if segments_cross(p0, p1, q, np.roll(q, -1, axis=0), eps=1e-9 * size).any():
             return False
     return True

@@ -1,0 +1,119 @@
+"""Speed of the fabrication pipeline: unrolling, labelling and packing, then writing the files.
+
+Two workloads (issue 4):
+
+* ``lamp``: the Fig. 1 trefoil lamp, an M-tube closing at a 240-degree defect angle so its
+  three strips chain into one (see :func:`ctubes.fabrication.samples.closing_trefoil`), cut
+  into about 7 segments, glue tabs, on 600 x 400 mm sheets.
+* ``network``: 16 open tubes with a square profile (64 strips) cut into about 100 segments,
+  like the 16-tube network of Fig. 21.
+
+Prints the median time of each phase over --repeat runs (the target is under 2 s for the
+sum of unroll + segment + parts/labels + pack), the counts, and the file writing time.
+
+    python benchmarks/bench_fabrication.py [--repeat 3] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+
+
+def lamp():
+    from ctubes.fabrication import FabricationOptions
+    from ctubes.fabrication.samples import closing_trefoil
+
+    tube = closing_trefoil(M=199)
+    import numpy as np
+
+    scale = 25.0 / 0.3  # tube radius 25 mm
+    total = float(np.linalg.norm(np.diff(tube.strips().mean(axis=2), axis=1), axis=-1).sum()) * scale
+    opts = FabricationOptions(scale=scale, joining="tabs", max_segment_length=total / 7 * 1.0001)
+    return tube, opts
+
+
+def network():
+    import numpy as np
+
+    import ctubes
+    from ctubes.fabrication import FabricationOptions
+
+    rng = np.random.default_rng(21)
+    tubes = []
+    for _ in range(16):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        b = a + 4.0 * (b - a) / np.linalg.norm(b - a)
+        bend = 0.6 * rng.normal(size=3)
+        t = np.linspace(0, 1, 6)[:, None]
+        Q = (1 - t) * a + t * b + np.sin(np.pi * t) * bend
+        X = ctubes.sample_spline(Q, 120, closed=False)
+        tubes.append(ctubes.build_tube(X, ctubes.regular_polygon(4, 0.25)))
+    opts = FabricationOptions(scale=40.0, joining="tabs", max_segment_length=260.0)
+    return tubes, opts
+
+
+def run_phases(tube, opts):
+    from ctubes.fabrication import layout
+
+    tubes = layout._as_tubes(tube)
+    times = {}
+    t0 = time.perf_counter()
+    scale = layout.resolve_scale(tubes[0], opts)
+    chains = []
+    for k, tb in enumerate(tubes):
+        first = sum(fc.kind == "strip" for fc in chains)
+        chains += layout.unroll_chains(tb, opts, first, k if len(tubes) > 1 else None)[0]
+    t1 = time.perf_counter()
+    segments, _ = layout.segment_chains(chains, opts, scale)
+    t2 = time.perf_counter()
+    for k, tb in enumerate(tubes):
+        layout.build_parts(segments, tb, opts, scale, k)
+    t3 = time.perf_counter()
+    sheets = layout.pack_segments(segments, opts)
+    t4 = time.perf_counter()
+    times.update(unroll=t1 - t0, segment=t2 - t1, parts_labels=t3 - t2, pack=t4 - t3)
+    times["total"] = t4 - t0
+    return times, {"chains": len(chains), "segments": len(segments), "sheets": sheets,
+                   "labels": sum(len(s.labels) for s in segments)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--json", help="also write the rows as JSON")
+    args = parser.parse_args(argv)
+
+    import numpy as np
+
+    from ctubes.fabrication import fabricate
+
+    rows = []
+    for name, make in (("lamp", lamp), ("network", network)):
+        tube, opts = make()
+        runs = [run_phases(tube, opts) for _ in range(args.repeat)]
+        med = {k: float(np.median([r[0][k] for r in runs])) for k in runs[0][0]}
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            res = fabricate(tube, opts, tmp)
+            write = time.perf_counter() - t0 - med["total"]
+        rows.append({"workload": name, **runs[0][1], **med, "write_files": write,
+                     "material_use_mean": float(np.mean(res.material_use)), "target_s": 2.0,
+                     "ok": med["total"] < 2.0})
+    cols = ["workload", "chains", "segments", "sheets", "labels", "unroll", "segment", "parts_labels", "pack",
+            "total", "write_files", "material_use_mean", "ok"]
+    print("  ".join(f"{c:>14}" for c in cols))
+    for r in rows:
+        print("  ".join(f"{r[c]:>14.3f}" if isinstance(r[c], float) else f"{r[c]!s:>14}" for c in cols))
+    print("times in seconds (median of --repeat); measured on this machine, possibly under shared load")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
