@@ -68,6 +68,7 @@ def _summary_table(result: dict, out_dir) -> str:
             ("defect angle (deg)", result.get("defect_angle_deg")),
             ("max quad non-planarity", result.get("max_quad_nonplanarity")),
             ("min gluing edge", result.get("min_gluing_edge_length")),
+            ("self-intersecting quads", result.get("self_intersections")),
             ("strips", result.get("strips")), ("segments", result.get("segments")),
             ("sheets", result.get("sheets")), ("time (s)", result.get("total_time_s"))]
     lines = []

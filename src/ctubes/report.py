@@ -110,7 +110,7 @@ def report_html(result: dict, out_dir) -> str:
     files = result.get("files", {})
     title = result.get("title") or result.get("design", "")
     metric_keys = ["status", "objective", "closure_error", "defect_angle_deg", "max_quad_nonplanarity",
-                   "min_gluing_edge_length", "strips", "segments", "sheets", "M", "N"]
+                   "min_gluing_edge_length", "self_intersections", "strips", "segments", "sheets", "M", "N"]
     metrics = "".join(f"<tr><th>{k}</th><td>{_fmt(result.get(k))}</td></tr>" for k in metric_keys)
     stage_rows = "".join(
         f"<tr><td>{html.escape(s['name'])}</td><td>{html.escape(', '.join(s['variables']))}</td>"

@@ -208,6 +208,11 @@ def tube_metrics(tube) -> dict:
         "closure_error": None,
         "defect_angle_deg": None,
     }
+    try:
+        from .intersections import self_intersections
+        out["self_intersections"] = len(self_intersections(tube))
+    except ImportError:
+        out["self_intersections"] = None
     if tube.closed_directrix:
         out["closure_error"] = float(m["closure_error"])
         out["closure_shift"] = int(m["best_shift"])

@@ -118,13 +118,17 @@ def rocking_chair(t, length: float = 2.4, width: float = 1.1, height: float = 2.
     return np.stack([x, y, z], -1)
 
 
-def bridge(t, span: float = 4.0, rise: float = 1.0, loop: float = 0.45):
-    """An open arch with a loop in its middle that brings two parts of the tube close together (Fig. 16)."""
-    t = np.asarray(t, dtype=float)
-    s = TAU * t
-    x = span * (t - 0.5) - loop * np.sin(2 * s)
-    z = rise * np.sin(np.pi * t) + loop * (1 - np.cos(2 * s)) * 0.5
-    y = loop * np.sin(s) * 0.8
+def bridge(t, span: float = 0.8, loop: float = 1.2, offset: float = 0.25):
+    """An open arch with a loop-the-loop in the middle (Fig. 16): a prolate cycloid arc.
+
+    With ``tau = 2 pi (t - 1/2)``: ``x = span tau - loop sin tau``, ``z = loop (1 + cos tau)``,
+    ``y = offset sin tau``. For ``loop > span`` the curve runs backwards over the top and crosses
+    itself, passing ``2 offset sin(tau_c)`` apart at the crossing, so a thick tube collides with itself there.
+    """
+    tau = TAU * (np.asarray(t, dtype=float) - 0.5)
+    x = span * tau - loop * np.sin(tau)
+    z = loop * (1 + np.cos(tau))
+    y = offset * np.sin(tau)
     return np.stack([x, y, z], -1)
 
 
@@ -148,7 +152,7 @@ DESIGN_CURVES.update({
     "klein_bottle": DesignCurve(klein_bottle, True, {}),
     "rocking_chair": DesignCurve(rocking_chair, True, {"length": 2.4, "width": 1.1, "height": 2.2,
                                                        "rocker_radius": 2.6}),
-    "bridge": DesignCurve(bridge, False, {"span": 4.0, "rise": 1.0, "loop": 0.45}),
+    "bridge": DesignCurve(bridge, False, {"span": 0.8, "loop": 1.2, "offset": 0.25}),
 })
 
 
