@@ -23,6 +23,7 @@ class Text:
     y: float
     angle_deg: float
     height: float
+    kind: str = "id"  # id | neighbour | index | note
 
 
 @dataclass

@@ -117,16 +117,20 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
         width = float(np.linalg.norm(R[:, 1] - R[:, 0], axis=1).max())
         prepared.append((fc, R, pairs, partner, width))
     best = None
-    for rows in (1, 2, 3, 4):
+    if options.segment_rows:
+        choices = (options.segment_rows,)
+    else:
+        choices = (1,) if options.max_segment_length > 0 else (1, 2, 3, 4)
+    for rows in choices:
         h = H / rows
-        if rows > 1 and h - 2 * pad < 1.5 * max(p[4] for p in prepared):
+        if rows > 1 and h - 2 * pad < 1.5 * max(p[4] for p in prepared) and best is not None:
             break
         try:
             ranges = [split_chain(R, W, h, rotation=options.rotation,
                                   max_length=options.max_segment_length, first_partner=partner, pad=pad)
                       for _, R, _, partner, _ in prepared]
         except SheetTooSmallError:
-            if rows == 1:
+            if best is None:
                 raise
             break
         sizes = []
@@ -387,7 +391,8 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
         sh.engrave += [T(P) for P in seg.engrave]
         for lab in seg.labels:
             x, y = T(np.array([lab.x, lab.y]))
-            sh.texts.append(Text(lab.text, float(x), float(y), float(np.degrees(lab.angle + seg.angle)), lab.height))
+            sh.texts.append(Text(lab.text, float(x), float(y), float(np.degrees(lab.angle + seg.angle)), lab.height,
+                                 lab.kind))
     c = options.calibration_square
     for sh in sheets:
         m = options.margin
@@ -396,7 +401,8 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
             h = min(0.5 * c, options.label_height * 1.5)
             note = (f"{c:g} {options.units} square | sheet {sh.index + 1}/{num_sheets} | scale {scale:.6g} "
                     f"{options.units}/model unit")
-            sh.texts.append(Text(note, m + c + options.spacing + 0.5 * 0.7 * h * len(note), m + 0.5 * c, 0.0, h))
+            sh.texts.append(Text(note, m + c + options.spacing + 0.5 * 0.7 * h * len(note), m + 0.5 * c, 0.0, h,
+                                 "note"))
     return sheets
 
 
