@@ -37,27 +37,34 @@ def main(argv=None) -> int:
     if args.only:
         designs = [d for d in designs if any(d.name.startswith(p) for p in args.only)]
 
-    def median_ms(fn, n):
+    def timed(fn, n):
+        """(median wall ms, mean CPU ms) over n calls; CPU time is less inflated by other processes."""
         fn()
-        times = []
+        walls = []
+        c0 = time.process_time()
         for _ in range(n):
             t0 = time.perf_counter()
             fn()
-            times.append(time.perf_counter() - t0)
-        return 1e3 * float(np.median(times))
+            walls.append(time.perf_counter() - t0)
+        return 1e3 * float(np.median(walls)), 1e3 * (time.process_time() - c0) / n
 
-    print(f"{'design':14s} {'free':>5s} {'compile s':>9s} {'forward ms':>10s} {'value ms':>9s} {'val+grad ms':>11s}")
-    for d in designs:
-        p = d.params
-        prob = Problem(p, d.stages[0])
+    def bench(d):
+        prob = Problem(d.params, d.stages[0])
         compile_s = prob.compile()
         x = jnp.asarray(prob.x0)
-        forward = jax.jit(lambda x, c, prob=prob: prob.state(x, c)["V"])
-        value = jax.jit(lambda x, c, prob=prob: prob.objective(x, c)[0])
-        t_fwd = median_ms(lambda: forward(x, prob.consts).block_until_ready(), args.repeats)
-        t_val = median_ms(lambda: value(x, prob.consts).block_until_ready(), args.repeats)
-        t_vg = median_ms(lambda: prob.value_and_grad(prob.x0), args.repeats)
-        print(f"{d.name:14s} {prob.x0.size:5d} {compile_s:9.2f} {t_fwd:10.3f} {t_val:9.3f} {t_vg:11.3f}")
+        forward = jax.jit(lambda x, c: prob.state(x, c)["V"])
+        value = jax.jit(lambda x, c: prob.objective(x, c)[0])
+        t_fwd = timed(lambda: forward(x, prob.consts).block_until_ready(), args.repeats)
+        t_val = timed(lambda: value(x, prob.consts).block_until_ready(), args.repeats)
+        t_vg = timed(lambda: prob.value_and_grad(prob.x0), args.repeats)
+        return prob.x0.size, compile_s, t_fwd, t_val, t_vg
+
+    print(f"{'design':14s} {'free':>5s} {'compile s':>9s} {'forward ms':>15s} {'value ms':>15s} "
+          f"{'val+grad ms':>15s}   (wall median / CPU mean)")
+    for d in designs:
+        n, compile_s, t_fwd, t_val, t_vg = bench(d)
+        cells = " ".join(f"{w:7.3f}/{c:7.3f}" for w, c in (t_fwd, t_val, t_vg))
+        print(f"{d.name:14s} {n:5d} {compile_s:9.2f} {cells}")
     print("(median of", args.repeats, "calls; measured under whatever load the machine has)", file=sys.stderr)
     return 0
 

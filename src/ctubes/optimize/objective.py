@@ -335,20 +335,27 @@ class Problem:
             key = self.structure_key()
             hit = _EXECUTABLES.get(key)
             if hit is None:
-                vg = jax.jit(jax.value_and_grad(self.objective, has_aux=True))
+                T = len(self.terms)
+
+                def flat(x, consts, dyn):
+                    # one output array: a single device-to-host copy per evaluation
+                    (J, values), g = jax.value_and_grad(self.objective, has_aux=True)(x, consts, dyn)
+                    return jnp.concatenate([J[None], values, g])
+
+                compiled = jax.jit(flat)
                 dyn = self.host_data(self.x0)
-                compiled = vg.lower(_put(self.x0), self.consts, dyn).compile()
+                compiled(self.x0, self.consts, dyn).block_until_ready()  # trace, compile (or load), run once
                 forward = None
                 if self._host:
-                    forward = jax.jit(lambda x, c: self.state(x, c)["V"]).lower(
-                        _put(self.x0), self.consts).compile()
-                hit = (compiled, forward)
+                    forward = jax.jit(lambda x, c: self.state(x, c)["V"])
+                    forward(self.x0, self.consts).block_until_ready()
+                hit = (compiled, forward, T)
                 _EXECUTABLES[key] = hit
                 while len(_EXECUTABLES) > _MAX_EXECUTABLES:
                     _EXECUTABLES.popitem(last=False)
             else:
                 _EXECUTABLES.move_to_end(key)
-            self._compiled, self._forward = hit
+            self._compiled, self._forward, _ = hit
             self.compile_s = time.perf_counter() - t0
         return self.compile_s
 
@@ -357,17 +364,18 @@ class Problem:
         if not self._host:
             return ()
         if self._forward is None:
-            V = np.asarray(jax.jit(lambda x, c: self.state(x, c)["V"])(_put(x), self.consts))
+            V = np.asarray(jax.jit(lambda x, c: self.state(x, c)["V"])(np.asarray(x, dtype=float), self.consts))
         else:
-            V = np.asarray(self._forward(_put(x), self.consts))
+            V = np.asarray(self._forward(np.asarray(x, dtype=float), self.consts))
         return tuple(jax.device_put(np.asarray(h(V, self._data[k]))) for k, h in self._host)
 
     def value_and_grad(self, x):
         """``(J, grad (n,), term values (T,))`` as numpy, from the compiled function."""
         self.compile()
-        x = _put(np.asarray(x, dtype=float))
-        (J, values), g = self._compiled(x, self.consts, self.host_data(x))
-        return float(J), np.asarray(g), np.asarray(values)
+        x = np.asarray(x, dtype=float)
+        out = np.asarray(self._compiled(x, self.consts, self.host_data(x)))
+        T = len(self.terms)
+        return float(out[0]), out[1 + T:], out[1:1 + T]
 
     def values(self, x) -> dict:
         """Term values by name at ``x`` (a term used twice gets ``name#2``)."""
