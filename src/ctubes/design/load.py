@@ -240,6 +240,9 @@ def _check_symmetry(doc, problems) -> None:
     vec = "axis" if s["kind"] == "rotation" else "plane_normal"
     if len(s[vec]) == 3 and np.linalg.norm(s[vec]) == 0:
         problems.append((f"symmetry.{vec}", "expected a non-zero vector"))
+    if s["kind"] == "mirror" and _directrix_closed(doc["directrix"]) and (doc["directrix"]["M"] - 1) % 2:
+        problems.append(("directrix.M", f"expected an odd M (an even number of edges) for a mirrored closed "
+                         f"directrix, got {doc['directrix']['M']}"))
     if s["kind"] == "rotation":
         d = doc["directrix"]
         n = s["order"]
