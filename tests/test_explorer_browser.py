@@ -32,19 +32,28 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not 
 #: JavaScript that timestamps every key press and every change of the metrics' revision.
 PROBE = """
 () => {
-  window.__ctubes = {t0: null, latencies: [], revision: null};
+  window.__ctubes = {t0: null, latencies: [], revision: null, inputs: [], revisionTimes: []};
   const read = () => {
     const el = document.querySelector('.ctubes-revision');
     return el ? el.textContent : null;
   };
   window.__ctubes.revision = read();
-  const mark = () => { window.__ctubes.t0 = performance.now(); };
+  // The oldest input not yet answered by a new revision: a conservative latency under coalescing.
+  const mark = () => {
+    const now = performance.now();
+    window.__ctubes.inputs.push(now);
+    if (window.__ctubes.t0 === null) window.__ctubes.t0 = now;
+  };
   document.addEventListener('keydown', mark, true);
   document.addEventListener('pointerdown', mark, true);
+  window.__ctubes.trackMoves = () => document.addEventListener('pointermove', (e) => {
+    if (e.buttons) mark();
+  }, true);
   new MutationObserver(() => {
     const r = read();
     if (r !== null && r !== window.__ctubes.revision) {
       window.__ctubes.revision = r;
+      window.__ctubes.revisionTimes.push(performance.now());
       if (window.__ctubes.t0 !== null) {
         const t0 = window.__ctubes.t0;
         requestAnimationFrame(() => window.__ctubes.latencies.push(performance.now() - t0));
@@ -54,6 +63,37 @@ PROBE = """
   }).observe(document.body, {subtree: true, childList: true, characterData: true});
 }
 """
+
+
+#: Init script: timestamps every message batch the page's main thread receives from viser's websocket worker,
+#: to split the latency into input -> first server batch (browser -> server -> browser, including the build and
+#: the mesh transfer: the mesh is the first batch an edit produces) and that arrival -> revision on screen.
+WS_PROBE = """
+(() => {
+  const Orig = window.Worker;
+  window.__ws = [];
+  function Probed(...args) {
+    const w = new Orig(...args);
+    w.addEventListener('message', () => window.__ws.push([performance.now(), 1]));
+    return w;
+  }
+  Probed.prototype = Orig.prototype;
+  window.Worker = Probed;
+})();
+"""
+
+
+def split_latency(page, inputs: list, min_bytes: int = 1) -> list[tuple[float, float]]:
+    """For each input time, (input -> first server batch after it, that arrival -> next revision on screen)."""
+    arrivals = page.evaluate("() => window.__ws")
+    revisions = page.evaluate("() => window.__ctubes.revisionTimes")
+    out = []
+    for t in inputs:
+        a = next((ta for ta, n in arrivals if ta >= t and n >= min_bytes), None)
+        r = next((tr for tr in revisions if a is not None and tr >= a), None)
+        if a is not None and r is not None:
+            out.append((a - t, r - a))
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +111,7 @@ def browser_context():
     with sync_api.sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
                                                    viewport={"width": 1280, "height": 800}, accept_downloads=True)
+        ctx.add_init_script(WS_PROBE)
         yield ctx
         ctx.close()
     shutil.rmtree(profile, ignore_errors=True)
@@ -105,10 +146,10 @@ def artifact_on_failure(page, name: str):
         raise
 
 
-def canvas_pixels(page) -> np.ndarray:
+def canvas_pixels(page, selector: str = "canvas") -> np.ndarray:
     from PIL import Image
 
-    png = page.locator("canvas").first.screenshot()
+    png = page.locator(selector).first.screenshot()
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
 
 
@@ -138,8 +179,66 @@ def test_slider_changes_the_tube(page, explorer):
         changed = np.mean(np.any(np.abs(after - before) > 24, axis=-1))
         assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
         latency = page.evaluate("() => window.__ctubes.latencies[0]")
-        print(f"\nslider -> new tube in page (M={explorer.state.design.M}): {latency:.1f} ms")
+        legs = split_latency(page, page.evaluate("() => window.__ctubes.inputs"), explorer.state.design.M * 24)
+        split = f" (input -> first server batch {legs[0][0]:.1f} ms, -> on screen {legs[0][1]:.1f} ms)" if legs else ""
+        print(f"\nslider -> new tube in page (M={explorer.state.design.M}): {latency:.1f} ms{split}")
         explorer.state.undo()
+
+
+@pytest.mark.slow
+def screen_position(explorer, box, point) -> tuple[float, float]:
+    """Pixel position of a world point in the page's canvas, from the client's camera (OpenCV convention)."""
+    import viser.transforms as tf
+
+    client = next(iter(explorer.server.get_clients().values()))
+    cam = client.camera
+    R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
+    pc = R.T @ (np.asarray(point, dtype=float) - cam.position)
+    f = (box["height"] / 2) / np.tan(cam.fov / 2)
+    return box["x"] + box["width"] / 2 + f * pc[0] / pc[2], box["y"] + box["height"] / 2 + f * pc[1] / pc[2]
+
+
+def drag_control_point(page, explorer, k: int, steps: int = 10, pixels: float = 5.0) -> np.ndarray:
+    """Drag the z arrow of control point ``k``'s handle upwards; returns the point's displacement."""
+    q = explorer.state.design.control_points[k].copy()
+    box = page.locator("canvas").first.bounding_box()
+    x, y = screen_position(explorer, box, q + [0.0, 0.0, 0.7 * 0.05 * explorer._size])
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for i in range(1, steps + 1):
+        page.mouse.move(x, y - pixels * i)
+        page.wait_for_timeout(50)
+    page.mouse.up()
+    deadline = time.time() + 30
+    while explorer.state._drag_start is not None or explorer._dragging is not None:
+        assert time.time() < deadline, "the drag did not end"
+        time.sleep(0.05)
+    return explorer.state.design.control_points[k] - q
+
+
+def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, explorer):
+    with artifact_on_failure(page, "drag"):
+        show_tab(page, "Design")
+        page.mouse.click(200, 700)  # dismiss focus from the panel
+        undo_before = len(explorer.state._undo)
+        revision = explorer.state.revision
+        page.evaluate(PROBE)
+        page.evaluate("() => window.__ctubes.trackMoves()")
+        moved = drag_control_point(page, explorer, 0)
+        assert moved[2] > 0 and np.allclose(moved[:2], 0.0, atol=1e-9), moved
+        assert explorer.state.revision >= revision + 2  # previews while dragging
+        assert len(explorer.state._undo) == undo_before + 1  # ... and one undo step
+        Q = explorer.state.design.control_points
+        d = explorer.state.design
+        if d.symmetry == "rotation":
+            from ctubes.explorer.symmetry import images
+
+            for j, R in images(Q, 0, d.symmetry, d.symmetry_order):
+                assert np.allclose(Q[j], R @ Q[0], atol=1e-9)
+        page.wait_for_timeout(300)
+        latencies = page.evaluate("() => window.__ctubes.latencies")
+        print(f"\ndrag (M={d.M}) -> new revision in page, ms: {np.round(latencies, 1).tolist()}")
+        assert explorer.state.undo()
 
 
 @pytest.mark.slow
@@ -170,6 +269,18 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
               "(measured under shared load)")
         assert len(latencies) == 8 and all(v > 0 for v in latencies)
         assert explorer.state.tube.M == 2000
+        legs = np.array(split_latency(page, page.evaluate("() => window.__ctubes.inputs"), 2000 * 2 * 3 * 4))
+        if len(legs):
+            print(f"  split (median): input -> first server batch arrives {np.median(legs[:, 0]):.1f} ms; "
+                  f"arrival -> revision on screen {np.median(legs[:, 1]):.1f} ms")
+        page.mouse.click(200, 700)
+        page.evaluate(PROBE)
+        page.evaluate("() => window.__ctubes.trackMoves()")
+        moved = drag_control_point(page, explorer, 0, steps=20)
+        assert moved[2] > 0
+        drag = page.evaluate("() => window.__ctubes.latencies")
+        print(f"M=2000 drag -> new revision in page, ms: median {np.median(drag):.1f}, max {np.max(drag):.1f} "
+              f"over {len(drag)} updates")
         while explorer.state.design.M == 2000 and explorer.state.undo():
             pass
 
@@ -233,3 +344,31 @@ def test_save_writes_a_design_file_that_rebuilds_the_tube(page, explorer, tmp_pa
             page.get_by_role("button", name="Download design file", exact=True).click()
         downloaded = Path(info.value.path()).read_text()
         assert downloaded == target.read_text()
+
+
+def test_standalone_snapshot_draws_the_tube_without_a_server(browser_context, tmp_path):
+    from ctubes.explorer.design import example_design
+    from ctubes.explorer.pipeline import build
+    from ctubes.explorer.snapshot import write_html
+
+    path = tmp_path / "snapshot.html"
+    write_html(build(example_design("trefoil", K=18, M=300, radius=0.3)).tube, path, title="trefoil")
+    page = browser_context.new_page()
+    try:
+        with artifact_on_failure(page, "snapshot"):
+            page.route("**/*", lambda route: route.abort() if not route.request.url.startswith("file:")
+                       else route.continue_())  # prove it needs nothing from the network
+            page.goto(path.as_uri())
+            page.wait_for_function("() => Number(document.getElementById('ctubes-canvas').dataset.drawn) >= 1")
+            before = canvas_pixels(page)
+            assert np.mean(np.any(before < 200, axis=-1)) > 0.01  # the tube covers part of the view
+            box = page.locator("#ctubes-canvas").bounding_box()
+            page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            page.mouse.down()
+            page.mouse.move(box["x"] + box["width"] / 2 + 120, box["y"] + box["height"] / 2 + 40, steps=6)
+            page.mouse.up()
+            page.wait_for_timeout(200)
+            after = canvas_pixels(page)
+            assert np.mean(np.any(np.abs(after - before) > 24, axis=-1)) > 0.005  # orbiting redraws the view
+    finally:
+        page.close()
