@@ -197,7 +197,7 @@ def fig12_designs(minor_radii=(0.2, 0.205, 0.25), max_iterations: int | None = N
         p = torus_knot_params(r)
         Mp = (p.M - 1) // 7
         k = lobe_shift(p, sym)
-        terms = [Term("end_match", 1000.0, {"index": Mp, "shift": k}), Term("normal_smoothness", 0.1),
+        terms = [Term("end_match", 1e4, {"index": Mp, "shift": k}), Term("normal_smoothness", 0.1),
                  Term("unit_normals", 1.0)]
         name = f"fig12-r{r:g}"
         stage = Stage(name, ["plane_normals"], terms=terms, symmetry=sym, max_iterations=it(2000))
