@@ -85,9 +85,13 @@ def _klein_bottle_surface(u, v):
     return np.stack([x, y, z], -1)
 
 
-def klein_bottle_sections(t, samples: int = 64):
-    """Centre and mean radius of the Klein bottle's cross-section circles at ``t`` in [0, 1] (Fig. 14)."""
-    u = np.pi * np.asarray(t, dtype=float)[..., None]
+def klein_bottle_sections(t, trim: float = 0.04, samples: int = 64):
+    """Centre and mean radius of the Klein bottle's cross-section circles at ``t`` in [0, 1] (Fig. 14).
+
+    ``t`` maps to ``u = pi (trim + (1 - 2 trim) t)``: the tube stops ``trim`` short of the bottle's
+    bottom, where its centre line has a cusp (the tube turns inside out there, which a sweep cannot do).
+    """
+    u = np.pi * (trim + (1 - 2 * trim) * np.asarray(t, dtype=float))[..., None]
     v = TAU * np.arange(samples) / samples
     pts = _klein_bottle_surface(u, v)
     centre = pts.mean(axis=-2)
@@ -95,9 +99,9 @@ def klein_bottle_sections(t, samples: int = 64):
     return centre, radius
 
 
-def klein_bottle(t):
-    """Centre line of the Klein bottle's tube (closed: the bottle's two ends meet, Fig. 14)."""
-    return klein_bottle_sections(t)[0]
+def klein_bottle(t, trim: float = 0.04):
+    """Centre line of the Klein bottle's tube, open: its two ends meet at the bottle's bottom (Fig. 14)."""
+    return klein_bottle_sections(t, trim)[0]
 
 
 def rocking_chair(t, length: float = 2.4, width: float = 1.1, height: float = 2.2, rocker_radius: float = 2.6):
@@ -149,7 +153,7 @@ DESIGN_CURVES: dict[str, DesignCurve] = {name: _core(name) for name in CURVES}
 DESIGN_CURVES.update({
     "zigzag_trefoil": DesignCurve(zigzag_trefoil, True, {"amplitude": 0.35, "teeth": 12}),
     "enneper_boundary": DesignCurve(enneper_boundary, True, {"radius": 1.2}),
-    "klein_bottle": DesignCurve(klein_bottle, True, {}),
+    "klein_bottle": DesignCurve(klein_bottle, False, {"trim": 0.04}),
     "rocking_chair": DesignCurve(rocking_chair, True, {"length": 2.4, "width": 1.1, "height": 2.2,
                                                        "rocker_radius": 2.6}),
     "bridge": DesignCurve(bridge, False, {"span": 0.8, "loop": 1.2, "offset": 0.25}),
