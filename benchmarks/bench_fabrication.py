@@ -28,11 +28,8 @@ def lamp():
     from ctubes.fabrication.samples import closing_trefoil
 
     tube = closing_trefoil(M=199)
-    import numpy as np
-
-    scale = 25.0 / 0.3  # tube radius 25 mm
-    total = float(np.linalg.norm(np.diff(tube.strips().mean(axis=2), axis=1), axis=-1).sum()) * scale
-    opts = FabricationOptions(scale=scale, joining="tabs", max_segment_length=total / 7 * 1.0001)
+    # Tube radius 15 mm: 7 segments of the one strip fit 600 x 400 mm sheets.
+    opts = FabricationOptions(tube_radius=15.0, joining="tabs", segments=7)
     return tube, opts
 
 
@@ -52,7 +49,7 @@ def network():
         Q = (1 - t) * a + t * b + np.sin(np.pi * t) * bend
         X = ctubes.sample_spline(Q, 120, closed=False)
         tubes.append(ctubes.build_tube(X, ctubes.regular_polygon(4, 0.25)))
-    opts = FabricationOptions(scale=40.0, joining="tabs", max_segment_length=260.0)
+    opts = FabricationOptions(scale=40.0, joining="tabs", segments=100)
     return tubes, opts
 
 

@@ -120,15 +120,21 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
     if options.segment_rows:
         choices = (options.segment_rows,)
     else:
-        choices = (1,) if options.max_segment_length > 0 else (1, 2, 3, 4)
+        choices = (1,) if options.max_segment_length > 0 or options.segments > 0 else (1, 2, 3, 4)
+    counts = [0] * len(prepared)
+    if options.segments > 0:
+        lengths = [float(np.linalg.norm(np.diff(R.mean(axis=1), axis=0), axis=1).sum()) if fc.kind == "strip" else 0.0
+                   for fc, R, *_ in prepared]
+        total = sum(lengths)
+        counts = [max(1, round(options.segments * L / total)) if L > 0 else 0 for L in lengths]
     for rows in choices:
         h = H / rows
         if rows > 1 and h - 2 * pad < 1.5 * max(p[4] for p in prepared) and best is not None:
             break
         try:
-            ranges = [split_chain(R, W, h, rotation=options.rotation,
-                                  max_length=options.max_segment_length, first_partner=partner, pad=pad)
-                      for _, R, _, partner, _ in prepared]
+            ranges = [split_chain(R, W, h, rotation=options.rotation, max_length=options.max_segment_length,
+                                  first_partner=partner, pad=pad, count=n)
+                      for (_, R, _, partner, _), n in zip(prepared, counts, strict=True)]
         except SheetTooSmallError:
             if best is None:
                 raise

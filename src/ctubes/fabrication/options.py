@@ -56,9 +56,11 @@ class FabricationOptions:
                        "the strip running along the sheet's x axis (material grain)", "", ("free", "grain"))
     max_segment_length: float = _f(0.0, "longest segment along the strip; 0 = only limited by the sheet",
                                    "units")
+    segments: int = _f(0, "target number of strip segments in all, shared among the chains by length and cut "
+                       "at equal lengths (more where a segment would not fit the sheet); 0 = as few as fit", "parts")
     segment_rows: int = _f(0, "0: choose the segment size that needs the fewest sheets (1 to 4 rows of parts per "
-                           "sheet), or 1 when max_segment_length is set; k >= 1: segments fit a band 1/k of the "
-                           "sheet high", "rows")
+                           "sheet), or 1 when max_segment_length or segments is set; k >= 1: segments fit a band "
+                           "1/k of the sheet high", "rows")
     chain_seams: bool = _f(True, "follow strips across the seam of a closed tube (cyclic shift) and join them "
                            "into one continuous strip")
     closure_tolerance: float = _f(1e-3, "largest closure error (relative to the cross-section's diagonal) at "
@@ -112,8 +114,8 @@ class FabricationOptions:
         positive = ["sheet_width", "sheet_height", "label_height", "min_label_height", "tab_quads",
                     "hole_diameter", "hole_spacing", "beam_width", "beam_height", "png_dpi", "stroke_width"]
         nonneg = ["scale", "target_length", "tube_radius", "margin", "spacing", "kerf", "max_segment_length",
-                  "closure_tolerance", "tick_every", "segment_rows", "tick_length", "tab_width", "hole_inset",
-                  "calibration_square"]
+                  "closure_tolerance", "tick_every", "segment_rows", "segments", "tick_length", "tab_width",
+                  "hole_inset", "calibration_square"]
         for name in positive:
             if not getattr(self, name) > 0:
                 raise InvalidInputError(f"fabrication.{name}: expected a positive number, received "

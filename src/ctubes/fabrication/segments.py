@@ -110,7 +110,8 @@ def ruling_arclength(rulings) -> np.ndarray:
 
 
 def split_chain(rulings, width: float, height: float, *, rotation: str = "free", max_length: float = 0.0,
-                first_partner=None, pad: float = 0.0, balance: bool = True) -> list[tuple[int, int]]:
+                first_partner=None, pad: float = 0.0, balance: bool = True, count: int = 0
+                ) -> list[tuple[int, int]]:
     """Cut positions along a flat chain so that every segment fits the sheet.
 
     Parameters
@@ -129,6 +130,8 @@ def split_chain(rulings, width: float, height: float, *, rotation: str = "free",
         Room kept around each segment (tabs, offsets), subtracted from both sheet sizes twice.
     balance : bool
         Once the smallest count is known, move the cuts to even out segment lengths where they still fit.
+    count : int
+        At least this many segments (equal lengths where they fit).
 
     Returns
     -------
@@ -141,6 +144,8 @@ def split_chain(rulings, width: float, height: float, *, rotation: str = "free",
     >>> R = np.stack([np.c_[x, 0 * x], np.c_[x, 0 * x + 5]], axis=1)
     >>> split_chain(R, 30, 10)
     [(0, 25), (25, 50), (50, 75), (75, 100)]
+    >>> split_chain(R, 30, 10, count=5)
+    [(0, 20), (20, 40), (40, 60), (60, 80), (80, 100)]
     """
     R = np.asarray(rulings, dtype=float)
     Q = len(R) - 1
@@ -160,27 +165,42 @@ def split_chain(rulings, width: float, height: float, *, rotation: str = "free",
         d = m[q1] - m[q0]
         return fit_angle(pts, W, H, rotation, float(np.arctan2(d[1], d[0]))) is not None
 
-    cuts = [0]
-    while cuts[-1] < Q:
-        q0 = cuts[-1]
-        if not ok(q0, q0 + 1):
-            raise SheetTooSmallError(f"sheet: quad {q0} of the strip does not fit on a {width} x {height} area "
-                                     f"(pad {pad}); enlarge the sheet or reduce the scale")
-        lo, hi = q0 + 1, Q
-        if ok(q0, hi):
-            lo = hi
-        while lo < hi:
-            mid = (lo + hi + 1) // 2
-            if ok(q0, mid):
-                lo = mid
-            else:
-                hi = mid - 1
-        cuts.append(lo)
+    def greedy(limit):
+        nonlocal max_length
+        saved, max_length = max_length, limit
+        cuts = [0]
+        try:
+            while cuts[-1] < Q:
+                q0 = cuts[-1]
+                if not ok(q0, q0 + 1):
+                    raise SheetTooSmallError(f"sheet: quad {q0} of the strip does not fit on a {width} x {height} "
+                                             f"area (pad {pad}); enlarge the sheet or reduce the scale")
+                lo, hi = q0 + 1, Q
+                if ok(q0, hi):
+                    lo = hi
+                while lo < hi:
+                    mid = (lo + hi + 1) // 2
+                    if ok(q0, mid):
+                        lo = mid
+                    else:
+                        hi = mid - 1
+                cuts.append(lo)
+        finally:
+            max_length = saved
+        return cuts
+
+    def even(n):
+        c = np.unique(np.clip(np.searchsorted(s, s[-1] * np.arange(n + 1) / n), 0, Q))
+        c[0], c[-1] = 0, Q
+        if len(c) == n + 1 and all(ok(a, b) for a, b in zip(c[:-1], c[1:], strict=True)):
+            return [int(v) for v in c]
+        return None
+
+    cuts = greedy(max_length)
     n = len(cuts) - 1
+    if count > n and Q >= count:
+        cuts = even(count) or greedy(min(max_length, s[-1] / count) if max_length > 0 else s[-1] / count)
+        n = len(cuts) - 1
     if balance and n > 1:
-        target = s[-1] * np.arange(n + 1) / n
-        even = np.unique(np.clip(np.searchsorted(s, target), 0, Q))
-        even[0], even[-1] = 0, Q
-        if len(even) == n + 1 and all(ok(a, b) for a, b in zip(even[:-1], even[1:], strict=True)):
-            cuts = [int(c) for c in even]
+        cuts = even(n) or cuts
     return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
