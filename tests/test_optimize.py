@@ -143,7 +143,8 @@ def test_fig9_design_1_closes_at_240_degrees():
     assert len(r.history) == r.iterations
     assert [h["iteration"] for h in r.history] == list(range(1, r.iterations + 1))
     assert set(r.history[-1]["terms"]) == {"target_fit", "closure", "gluing_edges"}
-    assert r.history[-1]["objective"] < r.history[0]["objective"]
+    assert r.history[-1]["objective"] < r.history[0]["objective"] < r.initial_objective
+    assert r.initial_terms["closure"] > 1e3 * r.terms["closure"]
     assert r.compile_s > 0 and r.time_s >= r.compile_s and r.evaluations > r.iterations
     assert ctubes.max_quad_nonplanarity(tube.vertices) < 1e-10
 

@@ -8,6 +8,7 @@ non-free variables are constants inside the compiled function.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -56,6 +57,7 @@ def _put(value):
 
 
 _EXECUTABLES: OrderedDict = OrderedDict()
+_EXECUTABLES_LOCK = threading.Lock()
 _MAX_EXECUTABLES = 32
 
 
@@ -333,7 +335,10 @@ class Problem:
         if self._compiled is None:
             t0 = time.perf_counter()
             key = self.structure_key()
-            hit = _EXECUTABLES.get(key)
+            with _EXECUTABLES_LOCK:
+                hit = _EXECUTABLES.get(key)
+                if hit is not None:
+                    _EXECUTABLES.move_to_end(key)
             if hit is None:
                 T = len(self.terms)
 
@@ -350,11 +355,10 @@ class Problem:
                     forward = jax.jit(lambda x, c: self.state(x, c)["V"])
                     forward(self.x0, self.consts).block_until_ready()
                 hit = (compiled, forward, T)
-                _EXECUTABLES[key] = hit
-                while len(_EXECUTABLES) > _MAX_EXECUTABLES:
-                    _EXECUTABLES.popitem(last=False)
-            else:
-                _EXECUTABLES.move_to_end(key)
+                with _EXECUTABLES_LOCK:
+                    _EXECUTABLES[key] = hit
+                    while len(_EXECUTABLES) > _MAX_EXECUTABLES:
+                        _EXECUTABLES.popitem(last=False)
             self._compiled, self._forward, _ = hit
             self.compile_s = time.perf_counter() - t0
         return self.compile_s

@@ -48,6 +48,9 @@ class OptimizeResult:
     nonfinite_evaluations : int
         Evaluations that returned NaN or inf (the line search backed off from them).
     stage : str
+    initial_objective : float
+    initial_terms : dict
+        Term values at the starting point (``history`` starts after the first iteration).
     """
 
     params: TubeParams
@@ -63,13 +66,16 @@ class OptimizeResult:
     eval_ms: float = 0.0
     nonfinite_evaluations: int = 0
     stage: str = ""
+    initial_objective: float = float("nan")
+    initial_terms: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         """JSON-able summary without the history."""
         return {"stage": self.stage, "status": self.status, "message": self.message, "iterations": self.iterations,
                 "evaluations": self.evaluations, "compile_s": self.compile_s, "time_s": self.time_s,
                 "objective": self.objective, "terms": dict(self.terms), "eval_ms": self.eval_ms,
-                "nonfinite_evaluations": self.nonfinite_evaluations}
+                "nonfinite_evaluations": self.nonfinite_evaluations, "initial_objective": self.initial_objective,
+                "initial_terms": dict(self.initial_terms)}
 
     def to_dict(self) -> dict:
         return {**self.summary(), "params": self.params.to_dict(), "history": list(self.history)}
@@ -271,7 +277,8 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         params=final_params, status=status, message=message, iterations=state["k"],
         evaluations=done_evaluations + evals + 1, compile_s=compile_s, time_s=time.perf_counter() - t_start,
         objective=f_best, terms=problem.name_values(values), history=history,
-        eval_ms=1e3 * state["eval_time"] / max(evals, 1), nonfinite_evaluations=state["nonfinite"], stage=stage.name)
+        eval_ms=1e3 * state["eval_time"] / max(evals, 1), nonfinite_evaluations=state["nonfinite"], stage=stage.name,
+        initial_objective=float(f0), initial_terms=problem.name_values(v0))
     if ckpt_path is not None:
         # an interrupted run stays resumable; a finished one is returned as it is on resume
         done = None if status == "interrupted" else result.summary()
