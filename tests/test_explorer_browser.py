@@ -83,13 +83,13 @@ WS_PROBE = """
 """
 
 
-def split_latency(page, inputs: list, min_bytes: int = 1) -> list[tuple[float, float]]:
+def split_latency(page, inputs: list) -> list[tuple[float, float]]:
     """For each input time, (input -> first server batch after it, that arrival -> next revision on screen)."""
     arrivals = page.evaluate("() => window.__ws")
     revisions = page.evaluate("() => window.__ctubes.revisionTimes")
     out = []
     for t in inputs:
-        a = next((ta for ta, n in arrivals if ta >= t and n >= min_bytes), None)
+        a = next((ta for ta, _ in arrivals if ta >= t), None)
         r = next((tr for tr in revisions if a is not None and tr >= a), None)
         if a is not None and r is not None:
             out.append((a - t, r - a))
@@ -179,7 +179,7 @@ def test_slider_changes_the_tube(page, explorer):
         changed = np.mean(np.any(np.abs(after - before) > 24, axis=-1))
         assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
         latency = page.evaluate("() => window.__ctubes.latencies[0]")
-        legs = split_latency(page, page.evaluate("() => window.__ctubes.inputs"), explorer.state.design.M * 24)
+        legs = split_latency(page, page.evaluate("() => window.__ctubes.inputs"))
         split = f" (input -> first server batch {legs[0][0]:.1f} ms, -> on screen {legs[0][1]:.1f} ms)" if legs else ""
         print(f"\nslider -> new tube in page (M={explorer.state.design.M}): {latency:.1f} ms{split}")
         explorer.state.undo()
@@ -269,7 +269,7 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
               "(measured under shared load)")
         assert len(latencies) == 8 and all(v > 0 for v in latencies)
         assert explorer.state.tube.M == 2000
-        legs = np.array(split_latency(page, page.evaluate("() => window.__ctubes.inputs"), 2000 * 2 * 3 * 4))
+        legs = np.array(split_latency(page, page.evaluate("() => window.__ctubes.inputs")))
         if len(legs):
             print(f"  split (median): input -> first server batch arrives {np.median(legs[:, 0]):.1f} ms; "
                   f"arrival -> revision on screen {np.median(legs[:, 1]):.1f} ms")
