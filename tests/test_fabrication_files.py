@@ -237,3 +237,54 @@ def test_inches_and_options_validation(trefoil, tmp_path):
         FabricationOptions.from_dict({"sheet_widht": 3})
     doc = FabricationOptions.FIELDS
     assert all(v["doc"] for v in doc.values()) and doc["kerf"]["unit"] == "units"
+
+
+def test_stitching_holes_match_across_glued_edges(trefoil):
+    data = plan(trefoil, FabricationOptions(**{**OPTIONS, "joining": "holes"}))
+    from collections import Counter
+
+    keys = Counter(k for s in data["segments"] for k in s.hole_keys)
+    assert len(keys) > 50 and max(keys.values()) == 2
+    # Both parts of a glued edge carry the same holes, except a few dropped near segment ends.
+    assert sum(v == 2 for v in keys.values()) >= 0.9 * len(keys)
+
+
+def test_lamp_one_strip_seven_segments(tmp_path):
+    from ctubes.fabrication.samples import closing_trefoil
+
+    tube = closing_trefoil(M=121)
+    res = fabricate(tube, FabricationOptions(tube_radius=15.0, joining="tabs", segments=7,
+                                             formats=("svg", "obj")), tmp_path)
+    assert res.shift == 2 and res.strips == 3 and res.chains == 1 and res.segments == 7
+    data = plan(tube, FabricationOptions(tube_radius=15.0, joining="tabs", segments=7))
+    segs = data["segments"]
+    # The one chain goes round three times: 3 (M - 1) quads, covered once by the 7 segments in order.
+    assert [s.q0 for s in segs][1:] == [s.q1 for s in segs][:-1] and segs[-1].q1 == 3 * 120
+    lengths = [float(np.linalg.norm(np.diff(s.rulings.mean(axis=1), axis=0), axis=1).sum()) for s in segs]
+    assert max(lengths) / min(lengths) < 1.1
+    # Glued to itself: every neighbour label names one of the seven segments of chain A.
+    for s in segs:
+        for lab in s.labels:
+            if lab.kind == "neighbour":
+                assert lab.text.removeprefix("to ").startswith("A")
+    P2, G2 = read_obj_groups(tmp_path / "strips_flat.obj")
+    assert [g for g in G2] == ["strip_0", "strip_1", "strip_2"]
+
+
+def test_grain_rotation_keeps_strips_along_x(trefoil):
+    data = plan(trefoil, FabricationOptions(**{**OPTIONS, "rotation": "grain"}))
+    for seg in data["segments"]:
+        a = (seg.chord_angle() + seg.angle) % np.pi
+        assert min(a, np.pi - a) < 1e-9
+
+
+def test_outline_offset_grows_parts(trefoil):
+    opts = FabricationOptions(**{**OPTIONS, "joining": "none", "outline_offset": 0.5, "kerf_compensation": True})
+    d = 0.5 + 0.5 * opts.kerf
+    for seg in plan(trefoil, opts)["segments"]:
+        body = seg.body
+        perimeter = np.linalg.norm(np.diff(np.r_[body, body[:1]], axis=0), axis=1).sum()
+        extra = abs(polygon_area(seg.outline)) - abs(polygon_area(body))
+        assert extra == pytest.approx(d * perimeter, rel=0.05)
+        # Every body vertex lies inside the grown outline.
+        assert points_in_polygon(body, seg.outline).all()

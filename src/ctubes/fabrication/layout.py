@@ -290,10 +290,12 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
                 step = np.linalg.norm(np.diff(R[:, side], axis=0), axis=1)
                 start = arc[seg.quad_j, g]
                 for run_a, run_b in runs(glued[side]):
-                    pts = hole_positions(R[run_a:run_b + 1, side], start[run_a:run_b], step[run_a:run_b],
-                                         options.hole_spacing, options.hole_inset, inward[side][run_a:run_b + 1],
-                                         options.hole_inset + options.hole_diameter)
+                    pts, index, edge = hole_positions(
+                        R[run_a:run_b + 1, side], start[run_a:run_b], step[run_a:run_b], options.hole_spacing,
+                        options.hole_inset, inward[side][run_a:run_b + 1], options.hole_inset + options.hole_diameter)
                     seg.holes += [(float(x), float(y), max(r_hole, 1e-3)) for x, y in pts]
+                    # Which gluing-curve hole each is: (tube, curve, m) is the same on both glued parts.
+                    seg.hole_keys += [(tube_index, int(g[run_a + e]), int(m)) for m, e in zip(index, edge, strict=True)]
         if options.fold_lines:
             seg.folds += [R[r].copy() for r in range(1, n)]
         if options.labels:

@@ -132,9 +132,13 @@ def hole_positions(side_points, arc_start: float, arc_step, spacing: float, inse
 
     Returns
     -------
-    (H, 2) float array
+    points : (H, 2) float array
+    index : (H,) int array
+        ``m`` of each hole: the same gluing-curve position on both parts.
+    edge : (H,) int array
+        The side edge each hole is on.
     """
-    out = []
+    out, index, edges = [], [], []
     local = np.concatenate([[0.0], np.cumsum(arc_step)])
     total = local[-1]
     for k in range(len(arc_step)):
@@ -152,4 +156,6 @@ def hole_positions(side_points, arc_start: float, arc_step, spacing: float, inse
             u = (1 - f) * inward[k] + f * inward[k + 1]
             u = u / max(np.hypot(*u), 1e-300)
             out.append(p + inset * u)
-    return np.array(out).reshape(-1, 2)
+            index.append(m)
+            edges.append(k)
+    return np.array(out).reshape(-1, 2), np.array(index, dtype=int), np.array(edges, dtype=int)
