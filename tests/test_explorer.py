@@ -410,3 +410,46 @@ def test_module_entry_point_writes_a_snapshot_and_reports_bad_designs(tmp_path, 
     assert "ctubes-data" in out.read_text()
     assert main([str(tmp_path / "missing.toml"), "--snapshot", str(out)]) == 2
     assert "no such design file" in capsys.readouterr().err
+
+
+def test_resolve_design_accepts_params_design_files_and_names():
+    from ctubes import regular_polygon
+    from ctubes.design import load_design
+    from ctubes.design import tube_params as design_tube_params
+    from ctubes.explorer.server import resolve_design
+    from ctubes.optimize import TubeParams
+
+    params = TubeParams.from_curve("trefoil", 12, 150, regular_polygon(4, 0.25), theta=0.3)
+    design, base = resolve_design(params)
+    assert base is None and design.sides == 4 and design.radius == pytest.approx(0.25)
+    assert np.allclose(build(design).tube.vertices, params.tube().vertices, atol=1e-12)
+
+    lamp = load_design("trefoil-lamp")
+    design, base = resolve_design(lamp)
+    assert base is lamp and design.stage == lamp.stages[0]["name"]
+    assert np.allclose(build(design).tube.vertices, design_tube_params(lamp).tube().vertices, atol=1e-12)
+
+    design, base = resolve_design("figure_eight")
+    assert base is None and design.name == "figure_eight" and design.closed
+    with pytest.raises(CTubeError):
+        resolve_design("no-such-design-or-curve")
+
+
+def test_irregular_profiles_survive_the_explorer_and_the_design_file(tmp_path):
+    from ctubes.design import load_design
+    from ctubes.design import tube_params as design_tube_params
+    from ctubes.explorer.files import save_design
+    from ctubes.explorer.server import resolve_design
+    from ctubes.optimize import TubeParams
+
+    rectangle = np.array([[0.3, 0.1], [-0.3, 0.1], [-0.3, -0.1], [0.3, -0.1]])
+    params = TubeParams.from_curve("trefoil", 12, 150, rectangle)
+    design, _ = resolve_design(params)
+    assert design.profile_points is not None and design.N == 4
+    assert np.allclose(build(design).tube.vertices, params.tube().vertices, atol=1e-12)
+    bigger = design.replace(radius=2 * design.radius)
+    assert np.allclose(bigger.profile(), 2 * rectangle)
+    path = save_design(bigger, tmp_path / "rect.toml")
+    rebuilt = design_tube_params(load_design(str(path))).tube()
+    assert np.allclose(rebuilt.vertices, build(bigger).tube.vertices, atol=1e-12)
+    assert design.replace(sides=5, profile_points=None).profile().shape == (5, 2)

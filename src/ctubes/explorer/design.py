@@ -69,6 +69,11 @@ class ExplorerDesign:
         Objective-term weights by term name.
     stage : str
         Name of the optimization stage to run.
+    profile_points : (N, 2) or (N, 3) float array, optional
+        A profile that is not a regular polygon (from a design file), scaled so that its mean
+        circumradius is ``radius``; None for the regular polygon of ``sides``.
+    profile_closed : bool
+        Whether ``profile_points`` is a closed cross-section.
     """
 
     control_points: np.ndarray
@@ -87,8 +92,11 @@ class ExplorerDesign:
     weights: dict = field(default_factory=dict)
     stage: str = "closure"
     name: str = "design"
+    profile_points: np.ndarray | None = None
+    profile_closed: bool = True
 
     def __post_init__(self):
+        object.__setattr__(self, "profile_points", _frozen(self.profile_points))
         object.__setattr__(self, "control_points", _frozen(self.control_points))
         object.__setattr__(self, "apex", _frozen(self.apex))
         object.__setattr__(self, "plane_normals", _frozen(self.plane_normals))
@@ -105,7 +113,11 @@ class ExplorerDesign:
         return new
 
     def profile(self) -> np.ndarray:
-        """(N, 2) float array: the generatrix profile (a regular polygon, or a segment for ``sides == 2``)."""
+        """(N, 2) or (N, 3) float array: the generatrix profile (a regular polygon, a segment for ``sides == 2``,
+        or ``profile_points`` scaled to ``radius``)."""
+        if self.profile_points is not None:
+            P = np.asarray(self.profile_points)
+            return P * (self.radius / profile_radius(P))
         if self.sides == 2:
             return np.array([[self.radius, 0.0], [-self.radius, 0.0]])
         angles = 2 * np.pi * np.arange(self.sides) / self.sides
@@ -113,7 +125,11 @@ class ExplorerDesign:
 
     @property
     def closed_generatrix(self) -> bool:
-        return self.sides >= 3
+        return bool(self.profile_closed) if self.profile_points is not None else self.sides >= 3
+
+    @property
+    def N(self) -> int:
+        return len(self.profile_points) if self.profile_points is not None else int(self.sides)
 
     def directrix(self) -> np.ndarray:
         """(M, 3) float array: spline samples of the control points."""
@@ -138,6 +154,11 @@ class ExplorerDesign:
             elif a != b:
                 return False
         return True
+
+
+def profile_radius(points) -> float:
+    """Mean distance of a profile's vertices from its origin, in the profile plane (the first two coordinates)."""
+    return float(np.linalg.norm(np.asarray(points, dtype=float)[:, :2], axis=1).mean())
 
 
 def check_design(d: ExplorerDesign) -> None:
@@ -171,9 +192,15 @@ def check_design(d: ExplorerDesign) -> None:
     if d.apex_mode == "custom" and (d.apex is None or d.apex.shape != (d.M,)):
         shape = None if d.apex is None else d.apex.shape
         raise InvalidInputError(f"apex: custom apex mode needs an array of shape ({d.M},), received {shape}")
+    if d.profile_points is not None:
+        pp = d.profile_points
+        if pp.ndim != 2 or pp.shape[1] not in (2, 3) or pp.shape[0] < 2 or not np.isfinite(pp).all() or \
+                profile_radius(pp) <= 0:
+            raise InvalidInputError(f"profile_points: expected finite (N, 2) or (N, 3) points with N >= 2 around "
+                                    f"the origin, received shape {pp.shape}")
     if d.normal_mode == "custom":
         P = d.plane_normals
-        N = d.sides
+        N = d.N
         if P is None or P.shape not in {(d.M, 3), (d.M, N, 3)}:
             raise InvalidInputError(f"plane_normals: custom normal mode needs shape ({d.M}, 3) or ({d.M}, {N}, 3), "
                                     f"received {None if P is None else P.shape}")

@@ -85,8 +85,10 @@ def design_document(d: ExplorerDesign, base=None) -> dict:
     doc["directrix"] = {"points": np.asarray(d.control_points).tolist(), "closed": bool(d.closed), "K": d.K,
                         "M": int(d.M)}
     gen = {"kind": "regular", "sides": int(d.sides), "circumradius": float(d.radius), "theta": float(d.theta)}
-    if d.sides == 2:
-        gen = {"kind": "polygon", "points": d.profile().tolist(), "closed": False, "theta": float(d.theta)}
+    if d.sides == 2 or d.profile_points is not None:
+        prof = d.profile()
+        gen = {"kind": "offsets" if prof.shape[1] == 3 else "polygon", "points": prof.tolist(),
+               "closed": bool(d.closed_generatrix), "theta": float(d.theta)}
     doc["generatrix"] = gen
     tube = dict(doc.get("tube") or {})
     tube["apex"] = float(d.apex_value) if d.apex_mode == "constant" else 1.0

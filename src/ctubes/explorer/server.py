@@ -26,7 +26,16 @@ import numpy as np
 
 from ..errors import CTubeError
 from ..metrics import closure_report
-from .design import APEX_MODES, NORMAL_MODES, SYMMETRIES, ExplorerDesign, example_design, with_K, with_M
+from .design import (
+    APEX_MODES,
+    NORMAL_MODES,
+    SYMMETRIES,
+    ExplorerDesign,
+    example_design,
+    profile_radius,
+    with_K,
+    with_M,
+)
 from .files import (
     FeatureUnavailableError,
     design_text,
@@ -290,7 +299,7 @@ class ExplorerServer:
                     return
                 self._edits.submit(_guarded, fn, event.target.value)
 
-        on(self.sides, lambda v: self.state.apply(sides=int(v)))
+        on(self.sides, lambda v: self.state.apply(sides=int(v), profile_points=None))
         on(self.radius, lambda v: self.state.apply(radius=float(v)))
         on(self.theta, lambda v: self.state.apply(theta=float(v)))
         on(self.K, lambda v: self.state.apply(lambda d: with_K(d, int(v))))
@@ -714,11 +723,14 @@ def resolve_design(source=None):
 
 def _from_params(params, name: str) -> ExplorerDesign:
     prof = np.asarray(params.profile, dtype=float)
-    sides = len(prof) if params.closed_generatrix else 2
-    radius = float(np.linalg.norm(prof[:, :2], axis=1).mean() * params.scale)
-    like = ExplorerDesign(control_points=params.control_points, closed=params.closed, M=params.M, sides=sides,
-                          radius=radius, name=name)
-    return from_tube_params(params.replace(scale=1.0) if hasattr(params, "replace") else params, like)
+    radius = profile_radius(prof)
+    like = ExplorerDesign(control_points=params.control_points, closed=params.closed, M=params.M,
+                          sides=len(prof) if params.closed_generatrix else 2, radius=radius, name=name)
+    regular = like.profile()
+    if not (regular.shape == prof.shape and np.allclose(regular, prof, atol=1e-12 * max(radius, 1e-300))):
+        like = like.replace(sides=min(max(len(prof), 2), 24), profile_points=prof,
+                            profile_closed=bool(params.closed_generatrix))
+    return from_tube_params(params, like)
 
 
 def _from_design_file(base) -> ExplorerDesign:
