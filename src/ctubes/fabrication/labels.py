@@ -92,7 +92,7 @@ class LabelPlacer:
 
     def __init__(self, rulings, holes, max_height: float, min_height: float):
         self.R = np.asarray(rulings, dtype=float)
-        m = self.R.mean(axis=1)
+        m = 0.5 * (self.R[:, 0] + self.R[:, 1])
         self.s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(m, axis=0), axis=1))])
         self.holes = np.asarray(holes, dtype=float).reshape(-1, 3)
         self.max_height, self.min_height = max_height, min_height
@@ -156,6 +156,14 @@ def rectangles_overlap(a, b) -> bool:
             if pa.max() <= pb.min() or pb.max() <= pa.min():
                 return False
     return True
+
+
+def directions(rulings) -> np.ndarray:
+    """Angle of the mid-line at every ruling, ``(n + 1,)`` (central differences)."""
+    m = 0.5 * (rulings[:, 0] + rulings[:, 1])
+    idx = np.arange(len(m))
+    d = m[np.minimum(idx + 1, len(m) - 1)] - m[np.maximum(idx - 1, 0)]
+    return np.arctan2(d[:, 1], d[:, 0])
 
 
 def direction(rulings, r: int) -> float:

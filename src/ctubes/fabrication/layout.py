@@ -12,7 +12,7 @@ from ..errors import InvalidInputError
 from .chain import Chain, chain_rulings, seam_chains
 from .drawing import SheetDrawing, Text, transform
 from .geometry import extent, min_area_angle, offset_polygon, polygon_area
-from .labels import LabelPlacer, chain_name, direction, side_frame
+from .labels import LabelPlacer, chain_name, directions, side_frame
 from .nest import default_cell, grow_cells, nest
 from .options import FabricationOptions
 from .overlap import first_partner, self_overlaps
@@ -322,7 +322,8 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
     mid = n // 2
     step = max(n // 8, 1)
     tries = [0] + [d for k in range(1, 5) for d in (k * step, -k * step)]
-    placer.place(seg.id, mid, lambda r, h: R[r].mean(axis=0), lambda r: direction(R, r), "id", tries=tries)
+    heading = directions(R)
+    placer.place(seg.id, mid, lambda r, h: 0.5 * (R[r, 0] + R[r, 1]), lambda r: heading[r], "id", tries=tries)
     seg.labels = placer.placed  # the same list: later placements land in it too
     if seg.kind != "strip":
         return len(placer.placed), placer.skipped
@@ -343,13 +344,13 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
             if seg.holes and np.min(np.hypot(*(np.array(seg.holes)[:, :2] - line[1]).T)) < 2 * options.hole_diameter:
                 continue
             seg.engrave.append(line)
-            along = np.array([np.cos(direction(R, r)), np.sin(direction(R, r))])
+            along = np.array([np.cos(heading[r]), np.sin(heading[r])])
             text = str(int(jr[r]))
 
             def where(rr, h, p=p, u=u, along=along, text=text, t0=t0, tl=tl):
                 return p + u * (t0 + max(0.5 * tl, 0.5 * h + 0.1 * h)) + along * (0.5 * 0.7 * h * len(text) + 0.4 * h)
 
-            placer.place(text, r, where, direction(R, r), "index", max_height=small)
+            placer.place(text, r, where, heading[r], "index", max_height=small)
         # The neighbour's id along each run of quads glued to the same segment.
         for a, b in runs_by_key(nbrs):
             if nbrs[a] < 0:
@@ -365,7 +366,7 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
                 return p + u * (max(options.tick_length, hole_band) + gap + 0.5 * h)
 
             span = max((b - a) // 4, 1)
-            placer.place(text, r, where, lambda rr: direction(R, rr), "neighbour",
+            placer.place(text, r, where, lambda rr: heading[rr], "neighbour",
                          tries=[0, span, -span, 2 * span, -2 * span])
     return len(placer.placed), placer.skipped
 

@@ -106,7 +106,8 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     c = default_cell(width, height) if cell is None else float(cell)
     grow = grow_cells(gap, c)
     gx, gy = int(np.floor(width / c)), int(np.floor(height / c))
-    shape = (next_fast_len(2 * gx, real=True), next_fast_len(2 * gy, real=True))
+    # Circular correlation of this size leaves every fully-inside position free of wrap-around.
+    shape = (next_fast_len(gx, real=True), next_fast_len(gy, real=True))
     sheets: list[np.ndarray] = []
     spectra: list[np.ndarray] = []
     order = sorted(range(len(outlines)), key=lambda k: -_area(outlines[k]))
