@@ -425,20 +425,25 @@ def ruling_angle_rate(xi, phi, psi, dphi, dpsi, kappa, tau):
     return c_tau * tau + c_k * kappa + c_phi * dphi + c_psi * dpsi
 
 
-def developability_residual(solution: SmoothCTube, directrix, t, h: float = 1e-3) -> np.ndarray:
+def developability_residual(solution: SmoothCTube, directrix, t, h: float | None = None) -> np.ndarray:
     """``det(T, R_i, R_i')`` of eq. (17) along a solution, ``R'`` by differences of the dense output.
 
-    The derivative is a fourth-order central difference with step ``h`` (in ``t``), so the
-    residual is independent of the right-hand side the solver integrated.
+    The derivative is a fourth-order central difference of step ``h`` (in ``t``), so the
+    residual does not depend on the right-hand side the solver integrated. By default
+    ``h = 1e-3 / max(1, |R'|)``, small against the rulings' rate of turning.
 
     Returns
     -------
-    (len(t), N) float array
+    (len(t), N) float array, in units of ``1 / t`` like ``R'``.
     """
     t = np.asarray(t, dtype=float)
     curve, _ = _curve_with_derivatives(directrix)
     T = _normalize(np.stack([curve(s)[1] for s in t]))
     R = solution.state(t)[0]
+    if h is None:
+        probe = 1e-4
+        rate = np.linalg.norm(solution.state(t + probe)[0] - R, axis=-1).max() / probe
+        h = 1e-3 / max(1.0, float(rate))
     dR = sum(w * solution.state(t + k * h)[0] for k, w in ((-2, 1), (-1, -8), (1, 8), (2, -1))) / (12 * h)
     return np.einsum("tk,tik->ti", T, np.cross(R, dR))
 
