@@ -75,9 +75,9 @@ def _all_terms(p: TubeParams) -> list[Term]:
     ]
 
 
-@pytest.mark.parametrize("nonplanar", [False, True])
-def test_every_term_gradient_matches_central_differences(nonplanar):
-    p = _small_params(nonplanar)
+def test_every_term_gradient_matches_central_differences():
+    """Per term: the reverse-mode Jacobian of the term values along random directions."""
+    p = _small_params(nonplanar=False)
     stage = Stage("grad", ["control_points", "plane_normals", "apex", "theta", "scale"], terms=_all_terms(p))
     prob = Problem(p, stage)
     f = jax.jit(prob.term_values)
@@ -103,20 +103,31 @@ def test_every_term_gradient_matches_central_differences(nonplanar):
         assert not bad, bad
 
 
-def test_value_and_grad_is_weighted_sum():
-    p = _small_params(False)
-    terms = [Term("closure", 3.0), Term("normal_smoothness", 0.5), Term("gluing_edges", 2.0, {"l_min": 2.0})]
-    prob = Problem(p, Stage("w", ["plane_normals"], terms=terms))
+def test_solver_gradient_with_nonplanar_cross_sections():
+    """The optimizer's own compiled value-and-gradient, (M, N, 3) normals, every term weighted to O(1)."""
+    p = _small_params(nonplanar=True)
+    terms = _all_terms(p)
+    probe = Problem(p, Stage("probe", ["theta"], terms=terms))
+    values0 = np.asarray(probe.value_and_grad(probe.x0)[2])
+    assert np.all(values0 > 0)
+    rng = np.random.default_rng(2)
+    for t, v in zip(terms, values0, strict=True):
+        t.weight = float(rng.uniform(0.5, 2.0) / v)
+    prob = Problem(p, Stage("grad", ["control_points", "plane_normals", "apex", "theta", "scale"], terms=terms))
     J, g, values = prob.value_and_grad(prob.x0)
-    assert J == pytest.approx(float(np.dot([3.0, 0.5, 2.0], values)), rel=1e-12)
-    assert g.shape == prob.x0.shape and np.isfinite(g).all()
+    assert J == pytest.approx(float(np.dot(prob.weights, values)), rel=1e-12)
+    h = 1e-5
+    for _ in range(3):
+        v = rng.normal(size=g.size)
+        v /= np.linalg.norm(v)
+        fd = (prob.value_and_grad(prob.x0 + h * v)[0] - prob.value_and_grad(prob.x0 - h * v)[0]) / (2 * h)
+        assert abs(fd - g @ v) <= 1e-6 * max(abs(g @ v), 1e-3 * np.linalg.norm(g))
 
 
 def test_closure_terms_vanish_on_a_closed_prism():
-    # a circle with bisecting planes sweeps a closed torus-like prism: every closure term is 0 at shift 0
+    # a circle with bisecting planes sweeps a closed prism: closure terms are 0 at shift 0, not at shift 1
     p = TubeParams.from_curve("circle", 12, 61, regular_polygon(4, 0.1))
-    prob = Problem(p, Stage("c", ["theta"], terms=[Term("closure"), Term("closure_exact"), Term("end_match")]))
-    values = prob.values(prob.x0)
+    terms = [Term("closure"), Term("closure_exact"), Term("end_match"), Term("closure_exact", 1.0, {"shift": 1})]
+    values = Problem(p, Stage("c", ["theta"], terms=terms)).values(np.zeros(1) + p.theta)
     assert values["closure"] < 1e-20 and values["closure_exact"] < 1e-20 and values["end_match"] < 1e-20
-    prob = Problem(p, Stage("c", ["theta"], terms=[Term("closure_exact", 1.0, {"shift": 1})]))
-    assert prob.values(prob.x0)["closure_exact"] > 0.1
+    assert values["closure_exact#2"] > 0.1

@@ -1,12 +1,15 @@
 """Optimization of C-tubes: Algorithm 2 with the objective terms of sections 4.3 to 4.5.
 
->>> from ctubes.optimize import TubeParams, Stage, Term, optimize
+Fig. 9 (1): fit the trefoil with 3-fold symmetry while closing it up to a cyclic shift
+(``optimize`` then returns an :class:`OptimizeResult`; see ``benchmarks/table1.py``):
+
+>>> from ctubes.optimize import TERMS, Stage, Symmetry, Term, TubeParams
 >>> from ctubes import regular_polygon
 >>> p = TubeParams.from_curve("trefoil", 18, 199, regular_polygon(3, 0.3))
->>> r = optimize(p, Stage("demo", ["control_points"], terms=[Term("target_fit"), Term("closure", 100.0)],
-...                       max_iterations=2), progress=False)
->>> r.iterations <= 2 and r.status in ("max_iterations", "converged")
-True
+>>> stage = Stage("fig9-1", ["control_points"], terms=[Term("target_fit"), Term("closure", 100.0)],
+...               symmetry=Symmetry("rotation", order=3))
+>>> TERMS["closure"].equation, [t.name for t in stage.all_terms()]
+('eq. (6)', ['target_fit', 'closure', 'gluing_edges'])
 """
 
 from .objective import Problem
