@@ -1,0 +1,1 @@
+"""Tube networks with rigid connectors (section 5, Fig. 21)."""
