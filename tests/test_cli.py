@@ -91,6 +91,11 @@ def test_default_run_end_to_end(tmp_path):
     for name in ("tube.obj", "render.png", "history.png", "result.json", "design.lock.toml", "report.html"):
         assert (out / name).is_file(), name
         assert result["files"][Path(name).stem if name != "design.lock.toml" else "lock"] == name
+    for name in ("strips_flat.obj", "strips.svg", "strips.dxf", "strips.pdf", "supports.obj", "strips.png"):
+        assert (out / name).is_file(), name
+        assert name in result["files"].values()
+    assert result["defect_angle_deg"] == pytest.approx(240.0, abs=1.0)
+    assert result["segments"] >= 7 and result["sheets"] >= 1
     assert not (out / "checkpoint").exists() and not (out / "progress.json").exists()
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and 'href="tube.obj"' in html
@@ -140,14 +145,15 @@ def test_check_prints_plan(tmp_path, capsys):
     assert info["valid"] and info["K"] == 18 and info["M"] == 199 and info["symmetry"] == "rotation order 3"
 
 
-def test_bad_design_exit_2_names_file_key_and_expectation(tmp_path):
+def test_bad_design_exit_2_names_file_key_and_expectation(tmp_path, capsys, monkeypatch):
     bad = tmp_path / "bad.toml"
     bad.write_text(SMALL.replace("circumradius = 0.15", "circumradius = 0.15\ncircumradis = 2"))
     proc = ctubes_cmd("check", str(bad), cwd=tmp_path)
     assert proc.returncode == 2
     assert f"{bad}: generatrix.circumradis: unknown key (did you mean 'circumradius'?)" in proc.stderr
-    proc = ctubes_cmd("run", str(bad), "--json", cwd=tmp_path)
-    assert proc.returncode == 2 and json.loads(proc.stdout)["status"] == "bad_input"
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(bad), "--json"]) == 2
+    assert json.loads(capsys.readouterr().out)["status"] == "bad_input"
     assert not (tmp_path / "ctubes-out").exists()  # nothing is started on bad input
 
 

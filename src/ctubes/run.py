@@ -318,9 +318,9 @@ def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
     except NotImplementedError as exc:
         notes.append(f"fabrication files skipped: {exc}")
         return {"segments": None, "sheets": None}
-    except CTubeError as exc:
-        notes.append(f"fabrication failed: {exc}")
-        log(f"warning: fabrication failed: {exc}")
+    except Exception as exc:  # noqa: BLE001  (the tube and its state are written already; say what failed)
+        notes.append(f"fabrication failed: {type(exc).__name__}: {exc}")
+        log(f"warning: fabrication failed: {type(exc).__name__}: {exc}")
         return {"segments": None, "sheets": None}
     summary = res.to_dict()
     for kind, path in summary.pop("files").items():
