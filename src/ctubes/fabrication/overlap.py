@@ -40,7 +40,10 @@ def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
     lo, hi = q.min(axis=1), q.max(axis=1)
     size = float(np.max(hi.max(axis=0) - lo.min(axis=0)))
     eps = rtol * max(size, 1e-300)
-    cell = max(float(np.median(np.max(hi - lo, axis=1))) * 2.0, size / 4096.0, 1e-300)
+    # Cells of about a quad's area: long thin quads then share cells with few others.
+    ext = hi - lo
+    cell = max(1.5 * float(np.sqrt(np.median(ext[:, 0] * ext[:, 1]))), float(np.median(ext.max(axis=1))) / 8,
+               size / 4096.0, 1e-300)
     i0 = np.floor((lo - lo.min(axis=0)) / cell).astype(np.int64)
     i1 = np.floor((hi - lo.min(axis=0)) / cell).astype(np.int64)
     span = i1 - i0 + 1
@@ -64,22 +67,54 @@ def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
     if not pairs:
         return np.zeros((0, 2), dtype=int)
     P = np.sort(np.concatenate(pairs), axis=1)
-    P = np.unique(P, axis=0)
     gap = P[:, 1] - P[:, 0]
     keep = gap >= 2
     if loop:
         keep &= gap != Q - 1
-    P = P[keep]
+    code = np.unique(P[keep, 0].astype(np.int64) * Q + P[keep, 1])
+    P = np.stack([code // Q, code % Q], axis=1)
     boxes = np.all((lo[P[:, 0]] < hi[P[:, 1]] - eps) & (lo[P[:, 1]] < hi[P[:, 0]] - eps), axis=1)
     P = P[boxes]
     if not len(P):
         return np.zeros((0, 2), dtype=int)
-    tri = [q[:, [0, 1, 2]], q[:, [0, 2, 3]]]
+    convex = _is_convex(q)
+    both = convex[P[:, 0]] & convex[P[:, 1]]
     hit = np.zeros(len(P), dtype=bool)
-    for ta in tri:
-        for tb in tri:
-            hit |= triangles_overlap(ta[P[:, 0]], tb[P[:, 1]], eps)
+    if both.any():
+        hit[both] = convex_overlap(q[P[both, 0]], q[P[both, 1]], eps)
+    rest = ~both
+    if rest.any():
+        tri = [q[:, [0, 1, 2]], q[:, [0, 2, 3]]]
+        for ta in tri:
+            for tb in tri:
+                hit[rest] |= triangles_overlap(ta[P[rest, 0]], tb[P[rest, 1]], eps)
     return P[hit]
+
+
+def _is_convex(q) -> np.ndarray:
+    """Whether each quad ``(Q, 4, 2)`` is convex (all turns the same way)."""
+    e = np.roll(q, -1, axis=1) - q
+    turn = e[:, :, 0] * np.roll(e, -1, axis=1)[:, :, 1] - e[:, :, 1] * np.roll(e, -1, axis=1)[:, :, 0]
+    return np.all(turn > 0, axis=1) | np.all(turn < 0, axis=1)
+
+
+def convex_overlap(A, B, eps: float = 0.0) -> np.ndarray:
+    """Whether convex polygons ``A (K, n, 2)`` and ``B (K, m, 2)`` overlap by more than ``eps`` (separating axes).
+
+    >>> sq = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], dtype=float)
+    >>> convex_overlap(sq, sq + 0.5).tolist(), convex_overlap(sq, sq + 1.0).tolist()
+    ([True], [False])
+    """
+    separated = np.zeros(len(A), dtype=bool)
+    for T in (A, B):
+        e = np.roll(T, -1, axis=1) - T
+        n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
+        n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+        pa = np.einsum("kvd,kad->kav", A, n)
+        pb = np.einsum("kvd,kad->kav", B, n)
+        separated |= np.any((pa.max(axis=2) <= pb.min(axis=2) + eps) | (pb.max(axis=2) <= pa.min(axis=2) + eps),
+                            axis=1)
+    return ~separated
 
 
 def first_partner(pairs, Q: int) -> np.ndarray:
