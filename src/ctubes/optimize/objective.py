@@ -56,6 +56,9 @@ def _put(value):
     return jax.device_put(np.asarray(value, dtype=float))
 
 
+#: Unrolling of the construction's scan: 2 evaluates as fast as 4 and compiles faster (measured on Fig. 9 (1)).
+SCAN_UNROLL = 2
+
 _EXECUTABLES: OrderedDict = OrderedDict()
 _EXECUTABLES_LOCK = threading.Lock()
 _MAX_EXECUTABLES = 32
@@ -298,7 +301,7 @@ class Problem:
             P_raw = bisector_normals_jax(X, self.closed)
         P = P_raw / jnp.linalg.norm(P_raw, axis=-1, keepdims=True)
         G0 = place_generatrix_jax(X, c["profile"], theta, scale, P[0])
-        V = construct_jax(X, G0, P, a)
+        V = construct_jax(X, G0, P, a, unroll=SCAN_UNROLL)
         return {"Q": Q, "X": X, "P_raw": P_raw, "P": P, "a": a, "theta": theta, "scale": scale, "G0": G0, "V": V}
 
     def term_values(self, x, dyn=(), consts=None):
