@@ -1,0 +1,87 @@
+"""Packing invariants: parts inside the usable area, never closer than the gap."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ctubes.fabrication.drawing import transform
+from ctubes.fabrication.geometry import points_in_polygon, segments_cross
+from ctubes.fabrication.nest import default_cell, grow_cells, nest
+from ctubes.fabrication.pack import pack_rectangles
+from ctubes.fabrication.segments import fit_angle, split_chain
+
+
+def arc_strip(rng):
+    """A random curved flat strip outline, like an unrolled C-tube strip."""
+    n = int(rng.integers(5, 30))
+    turn = rng.uniform(-0.25, 0.25)
+    ang = np.cumsum(np.full(n, turn)) + rng.uniform(0, 2 * np.pi)
+    step = rng.uniform(2, 8)
+    mid = np.cumsum(step * np.c_[np.cos(ang), np.sin(ang)], axis=0)
+    normal = np.c_[-np.sin(ang), np.cos(ang)] * rng.uniform(3, 15)
+    return np.concatenate([mid + normal, (mid - normal)[::-1]])
+
+
+def min_distance(A, B):
+    d = np.inf
+    for P, Q in ((A, B), (B, A)):
+        a, b = Q, np.roll(Q, -1, axis=0)
+        ab = b - a
+        t = np.clip(np.einsum("pik,ik->pi", P[:, None] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-300),
+                    0, 1)
+        proj = a[None] + t[..., None] * ab[None]
+        d = min(d, float(np.linalg.norm(P[:, None] - proj, axis=-1).min()))
+    return d
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), grain=st.booleans())
+def test_nest_keeps_parts_apart_and_inside(seed, grain):
+    rng = np.random.default_rng(seed)
+    parts = [arc_strip(rng) for _ in range(int(rng.integers(3, 12)))]
+    W, H, gap = 150.0, 100.0, 2.0
+    chords = [float(np.arctan2(*(p[len(p) // 2 - 1] - p[0])[::-1])) for p in parts]
+    # The raster grows each part by a few cells: the pipeline fits segments with that pad, so does this test.
+    pad = (grow_cells(gap, default_cell(W, H)) + 1) * default_cell(W, H)
+    fits = [fit_angle(p, W - 2 * pad, H - 2 * pad, "grain" if grain else "free", c)
+            for p, c in zip(parts, chords, strict=True)]
+    keep = [k for k, f in enumerate(fits) if f is not None]
+    parts = [parts[k] for k in keep]
+    chords = [chords[k] for k in keep]
+    places = nest(parts, W, H, gap, "grain" if grain else "free", chord_angles=chords,
+                  fit_angles=[fits[k] for k in keep])
+    placed = [transform(p, pl.angle, pl.offset) for p, pl in zip(parts, places, strict=True)]
+    for P in placed:
+        assert P.min() >= -1e-9 and P[:, 0].max() <= W + 1e-9 and P[:, 1].max() <= H + 1e-9
+    for a in range(len(placed)):
+        for b in range(a + 1, len(placed)):
+            if places[a].sheet != places[b].sheet:
+                continue
+            A, B = placed[a], placed[b]
+            assert not segments_cross(A, np.roll(A, -1, axis=0), B, np.roll(B, -1, axis=0)).any()
+            assert not points_in_polygon(A, B).any() and not points_in_polygon(B, A).any()
+            assert min_distance(A, B) >= gap - 1e-9
+    if grain:
+        for pl, c in zip(places, chords, strict=True):
+            a = (pl.angle + c) % np.pi
+            assert min(a, np.pi - a) < 1e-9
+
+
+def test_shelf_packing_fills_sheets_in_order():
+    places = pack_rectangles([[10, 5]] * 7, 25, 12, gap=1)
+    assert [p.sheet for p in places] == [0, 0, 0, 0, 1, 1, 1]
+
+
+def test_split_respects_max_length_and_fits():
+    x = np.linspace(0, 300, 301)
+    y = 20 * np.sin(x / 40)
+    R = np.stack([np.c_[x, y], np.c_[x, y + 6]], axis=1)
+    ranges = split_chain(R, 120, 60, max_length=90)
+    mids = R.mean(axis=1)
+    for q0, q1 in ranges:
+        L = np.linalg.norm(np.diff(mids[q0:q1 + 1], axis=0), axis=1).sum()
+        assert L <= 90 + 1e-9
+        assert fit_angle(R[q0:q1 + 1].reshape(-1, 2), 120, 60) is not None
+    assert ranges[0][0] == 0 and ranges[-1][1] == 300
