@@ -225,13 +225,9 @@ def _segment_length(design, tube, options) -> float | None:
     count = design.doc["fabrication"]["segments"]
     if not count:
         return None
-    import tempfile
+    from .fabrication.layout import resolve_scale
 
-    from .fabrication import fabricate
-
-    with tempfile.TemporaryDirectory() as tmp:  # a dry run gives the drawing scale fabricate derives
-        dry = fabricate(tube, options.__class__.from_dict({**options.to_dict(), "formats": []}), tmp)
-    total = float(build.strip_lengths(tube).sum()) * float(dry.scale)
+    total = float(build.strip_lengths(tube).sum()) * float(resolve_scale(tube, options))
     return total / count * 1.0001
 
 
