@@ -104,6 +104,9 @@ def test_symmetry_shrinks_the_variables_and_finds_the_rotation_sense():
     assert sym.symmetry.axis == (0.0, 0.0, 1.0)  # the trefoil turns counter-clockwise about +z
     Q = sym.params_from(sym.x0).control_points
     np.testing.assert_allclose(Q, p.control_points, atol=1e-12)
+    bent = p.replace(control_points=p.control_points + np.r_[[[0.0, 0.0, 0.1]], np.zeros((17, 3))])
+    with pytest.raises(ctubes.InvalidInputError, match="not rotation-symmetric"):
+        Problem(bent, Stage("d", ["plane_normals"], terms=[Term("closure")], symmetry=Symmetry("rotation", 3)))
     with pytest.raises(ctubes.InvalidInputError, match="divisible"):
         Problem(p, Stage("c", ["control_points"], terms=[Term("closure")], symmetry=Symmetry("rotation", 4)))
 

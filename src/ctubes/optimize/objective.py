@@ -33,6 +33,7 @@ from .symmetry import (
     control_point_expansion,
     normal_expansion,
     orient,
+    symmetry_mismatch,
 )
 from .terms import TERMS
 
@@ -159,6 +160,13 @@ class Problem:
         self.S = np.asarray(sampling_matrix(self.K, self.M, self.closed))
         self.profile = _put(params.profile)
         free = set(stage.variables)
+        if sym is not None and "control_points" not in free:
+            mismatch = symmetry_mismatch(sym, params.control_points, self.closed)
+            if mismatch > 1e-9:
+                raise InvalidInputError(
+                    f"symmetry: the directrix is not {sym.kind}-symmetric (control points off their images by "
+                    f"{mismatch:.2e} of the bounding-box diagonal) and the stage keeps it fixed; free the "
+                    "control points or remove the symmetry")
         X0 = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ params.control_points)
 
         blocks, offset = [], 0
