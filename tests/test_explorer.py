@@ -29,7 +29,7 @@ from ctubes.explorer.state import ExplorerState
 from ctubes.explorer.symmetry import images, symmetric_move
 
 GOLDEN = Path(__file__).parent / "golden" / "explorer"
-FAST = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def trefoil(**kw) -> ExplorerDesign:

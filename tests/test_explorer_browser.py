@@ -110,7 +110,7 @@ def browser_context():
     profile = tempfile.mkdtemp(prefix="ctubes-chromium-")
     with sync_api.sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
-                                                   viewport={"width": 1280, "height": 800}, accept_downloads=True)
+                                                   viewport={"width": 960, "height": 640}, accept_downloads=True)
         ctx.add_init_script(WS_PROBE)
         yield ctx
         ctx.close()
@@ -198,6 +198,13 @@ def screen_position(explorer, box, point) -> tuple[float, float]:
     return box["x"] + box["width"] / 2 + f * pc[0] / pc[2], box["y"] + box["height"] / 2 + f * pc[1] / pc[2]
 
 
+def visible_control_point(page, explorer) -> int:
+    """The control point drawn farthest left in the view (clear of the control panel on the right)."""
+    box = page.locator("canvas").first.bounding_box()
+    xs = [screen_position(explorer, box, q)[0] for q in explorer.state.design.control_points]
+    return int(np.argmin(xs))
+
+
 def drag_control_point(page, explorer, k: int, steps: int = 10, pixels: float = 5.0) -> np.ndarray:
     """Drag the z arrow of control point ``k``'s handle upwards; returns the point's displacement."""
     q = explorer.state.design.control_points[k].copy()
@@ -219,13 +226,14 @@ def drag_control_point(page, explorer, k: int, steps: int = 10, pixels: float = 
 def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, explorer):
     with artifact_on_failure(page, "drag"):
         show_tab(page, "Design")
-        page.mouse.click(200, 700)  # dismiss focus from the panel
+        page.mouse.click(150, 560)  # dismiss focus from the panel
         undo_before = len(explorer.state._undo)
         revision = explorer.state.revision
         page.evaluate(PROBE)
         page.evaluate("() => window.__ctubes.trackMoves()")
-        moved = drag_control_point(page, explorer, 0)
-        assert moved[2] > 0 and np.allclose(moved[:2], 0.0, atol=1e-9), moved
+        k = visible_control_point(page, explorer)
+        moved = drag_control_point(page, explorer, k)
+        assert moved[2] > 0 and np.allclose(moved[:2], 0.0, atol=1e-6 * explorer._size), moved  # float32 in the page
         assert explorer.state.revision >= revision + 2  # previews while dragging
         assert len(explorer.state._undo) == undo_before + 1  # ... and one undo step
         Q = explorer.state.design.control_points
@@ -233,8 +241,8 @@ def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, expl
         if d.symmetry == "rotation":
             from ctubes.explorer.symmetry import images
 
-            for j, R in images(Q, 0, d.symmetry, d.symmetry_order):
-                assert np.allclose(Q[j], R @ Q[0], atol=1e-9)
+            for j, R in images(Q, k, d.symmetry, d.symmetry_order):
+                assert np.allclose(Q[j], R @ Q[k], atol=1e-9)
         page.wait_for_timeout(300)
         latencies = page.evaluate("() => window.__ctubes.latencies")
         print(f"\ndrag (M={d.M}) -> new revision in page, ms: {np.round(latencies, 1).tolist()}")
@@ -273,10 +281,10 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
         if len(legs):
             print(f"  split (median): input -> first server batch arrives {np.median(legs[:, 0]):.1f} ms; "
                   f"arrival -> revision on screen {np.median(legs[:, 1]):.1f} ms")
-        page.mouse.click(200, 700)
+        page.mouse.click(150, 560)
         page.evaluate(PROBE)
         page.evaluate("() => window.__ctubes.trackMoves()")
-        moved = drag_control_point(page, explorer, 0, steps=20)
+        moved = drag_control_point(page, explorer, visible_control_point(page, explorer), steps=20)
         assert moved[2] > 0
         drag = page.evaluate("() => window.__ctubes.latencies")
         print(f"M=2000 drag -> new revision in page, ms: median {np.median(drag):.1f}, max {np.max(drag):.1f} "
