@@ -150,9 +150,11 @@ def _run(args) -> int:
 
 def _report(outcome, args) -> int:
     if args.json:
+        summary = {k: v for k, v in outcome.result.items() if k not in ("params",)}
+        if "stages" in summary:  # the per-iteration history stays in result.json
+            summary["stages"] = [{k: v for k, v in s.items() if k != "history"} for s in summary["stages"]]
         _print_json({"status": outcome.status, "exit_code": outcome.exit_code, "message": outcome.message,
-                     "out_dir": str(outcome.out_dir), **{k: v for k, v in outcome.result.items()
-                                                         if k not in ("params",)}})
+                     "out_dir": str(outcome.out_dir), **summary})
     elif not args.quiet and outcome.result:
         print(_summary_table(outcome.result, outcome.out_dir))
     if outcome.exit_code and outcome.message:

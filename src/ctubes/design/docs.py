@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from . import gallery
 from .curves import DESIGN_CURVES
 from .schema import REQUIRED, SCHEMA, walk
 
@@ -118,6 +119,16 @@ def render() -> str:
     for name, spec in DESIGN_CURVES.items():
         params = ", ".join(f"`{k} = {v}`" for k, v in spec.defaults.items()) or "none"
         lines.append(f"| `{name}` | {'yes' if spec.closed else 'no'} | {params} |")
+    lines.append("")
+    lines.append("## Built-in designs")
+    lines.append("")
+    lines.append("`ctubes run NAME` runs one; `ctubes examples NAME --write FILE` copies it out to start from.")
+    lines.append("")
+    lines.append("| name | figure and title |")
+    lines.append("|---|---|")
+    for name in gallery.names():
+        mark = " (default)" if name == gallery.DEFAULT else ""
+        lines.append(f"| `{name}`{mark} | {_cell(gallery.summary(name))} |")
     lines.append("")
     lines.extend(_terms_section())
     return "\n".join(lines).rstrip("\n") + "\n"
