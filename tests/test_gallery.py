@@ -65,9 +65,37 @@ def test_gallery_design_runs(name, tmp_path):
     close(got, json.loads(path.read_text()))
 
 
+# What the full-size runs reach (measured when the designs were made; the paper's outcome where it gives one).
+EXPECT = {
+    "trefoil-lamp": {"defect_angle_deg": 240.0, "closure_error": 1e-4},
+    "fig9-1-chamfer-closure": {"defect_angle_deg": 240.0, "closure_error": 1e-4},
+    "fig9-2-integer-closure": {"defect_angle_deg": 360.0, "closure_error": 1e-5},
+    "fig9-3-plane-normals": {"closure_error": 1e-4},
+    "fig9-4-normals-apex": {"closure_error": 1e-4},
+    "fig10-planar": {"closure_error": 1e-4, "min_gluing_edge_length": 0.0},
+    "fig10-nonplanar": {"closure_error": 1e-4, "min_gluing_edge_length": 0.0},
+    "fig11-scaling": {"closure_error": 1e-3},
+    "fig12-ctube": {"closure_error": 1e-4},
+    "fig15-rocking-chair": {"closure_error": 1e-6, "self_intersections": 0},
+    "fig16-bridge-repulsion": {"self_intersections": 0},
+    "fig19-accordion": {"closure_error": 1e-4},
+}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", gallery.names())
 def test_gallery_design_full_size(name, tmp_path):
     outcome = run_design(load_design(name), tmp_path / name, quiet=True)
     assert outcome.exit_code == 0, outcome.message
-    assert outcome.result["max_quad_nonplanarity"] < 1e-10
+    result = outcome.result
+    assert result["max_quad_nonplanarity"] < 1e-10
+    for key, value in EXPECT.get(name, {}).items():
+        if key == "defect_angle_deg":
+            diff = (result[key] - value + 180.0) % 360.0 - 180.0
+            assert abs(diff) < 0.1, (key, result[key])
+        elif key == "closure_error":
+            assert result[key] <= value, (key, result[key])
+        elif key == "min_gluing_edge_length":
+            assert result[key] > value, (key, result[key])
+        else:
+            assert result[key] == value, (key, result[key])
