@@ -288,3 +288,29 @@ def test_outline_offset_grows_parts(trefoil):
         assert extra == pytest.approx(d * perimeter, rel=0.05)
         # Every body vertex lies inside the grown outline.
         assert points_in_polygon(body, seg.outline).all()
+
+
+def test_zipper_tabs_and_slits(trefoil, tmp_path):
+    opts = FabricationOptions(**{**OPTIONS, "joining": "zipper"})
+    data = plan(trefoil, opts)
+    segs = data["segments"]
+    slits = [sl for s in segs for sl in s.slits]
+    tabs = sum(len(s.folds) - (s.num_quads - 1) for s in segs)  # a tab's base is a fold line
+    assert len(slits) > 10 and abs(len(slits) - tabs) <= 0.25 * tabs
+    for s in segs:
+        cuts = np.array(s.slits).reshape(-1, 2, 2)
+        for sl in cuts:
+            assert points_in_polygon(sl, s.body).all()
+        for lab in s.labels:
+            box = lab.box()
+            if len(cuts):
+                assert not segments_cross(box, np.roll(box, -1, axis=0), cuts[:, 0], cuts[:, 1]).any()
+    res = fabricate(trefoil, FabricationOptions(**{**OPTIONS, "joining": "zipper", "formats": ("svg", "dxf")}),
+                    tmp_path)
+    root = ET.parse(tmp_path / "strips.svg").getroot()
+    cut = [g for g in root.findall("svg:g", NS) if g.get("id") == "cut"][0]
+    open_paths = [p for p in cut.findall("svg:path", NS) if not p.get("d").strip().endswith("Z")]
+    assert len(open_paths) == len(slits)
+    msp = ezdxf.readfile(tmp_path / "strips.dxf").modelspace()
+    assert len([e for e in msp.query("LWPOLYLINE[layer=='CUT']") if not e.closed]) == len(slits)
+    assert res.segments == len(segs)

@@ -37,6 +37,8 @@ class SheetDrawing:
         Closed cut polygons (the last point is not repeated).
     circles : list of (x, y, r)
         Cut holes.
+    cut_lines : list of (k, 2) arrays
+        Open cut polylines (zipper slits).
     score : list of (k, 2) arrays
         Open dashed fold polylines.
     engrave : list of (k, 2) arrays
@@ -52,6 +54,7 @@ class SheetDrawing:
     height: float
     outlines: list = field(default_factory=list)
     circles: list = field(default_factory=list)
+    cut_lines: list = field(default_factory=list)
     score: list = field(default_factory=list)
     engrave: list = field(default_factory=list)
     texts: list = field(default_factory=list)

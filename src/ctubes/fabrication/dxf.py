@@ -61,6 +61,8 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
         poly([(0, 0), (s.width, 0), (s.width, s.height), (0, s.height)], "SHEET", True)
         for P in s.outlines:
             poly(P, "CUT", True)
+        for P in s.cut_lines:
+            poly(P, "CUT", False)
         for x, y, r in s.circles:
             msp.add_circle((x + x0, y), r, dxfattribs={"layer": "CUT"})
         for P in s.score:

@@ -88,10 +88,14 @@ class LabelPlacer:
     holes : (H, 3) float array
         Stitching holes ``(x, y, radius)``; labels keep clear of them.
     max_height, min_height : float
+    cuts : sequence of (2, 2) float arrays
+        Cut segments inside the part (zipper slits) that labels must not touch.
     """
 
-    def __init__(self, rulings, holes, max_height: float, min_height: float):
+    def __init__(self, rulings, holes, max_height: float, min_height: float, cuts=()):
         self.R = np.asarray(rulings, dtype=float)
+        c = np.asarray(cuts, dtype=float).reshape(-1, 2, 2)
+        self.cuts = (c[:, 0], c[:, 1])
         m = 0.5 * (self.R[:, 0] + self.R[:, 1])
         self.s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(m, axis=0), axis=1))])
         self.holes = np.asarray(holes, dtype=float).reshape(-1, 3)
@@ -104,7 +108,13 @@ class LabelPlacer:
         corners = label.box() if corners is None else corners
         half = 0.5 * np.hypot(CHAR_WIDTH * label.height * len(label.text), label.height) + label.height
         poly = _window(self.R, self.s, r, half)
-        return box_inside(corners, poly) and _clear_of_holes(corners, self.holes, 0.25 * label.height)
+        edges = None
+        if len(self.cuts[0]):
+            lo, hi = corners.min(axis=0), corners.max(axis=0)
+            a, b = self.cuts
+            near = ~((np.maximum(a, b) < lo).any(axis=1) | (np.minimum(a, b) > hi).any(axis=1))
+            edges = (a[near], b[near])
+        return box_inside(corners, poly, edges) and _clear_of_holes(corners, self.holes, 0.25 * label.height)
 
     def place(self, text: str, r: int, where, angle: float, kind: str, max_height: float | None = None,
               tries=(0,)) -> Label | None:

@@ -11,7 +11,7 @@ from matplotlib.path import Path as MplPath
 from ..errors import InvalidInputError
 from .chain import Chain, chain_rulings, seam_chains
 from .drawing import SheetDrawing, Text, transform
-from .geometry import extent, min_area_angle, offset_polygon, polygon_area
+from .geometry import extent, min_area_angle, offset_polygon, points_in_polygon, polygon_area, segments_cross
 from .labels import LabelPlacer, chain_name, directions, side_frame
 from .nest import default_cell, grow_cells, nest
 from .options import FabricationOptions
@@ -20,7 +20,7 @@ from .pack import pack_rectangles
 from .result import FabricationResult
 from .segments import Segment, SheetTooSmallError, fit_angle, split_chain
 from .supports import support_strips, write_supports_obj
-from .tabs import hole_positions, runs, tab_carriers, tab_is_clear, tab_polygon
+from .tabs import hole_positions, runs, tab_carriers, tab_path_is_clear, tab_polygon, zipper_slit, zipper_tab
 from .unroll import unroll_quads, unrolled_quads
 
 
@@ -91,7 +91,7 @@ def _usable(options: FabricationOptions) -> tuple[float, float, float]:
 def _pad(options: FabricationOptions) -> float:
     """Room kept around a segment when fitting it: tabs, offsets and the nesting grid's growth."""
     pad = max(options.outline_offset, 0.0) + (0.5 * options.kerf if options.kerf_compensation else 0.0)
-    if options.joining == "tabs":
+    if options.joining in ("tabs", "zipper"):
         pad += options.tab_width
     W, H, _ = _usable(options)
     cell = default_cell(W, H)
@@ -243,35 +243,55 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
         inward = {0: B - A, 1: A - B}
         for side in (0, 1):
             inward[side] = inward[side] / np.maximum(np.linalg.norm(inward[side], axis=1, keepdims=True), 1e-300)
-        # Tabs, spliced into each side's polyline.
+        # Tabs, spliced into each side's polyline; zipper slits in the partner's plain edge.
         tabs = {0: [], 1: []}
-        if is_strip and options.joining == "tabs":
+        slits = []
+        if is_strip and options.joining in ("tabs", "zipper"):
+            zipper = options.joining == "zipper"
             tab_polys = []
             body_path = MplPath(seg.body)
             for side in (0, 1):
                 carry = tab_carriers(seg.quad_strip, seg.quad_j, side, S, N, closed, options.tab_quads,
-                                     options.tab_side)
+                                     "alternate" if zipper else options.tab_side)
                 key = seg.quad_strip * (M + 1) + seg.quad_j // options.tab_quads
                 for a, b in runs(carry):
                     for a2, b2 in runs_by_key(key[a:b]):
                         k0, k1 = a + a2, a + b2
+                        if zipper and not _whole_group(seg.quad_j, k0, k1, options.tab_quads):
+                            continue  # its slit would be cut off on the partner
                         base = R[k0:k1 + 1, side]
+                        into = inward[side][k0:k1 + 1].mean(axis=0)
                         w = options.tab_width
-                        for _ in range(3):
-                            corners = tab_polygon(base, inward[side][k0:k1 + 1].mean(axis=0), w, options.tab_angle)
-                            if corners is not None and tab_is_clear(base, *corners, seg.body, tab_polys, body_path):
-                                tabs[side].append((k0, k1, corners))
-                                tab_polys.append(np.r_[base, [corners[1], corners[0]]])
+                        for _ in range(1 if zipper else 3):
+                            if zipper:
+                                outer = zipper_tab(base, into, w)
+                            else:
+                                corners = tab_polygon(base, into, w, options.tab_angle)
+                                outer = None if corners is None else np.array(corners)
+                            if outer is not None and tab_path_is_clear(base, outer, seg.body, tab_polys, body_path):
+                                tabs[side].append((k0, k1, outer))
+                                tab_polys.append(np.r_[base, outer[::-1]])
                                 seg.folds.append(base.copy())
                                 break
                             w *= 0.5
+                if zipper:
+                    for a, b in runs(glued[side] & ~carry):
+                        for a2, b2 in runs_by_key(key[a:b]):
+                            k0, k1 = a + a2, a + b2
+                            if not _whole_group(seg.quad_j, k0, k1, options.tab_quads):
+                                continue
+                            slit = zipper_slit(R[k0:k1 + 1, side], inward[side][k0:k1 + 1].mean(axis=0),
+                                               options.tab_width)
+                            if slit is not None and points_in_polygon(slit, seg.body).all():
+                                slits.append(slit)
+        seg.slits = slits
         paths = {}
         for side in (0, 1):
             P, k, starts = [R[0, side]], 0, {t[0]: t for t in tabs[side]}
             while k < n:
                 if k in starts:
-                    k0, k1, (o0, o1) = starts[k]
-                    P += [o0, o1, R[k1, side]]
+                    k0, k1, outer = starts[k]
+                    P += [*outer, R[k1, side]]
                     k = k1
                 else:
                     P.append(R[k + 1, side])
@@ -305,6 +325,11 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
     return placed, skipped
 
 
+def _whole_group(quad_j, k0: int, k1: int, size: int) -> bool:
+    """Quads ``k0 .. k1 - 1`` are a whole tab group (not cut by a segment end), the same on both glued parts."""
+    return quad_j[k0] % size == 0 and (quad_j[k1 - 1] + 1) % size == 0 and k1 - k0 == size
+
+
 def runs_by_key(key) -> list[tuple[int, int]]:
     """Runs of equal consecutive values ``[a, b)``."""
     key = np.asarray(key)
@@ -318,7 +343,7 @@ def runs_by_key(key) -> list[tuple[int, int]]:
 def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) -> tuple[int, int]:
     R = seg.rulings
     n = seg.num_quads
-    placer = LabelPlacer(R, seg.holes, options.label_height, options.min_label_height)
+    placer = LabelPlacer(R, seg.holes, options.label_height, options.min_label_height, cuts=seg.slits)
     mid = n // 2
     step = max(n // 8, 1)
     tries = [0] + [d for k in range(1, 5) for d in (k * step, -k * step)]
@@ -329,7 +354,8 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
         return len(placer.placed), placer.skipped
     jr = _ruling_j(seg)
     gap = 0.25 * options.label_height
-    hole_band = options.hole_inset + options.hole_diameter if options.joining == "holes" else 0.0
+    hole_band = {"holes": options.hole_inset + options.hole_diameter,
+                 "zipper": 0.5 * options.tab_width + 0.25 * options.label_height}.get(options.joining, 0.0)
     small = 0.6 * options.label_height
     for side in (0, 1):
         nbrs = seg.neighbours[side]
@@ -342,6 +368,8 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
             tl = min(options.tick_length, 0.3 * L)
             line = np.array([p + t0 * u, p + (t0 + tl) * u])
             if seg.holes and np.min(np.hypot(*(np.array(seg.holes)[:, :2] - line[1]).T)) < 2 * options.hole_diameter:
+                continue
+            if seg.slits and segments_cross(line[:1], line[1:], *np.array(seg.slits).transpose(1, 0, 2)).any():
                 continue
             seg.engrave.append(line)
             along = np.array([np.cos(heading[r]), np.sin(heading[r])])
@@ -396,6 +424,7 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
         for x, y, r in seg.holes:
             cx, cy = T(np.array([x, y]))
             sh.circles.append((float(cx), float(cy), r))
+        sh.cut_lines += [T(P) for P in seg.slits]
         sh.score += [T(P) for P in seg.folds]
         sh.engrave += [T(P) for P in seg.engrave]
         for lab in seg.labels:

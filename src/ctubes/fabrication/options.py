@@ -74,8 +74,9 @@ class FabricationOptions:
     tick_every: int = _f(5, "index tick every this many quads along glued edges; 0 = no ticks", "quads")
     tick_length: float = _f(2.0, "length of an index tick, inward from the edge", "units")
     fold_lines: bool = _f(True, "score the rulings between quads (dashed, score layer)")
-    joining: str = _f("none", "how glued edges are joined: plain edges, glue tabs on one side, or "
-                      "stitching holes on both sides", "", ("none", "tabs", "holes"))
+    joining: str = _f("none", "how glued edges are joined: plain edges, glue tabs on one side, interlocking "
+                      "zipper tabs (alternating, barbed heads through slits in the partner, Fig. 1) or stitching "
+                      "holes on both sides", "", ("none", "tabs", "zipper", "holes"))
     tab_width: float = _f(6.0, "height of a glue tab out from its edge", "units")
     tab_angle: float = _f(45.0, "angle of the tab's slanted ends to the edge", "degrees")
     tab_quads: int = _f(4, "quads covered by one tab", "quads")

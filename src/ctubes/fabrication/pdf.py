@@ -38,6 +38,7 @@ def _page_stream(s, colors: dict, k: float) -> bytes:
 
     out.append(f"{lw:.5f} w 0 0 0 RG")
     out += [poly(P, True) for P in s.outlines]
+    out += [poly(P, False) for P in s.cut_lines]
     for x, y, r in s.circles:
         # Four Bezier arcs.
         c = 0.5523 * r
@@ -130,6 +131,8 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
                              fill=False, edgecolor="#999999", lw=0.8))
         ax.add_collection(PatchCollection([Polygon(sh(P), closed=True) for P in s.outlines], facecolor="#f3efe6",
                                           edgecolor=colors["cut"], lw=0.5))
+        if s.cut_lines:
+            ax.add_collection(LineCollection([sh(P) for P in s.cut_lines], colors=colors["cut"], lw=0.5))
         if s.circles:
             ax.add_collection(PatchCollection([Circle((x + x0, y), r) for x, y, r in s.circles], facecolor="none",
                                               edgecolor=colors["cut"], lw=0.3))

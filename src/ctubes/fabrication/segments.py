@@ -37,6 +37,7 @@ class Segment:
     outline: np.ndarray | None = None  # (P, 2) closed cut polygon, counter-clockwise
     body: np.ndarray | None = None  # (P, 2) the strip itself, without tabs or offsets
     holes: list = field(default_factory=list)  # (x, y, radius)
+    slits: list = field(default_factory=list)  # (2, 2) open cut lines (zipper slits)
     hole_keys: list = field(default_factory=list)  # (tube, gluing curve, m): equal on the two glued parts
     folds: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) score lines
     engrave: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) engraved lines (ticks)

@@ -59,6 +59,8 @@ def svg_document(sheets, units: str, colors: dict, stroke_width_mm: float, mm_pe
             "id": f"sheet{s.index + 1}", "x": "0", "y": _fmt(top), "width": _fmt(s.width), "height": _fmt(s.height)})
         for k, P in enumerate(s.outlines):
             ET.SubElement(groups["cut"], f"{{{SVG_NS}}}path", {"d": path(P, True), "id": f"s{s.index + 1}-cut{k}"})
+        for P in s.cut_lines:
+            ET.SubElement(groups["cut"], f"{{{SVG_NS}}}path", {"d": path(P, False)})
         for x, y_, r in s.circles:
             ET.SubElement(groups["cut"], f"{{{SVG_NS}}}circle", {"cx": _fmt(x), "cy": _fmt(Y(y_)), "r": _fmt(r)})
         for P in s.score:

@@ -65,13 +65,71 @@ def tab_polygon(base, inward, width: float, angle_deg: float):
     return o0, o1
 
 
+def _chord_frame(base, inward):
+    c = base[-1] - base[0]
+    L = float(np.hypot(*c))
+    if L <= 1e-12:
+        return None
+    t = c / L
+    n = np.array([t[1], -t[0]])
+    if np.dot(n, inward) > 0:
+        n = -n
+    return L, t, n
+
+
+def zipper_tab(base, inward, height: float):
+    """Outer points of an interlocking zipper tab on ``base``: a neck, then a barbed head.
+
+    In the edge's frame (``t`` along the chord of length ``L``, ``n`` outward) the tab
+    runs ``(0, 0)``, neck ``(L/4, h/2)``, barb ``(L/4 - L/8, h/2)``, top ``(L/4 + L/16, h)``
+    ... symmetric ... ``(L, 0)``; its head (wider than the neck) goes through the
+    partner's :func:`zipper_slit` and the barbs hold it.
+
+    Returns
+    -------
+    (6, 2) float array, or None when the edge is too short.
+    """
+    frame = _chord_frame(base, inward)
+    if frame is None:
+        return None
+    L, t, n = frame
+    if L < 2.0 * height:
+        return None
+    bulge = max(float(np.max((base - base[0]) @ n)), 0.0)
+    i, f, e = 0.25 * L, 0.125 * L, 0.0625 * L
+    pts = [(i, 0.5), (i - f, 0.5), (i + e, 1.0), (L - i - e, 1.0), (L - i + f, 0.5), (L - i, 0.5)]
+    return np.array([base[0] + a * t + (bulge + b * height) * n for a, b in pts])
+
+
+def zipper_slit(base, inward, height: float):
+    """The slit ``(2, 2)`` that takes the partner's zipper tab: the neck's width, ``h/2`` in from the edge."""
+    frame = _chord_frame(base, inward)
+    if frame is None:
+        return None
+    L, t, n = frame
+    if L < 2.0 * height:
+        return None
+    inner = max(float(np.max((base - base[0]) @ -n)), 0.0)
+    i = 0.25 * L
+    return np.array([base[0] + i * t - (inner + 0.5 * height) * n, base[0] + (L - i) * t - (inner + 0.5 * height) * n])
+
+
 def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
-    """A tab with corners ``o0, o1`` on ``base`` crosses neither the body nor another tab.
+    """A trapezoid tab with corners ``o0, o1`` on ``base`` crosses neither the body nor another tab.
+
+    See :func:`tab_path_is_clear`.
+    """
+    return tab_path_is_clear(base, np.array([o0, o1]), body, others, body_path)
+
+
+def tab_path_is_clear(base, outer, body, others, body_path=None) -> bool:
+    """A tab ``base[0] -> outer -> base[-1]`` crosses neither the body nor another tab.
 
     Parameters
     ----------
     base : (k, 2) float array
-    o0, o1 : (2,) float arrays
+    outer : (p, 2) float array
+        The tab's points off the edge, in order.
     body : (P, 2) float array
         The part's strip outline.
     others : list of (Q, 2) float arrays
@@ -79,13 +137,12 @@ def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
     body_path : matplotlib.path.Path, optional
         ``Path(body)``, to skip rebuilding it for every tab.
     """
-    path = np.array([base[0], o0, o1, base[-1]])
+    outer = np.asarray(outer, dtype=float)
+    path = np.concatenate([base[:1], outer, base[-1:]])
     p0, p1 = path[:-1], path[1:]
     lo, hi = path.min(axis=0), path.max(axis=0)
-    if body_path is None:
-        inside = points_in_polygon(np.array([o0, o1, 0.5 * (o0 + o1)]), body)
-    else:
-        inside = body_path.contains_points(np.array([o0, o1, 0.5 * (o0 + o1)]))
+    probe = np.concatenate([outer, 0.5 * (outer[:-1] + outer[1:])])
+    inside = points_in_polygon(probe, body) if body_path is None else body_path.contains_points(probe)
     if inside.any():
         return False
     a, b = body, np.roll(body, -1, axis=0)
@@ -96,7 +153,7 @@ def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
     size = max(float(np.ptp(body, axis=0).max()), 1e-300)
     if segments_cross(p0, p1, a, b, eps=1e-9 * size).any():
         return False
-    if segments_cross(p0[1:2], p1[1:2], a, b).any():
+    if len(p0) > 2 and segments_cross(p0[1:-1], p1[1:-1], a, b).any():
         return False
     for poly in others:
         q = np.asarray(poly)
