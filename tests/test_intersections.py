@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import ctubes
 from ctubes.errors import InvalidInputError
 from ctubes.intersections import (
-    _edges_cross,
+    _intersection_length,
     quad_location,
     quad_mesh_intersections,
     self_intersections,
@@ -35,7 +35,7 @@ def _brute_force(points, quads, adjacency_ids):
     shared = (ids[a][:, :, None] == ids[b][:, None, :]).any(axis=(1, 2))
     a, b = a[~shared], b[~shared]
     eps = np.full(len(a), 1e-12 * np.linalg.norm(np.ptp(points, axis=0)))
-    hit = _edges_cross(Q[a], Q[b], eps) | _edges_cross(Q[b], Q[a], eps)
+    hit = _intersection_length(Q[a], Q[b], eps) > eps
     return {(int(i), int(j)) for i, j in zip(a[hit], b[hit], strict=True)}
 
 
@@ -135,3 +135,18 @@ def test_validation():
         quad_mesh_intersections(SQUARE, [[0, 1, 2, 9]])
     with pytest.raises(InvalidInputError, match="points"):
         quad_mesh_intersections(SQUARE[:, :2], [[0, 1, 2, 3]])
+
+
+def test_network_tube_uses_its_graph_faces():
+    from ctubes.networkgen import build_network_tube, hollow_beam_profile
+
+    X = np.c_[np.linspace(0, 2, 30), np.zeros(30), np.zeros(30)]
+    profile, edges = hollow_beam_profile(4, 0.3, 0.15)
+    assert self_intersections(build_network_tube(X, profile, edges)) == []
+    # An outer diagonal through an inner square turned by 45 degrees cuts through two of its strips.
+    outer, inner = ctubes.regular_polygon(4, 0.3, np.pi / 4), ctubes.regular_polygon(4, 0.15)
+    ring = [[0, 1], [1, 2], [2, 3], [3, 0]]
+    graph = ring + [[u + 4, v + 4] for u, v in ring] + [[0, 2]]
+    pairs = self_intersections(build_network_tube(X, np.vstack([outer, inner]), graph))
+    hit = {quad_location(q, 30)[0] for pair in pairs for q in pair}
+    assert hit == {8, 4, 6}  # the diagonal's strip and the two inner strips it crosses

@@ -8,8 +8,10 @@ reported. Every other pair of quads is tested exactly, in three phases:
 2. separating-plane phase: a pair is rejected when one quad lies strictly on one side
    of the other's plane (the quads of a C-tube are planar, so this rejects almost
    every pair of neighbouring quads on a smooth strip);
-3. narrow phase: two planar polygons intersect iff an edge of one crosses the other
-   (each quad is split into two triangles along its 0-2 diagonal).
+3. narrow phase: two planar polygons meet in a segment whose ends are points where an
+   edge of one crosses the other (each quad is split into two triangles along its 0-2
+   diagonal); a pair is reported when that segment is longer than the tolerance, so
+   quads that only touch in a point are not.
 
 Quad indices follow :func:`ctubes.metrics.strip_faces`: quad ``s * (M - 1) + j`` is
 the quad of strip ``s`` between cross-sections ``j`` and ``j + 1``.
@@ -100,9 +102,9 @@ _TRIANGLES = ((0, 1, 2), (0, 2, 3))
 _EDGES = ((0, 1), (1, 2), (2, 3), (3, 0))
 
 
-def _edges_cross(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    """True where an edge of quad ``qa`` passes through the interior of quad ``qb``."""
-    hit = np.zeros(len(qa), dtype=bool)
+def _edge_hits(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points where the edges of quad ``qa`` cross quad ``qb`` (boundary included): ``(P, 8, 3)`` and a mask."""
+    points, valid = [], []
     for t in _TRIANGLES:
         A, B, C = qb[:, t[0]], qb[:, t[1]], qb[:, t[2]]
         n = np.cross(B - A, C - A)
@@ -116,15 +118,35 @@ def _edges_cross(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
             crosses = ((dp > eps) & (dq < -eps)) | ((dp < -eps) & (dq > eps))
             s = dp / np.where(crosses, dp - dq, 1.0)
             X = P + s[:, None] * (Q - P)
-            # Barycentric signs of the crossing point: strictly inside, so that quads which only touch
-            # along their boundaries (the two sides of an open seam) are not reported.
             w0 = np.einsum("pk,pk->p", np.cross(B - X, C - X), n)
             w1 = np.einsum("pk,pk->p", np.cross(C - X, A - X), n)
             w2 = np.einsum("pk,pk->p", np.cross(A - X, B - X), n)
             tol = eps * np.sqrt(area2)
-            inside = (w0 > tol) & (w1 > tol) & (w2 > tol)
-            hit |= crosses & inside & ok
-    return hit
+            inside = (w0 > -tol) & (w1 > -tol) & (w2 > -tol)
+            points.append(X)
+            valid.append(crosses & inside & ok)
+    return np.stack(points, axis=1), np.stack(valid, axis=1)
+
+
+def _intersection_length(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    """Length of the segment in which two (non-coplanar, planar) quads meet; 0 if they do not.
+
+    The quads' common points lie on the line where their planes meet, and the ends of
+    that segment are points where an edge of one quad crosses the other. Quads that
+    only touch in a point (the rulings on either side of an open seam) give length 0,
+    while two strips crossing along whole quads (a network generatrix whose edges
+    cross) give the full length even though the ends lie on the quads' boundaries.
+    """
+    pa, va = _edge_hits(qa, qb, eps)
+    pb, vb = _edge_hits(qb, qa, eps)
+    pts, valid = np.concatenate([pa, pb], axis=1), np.concatenate([va, vb], axis=1)
+    direction = np.cross(np.cross(qa[:, 2] - qa[:, 0], qa[:, 3] - qa[:, 1]),
+                         np.cross(qb[:, 2] - qb[:, 0], qb[:, 3] - qb[:, 1]))
+    direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
+    proj = np.einsum("pvk,pk->pv", pts, direction)
+    hi = np.where(valid, proj, -np.inf).max(axis=1)
+    lo = np.where(valid, proj, np.inf).min(axis=1)
+    return np.where(valid.any(axis=1), hi - lo, 0.0)
 
 
 def quad_mesh_intersections(points, quads, *, weld_tol: float = 1e-9, tol: float = 1e-12,
@@ -140,8 +162,8 @@ def quad_mesh_intersections(points, quads, *, weld_tol: float = 1e-9, tol: float
         Points closer than ``weld_tol`` times the bounding-box diagonal count as one
         vertex when deciding adjacency (a closed tube's seam, touching tube ends).
     tol : float
-        Penetration, relative to the bounding-box diagonal, below which quads only
-        touch and are not reported.
+        Length of the common segment, relative to the bounding-box diagonal, below which
+        quads only touch and are not reported; also the tolerance of the crossing tests.
     adjacency_ids : (V,) int array, optional
         Vertex ids for adjacency; points with equal ids count as one vertex (combined
         with welding).
@@ -201,23 +223,30 @@ def quad_mesh_intersections(points, quads, *, weld_tol: float = 1e-9, tol: float
     eps = np.full(len(a), eps_abs)
     keep = ~(_separated(Q[a], Q[b], eps) | _separated(Q[b], Q[a], eps))
     a, b, eps = a[keep], b[keep], eps[keep]
-    hit = _edges_cross(Q[a], Q[b], eps) | _edges_cross(Q[b], Q[a], eps)
+    hit = _intersection_length(Q[a], Q[b], eps) > eps
     out = np.stack([a[hit], b[hit]], axis=1)
     return out[np.lexsort((out[:, 1], out[:, 0]))]
 
 
 def _tube_arrays(tube, closed_generatrix):
+    """Vertices ``(M, N, 3)`` and quad faces of a Tube, a NetworkTube or an array."""
     if hasattr(tube, "vertices"):
         V = np.asarray(tube.vertices, dtype=float)
-        closed = tube.closed_generatrix if closed_generatrix is None else bool(closed_generatrix)
+        if hasattr(tube, "edges"):  # a line-network generatrix (ctubes.networkgen)
+            faces = tube.faces()[0]
+        else:
+            closed = tube.closed_generatrix if closed_generatrix is None else bool(closed_generatrix)
+            faces = strip_faces(V.shape[0], V.shape[1], closed)[0]
     else:
         V = np.asarray(tube, dtype=float)
         if closed_generatrix is None:
             raise InvalidInputError("closed_generatrix: required when the tube is given as an (M, N, 3) array")
-        closed = bool(closed_generatrix)
+        if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
+            raise InvalidInputError(f"vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
+        faces = strip_faces(V.shape[0], V.shape[1], bool(closed_generatrix))[0]
     if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
         raise InvalidInputError(f"vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
-    return V, closed
+    return V, faces
 
 
 def _seam_ids(V: np.ndarray, seam_tol: float) -> np.ndarray:
@@ -238,7 +267,8 @@ def self_intersections(tube, closed_generatrix: bool | None = None, *, seam_tol:
 
     Parameters
     ----------
-    tube : Tube or (M, N, 3) float array
+    tube : Tube, NetworkTube or (M, N, 3) float array
+        A :class:`ctubes.networkgen.NetworkTube` is checked with its graph's quads.
     closed_generatrix : bool, optional
         Required when ``tube`` is an array; overrides the Tube's flag otherwise.
     seam_tol : float
@@ -252,7 +282,8 @@ def self_intersections(tube, closed_generatrix: bool | None = None, *, seam_tol:
     -------
     list of (int, int)
         Quad index pairs ``(a, b)``, ``a < b``, in :func:`ctubes.metrics.strip_faces`
-        order (``strip * (M - 1) + j``); empty when the tube is free of intersections.
+        order (``strip * (M - 1) + j``; the same for a NetworkTube's ``faces()``); empty when
+        the tube is free of intersections.
 
     Examples
     --------
@@ -263,9 +294,7 @@ def self_intersections(tube, closed_generatrix: bool | None = None, *, seam_tol:
     >>> len(self_intersections(ctubes.build_tube(X, ctubes.regular_polygon(4, 1.5)))) > 0
     True
     """
-    V, closed = _tube_arrays(tube, closed_generatrix)
-    M, N, _ = V.shape
-    faces, _ = strip_faces(M, N, closed)
+    V, faces = _tube_arrays(tube, closed_generatrix)
     ids = _seam_ids(V, seam_tol)
     pairs = quad_mesh_intersections(V.reshape(-1, 3), faces, weld_tol=weld_tol, tol=tol, adjacency_ids=ids)
     return [(int(a), int(b)) for a, b in pairs]
@@ -297,9 +326,8 @@ def tube_intersections(tubes, closed_generatrix=None, *, seam_tol: float = 1e-3,
     pts, quads, owner, local, ids = [], [], [], [], []
     base = 0
     for k, (tube, flag) in enumerate(zip(tubes, flags, strict=True)):
-        V, closed = _tube_arrays(tube, flag)
+        V, faces = _tube_arrays(tube, flag)
         M, N, _ = V.shape
-        faces, _ = strip_faces(M, N, closed)
         pts.append(V.reshape(-1, 3))
         quads.append(faces + base)
         ids.append(_seam_ids(V, seam_tol) + base)
