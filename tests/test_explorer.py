@@ -179,6 +179,36 @@ def test_symmetric_move_keeps_a_rotational_design_symmetric(angle, order, z, see
         assert np.allclose(moved[m], R(m) @ target, atol=1e-12)
 
 
+@given(axis=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(0.2, 1)), order=st.integers(2, 5),
+       seed=st.integers(0, 999))
+@FAST
+def test_symmetric_move_about_any_axis_and_centre(axis, order, seed):
+    from ctubes.explorer.symmetry import rotation
+
+    rng = np.random.default_rng(seed)
+    center = rng.normal(size=3)
+    base = center + rng.normal(size=3)
+    Q = np.array([center + rotation(axis, 2 * np.pi * m / order) @ (base - center) for m in range(order)])
+    target = base + rng.normal(scale=0.1, size=3)
+    moved = symmetric_move(Q, 0, target, "rotation", order, axis=axis, center=center)
+    for m in range(order):
+        assert np.allclose(moved[m], center + rotation(axis, 2 * np.pi * m / order) @ (target - center), atol=1e-9)
+
+
+def test_design_file_symmetry_planes_are_kept():
+    from ctubes.explorer.server import resolve_design
+
+    design, base = resolve_design("fig15-rocking-chair")
+    assert design.symmetry == "mirror" and design.mirror_normal == (0.0, 1.0, 0.0)
+    Q = design.control_points
+    k = int(np.argmax(Q[:, 1]))  # off the plane y = 0
+    moved = symmetric_move(Q, k, Q[k] + [0.1, 0.2, 0.3], partners=None, **design.symmetry_args())
+    j = int(np.argmin(np.linalg.norm(Q - Q[k] * [1, -1, 1], axis=1)))
+    assert np.allclose(moved[j], moved[k] * [1, -1, 1], atol=1e-9)
+    with pytest.raises(InvalidInputError, match="mirror_normal"):
+        design.replace(mirror_normal=(0.0, 0.0, 0.0))
+
+
 def test_mirror_partner_follows_and_points_on_the_plane_stay_there():
     Q = np.array([[1.0, 0, 0], [0.0, 1, 0], [-1.0, 0, 0], [0.0, -1, 0]])
     moved = symmetric_move(Q, 0, [1.5, 0.2, 0.1], "mirror")
@@ -318,7 +348,7 @@ def test_server_shows_errors_and_keeps_the_tube(explorer):
 def test_server_drag_is_symmetric_and_one_undo_step(explorer):
     d = explorer.state.design
     Q0 = d.control_points.copy()
-    explorer._partners = images(Q0, 0, d.symmetry, d.symmetry_order)
+    explorer._partners = images(Q0, 0, **d.symmetry_args())
     explorer._dragging = 0
     for dz in (0.1, 0.2, 0.3):
         explorer.drag_to(0, Q0[0] + [0, 0, dz])

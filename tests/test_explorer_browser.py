@@ -241,7 +241,7 @@ def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, expl
         if d.symmetry == "rotation":
             from ctubes.explorer.symmetry import images
 
-            for j, R in images(Q, k, d.symmetry, d.symmetry_order):
+            for j, R in images(Q, k, **d.symmetry_args()):
                 assert np.allclose(Q[j], R @ Q[k], atol=1e-9)
         page.wait_for_timeout(300)
         latencies = page.evaluate("() => window.__ctubes.latencies")

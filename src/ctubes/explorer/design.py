@@ -64,7 +64,8 @@ class ExplorerDesign:
     normal_mode : str
         ``"bisector"`` or ``"custom"`` (the array ``plane_normals``).
     symmetry : str
-        ``"none"``, ``"rotation"`` (order ``symmetry_order`` about z) or ``"mirror"`` (plane x = 0).
+        ``"none"``, ``"rotation"`` (order ``symmetry_order`` about ``symmetry_axis`` through
+        ``symmetry_center``) or ``"mirror"`` (the plane through ``symmetry_center`` normal to ``mirror_normal``).
     weights : dict
         Objective-term weights by term name.
     stage : str
@@ -89,6 +90,9 @@ class ExplorerDesign:
     plane_normals: np.ndarray | None = None
     symmetry: str = "none"
     symmetry_order: int = 3
+    symmetry_axis: tuple = (0.0, 0.0, 1.0)
+    symmetry_center: tuple = (0.0, 0.0, 0.0)
+    mirror_normal: tuple = (1.0, 0.0, 0.0)
     weights: dict = field(default_factory=dict)
     stage: str = "closure"
     name: str = "design"
@@ -101,6 +105,8 @@ class ExplorerDesign:
         object.__setattr__(self, "apex", _frozen(self.apex))
         object.__setattr__(self, "plane_normals", _frozen(self.plane_normals))
         object.__setattr__(self, "weights", dict(self.weights))
+        for name in ("symmetry_axis", "symmetry_center", "mirror_normal"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
 
     @property
     def K(self) -> int:
@@ -141,6 +147,11 @@ class ExplorerDesign:
             return np.asarray(self.apex)
         value = self.apex_value if self.apex_mode == "constant" else 1.0
         return np.full(self.M, float(value))
+
+    def symmetry_args(self) -> dict:
+        """Keyword arguments for :mod:`ctubes.explorer.symmetry` (kind, order, axis, center, plane_normal)."""
+        return {"kind": self.symmetry, "order": int(self.symmetry_order), "axis": self.symmetry_axis,
+                "center": self.symmetry_center, "plane_normal": self.mirror_normal}
 
     def equal(self, other: ExplorerDesign) -> bool:
         """Exact equality, arrays included (dataclass ``==`` is ambiguous for arrays)."""
@@ -204,6 +215,11 @@ def check_design(d: ExplorerDesign) -> None:
         if P is None or P.shape not in {(d.M, 3), (d.M, N, 3)}:
             raise InvalidInputError(f"plane_normals: custom normal mode needs shape ({d.M}, 3) or ({d.M}, {N}, 3), "
                                     f"received {None if P is None else P.shape}")
+    for name in ("symmetry_axis", "symmetry_center", "mirror_normal"):
+        v = np.asarray(getattr(d, name))
+        if v.shape != (3,) or not np.isfinite(v).all() or (name != "symmetry_center" and not np.any(v)):
+            raise InvalidInputError(f"{name}: expected a finite 3-vector{'' if name == 'symmetry_center' else ' != 0'}"
+                                    f", received {getattr(d, name)!r}")
     for key, w in d.weights.items():
         if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0):
             raise InvalidInputError(f"weights[{key!r}]: expected a finite weight >= 0, received {w!r}")

@@ -63,10 +63,10 @@ def from_tube_params(params, like: ExplorerDesign) -> ExplorerDesign:
 
 def _symmetry_table(d: ExplorerDesign) -> dict | None:
     if d.symmetry == "rotation":
-        return {"kind": "rotation", "order": int(d.symmetry_order), "axis": [0.0, 0.0, 1.0],
-                "center": [0.0, 0.0, 0.0]}
+        return {"kind": "rotation", "order": int(d.symmetry_order), "axis": list(d.symmetry_axis),
+                "center": list(d.symmetry_center)}
     if d.symmetry == "mirror":
-        return {"kind": "mirror", "plane_normal": [1.0, 0.0, 0.0], "center": [0.0, 0.0, 0.0]}
+        return {"kind": "mirror", "plane_normal": list(d.mirror_normal), "center": list(d.symmetry_center)}
     return None
 
 

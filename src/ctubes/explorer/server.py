@@ -476,7 +476,7 @@ class ExplorerServer:
     def _drag_begin(self, k: int) -> None:
         d = self.state.design
         self._dragging = k
-        self._partners = images(d.control_points, k, d.symmetry, d.symmetry_order)
+        self._partners = images(d.control_points, k, **d.symmetry_args())
 
     def _drag_end(self) -> None:
         self._drain_drag()
@@ -499,7 +499,7 @@ class ExplorerServer:
                 return
             k, pos = item
             d = self.state.design
-            Q = symmetric_move(d.control_points, k, pos, d.symmetry, d.symmetry_order, self._partners)
+            Q = symmetric_move(d.control_points, k, pos, partners=self._partners, **d.symmetry_args())
             self.state.preview(control_points=Q)
 
     def _update_flat(self) -> None:
@@ -555,9 +555,10 @@ class ExplorerServer:
             raise FeatureUnavailableError("optimize: every term weight is 0; give at least one term a weight")
         symmetry = None
         if d.symmetry == "rotation":
-            symmetry = Symmetry("rotation", order=int(d.symmetry_order), axis=(0.0, 0.0, 1.0), center=(0.0, 0.0, 0.0))
+            symmetry = Symmetry("rotation", order=int(d.symmetry_order), axis=d.symmetry_axis,
+                                center=d.symmetry_center)
         elif d.symmetry == "mirror":
-            symmetry = Symmetry("mirror", plane_normal=(1.0, 0.0, 0.0), center=(0.0, 0.0, 0.0))
+            symmetry = Symmetry("mirror", plane_normal=d.mirror_normal, center=d.symmetry_center)
         return Stage(name=d.stage, variables=variables, terms=terms, symmetry=symmetry,
                      max_iterations=int(self.max_iterations.value))
 
@@ -743,7 +744,10 @@ def _from_design_file(base) -> ExplorerDesign:
         d = d.replace(sides=int(g["sides"]), radius=float(g["circumradius"]) * float(g.get("scale", 1.0)))
     s = base.doc.get("symmetry")
     if s:
-        d = d.replace(symmetry=s["kind"], symmetry_order=int(s.get("order") or 2) if s["kind"] == "rotation" else 2)
+        d = d.replace(symmetry=s["kind"], symmetry_order=max(2, int(s.get("order") or 2)),
+                      symmetry_axis=tuple(s.get("axis", (0.0, 0.0, 1.0))),
+                      symmetry_center=tuple(s.get("center", (0.0, 0.0, 0.0))),
+                      mirror_normal=tuple(s.get("plane_normal", (1.0, 0.0, 0.0))))
     t = base.doc.get("tube", {})
     if float(t.get("apex", 1.0)) != 1.0 and d.apex_mode == "custom" and np.allclose(d.apex, d.apex[0]):
         d = d.replace(apex_mode="constant", apex_value=float(d.apex[0]), apex=None)

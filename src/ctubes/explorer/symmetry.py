@@ -11,28 +11,47 @@ from __future__ import annotations
 import numpy as np
 
 
-def rotation_z(angle: float) -> np.ndarray:
-    """(3, 3) rotation about the z axis."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def rotation(axis, angle: float) -> np.ndarray:
+    """(3, 3) rotation by ``angle`` about the unit vector along ``axis`` (Rodrigues)."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
 
 
-MIRROR_X = np.diag([-1.0, 1.0, 1.0])
+def reflection(normal) -> np.ndarray:
+    """(3, 3) reflection in the plane through the origin with normal ``normal``."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    return np.eye(3) - 2.0 * np.outer(n, n)
 
 
-def symmetry_maps(kind: str, order: int = 2, points=None) -> list[np.ndarray]:
-    """Linear maps of the symmetry group other than the identity.
+class AffineMap:
+    """``p -> center + R (p - center)``; ``R @ p`` style call via :meth:`__matmul__` for readability."""
 
-    For a rotation the sense (about +z or -z) does not matter: the group is the same.
+    def __init__(self, R: np.ndarray, center):
+        self.R = np.asarray(R, dtype=float)
+        self.center = np.asarray(center, dtype=float)
+
+    def __matmul__(self, p):
+        return self.center + self.R @ (np.asarray(p, dtype=float) - self.center)
+
+
+def symmetry_maps(kind: str, order: int = 2, axis=(0.0, 0.0, 1.0), center=(0.0, 0.0, 0.0),
+                  plane_normal=(1.0, 0.0, 0.0)) -> list[AffineMap]:
+    """Maps of the symmetry group other than the identity.
+
+    For a rotation the sense (about +axis or -axis) does not matter: the group is the same.
     """
     if kind == "rotation":
-        return [rotation_z(2 * np.pi * m / order) for m in range(1, int(order))]
+        return [AffineMap(rotation(axis, 2 * np.pi * m / order), center) for m in range(1, int(order))]
     if kind == "mirror":
-        return [MIRROR_X]
+        return [AffineMap(reflection(plane_normal), center)]
     return []
 
 
-def images(points, k: int, kind: str, order: int = 2) -> list[tuple[int, np.ndarray]]:
+def images(points, k: int, kind: str, order: int = 2, axis=(0.0, 0.0, 1.0), center=(0.0, 0.0, 0.0),
+           plane_normal=(1.0, 0.0, 0.0)) -> list[tuple[int, AffineMap]]:
     """Control points that are images of point ``k``: ``[(index, map), ...]`` (map sends ``k`` to it).
 
     Parameters
@@ -40,7 +59,8 @@ def images(points, k: int, kind: str, order: int = 2) -> list[tuple[int, np.ndar
     points : (K, 3) float array
     k : int
     kind : str
-        ``"none"``, ``"rotation"`` (about z) or ``"mirror"`` (plane x = 0).
+        ``"none"``, ``"rotation"`` (order ``order`` about ``axis`` through ``center``) or ``"mirror"``
+        (the plane through ``center`` with normal ``plane_normal``).
     order : int
 
     Examples
@@ -53,14 +73,15 @@ def images(points, k: int, kind: str, order: int = 2) -> list[tuple[int, np.ndar
     """
     Q = np.asarray(points, dtype=float)
     out = []
-    for R in symmetry_maps(kind, order):
+    for R in symmetry_maps(kind, order, axis, center, plane_normal):
         target = R @ Q[k]
         j = int(np.argmin(np.linalg.norm(Q - target, axis=1)))
         out.append((j, R))
     return out
 
 
-def symmetric_move(points, k: int, position, kind: str, order: int = 2, partners=None) -> np.ndarray:
+def symmetric_move(points, k: int, position, kind: str, order: int = 2, partners=None, axis=(0.0, 0.0, 1.0),
+                   center=(0.0, 0.0, 0.0), plane_normal=(1.0, 0.0, 0.0)) -> np.ndarray:
     """Move control point ``k`` to ``position`` and its images accordingly.
 
     Parameters
@@ -68,7 +89,7 @@ def symmetric_move(points, k: int, position, kind: str, order: int = 2, partners
     points : (K, 3) float array
     k : int
     position : (3,) float array
-    kind, order : see :func:`images`
+    kind, order, axis, center, plane_normal : see :func:`images`
     partners : list of (int, (3, 3) array), optional
         Precomputed :func:`images` (at drag start, so they do not change during the drag).
 
@@ -84,10 +105,10 @@ def symmetric_move(points, k: int, position, kind: str, order: int = 2, partners
     """
     Q = np.array(points, dtype=float)
     p = np.asarray(position, dtype=float)
-    partners = images(Q, k, kind, order) if partners is None else partners
+    partners = images(Q, k, kind, order, axis, center, plane_normal) if partners is None else partners
     if any(j == k for j, _ in partners) and kind == "mirror":
-        p = p.copy()
-        p[0] = 0.0  # a point on the mirror plane stays on it
+        n = np.asarray(plane_normal, dtype=float) / np.linalg.norm(plane_normal)
+        p = p - ((p - np.asarray(center, dtype=float)) @ n) * n  # a point on the mirror plane stays on it
     Q[k] = p
     for j, R in partners:
         if j != k:
