@@ -314,3 +314,25 @@ def test_zipper_tabs_and_slits(trefoil, tmp_path):
     msp = ezdxf.readfile(tmp_path / "strips.dxf").modelspace()
     assert len([e for e in msp.query("LWPOLYLINE[layer=='CUT']") if not e.closed]) == len(slits)
     assert res.segments == len(segs)
+
+
+def test_self_overlap_reported_and_split(trefoil, written):
+    from ctubes.fabrication.overlap import self_overlaps
+    from ctubes.fabrication.unroll import unrolled_quads
+
+    out, res, opts = written
+    json.dumps(res.to_dict())  # the summary is JSON-able
+    data = plan(trefoil, FabricationOptions(**OPTIONS))
+    overlaps = data["result"].overlaps
+    # The open-seam trefoil M-tube's strips overlap themselves once flat (Fig. 9, left).
+    assert overlaps and all(o["split"] for o in overlaps)
+    for o in overlaps:
+        (s0, j0), (s1, j1) = o["at"]
+        assert s0 == s1 and abs(j1 - j0) >= 2
+    for seg in data["segments"]:
+        R = seg.rulings
+        quads = unrolled_quads(R[:-1], R[1:])
+        assert not len(self_overlaps(quads)), seg.id
+    kept = plan(trefoil, FabricationOptions(**{**OPTIONS, "split_overlaps": False}))["result"]
+    assert kept.overlaps and not any(o["split"] for o in kept.overlaps)
+    assert any("self-overlap" in w for w in kept.warnings)
