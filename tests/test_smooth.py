@@ -173,3 +173,15 @@ def test_degenerate_planes_are_refused_with_the_parameter():
         solve_smooth_ctube(line, [[0.1, 0.0, 0.3]], np.linspace(0, 1, 5))
     with pytest.raises(DegenerateConstructionError, match="on the directrix"):
         solve_smooth_ctube(line, [[0.0, 0.0, 0.0]], np.linspace(0, 1, 5))
+
+
+def test_discrete_tube_is_exactly_developable_and_close_to_the_smooth_one():
+    from ctubes.smooth import discrete_tube
+
+    G0 = general_generatrix()
+    coarse = discrete_tube(HELIX, G0, 60, tilted_planes, apex_function, rtol=1e-11, atol=1e-13)
+    fine = discrete_tube(HELIX, G0, 120, tilted_planes, apex_function, rtol=1e-11, atol=1e-13)
+    for tube in (coarse, fine):
+        assert tube.metrics()["max_quad_nonplanarity"] < 1e-10
+    ratio = coarse.meta["smooth_deviation"] / fine.meta["smooth_deviation"]
+    assert 3.5 < ratio < 4.5  # second order

@@ -491,3 +491,50 @@ def _plane_sample(plane_normals, s):
     if callable(plane_normals):
         return np.asarray(plane_normals(jnp.asarray(s, dtype=float)), dtype=float)
     return np.asarray(plane_normals[0](s), dtype=float)
+
+
+def discrete_tube(directrix, generatrix, M: int, plane_normals=None, apex=None, *, t_span=(0.0, 1.0),
+                  rtol: float = 1e-10, atol: float = 1e-12):
+    """The discrete C-tube that approximates a smooth one, and its distance from the smooth gluing curves.
+
+    Algorithm 1 on :func:`discrete_inputs` at ``M`` equispaced parameters: every quad is
+    exactly planar (so it can be fabricated), and the gluing curves are within
+    ``O(h^2)`` of the smooth ones of :func:`solve_smooth_ctube`.
+
+    Parameters
+    ----------
+    directrix, generatrix, plane_normals, apex
+        As for :func:`solve_smooth_ctube`.
+    M : int
+        Directrix vertices, at least 2.
+    t_span : (float, float)
+        Parameter interval.
+    rtol, atol : float
+        Tolerances of the smooth reference solution.
+
+    Returns
+    -------
+    tube : ctubes.Tube
+        ``tube.meta["smooth_deviation"]`` is the largest vertex distance from the smooth
+        gluing curves, ``tube.meta["smooth_nfev"]`` the solver's evaluations.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> circle = lambda t: jnp.stack([jnp.cos(t), jnp.sin(t), 0.0 * t])
+    >>> tube = discrete_tube(circle, [[1.2, 0, 0], [1, 0, 0.2], [0.8, 0, 0]], 40, t_span=(0, 3))
+    >>> tube.metrics()["max_quad_nonplanarity"] < 1e-10, tube.meta["smooth_deviation"] < 1e-3
+    (True, True)
+    """
+    from .construction import construct
+    from .tube import Tube
+
+    if not (isinstance(M, int | np.integer) and M >= 2):
+        raise InvalidInputError(f"M: expected an integer >= 2, received {M!r}")
+    t = np.linspace(float(t_span[0]), float(t_span[1]), int(M))
+    G0 = as_float_array("generatrix", generatrix, ("N", 3), min_sizes={0: 2})
+    sol = solve_smooth_ctube(directrix, G0, t, plane_normals, apex, rtol=rtol, atol=atol)
+    X, P, a = discrete_inputs(directrix, t, plane_normals, apex)
+    V = construct(X, G0, P, a)
+    meta = {"smooth_deviation": float(np.abs(V - sol.vertices).max()), "smooth_nfev": sol.nfev}
+    return Tube(directrix=X, vertices=V, plane_normals=P, apex=a, closed_generatrix=len(G0) >= 3, meta=meta)
