@@ -11,7 +11,9 @@ from ctubes.curves import curve_function
 from ctubes.errors import InvalidInputError
 from ctubes.folding import (
     flatness,
+    fold_lobes,
     folding_motion,
+    folding_summary,
     max_face_nonplanarity,
     motion_self_intersections,
     render_folding,
@@ -72,8 +74,11 @@ def test_trefoil_zigzag_lobe_folds_rigidly_without_self_intersection():
     X = zigzag_directrix(base, 0.25)
     up = np.cross(X[1] - X[0], X[0] - base[0])
     tube = ctubes.build_tube(X, rhombic_profile(0.35), up=up)
-    for lobe in split_lobes(tube.vertices, 3):
-        m = folding_motion(lobe, np.linspace(1, 0.5, 6), closed_generatrix=True)
+    motions = fold_lobes(tube, 3, np.linspace(1, 0.5, 6))
+    summary = folding_summary(motions)
+    assert summary["complete"] and summary["self_intersecting_frames"] == 0
+    assert summary["max_rigidity_error"] < 1e-8 and summary["max_face_nonplanarity"] < 1e-8
+    for lobe, m in zip(split_lobes(tube.vertices, 3), motions, strict=True):
         assert m.complete, m.message
         assert m.constraint_error.max() < 1e-8
         assert max_face_nonplanarity(m) < 1e-8

@@ -436,3 +436,56 @@ def render_folding(motion: FoldingMotion, frame_dir=None, gif_path=None, size=(4
         seq[0].save(buf, format="GIF", save_all=True, append_images=seq[1:], duration=duration_ms, loop=0)
         atomic_write_bytes(gif_path, buf.getvalue())
     return images
+
+
+def fold_lobes(tube, count: int, fold_parameters=None, *, closed_generatrix: bool | None = None,
+               **options) -> list[FoldingMotion]:
+    """Fold each of ``count`` congruent lobes of a tube independently (Fig. 19, right).
+
+    Parameters
+    ----------
+    tube : Tube or (M, N, 3) float array
+        ``M - 1`` divisible by ``count``.
+    count : int
+    fold_parameters : (F,) float array, optional
+        See :func:`folding_motion`.
+    closed_generatrix : bool, optional
+        Required for array input.
+    **options
+        Passed to :func:`folding_motion`.
+
+    Returns
+    -------
+    list of FoldingMotion, one per lobe.
+    """
+    if hasattr(tube, "vertices"):
+        V, closed = np.asarray(tube.vertices, dtype=float), tube.closed_generatrix
+        closed = closed if closed_generatrix is None else bool(closed_generatrix)
+    else:
+        V = np.asarray(tube, dtype=float)
+        if closed_generatrix is None:
+            raise InvalidInputError("closed_generatrix: required when the tube is given as an (M, N, 3) array")
+        closed = bool(closed_generatrix)
+    return [folding_motion(lobe, fold_parameters, closed_generatrix=closed, **options)
+            for lobe in split_lobes(V, count)]
+
+
+def folding_summary(motions) -> dict:
+    """Numbers of one or several motions for reports: rigidity, planarity, flatness, self-intersections.
+
+    Returns
+    -------
+    dict
+        ``complete``, ``frames``, ``max_rigidity_error``, ``max_face_nonplanarity``,
+        ``final_flatness`` (largest over the motions) and ``self_intersecting_frames``
+        (frames with intersecting non-adjacent quads, summed over the motions).
+    """
+    motions = [motions] if isinstance(motions, FoldingMotion) else list(motions)
+    return {
+        "complete": all(m.complete for m in motions),
+        "frames": int(sum(len(m.frames) for m in motions)),
+        "max_rigidity_error": float(max(m.constraint_error.max() for m in motions)),
+        "max_face_nonplanarity": float(max(max_face_nonplanarity(m) for m in motions)),
+        "final_flatness": float(max(flatness(m.frames[-1]) for m in motions)),
+        "self_intersecting_frames": int(sum(sum(n > 0 for n in motion_self_intersections(m)) for m in motions)),
+    }
