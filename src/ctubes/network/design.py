@@ -33,7 +33,8 @@ other gallery files) and a top-level ``[network]`` table::
     max_iterations = 1000
     gtol = 1e-5
     ftol = 1e-10
-    [network.stages.weights]    # target_fit (eq. 5), end_match, gluing_edges (eq. 8), normal_smoothness (eq. 10)
+    [network.stages.weights]    # target_fit (eq. 5), end_match, gluing_edges (eq. 8),
+                                # normal_smoothness (eq. 10), arm_tangency
     target_fit = 1.0
     end_match = 100.0
 
@@ -57,7 +58,7 @@ from ..generatrix import regular_polygon
 from .connectors import Connector, rotation_matrix
 
 VARIABLES = ("control_points", "plane_normals", "positions", "rotations")
-WEIGHTS = ("target_fit", "end_match", "gluing_edges", "normal_smoothness")
+WEIGHTS = ("target_fit", "end_match", "gluing_edges", "normal_smoothness", "arm_tangency")
 
 
 @dataclass
@@ -74,7 +75,7 @@ class NetworkStage:
     weights : dict
         ``target_fit`` (eq. 5), ``end_match`` (end cross-section to arm polygon),
         ``gluing_edges`` (eq. 8, always on) and ``normal_smoothness`` (eq. 10, used when
-        plane normals are free).
+        plane normals are free) and ``arm_tangency`` (end edges along the arms, default 0).
     max_iterations : int
     gtol, ftol : float
         L-BFGS-B stopping rules, as in Table 1.
@@ -88,7 +89,8 @@ class NetworkStage:
     ftol: float = 1e-10
 
     def resolved_weights(self) -> dict:
-        w = {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "normal_smoothness": 0.01}
+        w = {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "normal_smoothness": 0.01,
+             "arm_tangency": 0.0}
         w.update({k: float(v) for k, v in self.weights.items()})
         if "plane_normals" not in self.variables:
             w["normal_smoothness"] = 0.0
@@ -294,9 +296,10 @@ def transitive_network(positions, edges, rotations, *, profile, arm_length: floa
 def _fig21_stages() -> list:
     return [
         NetworkStage("mtube", ["control_points", "positions"],
-                     {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0}, 1000),
+                     {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "arm_tangency": 10.0}, 1000),
         NetworkStage("ctube", ["control_points", "plane_normals", "positions"],
-                     {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "normal_smoothness": 0.01}, 5000),
+                     {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "normal_smoothness": 0.001,
+                      "arm_tangency": 10.0}, 5000),
     ]
 
 
@@ -313,6 +316,8 @@ def fig21_spec() -> NetworkSpec:
 
 
 FIG21_PATH = Path(__file__).resolve().parent.parent / "examples" / "fig21-network.toml"
+if not FIG21_PATH.is_file():  # until the CLI dispatches network designs, the file may live beside this module
+    FIG21_PATH = Path(__file__).resolve().parent / "fig21-network.toml"
 
 
 # -- loading ----------------------------------------------------------------------------------------------------

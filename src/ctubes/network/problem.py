@@ -15,6 +15,7 @@ swept at once by :func:`ctubes.construct_jax` under ``jax.vmap``.
 Objective (each term the mean over tubes)::
 
     J = w_T T (eq. 5, to the initial curves) + w_E E (end match) + w_R R (eq. 8) + w_L L(P) (eq. 10)
+        + w_A A (arm tangency: 1 - cos of the angle between the end edges and the arms, mean of both ends)
 
 with ``E = sum_i |G_{i,M-1} - A_{s-i}|^2 / (2 N D^2)``, ``D`` the polygon's bounding-box diagonal.
 """
@@ -37,7 +38,7 @@ from ..tube import Tube
 from .connectors import place, rotation_matrix, rotation_matrix_jax
 from .design import NetworkSpec, NetworkStage
 
-TERM_NAMES = ("target_fit", "end_match", "gluing_edges", "normal_smoothness")
+TERM_NAMES = ("target_fit", "end_match", "gluing_edges", "normal_smoothness", "arm_tangency")
 
 
 @dataclass
@@ -178,7 +179,7 @@ class NetworkProblem:
     ----------
     x0 : (n,) float array
     term_names : tuple of str
-    weights : (4,) float array
+    weights : (5,) float array
     """
 
     def __init__(self, spec: NetworkSpec, stage: NetworkStage, state: NetworkState):
@@ -277,7 +278,7 @@ class NetworkProblem:
         return {"X": X, "P": P, "V": V, "G0": G0, "far": far, "Q": Q, "Y": Y, "R": R}
 
     def term_values(self, x, c=None):
-        """(4,) unweighted term values, each the mean over tubes (JAX)."""
+        """(5,) unweighted term values, each the mean over tubes (JAX)."""
         c = self.consts if c is None else c
         g = self.geometry(x, c)
         X, V, P = g["X"], g["V"], g["P"]
@@ -286,7 +287,12 @@ class NetworkProblem:
         gluing_eval = TERMS["gluing_edges"].evaluate
         glue = jax.vmap(lambda Vt, Xt: gluing_eval({"V": Vt, "X": Xt}, {"l_min": c["l_min"]}, None))(V, X)  # (8)
         smooth = jnp.sum((P[:, 2:] + P[:, :-2] - 2.0 * P[:, 1:-1]) ** 2, axis=(1, 2))  # eq. (10)
-        return jnp.stack([jnp.mean(fit), jnp.mean(end), jnp.mean(glue), jnp.mean(smooth)])
+        # the tube continues its arms: first and last directrix edges along the arm directions
+        # (the end planes are the arms', so their normals P[:, 0], P[:, -1] are those directions)
+        t0 = (X[:, 1] - X[:, 0]) / jnp.linalg.norm(X[:, 1] - X[:, 0], axis=-1, keepdims=True)
+        t1 = (X[:, -1] - X[:, -2]) / jnp.linalg.norm(X[:, -1] - X[:, -2], axis=-1, keepdims=True)
+        tangency = 1.0 - 0.5 * (jnp.sum(t0 * P[:, 0], axis=-1) + jnp.sum(t1 * P[:, -1], axis=-1))
+        return jnp.stack([jnp.mean(fit), jnp.mean(end), jnp.mean(glue), jnp.mean(smooth), jnp.mean(tangency)])
 
     def objective(self, x, c=None):
         c = self.consts if c is None else c
@@ -313,7 +319,8 @@ class NetworkProblem:
         """``(J, grad (n,), term values (4,))`` as numpy."""
         self.compile()
         out = np.asarray(self._compiled(np.asarray(x, dtype=float), self.consts))
-        return float(out[0]), out[5:], out[1:5]
+        T = len(self.term_names)
+        return float(out[0]), out[1 + T:], out[1:1 + T]
 
     def name_values(self, values) -> dict:
         return {n: float(v) for n, v, w in zip(self.term_names, values, self.weights, strict=True) if w > 0}

@@ -1,0 +1,204 @@
+"""Run a network design: the paper's two stages, then every output, written atomically into a folder.
+
+Run folder::
+
+    tube.obj          all tubes, one group per strip per tube (tube03_strip_1) and tube03_directrix
+    connectors.obj    one group per connector (connector05)
+    render.png        tubes (one colour per strip) with the connectors in grey; render_initial.png
+    history.png       objective terms over the iterations of both stages
+    result.json       per-stage iterations, times and terms; the mismatch at every joint in mm
+    strips.svg ...    fabrication files (ctubes.fabrication, every tube on shared sheets)
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..io.atomic import atomic_write_text
+from ..io.mesh import tube_mesh
+from .connectors import connector_mesh, rotation_matrix
+from .design import NetworkSpec, load_network_design
+from .problem import NetworkState, initial_state, joint_mismatch, network_tubes
+from .solver import optimize_network
+
+
+def _fmt(p) -> str:
+    return " ".join(f"{c:.12g}" for c in p)
+
+
+def write_network_obj(path, tubes) -> None:
+    """All tubes in one OBJ: group ``tube<k>_strip_<s>`` per strip, ``tube<k>_directrix`` polylines."""
+    lines = ["# ctubes tube network: one group per developable strip per tube", f"# tubes {len(tubes)}"]
+    base = 0
+    for k, tube in enumerate(tubes):
+        points, faces, groups = tube_mesh(tube)
+        lines += ["v " + _fmt(p) for p in points]
+        for name, a, b in groups:
+            lines.append(f"g tube{k:02d}_{name}")
+            lines += ["f " + " ".join(str(base + v + 1) for v in faces[i]) for i in range(a, b)]
+        base += len(points)
+        lines += ["v " + _fmt(p) for p in tube.directrix]
+        lines.append(f"g tube{k:02d}_directrix")
+        lines.append("l " + " ".join(str(base + j + 1) for j in range(len(tube.directrix))))
+        base += len(tube.directrix)
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def connector_meshes(spec: NetworkSpec, state: NetworkState) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(points, triangles)`` of every connector placed at the state's positions and rotations."""
+    return [connector_mesh(spec.connector, y, rotation_matrix(w) @ r0)
+            for y, w, r0 in zip(state.positions, state.rotation_vectors, spec.rotations, strict=True)]
+
+
+def write_connectors_obj(path, meshes) -> None:
+    """Connector meshes in one OBJ, group ``connector<k>`` each."""
+    lines = ["# ctubes tube network: rigid connectors", f"# connectors {len(meshes)}"]
+    base = 0
+    for k, (pts, tris) in enumerate(meshes):
+        lines += ["v " + _fmt(p) for p in pts]
+        lines.append(f"g connector{k:02d}")
+        lines += ["f " + " ".join(str(base + v + 1) for v in t) for t in tris]
+        base += len(pts)
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating | float):
+        f = float(v)
+        return f if np.isfinite(f) else None
+    if isinstance(v, Path):
+        return str(v)
+    return v
+
+
+def _joint_summary(spec, state) -> dict:
+    joints = joint_mismatch(spec, state)
+    return {"joints": joints, "max_mismatch_mm": max(j["mismatch_mm"] for j in joints),
+            "max_end_mismatch_mm": max(j["mismatch_mm"] for j in joints if j["end"] == "end"),
+            "max_start_mismatch_mm": max(j["mismatch_mm"] for j in joints if j["end"] == "start")}
+
+
+def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | None = None,
+                fabrication: bool = True, render_size=(900, 700), stream=None) -> dict:
+    """Optimize a network's stages and write its outputs into ``out_dir``.
+
+    Parameters
+    ----------
+    spec : NetworkSpec, dict, str or Path
+        A spec, or anything :func:`ctubes.network.load_network_design` reads.
+    out_dir : str or Path
+        Created if missing.
+    quiet : bool
+        No progress lines.
+    max_iterations : int, optional
+        Caps every stage's iterations (quick runs).
+    fabrication : bool
+        False skips the fabrication files whatever the design says.
+    render_size : (width, height)
+
+    Returns
+    -------
+    dict
+        The content of ``result.json``: ``status`` (``ok``, ``failed`` or ``interrupted``),
+        ``stages`` (per-stage summary: iterations, times, terms), ``joints`` (mismatch at every
+        joint in model units and mm), ``max_mismatch_mm``, ``max_quad_nonplanarity``, ``files``,
+        ``state`` (the final variables).
+    """
+    t_start = time.perf_counter()
+    if not isinstance(spec, NetworkSpec):
+        spec = load_network_design(spec)
+    spec = spec.with_max_iterations(max_iterations)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stream = stream or sys.stderr
+
+    def log(text):
+        if not quiet:
+            stream.write(text + "\n")
+            stream.flush()
+
+    state0 = initial_state(spec)
+    log(f"{spec.name}: {spec.num_tubes} tubes, {spec.num_connectors} connectors, K={spec.K}, M={spec.M}")
+    initial = _joint_summary(spec, state0)
+    state, records, status = state0, [], "ok"
+    for stage in spec.stages:
+        res = optimize_network(spec, stage, state, progress=not quiet, stream=stream)
+        state = res.state
+        rec = res.summary()
+        rec["history"] = res.history
+        rec["max_mismatch_mm"] = _joint_summary(spec, state)["max_mismatch_mm"]
+        records.append(rec)
+        log(f"[{stage.name}] {res.status}: {res.iterations} iterations, {res.time_s:.1f} s, "
+            f"max joint mismatch {rec['max_mismatch_mm']:.3g} mm")
+        if res.status in ("interrupted", "failed"):
+            status = res.status
+            if res.status == "interrupted":
+                break
+    t_opt = time.perf_counter()
+    files, notes = {}, []
+    tubes = network_tubes(spec, state)
+    write_network_obj(out / "tube.obj", tubes)
+    files["tube"] = "tube.obj"
+    meshes = connector_meshes(spec, state)
+    write_connectors_obj(out / "connectors.obj", meshes)
+    files["connectors"] = "connectors.obj"
+    from ..render import render_tube
+
+    render_tube(tubes, out / "render.png", size=render_size, extra_meshes=meshes)
+    files["render"] = "render.png"
+    render_tube(network_tubes(spec, state0), out / "render_initial.png", size=render_size,
+                extra_meshes=connector_meshes(spec, state0))
+    files["render_initial"] = "render_initial.png"
+    if records and any(r["history"] for r in records):
+        try:
+            from ..report import write_history_plot
+
+            write_history_plot(records, out / "history.png")
+            files["history"] = "history.png"
+        except Exception as exc:  # the plot is optional; keep every other output
+            notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
+    fab_summary = None
+    if fabrication and spec.fabrication is not None:
+        from ..fabrication import FabricationOptions, fabricate
+
+        opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
+        try:
+            fres = fabricate(tubes, opts, out)
+            fab_summary = {"strips": fres.strips, "sheets": fres.sheets,
+                           "files": {k: Path(v).name for k, v in fres.files.items()}}
+            files.update({f"fabrication_{k}": Path(v).name for k, v in fres.files.items()})
+            notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
+        except ValueError as exc:
+            notes.append(f"fabrication failed: {exc}")
+    joints = _joint_summary(spec, state)
+    result = {
+        "design": spec.name, "figure": spec.figure, "status": status, "kind": "network",
+        "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,
+        "N": spec.connector.N, "unit_mm": spec.unit_mm,
+        "stages": [{k: v for k, v in r.items() if k != "history"} for r in records],
+        "initial_max_mismatch_mm": initial["max_mismatch_mm"],
+        **joints,
+        "max_quad_nonplanarity": max(t.metrics()["max_quad_nonplanarity"] for t in tubes),
+        "min_gluing_edge_length": min(t.metrics()["min_gluing_edge_length"] for t in tubes),
+        "connector_displacement_mm": float(np.max(np.linalg.norm(state.positions - spec.positions, axis=1))
+                                           * spec.unit_mm),
+        "optimization_time_s": t_opt - t_start, "total_time_s": time.perf_counter() - t_start,
+        "fabrication": fab_summary, "files": files, "notes": notes,
+        "state": state.to_dict(),
+    }
+    atomic_write_text(out / "result.json", json.dumps(_jsonable(result), indent=1))
+    log(f"wrote {out}: max joint mismatch {joints['max_mismatch_mm']:.3g} mm")
+    return _jsonable(result)
