@@ -247,11 +247,11 @@ class ExplorerServer:
         tabs = gui.add_tab_group()
         with tabs.add_tab("Design"):
             with gui.add_folder("Generatrix"):
-                self.sides = gui.add_slider("sides", 2, 12, 1, int(d.sides))
+                self.sides = gui.add_slider("sides", 2, max(12, d.N), 1, int(d.N))
                 self.radius = gui.add_number("radius", float(d.radius), step=size * 1e-3)
                 self.theta = gui.add_slider("rotation (deg)", -180.0, 180.0, 1.0, float(d.theta))
             with gui.add_folder("Directrix"):
-                self.K = gui.add_slider("K", 3 if d.closed else 2, 60, 1, int(d.K))
+                self.K = gui.add_slider("K", 3 if d.closed else 2, max(60, d.K), 1, int(d.K))
                 self.M = gui.add_number("M", int(d.M), step=1)
                 self.show_handles = gui.add_checkbox("drag handles", True)
             with gui.add_folder("Construction"):
@@ -358,10 +358,10 @@ class ExplorerServer:
     def _sync_gui(self, d: ExplorerDesign) -> None:
         self._syncing = True
         try:
-            self.sides.value = int(d.sides)
+            self.sides.value = int(min(d.N, self.sides.max))
             self.radius.value = float(d.radius)
             self.theta.value = float(np.clip(d.theta, -180, 180))
-            self.K.value = int(d.K)
+            self.K.value = int(min(d.K, self.K.max))
             self.M.value = int(d.M)
             self.apex_mode.value = d.apex_mode
             self.apex_value.value = float(np.clip(d.apex_value, 0.0, 2.0))
