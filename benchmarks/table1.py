@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from ctubes.io.atomic import atomic_write_text
-from ctubes.metrics import max_quad_nonplanarity
+from ctubes.metrics import closure_report, max_quad_nonplanarity
 from ctubes.mtube import defect_angle
 from ctubes.optimize import TERMS, Symmetry, run_stages
 from ctubes.optimize.designs import (
@@ -65,6 +65,7 @@ def run_design(design, results: dict) -> dict:
         "terms": ", ".join(sorted({_equation(n) for n in names}, key=lambda s: (len(s), s))),
         "time_s": wall,
         "compile_s": sum(r.compile_s for r in stage_results),
+        "solve_s": sum(r.solve_s for r in stage_results),
         "eval_ms": float(np.mean([r.eval_ms for r in stage_results])),
         "objective": final.objective,
         "status": final.status,
@@ -130,8 +131,12 @@ def run_design(design, results: dict) -> dict:
 def bisection_row() -> dict:
     t0 = time.perf_counter()
     r, steps = closing_minor_radius()
-    return {"design": "fig12-mtube-bisection", "minor_radius": r, "bisection_steps": steps,
-            "time_s": time.perf_counter() - t0}
+    elapsed = time.perf_counter() - t0
+    from ctubes.optimize.designs import torus_knot_params
+
+    report = closure_report(torus_knot_params(r).tube().vertices)
+    return {"design": "fig12-mtube-bisection", "minor_radius": r, "bisection_steps": steps, "time_s": elapsed,
+            "mtube_closure_error": report["closure_error"]}
 
 
 def _fmt(v, spec):
@@ -146,7 +151,8 @@ def print_table(rows, stream=sys.stdout):
     for r in rows:
         if "iterations" not in r:
             print(f"{r['design']:18s} minor radius {r['minor_radius']:.6f} after {r['bisection_steps']} bisection "
-                  f"steps ({r['time_s']:.2f} s)", file=stream)
+                  f"steps ({r['time_s']:.2f} s); M-tube closure error there {r['mtube_closure_error']:.2e}",
+                  file=stream)
             continue
         checks = " ".join(("ok " if v else "FAIL ") + k for k, v in r["checks"].items())
         print(f"{r['design']:18s} {r['iterations']:6d} {r['evaluations']:6d} {r['K']:4d} {r['M']:4d} {r['N']:2d} "

@@ -45,6 +45,8 @@ class OptimizeResult:
         One per iteration: ``iteration, objective, grad_norm, terms, time_s``.
     eval_ms : float
         Mean wall time of one value-and-gradient evaluation in the solve.
+    solve_s : float
+        Wall time of the L-BFGS-B loop alone (``time_s`` less problem set-up and compilation).
     nonfinite_evaluations : int
         Evaluations that returned NaN or inf (the line search backed off from them).
     stage : str
@@ -66,6 +68,7 @@ class OptimizeResult:
     eval_ms: float = 0.0
     nonfinite_evaluations: int = 0
     stage: str = ""
+    solve_s: float = 0.0
     initial_objective: float = float("nan")
     initial_terms: dict = field(default_factory=dict)
 
@@ -74,7 +77,8 @@ class OptimizeResult:
         return {"stage": self.stage, "status": self.status, "message": self.message, "iterations": self.iterations,
                 "evaluations": self.evaluations, "compile_s": self.compile_s, "time_s": self.time_s,
                 "objective": self.objective, "terms": dict(self.terms), "eval_ms": self.eval_ms,
-                "nonfinite_evaluations": self.nonfinite_evaluations, "initial_objective": self.initial_objective,
+                "nonfinite_evaluations": self.nonfinite_evaluations, "solve_s": self.solve_s,
+                "initial_objective": self.initial_objective,
                 "initial_terms": dict(self.initial_terms)}
 
     def to_dict(self) -> dict:
@@ -248,6 +252,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
     elif max_iter == 0:
         status, message = "max_iterations", "no iterations left"
     else:
+        t_solve = time.perf_counter()
         try:
             with single_threaded_blas():
                 res = minimize(fun, x0, jac=True, method="L-BFGS-B", callback=on_iteration,
@@ -265,6 +270,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
                 status = "failed"
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted (Ctrl-C); keeping the best state"
+        state["solve_s"] = time.perf_counter() - t_solve
     if state["nonfinite"]:
         message += f"; {state['nonfinite']} non-finite evaluation(s) backed off"
     x_best = state["best_x"]
@@ -278,7 +284,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         evaluations=done_evaluations + evals + 1, compile_s=compile_s, time_s=time.perf_counter() - t_start,
         objective=f_best, terms=problem.name_values(values), history=history,
         eval_ms=1e3 * state["eval_time"] / max(evals, 1), nonfinite_evaluations=state["nonfinite"], stage=stage.name,
-        initial_objective=float(f0), initial_terms=problem.name_values(v0))
+        solve_s=state.get("solve_s", 0.0), initial_objective=float(f0), initial_terms=problem.name_values(v0))
     if ckpt_path is not None:
         # an interrupted run stays resumable; a finished one is returned as it is on resume
         done = None if status == "interrupted" else result.summary()
