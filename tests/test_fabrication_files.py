@@ -141,6 +141,23 @@ def test_dxf_reads_back(written, tmp_path, trefoil):
     assert not msp.query("SPLINE")
     texts = msp.query("TEXT[layer=='ENGRAVE']")
     assert len(texts) == res.labels + res.sheets
+    # Sheets lie side by side (SHEET layer); every outline inside one, clear of the margin; no two overlap.
+    sheets = [np.array(e.get_points("xy")) for e in msp.query("LWPOLYLINE[layer=='SHEET']")]
+    assert len(sheets) == res.sheets
+    polys = [np.array(e.get_points("xy")) for e in cuts]
+    for P in polys:
+        inside = [(P.min(axis=0) >= S.min(axis=0) + opts.margin - 1e-6).all()
+                  and (P.max(axis=0) <= S.max(axis=0) - opts.margin + 1e-6).all() for S in sheets]
+        assert sum(inside) == 1
+    for a in range(len(polys)):
+        for b in range(a + 1, len(polys)):
+            A, B = polys[a], polys[b]
+            if (A.max(axis=0) < B.min(axis=0)).any() or (B.max(axis=0) < A.min(axis=0)).any():
+                continue
+            assert not segments_cross(A, np.roll(A, -1, axis=0), B, np.roll(B, -1, axis=0)).any()
+    for t in texts:
+        p = [[t.dxf.align_point.x, t.dxf.align_point.y]]
+        assert any(points_in_polygon(p, P)[0] for P in polys) or "square" in t.dxf.text
     assert len(msp.query("LWPOLYLINE[layer=='SCORE']")) > 0
     # The older R12 format: closed POLYLINE entities.
     fabricate(trefoil, FabricationOptions(**{**OPTIONS, "dxf_version": "R12", "formats": ("dxf",)}), tmp_path)
