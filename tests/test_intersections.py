@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import ctubes
 from ctubes.errors import InvalidInputError
 from ctubes.intersections import (
-    _intersection_length,
+    _penetrate,
     quad_location,
     quad_mesh_intersections,
     self_intersections,
@@ -35,7 +35,7 @@ def _brute_force(points, quads, adjacency_ids):
     shared = (ids[a][:, :, None] == ids[b][:, None, :]).any(axis=(1, 2))
     a, b = a[~shared], b[~shared]
     eps = np.full(len(a), 1e-12 * np.linalg.norm(np.ptp(points, axis=0)))
-    hit = _intersection_length(Q[a], Q[b], eps) > eps
+    hit = _penetrate(Q[a], Q[b], eps)
     return {(int(i), int(j)) for i, j in zip(a[hit], b[hit], strict=True)}
 
 
@@ -55,6 +55,15 @@ def test_touching_only_at_boundary_is_not_reported():
     # A vertical square standing on the edge y = 0 of SQUARE, not sharing its vertices.
     standing = np.array([[0.2, 0, 0], [0.8, 0, 0], [0.8, 0, 1], [0.2, 0, 1]], float)
     assert len(quad_mesh_intersections(np.vstack([SQUARE, standing]), [[0, 1, 2, 3], [4, 5, 6, 7]])) == 0
+    # Standing in the middle, or pushed through, it is reported.
+    for z in (0.0, -0.3):
+        inner = standing + [0, 0.5, z]
+        assert len(quad_mesh_intersections(np.vstack([SQUARE, inner]), [[0, 1, 2, 3], [4, 5, 6, 7]])) == 1
+
+
+def test_quad_through_a_corner_is_reported():
+    through = _pierce(0.0, 0.0, 0.3, 1.0)  # its plane contains the corner (0, 0, 0) of SQUARE
+    assert len(quad_mesh_intersections(np.vstack([SQUARE, through]), [[0, 1, 2, 3], [4, 5, 6, 7]])) == 1
 
 
 @settings(max_examples=60, deadline=None)

@@ -8,10 +8,10 @@ reported. Every other pair of quads is tested exactly, in three phases:
 2. separating-plane phase: a pair is rejected when one quad lies strictly on one side
    of the other's plane (the quads of a C-tube are planar, so this rejects almost
    every pair of neighbouring quads on a smooth strip);
-3. narrow phase: two planar polygons meet in a segment whose ends are points where an
-   edge of one crosses the other (each quad is split into two triangles along its 0-2
-   diagonal); a pair is reported when that segment is longer than the tolerance, so
-   quads that only touch in a point are not.
+3. narrow phase: two planar polygons meet in a segment whose ends are boundary points
+   of one lying in the other (each quad is split into two triangles along its 0-2
+   diagonal); a pair is reported when that segment is longer than the tolerance and
+   runs through the interior of one quad, so quads that only touch are not.
 
 Quad indices follow :func:`ctubes.metrics.strip_faces`: quad ``s * (M - 1) + j`` is
 the quad of strip ``s`` between cross-sections ``j`` and ``j + 1``.
@@ -102,8 +102,19 @@ _TRIANGLES = ((0, 1, 2), (0, 2, 3))
 _EDGES = ((0, 1), (1, 2), (2, 3), (3, 0))
 
 
+def _inside_triangle(X, A, B, C, n, tol):
+    w0 = np.einsum("pk,pk->p", np.cross(B - X, C - X), n)
+    w1 = np.einsum("pk,pk->p", np.cross(C - X, A - X), n)
+    w2 = np.einsum("pk,pk->p", np.cross(A - X, B - X), n)
+    return (w0 > -tol) & (w1 > -tol) & (w2 > -tol)
+
+
 def _edge_hits(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Points where the edges of quad ``qa`` cross quad ``qb`` (boundary included): ``(P, 8, 3)`` and a mask."""
+    """Points of quad ``qa``'s boundary lying in quad ``qb`` (boundary included): ``(P, 16, 3)`` and a mask.
+
+    Edges crossing ``qb``'s plane contribute their crossing point, vertices lying in it
+    (within ``eps``) themselves.
+    """
     points, valid = [], []
     for t in _TRIANGLES:
         A, B, C = qb[:, t[0]], qb[:, t[1]], qb[:, t[2]]
@@ -111,31 +122,49 @@ def _edge_hits(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> tuple[np.ndar
         area2 = np.linalg.norm(n, axis=1)
         ok = area2 > 1e-300
         n = n / np.maximum(area2, 1e-300)[:, None]
+        tol = eps * np.sqrt(area2)
+        dist = np.einsum("pvk,pk->pv", qa - A[:, None, :], n)
         for e0, e1 in _EDGES:
             P, Q = qa[:, e0], qa[:, e1]
-            dp = np.einsum("pk,pk->p", P - A, n)
-            dq = np.einsum("pk,pk->p", Q - A, n)
+            dp, dq = dist[:, e0], dist[:, e1]
             crosses = ((dp > eps) & (dq < -eps)) | ((dp < -eps) & (dq > eps))
             s = dp / np.where(crosses, dp - dq, 1.0)
             X = P + s[:, None] * (Q - P)
-            w0 = np.einsum("pk,pk->p", np.cross(B - X, C - X), n)
-            w1 = np.einsum("pk,pk->p", np.cross(C - X, A - X), n)
-            w2 = np.einsum("pk,pk->p", np.cross(A - X, B - X), n)
-            tol = eps * np.sqrt(area2)
-            inside = (w0 > -tol) & (w1 > -tol) & (w2 > -tol)
             points.append(X)
-            valid.append(crosses & inside & ok)
+            valid.append(crosses & _inside_triangle(X, A, B, C, n, tol) & ok)
+        for v in range(4):
+            X = qa[:, v]
+            points.append(X)
+            valid.append((np.abs(dist[:, v]) <= eps) & _inside_triangle(X, A, B, C, n, tol) & ok)
     return np.stack(points, axis=1), np.stack(valid, axis=1)
 
 
-def _intersection_length(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    """Length of the segment in which two (non-coplanar, planar) quads meet; 0 if they do not.
+def _strictly_inside(X: np.ndarray, q: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    """``X`` lies in quad ``q`` farther than ``eps`` from its boundary."""
+    inside = np.zeros(len(X), dtype=bool)
+    for t in _TRIANGLES:
+        A, B, C = q[:, t[0]], q[:, t[1]], q[:, t[2]]
+        n = np.cross(B - A, C - A)
+        area2 = np.linalg.norm(n, axis=1)
+        n = n / np.maximum(area2, 1e-300)[:, None]
+        inside |= _inside_triangle(X, A, B, C, n, eps * np.sqrt(area2)) & (area2 > 1e-300)
+    gap = np.full(len(X), np.inf)
+    for e0, e1 in _EDGES:
+        P, E = q[:, e0], q[:, e1] - q[:, e0]
+        u = np.clip(np.einsum("pk,pk->p", X - P, E) / np.maximum(np.einsum("pk,pk->p", E, E), 1e-300), 0, 1)
+        gap = np.minimum(gap, np.linalg.norm(X - P - u[:, None] * E, axis=1))
+    return inside & (gap > eps)
+
+
+def _penetrate(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    """True where two (non-coplanar, planar) quads share a segment through the interior of one of them.
 
     The quads' common points lie on the line where their planes meet, and the ends of
-    that segment are points where an edge of one quad crosses the other. Quads that
-    only touch in a point (the rulings on either side of an open seam) give length 0,
-    while two strips crossing along whole quads (a network generatrix whose edges
-    cross) give the full length even though the ends lie on the quads' boundaries.
+    that segment are boundary points of one quad lying in the other. The segment must be
+    longer than ``eps`` and its midpoint interior to one quad: so quads touching in a
+    point (the rulings on either side of an open seam) or along both boundaries are not
+    reported, while strips crossing along whole quads (a network generatrix whose edges
+    cross) are, although their common segment ends on the quads' boundaries.
     """
     pa, va = _edge_hits(qa, qb, eps)
     pb, vb = _edge_hits(qb, qa, eps)
@@ -144,9 +173,12 @@ def _intersection_length(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.
                          np.cross(qb[:, 2] - qb[:, 0], qb[:, 3] - qb[:, 1]))
     direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
     proj = np.einsum("pvk,pk->pv", pts, direction)
-    hi = np.where(valid, proj, -np.inf).max(axis=1)
-    lo = np.where(valid, proj, np.inf).min(axis=1)
-    return np.where(valid.any(axis=1), hi - lo, 0.0)
+    k_hi = np.argmax(np.where(valid, proj, -np.inf), axis=1)
+    k_lo = np.argmin(np.where(valid, proj, np.inf), axis=1)
+    rows = np.arange(len(pts))
+    length = np.where(valid.any(axis=1), proj[rows, k_hi] - proj[rows, k_lo], 0.0)
+    mid = 0.5 * (pts[rows, k_hi] + pts[rows, k_lo])
+    return (length > eps) & (_strictly_inside(mid, qa, eps) | _strictly_inside(mid, qb, eps))
 
 
 def quad_mesh_intersections(points, quads, *, weld_tol: float = 1e-9, tol: float = 1e-12,
@@ -223,7 +255,7 @@ def quad_mesh_intersections(points, quads, *, weld_tol: float = 1e-9, tol: float
     eps = np.full(len(a), eps_abs)
     keep = ~(_separated(Q[a], Q[b], eps) | _separated(Q[b], Q[a], eps))
     a, b, eps = a[keep], b[keep], eps[keep]
-    hit = _intersection_length(Q[a], Q[b], eps) > eps
+    hit = _penetrate(Q[a], Q[b], eps)
     out = np.stack([a[hit], b[hit]], axis=1)
     return out[np.lexsort((out[:, 1], out[:, 0]))]
 
