@@ -171,7 +171,7 @@ def test_builders_match_core_construction():
     assert stage.symmetry is not None and stage.symmetry.order == 3
     assert [t.name for t in stage.terms] == ["target_fit", "closure"]
     opts = fabrication_options(d.doc)
-    assert opts.joining == "tabs" and opts.tube_radius == 12.0
+    assert opts.joining == "zipper" and opts.tube_radius == 12.0
 
 
 def test_lock_file_round_trip_is_exact(tmp_path):
