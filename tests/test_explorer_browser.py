@@ -186,6 +186,18 @@ def test_slider_changes_the_tube(page, explorer):
 
 
 @pytest.mark.slow
+def drag_report(page) -> str:
+    """Pointer move -> next server batch (the new mesh) in the page, over the drag's moves."""
+    inputs = page.evaluate("() => window.__ctubes.inputs")
+    arrivals = [t for t, _ in page.evaluate("() => window.__ws")]
+    legs = [next((a for a in arrivals if a >= t), np.nan) - t for t in inputs]
+    legs = np.array([v for v in legs if np.isfinite(v)])
+    if not len(legs):
+        return "no server batches seen"
+    return (f"pointer move -> new mesh arrives in the page, ms: median {np.median(legs):.1f}, max {legs.max():.1f} "
+            f"over {len(legs)} moves (metrics refresh at most every 0.25 s while dragging)")
+
+
 def screen_position(explorer, box, point) -> tuple[float, float]:
     """Pixel position of a world point in the page's canvas, from the client's camera (OpenCV convention)."""
     import viser.transforms as tf
@@ -244,8 +256,7 @@ def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, expl
             for j, R in images(Q, k, **d.symmetry_args()):
                 assert np.allclose(Q[j], R @ Q[k], atol=1e-9)
         page.wait_for_timeout(300)
-        latencies = page.evaluate("() => window.__ctubes.latencies")
-        print(f"\ndrag (M={d.M}) -> new revision in page, ms: {np.round(latencies, 1).tolist()}")
+        print(f"\ndrag (M={d.M}): {drag_report(page)}")
         assert explorer.state.undo()
 
 
@@ -286,9 +297,7 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
         page.evaluate("() => window.__ctubes.trackMoves()")
         moved = drag_control_point(page, explorer, visible_control_point(page, explorer), steps=20)
         assert moved[2] > 0
-        drag = page.evaluate("() => window.__ctubes.latencies")
-        print(f"M=2000 drag -> new revision in page, ms: median {np.median(drag):.1f}, max {np.max(drag):.1f} "
-              f"over {len(drag)} updates")
+        print(f"M=2000 drag: {drag_report(page)}")
         while explorer.state.design.M == 2000 and explorer.state.undo():
             pass
 

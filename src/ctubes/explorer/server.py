@@ -67,6 +67,10 @@ WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "glui
                 "quad_distance", "self_repulsion", "end_match")
 
 
+#: Shortest interval between metric refreshes while dragging, seconds (always refreshed when a drag ends).
+PREVIEW_METRICS_INTERVAL = 0.25
+
+
 @dataclass
 class UpdateTiming:
     """Server-side cost of one update, seconds: construction and scene update (mesh buffers sent)."""
@@ -171,6 +175,9 @@ class ExplorerServer:
         self._syncing = False
         self._topology = None
         self._strip_handles = []
+        self._directrix_handle = None
+        self._points_handle = None
+        self._last_preview_metrics = 0.0
         self._gizmos = []
         self._dragging: int | None = None
         self._partners = None
@@ -406,6 +413,11 @@ class ExplorerServer:
 
     def _update_metrics(self, tube, revision: int, exact: bool) -> None:
         t0 = time.perf_counter()
+        if not exact:
+            # While dragging, a few metric refreshes a second suffice, and each one re-renders the page's panel.
+            if t0 - self._last_preview_metrics < PREVIEW_METRICS_INTERVAL:
+                return
+            self._last_preview_metrics = t0
         self.metrics_html.content = metrics_markdown(live_metrics(tube, exact=exact), revision=revision)
         self.metrics_timings.append(time.perf_counter() - t0)
         self.metrics_revision = revision
@@ -433,11 +445,19 @@ class ExplorerServer:
     def _update_directrix(self, tube, design: ExplorerDesign) -> None:
         X = tube.directrix.astype(np.float32)
         segments = np.stack([X[:-1], X[1:]], axis=1)
-        self.server.scene.add_line_segments("/directrix", segments, (40, 40, 40), thickness=2.0,
-                                            thickness_units="screen")
         Q = np.asarray(design.control_points, dtype=np.float32)
-        self.server.scene.add_point_cloud("/control_points", Q, (220, 30, 30), point_size=0.012 * self._size,
-                                          point_shape="circle", precision="float32")
+        # Same sizes: replace the buffers in place (the page keeps its geometry objects); else re-create.
+        if self._directrix_handle is not None and self._directrix_handle.points.shape == segments.shape:
+            self._directrix_handle.points = segments
+        else:
+            self._directrix_handle = self.server.scene.add_line_segments(
+                "/directrix", segments, (40, 40, 40), thickness=2.0, thickness_units="screen")
+        if self._points_handle is not None and self._points_handle.points.shape == Q.shape:
+            self._points_handle.points = Q
+        else:
+            self._points_handle = self.server.scene.add_point_cloud(
+                "/control_points", Q, (220, 30, 30), point_size=0.012 * self._size, point_shape="circle",
+                precision="float32")
         if len(self._gizmos) != len(Q):
             for g in self._gizmos:
                 g.remove()
