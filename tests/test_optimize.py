@@ -184,6 +184,18 @@ def test_checkpoint_and_resume(tmp_path):
     assert again.iterations == resumed.iterations and again.objective == resumed.objective
     with pytest.raises(ctubes.InvalidInputError, match="different stage"):
         optimize(trefoil(), _quick_stage(13), progress=False, checkpoint_path=path, resume=True)
+    with pytest.raises(ctubes.InvalidInputError, match="other parameters"):
+        optimize(trefoil(theta=0.5), stage, progress=False, checkpoint_path=path, resume=True)
+
+
+def test_run_stages_resumes_stage_by_stage(tmp_path):
+    stages = [_quick_stage(3), Stage("normals", ["plane_normals"], terms=[Term("closure", 100.0)], max_iterations=2)]
+    path = tmp_path / "run.json"
+    first = run_stages(trefoil(), stages, progress=False, checkpoint_path=path)
+    assert (tmp_path / "run-0.json").exists() and (tmp_path / "run-1.json").exists()
+    again = run_stages(trefoil(), stages, progress=False, checkpoint_path=path, resume=True)
+    assert [r.objective for r in again] == [r.objective for r in first]
+    assert again[1].params == first[1].params
 
 
 def test_nonfinite_evaluation_is_backed_off(monkeypatch):

@@ -185,6 +185,9 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         if data["stage"] != stage.to_dict():
             raise InvalidInputError(f"checkpoint {str(ckpt_path)!r} belongs to a different stage "
                                     f"({data['stage'].get('name')!r}); remove it or resume=False")
+        if data["initial_params"] != params.to_dict():
+            raise InvalidInputError(f"checkpoint {str(ckpt_path)!r} starts from other parameters than the ones "
+                                    "given; remove it or resume=False")
         if "result" in data:
             return OptimizeResult.from_dict({**data["result"], "params": data["params"], "history": data["history"]})
         initial = TubeParams.from_dict(data["initial_params"])
