@@ -1,9 +1,26 @@
 """The real-time design explorer: a viser page to shape, check, optimize and save C-tubes.
 
 ``serve(design)`` starts the server on 127.0.0.1 at a free port, prints the URL
-and blocks until interrupted; ``start(design)`` returns an
-:class:`ExplorerServer` for scripts and tests. :func:`write_html` writes a
-self-contained HTML snapshot of a tube, viewable without a server.
+and blocks until Ctrl-C; ``start(design)`` returns an :class:`ExplorerServer`
+(``.url``, ``.state``, ``.stop()``) for scripts and tests. ``design`` is a design
+file, a gallery example name, a built-in curve name, a ``ctubes.design.Design``,
+a ``ctubes.optimize.TubeParams`` or an :class:`ExplorerDesign` (None: the trefoil).
+``python -m ctubes.explorer [DESIGN] [--port P] [--open] [--snapshot FILE.html]``
+does the same from a shell.
+
+:func:`write_html` writes a self-contained HTML snapshot of a tube (no server,
+no network, no WebGL), for the gallery and the README.
+
+Modules: :mod:`.design` (the page's immutable state and its checks),
+:mod:`.pipeline` (the jitted per-update construction), :mod:`.state` (undo, redo,
+last good tube), :mod:`.server` (the viser page), :mod:`.live_metrics`,
+:mod:`.flat` (unrolled strips), :mod:`.symmetry`, :mod:`.files` (Save, Export),
+:mod:`.snapshot`.
+
+>>> from ctubes.explorer import ExplorerDesign, example_design
+>>> d = example_design("trefoil", K=18, M=199, radius=0.3)
+>>> d.replace(radius=0.4).radius
+0.4
 """
 
 from __future__ import annotations
@@ -20,7 +37,7 @@ def start(*args, **kwargs):
 
 
 def serve(*args, **kwargs):
-    """Start the explorer and block, see :func:`ctubes.explorer.server.serve`."""
+    """Start the explorer, print its URL and block until Ctrl-C, see :func:`ctubes.explorer.server.serve`."""
     from .server import serve as _serve
 
     return _serve(*args, **kwargs)
