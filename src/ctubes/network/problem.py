@@ -96,6 +96,11 @@ def world_arms(spec: NetworkSpec, positions, rotation_vectors):
     return tuple(np.asarray([o[k] for o in out]) for k in range(3))
 
 
+def world_polygons(spec: NetworkSpec, state: NetworkState) -> np.ndarray:
+    """(C, A, N, 3) float array: every arm's end polygon in the world at ``state``."""
+    return world_arms(spec, state.positions, state.rotation_vectors)[2]
+
+
 def _end_cross_sections(spec, Q, P, positions, rotation_vectors):
     """Numpy tubes' vertices ``(T, M, N, 3)`` (validated construction) and the far polygons ``(T, N, 3)``."""
     centers, dirs, polys = world_arms(spec, positions, rotation_vectors)
@@ -328,12 +333,13 @@ class NetworkProblem:
     # -- back to a state --------------------------------------------------------------------------------------
     def state_from(self, x) -> NetworkState:
         """The :class:`NetworkState` at ``x`` (end control points at the arm centres)."""
-        Qi, P, Y, W = (None if a is None else np.asarray(a) for a in self.unpack(jnp.asarray(x, dtype=float)))
-        g = self.geometry(jnp.asarray(x, dtype=float))
-        Q = np.asarray(g["Q"])
-        P_out = None if self.p_mode == "bisector" else np.asarray(g["P"])
-        return replace(self.state, control_points=Q, plane_normals=P_out, positions=np.asarray(Y),
-                       rotation_vectors=np.asarray(W))
+        if getattr(self, "_arrays", None) is None:
+            self._arrays = jax.jit(lambda x, c: {k: v for k, v in self.geometry(x, c).items() if k in "QPY"}
+                                   | {"W": self.unpack(x, c)[3]})
+        g = {k: np.asarray(v) for k, v in self._arrays(jnp.asarray(x, dtype=float), self.consts).items()}
+        P_out = None if self.p_mode == "bisector" else g["P"]
+        return replace(self.state, control_points=g["Q"], plane_normals=P_out, positions=g["Y"],
+                       rotation_vectors=g["W"])
 
 
 def network_tubes(spec: NetworkSpec, state: NetworkState) -> list[Tube]:

@@ -1,0 +1,268 @@
+"""Tube networks with connectors (Fig. 21): gradients, exact developability, exact start joints, the loader,
+a small network that closes its joints, and the Fig. 21 design end to end (few iterations)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ctubes.design import DesignError
+from ctubes.io.mesh import read_obj_groups
+from ctubes.network import (
+    NetworkProblem,
+    NetworkStage,
+    fig21_spec,
+    initial_state,
+    joint_mismatch,
+    load_network_design,
+    network_tubes,
+    optimize_network,
+    run_network,
+)
+from ctubes.network.connectors import rotation_matrix, rotation_vector
+from ctubes.network.problem import reversed_correspondence, world_polygons
+
+GOLDEN = Path(__file__).parent / "golden" / "network"
+UPDATE = os.environ.get("CTUBES_UPDATE_GOLDEN") == "1"
+
+# Two connectors facing each other along x, two arms each tilted in y, tubes crossing over: a small
+# network whose end polygons are twisted against the tubes' transport.
+SMALL = {
+    "design": {"name": "small-network"},
+    "network": {
+        "graph": "explicit", "unit_mm": 100.0, "K": 5, "M": 13,
+        "connector": {"sides": 4, "circumradius": 0.08, "phase_deg": 12.0, "arm_length": 0.15},
+        "explicit": {
+            "positions": [[0.0, 0.0, 0.0], [1.2, 0.1, 0.05]],
+            "rotations": [[0.0, 0.0, 0.0], [0.0, 0.0, math.pi]],
+            "arms": [[1.0, 0.45, 0.1], [1.0, -0.45, -0.1]],
+            "ups": [[0.0, 0.5, 1.0], [-0.5, 0.0, 1.0]],
+            "tubes": [[0, 0, 1, 1], [0, 1, 1, 0]],
+        },
+        "stages": [
+            {"name": "mtube", "variables": ["control_points", "positions"], "max_iterations": 300,
+             "weights": {"target_fit": 1.0, "end_match": 100.0, "arm_tangency": 1.0}},
+            {"name": "ctube", "variables": ["control_points", "plane_normals", "positions", "rotations"],
+             "max_iterations": 100,
+             "weights": {"target_fit": 1.0, "end_match": 100.0, "normal_smoothness": 0.001, "arm_tangency": 1.0}},
+        ],
+        "fabrication": {"enabled": False},
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def small():
+    return load_network_design(SMALL)
+
+
+@pytest.fixture(scope="module")
+def fig21():
+    return fig21_spec()
+
+
+def _random_state(spec, rng, amount=0.05):
+    s = initial_state(spec)
+    T, M = spec.num_tubes, spec.M
+    Q = s.control_points + amount * rng.normal(size=s.control_points.shape)
+    P = np.asarray([t.plane_normals for t in network_tubes(spec, s)]) + amount * rng.normal(size=(T, M, 3))
+    return s.__class__(Q, P, s.positions + amount * rng.normal(size=s.positions.shape),
+                       amount * rng.normal(size=s.rotation_vectors.shape), s.targets, s.shifts)
+
+
+def _geometry(spec, s):
+    from ctubes.network.problem import _end_cross_sections
+
+    return _end_cross_sections(spec, s.control_points, s.plane_normals, s.positions, s.rotation_vectors)
+
+
+def test_gradient_matches_central_differences(small):
+    rng = np.random.default_rng(3)
+    spec = replace(small, l_min=1.0)  # eq. (8) active on the inner side of the bends
+    state = _random_state(spec, rng)
+    stage = NetworkStage("all", ["control_points", "plane_normals", "positions", "rotations"],
+                         {"gluing_edges": 1.0, "normal_smoothness": 0.1, "arm_tangency": 1.0})
+    pb = NetworkProblem(spec, stage, state)
+    x = pb.x0
+    f, g, values = pb.value_and_grad(x)
+    assert np.all(values[:4] > 0)  # target, end match, gluing and smoothness all contribute
+    h = 1e-5
+    for _ in range(4):
+        v = rng.normal(size=x.size)
+        v /= np.linalg.norm(v)
+        fd = (pb.value_and_grad(x + h * v)[0] - pb.value_and_grad(x - h * v)[0]) / (2 * h)
+        assert abs(fd - g @ v) <= 1e-6 * max(abs(fd), np.linalg.norm(g)), (fd, g @ v)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1), amount=st.floats(0.0, 0.08))
+def test_random_states_are_exactly_developable_and_start_on_the_arms(small, seed, amount):
+    state = _random_state(small, np.random.default_rng(seed), amount)
+    tubes = network_tubes(small, state)
+    near = world_polygons(small, state)[small.tubes[:, 0], small.tubes[:, 1]]
+    for t, tube in enumerate(tubes):
+        assert tube.metrics()["max_quad_nonplanarity"] <= 1e-10
+        assert np.array_equal(tube.vertices[0], near[t])  # the start cross-section is the arm polygon itself
+        assert np.allclose(tube.directrix[0], near[t].mean(axis=0))
+    starts = [j for j in joint_mismatch(small, state) if j["end"] == "start"]
+    assert all(j["mismatch"] == 0.0 for j in starts)
+
+
+def test_end_cross_section_lies_in_the_far_arm_plane(fig21):
+    state = initial_state(fig21)
+    tubes = network_tubes(fig21, state)
+    far = world_polygons(fig21, state)[fig21.tubes[:, 2], fig21.tubes[:, 3]]
+    for t, tube in enumerate(tubes):
+        n = np.cross(far[t][1] - far[t][0], far[t][2] - far[t][0])
+        n /= np.linalg.norm(n)
+        assert np.abs((tube.vertices[-1] - far[t][0]) @ n).max() < 1e-12
+
+
+def test_reversed_traversal_matches_untwisted_arms():
+    # no twist of the end polygons: the M-tubes between the tilted arms meet the far polygons exactly
+    # under the reversed correspondence; the forward one would not
+    spec = load_network_design({"network": {"connector": {"arm_twist_deg": 0.0}}})
+    state = initial_state(spec)
+    assert max(j["mismatch_mm"] for j in joint_mismatch(spec, state)) < 1e-6
+    _, _, _, V, far, _ = _geometry(spec, state)
+    forward = [np.abs(V[t, -1] - np.roll(far[t], -s, axis=0)).max() for t in range(spec.num_tubes) for s in range(4)]
+    assert min(forward) > 1e-3
+    assert reversed_correspondence(4, 3).tolist() == [3, 2, 1, 0]
+
+
+def test_rotation_vectors_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        w = rng.normal(size=3)
+        w *= rng.uniform(0, 3.0) / np.linalg.norm(w)
+        R = rotation_matrix(w)
+        assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
+        assert np.allclose(rotation_vector(R), w, atol=1e-9)
+
+
+def test_small_network_closes_its_joints(small):
+    state0 = initial_state(small)
+    before = max(j["mismatch_mm"] for j in joint_mismatch(small, state0))
+    assert before > 1.0  # the twisted end polygons do not meet the M-tubes
+    state = state0
+    for stage in small.stages:
+        res = optimize_network(small, stage, state, progress=False)
+        assert res.status in ("converged", "max_iterations")
+        assert res.objective <= res.initial_objective
+        state = res.state
+    after = max(j["mismatch_mm"] for j in joint_mismatch(small, state))
+    assert after < 0.01, (before, after)
+    assert all(t.metrics()["max_quad_nonplanarity"] <= 1e-10 for t in network_tubes(small, state))
+
+
+def test_fig21_design_has_the_papers_sizes(fig21):
+    assert (fig21.num_connectors, fig21.num_tubes, fig21.connector.num_arms) == (8, 16, 4)
+    assert (fig21.K, fig21.M) == (6, 15)
+    assert [s.variables for s in fig21.stages] == [["control_points", "positions"],
+                                                  ["control_points", "plane_normals", "positions"]]
+    # every arm of every connector carries exactly one tube end
+    ends = {tuple(r) for r in fig21.tubes[:, :2].tolist()} | {tuple(r) for r in fig21.tubes[:, 2:].tolist()}
+    assert len(ends) == 32
+
+
+def _quick_summary(result):
+    return {"initial_max_mismatch_mm": result["initial_max_mismatch_mm"],
+            "stages": [{"stage": s["stage"], "iterations": s["iterations"], "terms": s["terms"]}
+                       for s in result["stages"]]}
+
+
+def _close(a, b, path=""):
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{path}[{k}]")
+    elif isinstance(a, float):
+        assert math.isclose(a, b, rel_tol=1e-5, abs_tol=1e-12), f"{path}: {a} != golden {b}"
+    else:
+        assert a == b, path
+
+
+def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
+    out = tmp_path / "fig21"
+    result = run_network(fig21, out, quiet=True, max_iterations=3, render_size=(200, 150))
+    assert result["status"] == "ok"
+    assert [s["iterations"] for s in result["stages"]] == [3, 3]
+    assert result["max_quad_nonplanarity"] < 1e-10
+    assert len(result["joints"]) == 32 and result["max_start_mismatch_mm"] == 0.0
+    assert result["max_end_mismatch_mm"] < result["initial_max_mismatch_mm"]
+    for name in ("tube.obj", "connectors.obj", "render.png", "render_initial.png", "history.png", "result.json",
+                 "strips.svg", "strips.dxf", "strips.pdf"):
+        assert (out / name).is_file(), name
+    assert not list(out.glob(".*.tmp"))
+    on_disk = json.loads((out / "result.json").read_text())
+    assert on_disk["max_mismatch_mm"] == result["max_mismatch_mm"]
+    _, groups = read_obj_groups(out / "tube.obj")
+    assert {f"tube{t:02d}_strip_{s}" for t in range(16) for s in range(4)} <= set(groups)
+    assert all(len(groups[f"tube03_strip_{s}"]) == fig21.M - 1 for s in range(4))
+    _, cgroups = read_obj_groups(out / "connectors.obj")
+    assert sorted(cgroups) == [f"connector{k:02d}" for k in range(8)]
+    got = _quick_summary(result)
+    path = GOLDEN / "fig21-quick.json"
+    if UPDATE or not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(got, indent=2) + "\n")
+        if not UPDATE:
+            pytest.fail(f"golden file {path} was missing and has been written; check it in")
+    _close(got, json.loads(path.read_text()))
+
+
+@pytest.mark.parametrize("patch, key", [
+    ({"K": 2}, "network.K"),
+    ({"connector": {"sides": 2}}, "network.connector.sides"),
+    ({"connector": {"colour": "red"}}, "network.connector.colour"),
+    ({"graph": "cube"}, "network.graph"),
+    ({"stages": [{"name": "a", "variables": ["theta"]}]}, "network.stages[0].variables"),
+    ({"stages": [{"name": "a", "variables": ["positions"], "weights": {"closure": 1.0}}]},
+     "network.stages[0].weights.closure"),
+    ({"graph": "explicit"}, "network.explicit"),
+    ({"fabrication": {"sheet_width": -1.0}}, "network.fabrication"),
+])
+def test_loader_names_the_bad_key(patch, key):
+    with pytest.raises(DesignError) as exc:
+        load_network_design({"network": patch})
+    assert any(p == key for p, _ in exc.value.problems), exc.value.problems
+    assert key in str(exc.value)
+
+
+def test_explicit_tubes_are_checked():
+    bad = json.loads(json.dumps(SMALL))
+    bad["network"]["explicit"]["tubes"] = [[0, 0, 1, 1], [0, 0, 1, 0]]
+    with pytest.raises(DesignError, match="more than one tube end"):
+        load_network_design(bad)
+
+
+def test_design_file_loads(tmp_path):
+    from ctubes.network.design import FIG21_PATH
+
+    spec = load_network_design(FIG21_PATH)
+    assert spec.name == "fig21-network" and spec.figure == "21" and spec.unit_mm == 250.0
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[network\n")
+    with pytest.raises(DesignError, match="not valid TOML"):
+        load_network_design(broken)
+
+
+@pytest.mark.slow
+def test_fig21_full_run(fig21, tmp_path):
+    result = run_network(fig21, tmp_path / "fig21", quiet=True)
+    assert result["status"] == "ok"
+    assert result["max_quad_nonplanarity"] < 1e-10
+    assert result["max_mismatch_mm"] < 0.05
+    assert result["stages"][0]["max_mismatch_mm"] < 0.05
