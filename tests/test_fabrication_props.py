@@ -15,6 +15,13 @@ from ctubes.fabrication.geometry import points_in_polygon, segments_cross
 from ctubes.fabrication.layout import plan
 
 
+def is_simple(P) -> bool:
+    a, b = P, np.roll(P, -1, axis=0)
+    size = float(np.ptp(P, axis=0).max())
+    cross = segments_cross(a, b, a, b, eps=1e-9 * size)
+    return not cross.any()
+
+
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), joining=st.sampled_from(["none", "tabs", "zipper", "holes"]),
        rotation=st.sampled_from(["free", "grain"]))
@@ -28,12 +35,17 @@ def test_random_plans(seed, joining, rotation):
                                  plane_normals=admissible_normals(rng, X, n, 30.0))
     except DegenerateConstructionError:
         assume(False)
+    # Gluing edges running backwards (eq. (8)) fold the flat strip over itself: not fabricable as is.
+    assume(tube.metrics()["min_gluing_edge_length"] > 0)
     opts = FabricationOptions(tube_radius=float(rng.uniform(10, 25)), sheet_width=300, sheet_height=200,
                               joining=joining, rotation=rotation, tick_every=3)
     data = plan(tube, opts)
+    assume(not any(o["kind"] == "fold" for o in data["result"].overlaps))
     segs = data["segments"]
     assert sum(s.num_quads for s in segs if s.kind == "strip") == tube.num_strips * (M - 1)
     for s in segs:
+        # Tabs never overlap their own part: the cut outline is a simple polygon.
+        assert is_simple(s.outline), s.id
         for lab in s.labels:
             box = lab.box()
             assert points_in_polygon(box, s.body).all()
@@ -51,3 +63,17 @@ def test_random_plans(seed, joining, rotation):
                 continue
             assert not segments_cross(A, np.roll(A, -1, axis=0), B, np.roll(B, -1, axis=0)).any()
             assert not points_in_polygon(A, B).any() and not points_in_polygon(B, A).any()
+
+
+def test_folded_strip_is_reported():
+    # This random tube has gluing edges running backwards (eq. (8) negative): its flat strips fold over.
+    rng = np.random.default_rng(1)
+    X = smooth_directrix(rng, 41, closed=bool(rng.integers(2)))
+    n = int(rng.choice([3, 4]))
+    tube = ctubes.build_tube(X, ctubes.regular_polygon(n, 0.05 * float(np.linalg.norm(np.ptp(X, axis=0)))),
+                             plane_normals=admissible_normals(rng, X, n, 30.0))
+    assert tube.metrics()["min_gluing_edge_length"] < 0
+    res = plan(tube, FabricationOptions(tube_radius=15, sheet_width=300, sheet_height=200))["result"]
+    folds = [o for o in res.overlaps if o["kind"] == "fold"]
+    assert folds and all(o["count"] >= 1 and not o["split"] for o in folds)
+    assert any("edge of regression" in w for w in res.warnings)

@@ -15,7 +15,7 @@ from .geometry import extent, min_area_angle, offset_polygon, points_in_polygon,
 from .labels import LabelPlacer, chain_name, directions, side_frame
 from .nest import default_cell, grow_cells, nest
 from .options import FabricationOptions
-from .overlap import first_partner, self_overlaps
+from .overlap import first_partner, folded_quads, self_overlaps
 from .pack import pack_rectangles
 from .result import FabricationResult
 from .segments import Segment, SheetTooSmallError, fit_angle, split_chain
@@ -114,6 +114,11 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
         quads = unrolled_quads(scale * fc.flat_near, scale * fc.flat_far)
         pairs = self_overlaps(quads, loop=fc.chain.loop)
         partner = first_partner(pairs, len(quads)) if options.split_overlaps else None
+        folded = folded_quads(quads)
+        if len(folded):
+            q = int(folded[0])
+            overlaps.append({"chain": fc.name, "kind": "fold", "quads": (q, q), "count": int(len(folded)),
+                             "at": [(int(fc.quad_strip[q]), int(fc.quad_j[q]))], "split": False})
         width = float(np.linalg.norm(R[:, 1] - R[:, 0], axis=1).max())
         prepared.append((fc, R, pairs, partner, width))
     best = None
@@ -159,7 +164,7 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
         if len(pairs):
             cuts = {b for _, b in ranges}
             for qa, qb in _overlap_regions(pairs):
-                overlaps.append({"chain": fc.name, "quads": (int(qa), int(qb)),
+                overlaps.append({"chain": fc.name, "kind": "overlap", "quads": (int(qa), int(qb)),
                                  "at": [(int(fc.quad_strip[q]), int(fc.quad_j[q])) for q in (qa, qb)],
                                  "split": bool(options.split_overlaps and any(qa < x <= qb for x in cuts))})
         for k, (q0, q1) in enumerate(ranges):
@@ -572,8 +577,15 @@ def plan(tube, options: FabricationOptions) -> dict:
         placed, skipped = placed + p, skipped + k
     num_sheets = pack_segments(segments, options)
     drawings = draw_sheets(segments, num_sheets, options, scale)
-    if overlaps and not options.split_overlaps:
-        warnings.append(f"{len(overlaps)} self-overlap(s) in flat strips left unsplit (split_overlaps = false)")
+    crossings = [o for o in overlaps if o["kind"] == "overlap"]
+    if crossings and not options.split_overlaps:
+        warnings.append(f"{len(crossings)} self-overlap(s) in flat strips left unsplit (split_overlaps = false)")
+    for o in overlaps:
+        if o["kind"] == "fold":
+            s, j = o["at"][0]
+            warnings.append(f"chain {o['chain']}: {o['count']} flat quad(s) fold over, first at strip {s}, j = {j}: "
+                            "the 3D strip crosses its edge of regression (negative gluing-edge length, eq. (8)), "
+                            "so neighbouring quads overlap; optimize with the gluing_edges term")
     if skipped:
         warnings.append(f"{skipped} label(s) did not fit at min_label_height and were left out")
     res = FabricationResult(strips=sum(tb.num_strips for tb in tubes),

@@ -117,6 +117,39 @@ def convex_overlap(A, B, eps: float = 0.0) -> np.ndarray:
     return ~separated
 
 
+def folded_quads(quads) -> np.ndarray:
+    """Flat quads that are folded over: a triangle of the quad turns against the strip's orientation.
+
+    Happens where the 3D strip crosses its edge of regression (a gluing edge runs
+    backwards, eq. (8)); neighbouring quads then overlap and no cut between quads
+    can help.
+
+    Parameters
+    ----------
+    quads : (Q, 4, 2) float array
+
+    Returns
+    -------
+    (F,) int array of quad indices
+
+    Examples
+    --------
+    >>> q = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]], [[0, 1], [1, 1], [0.2, 0.5], [0, 2]]], dtype=float)
+    >>> folded_quads(q).tolist()
+    [1]
+    """
+    q = np.asarray(quads, dtype=float)
+
+    def area(a, b, c):
+        return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+    t1 = area(q[:, 0], q[:, 1], q[:, 2])
+    t2 = area(q[:, 0], q[:, 2], q[:, 3])
+    sign = np.sign(np.sum(t1 + t2)) or 1.0
+    scale = np.maximum(np.abs(t1) + np.abs(t2), 1e-300)
+    return np.flatnonzero((sign * t1 < -1e-12 * scale) | (sign * t2 < -1e-12 * scale))
+
+
 def first_partner(pairs, Q: int) -> np.ndarray:
     """For each quad ``q`` the smallest ``qb > q`` overlapping it (``Q`` when none): ``(Q,)`` int array.
 

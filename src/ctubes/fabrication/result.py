@@ -28,8 +28,10 @@ class FabricationResult:
     shift : int or None
         Cyclic shift used for chaining (None: not chained).
     overlaps : list of dict
-        Self-overlaps found in flat chains: ``chain``, ``quads`` (a pair of quad indices along the chain),
-        ``split`` (whether the chain was cut there).
+        Self-overlaps found in flat chains: ``chain``, ``kind`` (``overlap``: two quads apart overlap,
+        cut apart when ``split``; ``fold``: quads folded over where the strip crosses its edge of
+        regression, ``count`` of them, never fixed by cutting), ``quads`` (quad indices along the
+        chain), ``at`` ((strip, j) of each) and ``split``.
     labels : int
         Labels placed.
     labels_skipped : int
