@@ -178,6 +178,7 @@ def _prep_target(ctx, args):
 
 
 def _eval_target(state, data, dyn):
+    """T = d(X, X_target) / (2 B^2), eq. (5); B is the target's bounding-box diagonal."""
     return chamfer(state["X"][data["mask"]], data["target"]) / (2.0 * data["B2"])
 
 
@@ -195,6 +196,7 @@ def _prep_pointwise(ctx, args):
 
 
 def _eval_pointwise(state, data, dyn):
+    """Pointwise variant of eq. (5): mean |X_j - X_target,j|^2 / (2 B^2) over the masked vertices."""
     d2 = jnp.sum((state["X"][data["mask"]] - data["target"]) ** 2, axis=-1)
     return jnp.mean(d2) / (2.0 * data["B2"])
 
@@ -208,6 +210,7 @@ def _prep_closure(ctx, args):
 
 
 def _eval_closure(state, data, dyn):
+    """C = d(G[0], G[-1]) / (2 D^2), eq. (6): zero for any cyclic match of the end cross-sections."""
     V = state["V"]
     return chamfer(V[0], V[-1]) / (2.0 * data["D2"])
 
@@ -220,6 +223,7 @@ def _prep_closure_exact(ctx, args):
 
 
 def _eval_closure_exact(state, data, dyn):
+    """C~ = sum_i |G[0, i + shift] - G[-1, i]|^2 / (2 N D^2), eq. (7), shift 0 being the paper's."""
     V = state["V"]
     N = V.shape[1]
     return jnp.sum((V[0][data["perm"]] - V[-1]) ** 2) / (2.0 * N * data["D2"])
@@ -235,6 +239,7 @@ def _prep_gluing(ctx, args):
 
 
 def _eval_gluing(state, data, dyn):
+    """R = sum min(0, l_ij / |X_j+1 - X_j| - l_min)^2 / (2 N M), eq. (8), with l relative to the directrix edge."""
     V, X = state["V"], state["X"]
     E = V[1:] - V[:-1]
     T = X[1:] - X[:-1]
@@ -255,10 +260,12 @@ def _prep_none(ctx, args):
 
 
 def _eval_normal_smooth(state, data, dyn):
+    """L(P) = sum_j |P_j+1 + P_j-1 - 2 P_j|^2 of the unit normals, eq. (10) (cyclic when closed)."""
     return jnp.sum(_second_differences(state["P"], data["closed"]) ** 2)
 
 
 def _eval_apex_smooth(state, data, dyn):
+    """L(a) = sum_j (a_j+1 + a_j-1 - 2 a_j)^2, eq. (13) (cyclic over the steps when closed)."""
     a = state["a"]
     if data["closed"]:
         a = jnp.concatenate([a[1:], a[1:2]])  # a[0] is unused: smooth the steps cyclically
@@ -266,6 +273,7 @@ def _eval_apex_smooth(state, data, dyn):
 
 
 def _eval_unit(state, data, dyn):
+    """mean (|P_raw|^2 - 1)^2: fixes the free normals' length, which the construction ignores."""
     n2 = jnp.sum(state["P_raw"] ** 2, axis=-1)
     return jnp.mean((n2 - 1.0) ** 2)
 
@@ -314,6 +322,7 @@ def _prep_diameter(ctx, args):
 
 
 def _eval_diameter(state, data, dyn):
+    """D = mean ((d_j - target_j) / target_j)^2 / 2, eq. (12) made relative; d_j on the bisecting plane."""
     d = _diameters(state["V"], state["X"], data["closed"])
     # relative to the target, so that the weight is dimensionless
     return 0.5 * jnp.mean(((d - data["target"]) / data["target"]) ** 2)
@@ -354,6 +363,7 @@ def _host_surface(V, data):
 
 
 def _eval_surface(state, data, dyn):
+    """S = mean d_S(G_ij)^2 / (2 D^2) over the chosen gluing curves, eq. (15)."""
     pts = state["V"][:, data["curves"]].reshape(-1, 3)
     tri = data["tris"][dyn]
     d2 = point_triangle_squared_distance(pts, tri[:, 0], tri[:, 1], tri[:, 2])
@@ -376,6 +386,7 @@ def _prep_orientation(ctx, args):
 
 
 def _eval_orientation(state, data, dyn):
+    """A = sum_j (1 - n_j . n_bar_j)^2 / (2 |J|), eq. (16)."""
     n = quad_normals(state["V"], data["strip"], data["j"], data["cg"])
     return 0.5 * jnp.mean((1.0 - jnp.sum(n * data["dirs"], axis=-1)) ** 2)
 
@@ -392,6 +403,7 @@ def _prep_tangency(ctx, args):
 
 
 def _eval_tangency(state, data, dyn):
+    """(1 + n_a . n_b)^2 / 2 (or with -1 for equal normals): eq. (16) with another quad's normal."""
     na = quad_normals(state["V"], data["sa"], data["ja"], data["cg"])[0]
     nb = quad_normals(state["V"], data["sb"], data["jb"], data["cg"])[0]
     return 0.5 * (1.0 - data["sign"] * jnp.dot(na, nb)) ** 2
@@ -407,6 +419,7 @@ def _prep_quad_distance(ctx, args):
 
 
 def _eval_quad_distance(state, data, dyn):
+    """(min(0, s - d))^2 / (2 D^2), s the centroid distance signed by quad a's normal (Fig. 16)."""
     V = state["V"]
     ca = quad_centroids(V, data["sa"], data["ja"], data["cg"])[0]
     cb = quad_centroids(V, data["sb"], data["jb"], data["cg"])[0]
@@ -448,6 +461,7 @@ def _prep_repulsion(ctx, args):
 
 
 def _eval_repulsion(state, data, dyn):
+    """sum over far pairs min(0, |X_j - X_k| / d - 1)^2 / (2 M): self-repulsion of Fig. 16."""
     X = state["X"]
     diff = X[data["i"]] - X[data["j"]]
     dist = jnp.sqrt(jnp.sum(diff**2, axis=-1) + 1e-300)
@@ -484,6 +498,7 @@ def _prep_end_match(ctx, args):
 
 
 def _eval_end_match(state, data, dyn):
+    """sum_i |target_i+shift - G[index, i]|^2 / (2 N D^2): eq. (7)'s form at a chosen cross-section."""
     V = state["V"]
     target = data["target"] if data["mode"] == "fixed" else V[0] @ data["A"].T + data["b"]
     N = V.shape[1]
