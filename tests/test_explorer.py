@@ -499,3 +499,37 @@ def test_stop_interrupts_a_running_optimization(explorer):
     assert explorer.optimize_status == "interrupted", explorer.optimize_html.content
     assert len(explorer.objective_history) < 5000 and explorer.state.revision > revision
     explorer.state.undo()
+
+
+EDITS = st.one_of(
+    st.tuples(st.just("radius"), st.one_of(st.floats(-1.0, 1.0), st.just(float("nan")))),
+    st.tuples(st.just("theta"), st.floats(-400, 400)),
+    # Few distinct shapes: every new (K, M, N) compiles the pipeline once.
+    st.tuples(st.just("sides"), st.sampled_from([0, 3, 4, 30])),
+    st.tuples(st.just("M"), st.sampled_from([0, 60, 80, 9000])),
+    st.tuples(st.just("apex_mode"), st.sampled_from(["ones", "constant", "custom", "bogus"])),
+    st.tuples(st.just("apex_value"), st.floats(-3, 3)),
+    st.tuples(st.just("symmetry"), st.sampled_from(["none", "rotation", "mirror", "bogus"])),
+    st.tuples(st.just("K"), st.sampled_from([0, 18, 24, 500])),
+)
+
+
+@given(edits=st.lists(EDITS, min_size=1, max_size=8))
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_any_sequence_of_page_edits_keeps_a_good_tube_and_undoes_to_the_start(edits):
+    start_design = trefoil(M=60)
+    s = ExplorerState(start_design)
+    start_vertices = s.tube.vertices.copy()
+    for field, value in edits:
+        if field == "K":
+            ok = s.apply(lambda d, v=value: with_K(d, v))
+        elif field == "M":
+            ok = s.apply(lambda d, v=value: with_M(d, v))
+        else:
+            ok = s.apply(**{field: value})
+        assert ok == (s.error is None)
+        assert ctubes.max_quad_nonplanarity(s.tube.vertices, s.tube.closed_generatrix) < 1e-10
+        assert s.tube.vertices.shape == (s.design.M, s.design.N, 3)
+    while s.undo():
+        pass
+    assert s.design.equal(start_design) and np.array_equal(s.tube.vertices, start_vertices)
