@@ -211,8 +211,15 @@ def test_resample_polyline_is_equispaced(count, P, closed):
     np.testing.assert_allclose(Q[0], pts[0])
     if not closed:
         np.testing.assert_allclose(Q[-1], pts[-1])
+    closed_pts = np.vstack([pts, pts[:1]]) if closed else pts
+    length = np.linalg.norm(np.diff(closed_pts, axis=0), axis=1).sum()
+    spacing = length / (count if closed else count - 1)
     seg = np.linalg.norm(np.diff(np.vstack([Q, Q[:1]]) if closed else Q, axis=0), axis=1)
-    assert seg.max() <= 2.0 * seg.min() + 1e-9  # chords of equal arcs of a convex polyline
+    assert seg.max() <= spacing * (1 + 1e-9)  # a chord is never longer than its arc
+    # on a straight polyline the samples are exactly equispaced
+    line = np.c_[np.cumsum(np.r_[0.0, np.linspace(0.5, 2.0, P - 1)]), np.zeros((P, 2))]
+    Ql = resample_polyline(line, count, closed=False)
+    np.testing.assert_allclose(np.diff(Ql[:, 0]), line[-1, 0] / (count - 1), rtol=1e-9)
 
 
 def test_every_gallery_design_validates():
