@@ -21,6 +21,7 @@ from ctubes.network import (
     NetworkStage,
     fig21_spec,
     initial_state,
+    is_network_design,
     joint_mismatch,
     load_network_design,
     network_tubes,
@@ -253,6 +254,9 @@ def test_design_file_loads(tmp_path):
 
     spec = load_network_design(FIG21_PATH)
     assert spec.name == "fig21-network" and spec.figure == "21" and spec.unit_mm == 250.0
+    assert load_network_design("fig21-network").tubes.tolist() == spec.tubes.tolist()  # by gallery name
+    assert is_network_design(FIG21_PATH) and is_network_design("fig21-network")
+    assert not is_network_design(tmp_path / "missing.toml") and not is_network_design({"design": {}})
     broken = tmp_path / "broken.toml"
     broken.write_text("[network\n")
     with pytest.raises(DesignError, match="not valid TOML"):

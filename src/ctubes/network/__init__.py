@@ -15,7 +15,14 @@ Design files: see :mod:`ctubes.network.design` for the ``[network]`` TOML format
 """
 
 from .connectors import Connector, connector_mesh, rotation_matrix, rotation_vector
-from .design import NetworkSpec, NetworkStage, fig21_spec, load_network_design, square_antiprism
+from .design import (
+    NetworkSpec,
+    NetworkStage,
+    fig21_spec,
+    is_network_design,
+    load_network_design,
+    square_antiprism,
+)
 from .problem import NetworkProblem, NetworkState, initial_state, joint_mismatch, network_tubes, world_polygons
 from .run import run_network
 from .solver import NetworkResult, optimize_network
@@ -30,6 +37,7 @@ __all__ = [
     "connector_mesh",
     "fig21_spec",
     "initial_state",
+    "is_network_design",
     "joint_mismatch",
     "load_network_design",
     "network_tubes",

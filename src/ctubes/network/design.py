@@ -375,14 +375,43 @@ class _Reader:
         return a
 
 
+def _resolve(source) -> Path:
+    """A path, or a gallery name (``fig21-network``) of a file in ``ctubes/examples`` (or beside this module)."""
+    path = Path(source)
+    if path.is_file() or path.suffix == ".toml":
+        return path
+    for folder in (Path(__file__).resolve().parent.parent / "examples", Path(__file__).resolve().parent):
+        if (folder / f"{source}.toml").is_file():
+            return folder / f"{source}.toml"
+    return path
+
+
+def is_network_design(source) -> bool:
+    """True when ``source`` (path, gallery name or parsed dict) is a network design: it has a ``[network]`` table.
+
+    For the CLI: such files go to :func:`load_network_design` and :func:`ctubes.network.run_network`,
+    the others to :func:`ctubes.design.load_design`.
+
+    >>> is_network_design("fig21-network"), is_network_design({"directrix": {"curve": "trefoil"}})
+    (True, False)
+    """
+    if isinstance(source, dict):
+        return isinstance(source.get("network"), dict)
+    try:
+        doc = tomllib.loads(_resolve(source).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+    return isinstance(doc.get("network"), dict)
+
+
 def load_network_design(source) -> NetworkSpec:
     """Read and validate a network design: a TOML file path, a TOML text's parsed dict, or the ``[network]`` dict.
 
     Parameters
     ----------
     source : str, Path or dict
-        A path to a ``.toml`` file, a parsed document (with a ``network`` table) or the
-        ``network`` table itself.
+        A path to a ``.toml`` file, a gallery name (``"fig21-network"``), a parsed document
+        (with a ``network`` table) or the ``network`` table itself.
 
     Returns
     -------
@@ -405,7 +434,7 @@ def load_network_design(source) -> NetworkSpec:
     """
     label = "network"
     if isinstance(source, str | Path):
-        path = Path(source)
+        path = _resolve(source)
         label = str(source)
         try:
             doc = tomllib.loads(path.read_text(encoding="utf-8"))
