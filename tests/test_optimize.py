@@ -120,6 +120,13 @@ def test_freeze_keeps_entries():
                           terms=[Term("target_fit"), Term("closure", 100.0)], max_iterations=3), progress=False)
     np.testing.assert_array_equal(r.params.control_points[[0, -1]], p.control_points[[0, -1]])
     assert not np.array_equal(r.params.control_points[1], p.control_points[1])
+    # a single entry: the z coordinate of control point 3
+    r = optimize(p, Stage("f", ["control_points"], freeze={"control_points": [[3, 2]]},
+                          terms=[Term("target_fit"), Term("closure", 100.0)], max_iterations=3), progress=False)
+    assert r.params.control_points[3, 2] == p.control_points[3, 2]
+    assert not np.array_equal(r.params.control_points[3, :2], p.control_points[3, :2])
+    with pytest.raises(ctubes.InvalidInputError, match="out of range"):
+        Problem(p, Stage("f", ["control_points"], freeze={"control_points": [[3, 5]]}, terms=[Term("closure")]))
 
 
 def test_stage_round_trip_and_validation():

@@ -44,12 +44,12 @@ class _Block:
     expansion: Expansion | None  # None for theta and scale
     kind: str  # point, vector, scalar, angle
     base0: np.ndarray
-    free_rows: np.ndarray
+    free: np.ndarray  # flat indices into base0 that are free
     offset: int
 
     @property
     def size(self) -> int:
-        return int(self.free_rows.size * int(np.prod(self.base0.shape[1:], dtype=int)))
+        return int(self.free.size)
 
 
 def _put(value):
@@ -175,15 +175,19 @@ class Problem:
             nonlocal offset
             if expansion is None:
                 base0 = np.asarray([full0], dtype=float)
-                rows = np.arange(1)
-                frozen = set()
-                if stage.freeze.get(name):
-                    rows = np.arange(0)
+                mask = np.full(1, not stage.freeze.get(name))
             else:
                 base0 = np.asarray(full0, dtype=float)[expansion.rep].copy()
-                frozen = {expansion.base_row(i) for i in stage.freeze.get(name, [])}
-                rows = np.array([b for b in range(expansion.base_size) if b not in frozen], dtype=int)
-            block = _Block(name, expansion, kind, base0, rows, offset)
+                mask = np.ones(base0.shape, dtype=bool)
+                for item in stage.freeze.get(name, []):
+                    # a full-array row freezes its fundamental-piece source; [row, ...] one entry of it
+                    row, rest = (item, ()) if isinstance(item, int) else (item[0], tuple(item[1:]))
+                    try:
+                        mask[(expansion.base_row(row),) + rest] = False
+                    except IndexError:
+                        raise InvalidInputError(f"freeze.{name}: entry {item!r} is out of range for shape "
+                                                f"{np.shape(full0)}") from None
+            block = _Block(name, expansion, kind, base0, np.flatnonzero(mask.reshape(-1)), offset)
             offset += block.size
             blocks.append(block)
 
@@ -208,7 +212,7 @@ class Problem:
         self.size = offset
         if offset == 0:
             raise InvalidInputError(f"stage {stage.name!r}: every entry of the free variables is frozen")
-        self.x0 = np.concatenate([b.base0[b.free_rows].reshape(-1) for b in blocks])
+        self.x0 = np.concatenate([b.base0.reshape(-1)[b.free] for b in blocks])
         self._Q_fixed = _put(params.control_points)
 
         # the terms' static data, from the initial tube
@@ -254,10 +258,10 @@ class Problem:
         theta, scale = self.params.theta, self.params.scale
         for b in self.blocks:
             base = b.base0
-            if x is not None and b.free_rows.size:
-                base = base.copy()
-                base[b.free_rows] = np.asarray(x[b.offset:b.offset + b.size]).reshape(
-                    (b.free_rows.size,) + b.base0.shape[1:])
+            if x is not None and b.free.size:
+                flat = base.reshape(-1).copy()
+                flat[b.free] = np.asarray(x[b.offset:b.offset + b.size])
+                base = flat.reshape(base.shape)
             if b.expansion is None:
                 if b.name == "theta":
                     theta = float(base[0])
@@ -281,9 +285,8 @@ class Problem:
             P = c["P"]
         theta, scale = c["theta"], c["scale"]
         for b, base in zip(self.blocks, c["base0"], strict=True):
-            if b.free_rows.size:
-                part = x[b.offset:b.offset + b.size].reshape((b.free_rows.size,) + b.base0.shape[1:])
-                base = base.at[b.free_rows].set(part)
+            if b.free.size:
+                base = base.reshape(-1).at[b.free].set(x[b.offset:b.offset + b.size]).reshape(b.base0.shape)
             if b.expansion is None:
                 value = base[0]
                 if b.name == "theta":
@@ -330,7 +333,7 @@ class Problem:
     # -- compiled evaluation ---------------------------------------------------------------------------------
     def structure_key(self) -> tuple:
         """Everything the compiled function depends on besides its arguments: equal keys share an executable."""
-        blocks = tuple((b.name, b.kind, _freeze(b.free_rows), b.base0.shape,
+        blocks = tuple((b.name, b.kind, _freeze(b.free), b.base0.shape,
                         None if b.expansion is None else _freeze(vars(b.expansion))) for b in self.blocks)
         shapes = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), self.consts)
         return (self.K, self.M, self.N, self.closed, self._P_mode, blocks, tuple(self.term_names),

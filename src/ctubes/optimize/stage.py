@@ -11,6 +11,20 @@ from .terms import Term
 VARIABLES = ("control_points", "plane_normals", "apex", "theta", "scale")
 
 
+def _freeze_item(stage: str, name: str, item):
+    try:
+        if isinstance(item, list | tuple):
+            if not item:
+                raise ValueError
+            return [int(i) for i in item]
+        if int(item) != item:
+            raise ValueError
+        return int(item)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"stage {stage!r}: freeze.{name} entries are row indices or [row, component] "
+                                f"lists, received {item!r}") from None
+
+
 @dataclass
 class Stage:
     """One run of Algorithm 2.
@@ -21,7 +35,8 @@ class Stage:
     variables : list of str
         Free variables, a subset of ``control_points, plane_normals, apex, theta, scale``.
     freeze : dict
-        Full-array row indices kept fixed per variable, e.g. ``{"control_points": [0, -1]}``.
+        Entries kept fixed per variable: a full-array row index (e.g. ``{"control_points": [0, -1]}``)
+        or one entry of a row as ``[row, component]`` (``[j, i, k]`` for ``(M, N, 3)`` normals).
         With a symmetry a frozen row freezes its fundamental-piece source row.
     terms : list of Term
         ``gluing_edges`` (eq. (8)) is added with weight 1 when absent.
@@ -60,7 +75,7 @@ class Stage:
             raise InvalidInputError(f"stage {self.name!r}: no free variables")
         if len(set(self.variables)) != len(self.variables):
             raise InvalidInputError(f"stage {self.name!r}: variables listed twice: {self.variables}")
-        self.freeze = {k: [int(i) for i in v] for k, v in dict(self.freeze or {}).items()}
+        self.freeze = {k: [_freeze_item(self.name, k, i) for i in v] for k, v in dict(self.freeze or {}).items()}
         bad = [k for k in self.freeze if k not in VARIABLES]
         if bad:
             raise InvalidInputError(f"stage {self.name!r}: freeze names unknown variable(s) {bad}")
