@@ -11,8 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from matplotlib.path import Path
 
-from .geometry import box_corners, box_inside
+from .geometry import box_corners, box_inside, segments_cross
 
 #: Advance of one character over the text height (monospace fonts are about 0.6).
 CHAR_WIDTH = 0.7
@@ -139,6 +140,52 @@ class LabelPlacer:
             h *= SHRINK
         self.skipped += 1
         return None
+
+    def place_batch(self, items, height: float, kind: str) -> list[bool]:
+        """Place many labels of one ``height`` at once; returns which were placed.
+
+        ``items`` are ``(text, x, y, angle)``. The tests are those of :meth:`fits`, vectorized
+        over the batch against the whole strip body; a label that fails is left for
+        :meth:`place` to retry smaller.
+        """
+        if not items:
+            return []
+        texts = [t for t, *_ in items]
+        xy = np.array([(x, y) for _, x, y, _ in items], dtype=float)
+        ang = np.array([a for *_, a in items], dtype=float)
+        width = CHAR_WIDTH * height * np.array([len(t) for t in texts], dtype=float)
+        u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        hw, hh = 0.5 * width[:, None], 0.5 * height
+        corners = np.stack([xy - hw * u - hh * v, xy + hw * u - hh * v, xy + hw * u + hh * v, xy - hw * u + hh * v],
+                           axis=1)
+        body = np.concatenate([self.R[:, 1], self.R[::-1, 0]])
+        ok = Path(body).contains_points(corners.reshape(-1, 2)).reshape(-1, 4).all(axis=1)
+        # No body vertex inside a box (see geometry.box_inside).
+        d = body[None, :, :] - corners[:, :1, :]
+        e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 3] - corners[:, 0]
+        a = np.einsum("tpk,tk->tp", d, e1) / np.sum(e1 * e1, axis=1)[:, None]
+        b = np.einsum("tpk,tk->tp", d, e2) / np.sum(e2 * e2, axis=1)[:, None]
+        ok &= ~np.any((a >= 0) & (a <= 1) & (b >= 0) & (b <= 1), axis=1)
+        if len(self.holes):
+            du = np.abs(np.einsum("thk,tk->th", self.holes[None, :, :2] - xy[:, None], u)) - hw
+            dv = np.abs(np.einsum("thk,tk->th", self.holes[None, :, :2] - xy[:, None], v)) - hh
+            dist = np.hypot(np.clip(du, 0, None), np.clip(dv, 0, None))
+            ok &= np.all(dist > self.holes[None, :, 2] + 0.25 * height, axis=1)
+        if len(self.cuts[0]):
+            c0 = corners.reshape(-1, 2)
+            c1 = np.roll(corners, -1, axis=1).reshape(-1, 2)
+            hit = segments_cross(c0, c1, self.cuts[0], self.cuts[1]).reshape(len(items), -1)
+            ok &= ~hit.any(axis=1)
+        placed = []
+        for k, (text, x, y, angle) in enumerate(items):
+            if ok[k] and not self._collides(corners[k]):
+                self.placed.append(Label(text, float(x), float(y), float(angle), height, kind))
+                self._boxes.append(corners[k])
+                placed.append(True)
+            else:
+                placed.append(False)
+        return placed
 
     def _collides(self, b) -> bool:
         if not self._boxes:

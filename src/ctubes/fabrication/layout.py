@@ -12,7 +12,7 @@ from ..errors import InvalidInputError
 from .chain import Chain, chain_rulings, seam_chains
 from .drawing import SheetDrawing, Text, transform
 from .geometry import extent, min_area_angle, offset_polygon, points_in_polygon, polygon_area, segments_cross
-from .labels import LabelPlacer, chain_name, directions, side_frame
+from .labels import SHRINK, LabelPlacer, chain_name, directions, side_frame
 from .nest import default_cell, grow_cells, nest
 from .options import FabricationOptions
 from .overlap import first_partner, folded_quads, self_overlaps
@@ -367,6 +367,7 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
         # Index ticks every few quads, at the same directrix index on both parts of a glued edge.
         ticks = [r for r in range(1, n)
                  if options.tick_every and jr[r] % options.tick_every == 0 and nbrs[min(r, n - 1)] >= 0]
+        batch, retry = [], []
         for r in ticks:
             p, u, L = side_frame(R, r, side)
             t0 = 0.05 * L
@@ -383,7 +384,13 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
             def where(rr, h, p=p, u=u, along=along, text=text, t0=t0, tl=tl):
                 return p + u * (t0 + max(0.5 * tl, 0.5 * h + 0.1 * h)) + along * (0.5 * 0.7 * h * len(text) + 0.4 * h)
 
-            placer.place(text, r, where, heading[r], "index", max_height=small)
+            x, y = where(r, small)
+            batch.append((text, x, y, heading[r]))
+            retry.append((text, r, where))
+        # Index numbers in one vectorized pass; those that do not fit retry smaller, one by one.
+        for ok, (text, r, where) in zip(placer.place_batch(batch, small, "index"), retry, strict=True):
+            if not ok:
+                placer.place(text, r, where, heading[r], "index", max_height=small * SHRINK)
         # The neighbour's id along each run of quads glued to the same segment.
         for a, b in runs_by_key(nbrs):
             if nbrs[a] < 0:
