@@ -70,3 +70,17 @@ def test_fig11_scaling_full():
     r = optimize(d.params, d.stages[0], progress=False)
     assert ctubes.max_quad_nonplanarity(r.params.tube().vertices) < 1e-10
     assert r.terms["diameter"] < 1e-5
+
+
+def test_open_generatrix_orientation_of_its_last_strip():
+    # an open zig-zag generatrix (2 strips) along an open arch; turn the last strip's quads to face +z
+    p = TubeParams(arch().control_points, False, 41, np.array([[-0.1, 0.0], [0.0, 0.05], [0.1, 0.0]]),
+                   closed_generatrix=False)
+    quads = list(range(5, 35, 5))
+    stage = Stage("o", ["theta", "plane_normals"], max_iterations=40,
+                  terms=[Term("orientation", 1.0, {"strip": -1, "quads": quads, "directions": [0.0, 0.0, 1.0]}),
+                         Term("normal_smoothness", 0.01), Term("unit_normals")])
+    r = optimize(p, stage, progress=False)
+    assert r.terms["orientation"] < 0.2 * r.initial_terms["orientation"]
+    tube = r.params.tube()
+    assert tube.num_strips == 2 and ctubes.max_quad_nonplanarity(tube.vertices, False) < 1e-10
