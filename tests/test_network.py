@@ -202,6 +202,7 @@ def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
     assert [s["iterations"] for s in result["stages"]] == [3, 3]
     assert result["max_quad_nonplanarity"] < 1e-10
     assert len(result["joints"]) == 32 and result["max_start_mismatch_mm"] == 0.0
+    assert result["self_intersections"] == 0
     assert result["max_end_mismatch_mm"] < result["initial_max_mismatch_mm"]
     for name in ("tube.obj", "connectors.obj", "render.png", "render_initial.png", "history.png", "result.json",
                  "strips.svg", "strips.dxf", "strips.pdf"):
@@ -270,3 +271,4 @@ def test_fig21_full_run(fig21, tmp_path):
     assert result["max_quad_nonplanarity"] < 1e-10
     assert result["max_mismatch_mm"] < 0.05
     assert result["stages"][0]["max_mismatch_mm"] < 0.05
+    assert result["self_intersections"] == 0

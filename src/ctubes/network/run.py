@@ -115,7 +115,8 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         The content of ``result.json``: ``status`` (``ok``, ``failed`` or ``interrupted``),
         ``stages`` (per-stage summary: iterations, times, terms), ``joints`` (mismatch at every
         joint in model units and mm), ``max_mismatch_mm``, ``max_quad_nonplanarity``, ``files``,
-        ``state`` (the final variables).
+        ``self_intersections`` (intersecting quad pairs within and between tubes), ``state``
+        (the final variables).
     """
     t_start = time.perf_counter()
     if not isinstance(spec, NetworkSpec):
@@ -184,6 +185,12 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         except ValueError as exc:
             notes.append(f"fabrication failed: {exc}")
     joints = _joint_summary(spec, state)
+    try:
+        from ..intersections import tube_intersections
+
+        hits = tube_intersections(tubes)
+    except ImportError:
+        hits = None
     result = {
         "design": spec.name, "figure": spec.figure, "status": status, "kind": "network",
         "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,
@@ -193,6 +200,8 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         **joints,
         "max_quad_nonplanarity": max(t.metrics()["max_quad_nonplanarity"] for t in tubes),
         "min_gluing_edge_length": min(t.metrics()["min_gluing_edge_length"] for t in tubes),
+        "self_intersections": None if hits is None else len(hits),
+        "intersecting_quads": None if hits is None else [list(map(list, h)) for h in hits[:20]],
         "connector_displacement_mm": float(np.max(np.linalg.norm(state.positions - spec.positions, axis=1))
                                            * spec.unit_mm),
         "optimization_time_s": t_opt - t_start, "total_time_s": time.perf_counter() - t_start,
