@@ -163,8 +163,8 @@ def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool 
             res = optimize(params, stage, progress=not quiet, checkpoint_path=ckpt,
                            resume=resume and ckpt.is_file())
         except KeyboardInterrupt:
-            return params, records, "interrupted", (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; "
-                                                   f"continue with `ctubes run {design.source} --resume`")
+            _save_progress(design, out_dir, params, records)
+            return params, records, "interrupted", _interrupted(design, out_dir, n, ckpt)
         except CTubeError as exc:
             _save_progress(design, out_dir, params, records)
             return params, records, "failed", f"stage {n + 1} ({stage.name}) failed: {exc}; last good state " \
@@ -172,10 +172,9 @@ def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool 
         record = _stage_record(spec, res)
         records.append(record)
         if res.status == "interrupted":
-            params = res.params
-            _save_progress(design, out_dir, params, records[:-1])
-            return params, records, "interrupted", (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; "
-                                                   f"continue with `ctubes run {design.source} --resume`")
+            # progress.json keeps the stage's start (the checkpoint is tied to it); the lock file its best state
+            _save_progress(design, out_dir, params, records[:-1], lock_params=res.params)
+            return res.params, records, "interrupted", _interrupted(design, out_dir, n, ckpt)
         if res.status == "failed" or not np.isfinite(res.objective):
             if np.isfinite(res.objective) and res.params is not None:
                 params = res.params  # the optimizer keeps its best finite state: that is the last good one
@@ -189,11 +188,17 @@ def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool 
     return params, records, "ok", ""
 
 
-def _save_progress(design, out_dir: Path, params, records) -> None:
+def _interrupted(design, out_dir: Path, n: int, ckpt: Path) -> str:
+    return (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; continue with "
+            f"`ctubes run {design.source} --out {out_dir} --resume`")
+
+
+def _save_progress(design, out_dir: Path, params, records, lock_params=None) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "progress.json", {"design": design.name, "stages_total": len(design.stages),
                                            "stages": records, "params": params.to_dict()})
-    atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
+    atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params if lock_params is None
+                                                              else lock_params))
 
 
 def tube_metrics(tube) -> dict:
@@ -363,7 +368,6 @@ def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, s
     out_dir.mkdir(parents=True, exist_ok=True)
     params, records, status, message = optimize_stages(design, out_dir, resume=resume, quiet=quiet, log=log)
     if status == "interrupted":
-        log(message)
         return RunOutcome("interrupted", EXIT_INTERRUPTED, out_dir, {}, message)
     if message and status == "ok":
         log(message)
