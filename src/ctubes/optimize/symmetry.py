@@ -42,6 +42,13 @@ class Symmetry:
     center : (3,) float
     plane_normal : (3,) float
 
+    Notes
+    -----
+    With free control points the run starts from the fundamental piece of the initial ones and
+    generates the rest, so a slightly asymmetric start is symmetrized; with a fixed directrix the
+    directrix must already have the symmetry (checked). A rotation's sense is matched to the
+    initial control points (the axis may be given either way round).
+
     Examples
     --------
     >>> s = Symmetry("rotation", order=3)
