@@ -27,6 +27,7 @@ from ctubes.network import (
     network_tubes,
     optimize_network,
     run_network,
+    run_network_design,
 )
 from ctubes.network.connectors import rotation_matrix, rotation_vector
 from ctubes.network.problem import reversed_correspondence, world_polygons
@@ -272,3 +273,15 @@ def test_fig21_full_run(fig21, tmp_path):
     assert result["max_mismatch_mm"] < 0.05
     assert result["stages"][0]["max_mismatch_mm"] < 0.05
     assert result["self_intersections"] == 0
+
+
+def test_run_network_design_applies_overrides_and_returns_an_outcome(tmp_path):
+    outcome = run_network_design(SMALL, tmp_path / "small", quiet=True, render_size=(120, 90),
+                                 overrides=["network.stages.0.max_iterations=2", "network.stages.1.max_iterations=1"])
+    assert outcome.exit_code == 0 and outcome.status == "ok"
+    assert [s["iterations"] for s in outcome.result["stages"]] == [2, 1]
+    assert [s["name"] for s in outcome.result["stages"]] == ["mtube", "ctube"]
+    assert outcome.result["strips"] == 8 and outcome.result["fabrication"] is None
+    assert (tmp_path / "small" / "result.json").is_file() and not (tmp_path / "small" / "strips.svg").exists()
+    with pytest.raises(DesignError, match="network.K"):
+        run_network_design(SMALL, tmp_path / "bad", overrides=["network.K=1"])

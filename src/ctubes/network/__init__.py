@@ -24,7 +24,7 @@ from .design import (
     square_antiprism,
 )
 from .problem import NetworkProblem, NetworkState, initial_state, joint_mismatch, network_tubes, world_polygons
-from .run import run_network
+from .run import run_network, run_network_design
 from .solver import NetworkResult, optimize_network
 
 __all__ = [
@@ -45,6 +45,7 @@ __all__ = [
     "rotation_matrix",
     "rotation_vector",
     "run_network",
+    "run_network_design",
     "square_antiprism",
     "world_polygons",
 ]

@@ -404,7 +404,7 @@ def is_network_design(source) -> bool:
     return isinstance(doc.get("network"), dict)
 
 
-def load_network_design(source) -> NetworkSpec:
+def load_network_design(source, overrides=None) -> NetworkSpec:
     """Read and validate a network design: a TOML file path, a TOML text's parsed dict, or the ``[network]`` dict.
 
     Parameters
@@ -412,6 +412,10 @@ def load_network_design(source) -> NetworkSpec:
     source : str, Path or dict
         A path to a ``.toml`` file, a gallery name (``"fig21-network"``), a parsed document
         (with a ``network`` table) or the ``network`` table itself.
+
+    overrides : list of str, optional
+        ``KEY.PATH=VALUE`` changes applied before validation, as ``ctubes run --set``
+        (``network.stages.0.max_iterations=50``).
 
     Returns
     -------
@@ -446,6 +450,10 @@ def load_network_design(source) -> NetworkSpec:
         doc = source
     else:
         raise DesignError(label, [("", f"expected a path or a dict, received {type(source).__name__}")])
+    if overrides:
+        from ..design.load import apply_overrides
+
+        doc = apply_overrides(doc, overrides, label)
     header = doc.get("design", {}) if isinstance(doc.get("design", {}), dict) else {}
     net = doc["network"] if "network" in doc else (doc if "design" not in doc else None)
     if not isinstance(net, dict):

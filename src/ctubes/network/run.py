@@ -138,7 +138,7 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     for stage in spec.stages:
         res = optimize_network(spec, stage, state, progress=not quiet, stream=stream)
         state = res.state
-        rec = res.summary()
+        rec = {"name": stage.name, **res.summary()}
         rec["history"] = res.history
         rec["max_mismatch_mm"] = _joint_summary(spec, state)["max_mismatch_mm"]
         records.append(rec)
@@ -178,7 +178,7 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
         try:
             fres = fabricate(tubes, opts, out)
-            fab_summary = {"strips": fres.strips, "sheets": fres.sheets,
+            fab_summary = {"strips": fres.strips, "sheets": fres.sheets, "segments": fres.segments,
                            "files": {k: Path(v).name for k, v in fres.files.items()}}
             files.update({f"fabrication_{k}": Path(v).name for k, v in fres.files.items()})
             notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
@@ -194,7 +194,10 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     result = {
         "design": spec.name, "figure": spec.figure, "status": status, "kind": "network",
         "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,
-        "N": spec.connector.N, "unit_mm": spec.unit_mm,
+        "N": spec.connector.N, "unit_mm": spec.unit_mm, "strips": sum(t.num_strips for t in tubes),
+        "objective": records[-1]["objective"] if records else None,
+        "segments": None if fab_summary is None else fab_summary["segments"],
+        "sheets": None if fab_summary is None else fab_summary["sheets"],
         "stages": [{k: v for k, v in r.items() if k != "history"} for r in records],
         "initial_max_mismatch_mm": initial["max_mismatch_mm"],
         **joints,
@@ -211,3 +214,24 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     atomic_write_text(out / "result.json", json.dumps(_jsonable(result), indent=1))
     log(f"wrote {out}: max joint mismatch {joints['max_mismatch_mm']:.3g} mm")
     return _jsonable(result)
+
+
+def run_network_design(source, out=None, *, overrides=None, quiet: bool = False, max_iterations: int | None = None,
+                       fabrication: bool = True, render_size=(900, 700), stream=None):
+    """CLI entry point: load (with ``--set`` style overrides), run, and return a :class:`ctubes.run.RunOutcome`.
+
+    ``out`` defaults to ``ctubes-out/<design name>``. Bad input raises
+    :class:`ctubes.design.DesignError` before any work; the outcome's exit code is 0 (ok),
+    3 (an optimization stage failed) or 130 (interrupted).
+    """
+    from ..run import EXIT_INTERRUPTED, EXIT_OK, EXIT_OPTIMIZATION, RunOutcome
+
+    spec = load_network_design(source, overrides=overrides)
+    out_dir = Path(out) if out is not None else Path("ctubes-out") / spec.name
+    result = run_network(spec, out_dir, quiet=quiet, max_iterations=max_iterations, fabrication=fabrication,
+                         render_size=render_size, stream=stream)
+    status = result["status"]
+    code = {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_OPTIMIZATION)
+    failed = [s for s in result["stages"] if s["status"] in ("failed", "interrupted")]
+    message = "" if not failed else f"stage {failed[0]['name']!r}: {failed[0]['message']}"
+    return RunOutcome(status, code, out_dir, result, message)
