@@ -264,3 +264,28 @@ def test_export_reuses_result_without_optimizing(tmp_path, monkeypatch, capsys):
     assert (again / "tube.obj").read_bytes() == (out / "tube.obj").read_bytes()
     assert tomllib.loads((again / "design.lock.toml").read_text())["units"]["length"] == "in"
     assert main(["export", str(tmp_path)]) == 2
+
+
+@pytest.mark.slow
+def test_real_sigint_leaves_resumable_checkpoint(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "r"
+    proc = subprocess.Popen([sys.executable, "-m", "ctubes", "run", "fig9-4-normals-apex", "--out", str(out)],
+                            cwd=tmp_path, env=ENV, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        line = proc.stderr.readline()
+        if "[normals-and-apex] it" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err and (out / "checkpoint" / "stage-2.json").is_file()
+    done = ctubes_cmd("run", "fig9-4-normals-apex", "--out", str(out), "--resume", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "resuming fig9-4-normals-apex: 1 of 2" in done.stderr
+    result = json.loads((out / "result.json").read_text())
+    assert [s["name"] for s in result["stages"]] == ["plane-normals", "normals-and-apex"]

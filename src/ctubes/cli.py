@@ -125,6 +125,8 @@ def _check(args) -> int:
           f"M={info['M']}; generatrix: {info['generatrix']} (N={info['N']})")
     if info["symmetry"]:
         print(f"  symmetry: {info['symmetry']}")
+    if info["starts_from_state"]:
+        print("  starts from the [state] table (a lock file of an earlier run)")
     ini = info["initial"]
     extra = "" if ini["defect_angle_deg"] is None else (f", defect angle {ini['defect_angle_deg']:.2f} deg, "
                                                         f"closure error {ini['closure_error']:.3g}")
