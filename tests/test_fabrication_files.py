@@ -200,6 +200,7 @@ def test_material_use_and_counts(written, trefoil):
     out, res, opts = written
     assert res.strips == 3 and res.segments >= 3 and res.sheets >= 1
     assert len(res.material_use) == res.sheets and all(0 < u < 1 for u in res.material_use)
+    assert len(res.sheet_parts) == res.sheets and sum(map(len, res.sheet_parts)) == res.segments
     # Part area is the flat strip area (plus tabs): at least the 3D strip area in mm^2.
     S = trefoil.strips()
     q = np.stack([S[:, :-1, 0], S[:, :-1, 1], S[:, 1:, 1], S[:, 1:, 0]], axis=2).reshape(-1, 4, 3)

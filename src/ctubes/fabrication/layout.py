@@ -600,5 +600,6 @@ def plan(tube, options: FabricationOptions) -> dict:
                             segments=len(segments), sheets=num_sheets,
                             material_use=tuple(round(d.material_use, 6) for d in drawings), scale=scale,
                             units=options.units, shift=shifts[0] if not many else None, overlaps=overlaps,
-                            labels=placed, labels_skipped=skipped, warnings=warnings)
+                            labels=placed, labels_skipped=skipped, warnings=warnings,
+                            sheet_parts=[list(d.parts) for d in drawings])
     return {"flat_chains": flat_chains, "segments": segments, "drawings": drawings, "result": res, "tubes": tubes}

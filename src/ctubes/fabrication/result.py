@@ -37,6 +37,8 @@ class FabricationResult:
     labels_skipped : int
         Labels that did not fit inside their part at ``min_label_height``.
     warnings : list of str
+    sheet_parts : list of list of str
+        Segment ids on each sheet.
     """
 
     strips: int = 0
@@ -52,6 +54,7 @@ class FabricationResult:
     labels: int = 0
     labels_skipped: int = 0
     warnings: list = field(default_factory=list)
+    sheet_parts: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """JSON-able summary."""
