@@ -1,10 +1,15 @@
-"""The explorer's per-update path: control points to gluing curves in one jitted call.
+"""The explorer's per-update path: control points to gluing curves with one cached jitted kernel.
 
-Dragging a point or moving a slider rebuilds the tube many times a second, so
-the whole chain (spline sampling, bisector normals, generatrix placement,
-Algorithm 1 and the degeneracy checks) is one jitted function per shape
-``(K, M, N, normal layout)``; the checks are reduced to a few scalars on the
-device and the numpy side only reads them.
+Dragging a point or moving a slider rebuilds the tube many times a second. The
+cheap, shape-changing parts (spline sampling, bisector normals, generatrix
+placement) run in numpy; Algorithm 1 (:func:`ctubes.construct_jax`) and the
+degeneracy checks run jitted on arrays padded to a few bucket sizes, so moving
+the K, M or sides controls does not compile a new kernel for every value.
+Padding is harmless: extra directrix samples continue the last edge straight
+(an M-tube step, never degenerate) after the real ones, and extra generatrix
+vertices repeat the first one; gluing curves are swept independently, so the
+real rows are exactly those of the unpadded construction, and they are sliced
+off before anything else sees them.
 """
 
 from __future__ import annotations
@@ -20,37 +25,93 @@ import numpy as np
 from .. import _jax  # noqa: F401
 from ..construction import DENOMINATOR_RTOL, construct_jax
 from ..errors import DegenerateConstructionError
-from ..generatrix import place_generatrix_jax
-from ..mtube import bisector_normals_jax
 from ..spline import sampling_matrix
 from ..tube import Tube
 from .design import ExplorerDesign, check_design
 
+#: Directrix samples are padded to a multiple of this; generatrix vertices to the next of N_BUCKETS.
+M_BUCKET = 256
+N_BUCKETS = (4, 8, 16, 24, 32)
 
-def _normalize(v):
-    return v / jnp.linalg.norm(v, axis=-1, keepdims=True)
+
+def bucket_M(M: int) -> int:
+    """Padded number of directrix samples.
+
+    >>> bucket_M(199), bucket_M(256), bucket_M(2000)
+    (256, 256, 2048)
+    """
+    return -(-int(M) // M_BUCKET) * M_BUCKET
 
 
-def _build(S, Q, profile, theta, apex, custom_normals, closed: bool, use_custom: bool):
-    X = S @ Q
-    P = _normalize(custom_normals) if use_custom else bisector_normals_jax(X, closed)
-    first = P[0]
-    G0 = place_generatrix_jax(X, profile, theta, 1.0, first)
+def bucket_N(N: int) -> int:
+    """Padded number of generatrix vertices.
+
+    >>> bucket_N(3), bucket_N(6), bucket_N(24)
+    (4, 8, 24)
+    """
+    return next((b for b in N_BUCKETS if b >= N), int(N))
+
+
+def bisector_normals_np(X: np.ndarray, closed: bool) -> np.ndarray:
+    """Numpy twin of :func:`ctubes.mtube.bisector_normals_jax` (same formula, no dispatch cost)."""
+    E = X[1:] - X[:-1]
+    T = E / np.linalg.norm(E, axis=-1, keepdims=True)
+    inner = T[:-1] + T[1:]
+    ends = (T[-1] + T[0], T[-1] + T[0]) if closed else (T[0], T[-1])
+    P = np.concatenate([ends[0][None], inner, ends[1][None]], axis=0)
+    return P / np.linalg.norm(P, axis=-1, keepdims=True)
+
+
+def place_generatrix_np(X: np.ndarray, profile: np.ndarray, theta: float, first_normals: np.ndarray) -> np.ndarray:
+    """Numpy twin of :func:`ctubes.generatrix.place_generatrix_jax` with scale 1 and default ``up``."""
+    T = X[1] - X[0]
+    T = T / np.linalg.norm(T)
+    up = np.array([0.0, 0.0, 1.0]) if abs(T[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    v = up - (up @ T) * T
+    v = v / np.linalg.norm(v)
+    u = np.cross(v, T)
+    x, y = profile[:, 0], profile[:, 1]
+    w = profile[:, 2] if profile.shape[1] == 3 else np.zeros_like(x)
+    c, s = np.cos(theta), np.sin(theta)
+    pu, pv = c * x - s * y, s * x + c * y
+    points = X[0] + pu[:, None] * u + pv[:, None] * v + w[:, None] * T
+    n = np.broadcast_to(first_normals, points.shape)
+    shift = np.sum((points - X[0]) * n, axis=-1) / (n @ T)
+    return points - shift[:, None] * T
+
+
+def _sweep_checked(X, G0, P, apex, valid):
     V = construct_jax(X, G0, P, apex)
-    # The same quantities construct() checks, on the device: eq. (3)'s relative denominator.
-    Pf = jnp.broadcast_to(P[:, None, :] if P.ndim == 2 else P, V.shape)
-    D = apex[1:, None, None] * (V[:-1] - X[:-1, None]) + X[1:, None] - V[:-1]  # eq. (2)
-    cosine = jnp.abs(jnp.sum(D * Pf[1:], axis=-1)) / jnp.linalg.norm(D, axis=-1)
-    edges = jnp.linalg.norm(X[1:] - X[:-1], axis=-1)
-    worst = jnp.argmin(jnp.where(jnp.isnan(cosine), -1.0, cosine))
-    checks = jnp.stack([jnp.nanmin(jnp.where(jnp.isnan(cosine), -1.0, cosine)), worst.astype(float),
-                        jnp.min(edges), jnp.all(jnp.isfinite(V)).astype(float)])
-    return X, P, V, checks
+    # The quantity construct() checks, eq. (3)'s denominator relative to |V| (eq. (2)), on real entries only.
+    D = apex[1:, None, None] * (V[:-1] - X[:-1, None]) + X[1:, None] - V[:-1]
+    cosine = jnp.abs(jnp.sum(D * P[1:], axis=-1)) / jnp.linalg.norm(D, axis=-1)
+    cosine = jnp.where(valid, jnp.where(jnp.isnan(cosine), -1.0, cosine), jnp.inf)
+    # The first bad step along the directrix, as construct() reports it (later ones follow from it).
+    worst = jnp.argmax(cosine < DENOMINATOR_RTOL)
+    finite = jnp.all(jnp.where(jnp.concatenate([valid[:1], valid], axis=0)[..., None], jnp.isfinite(V), True))
+    return V, jnp.stack([jnp.min(cosine), worst.astype(float), finite.astype(float)])
 
 
-@lru_cache(maxsize=16)
-def _compiled(closed: bool, use_custom: bool):
-    return jax.jit(lambda S, Q, pr, th, a, P: _build(S, Q, pr, th, a, P, closed, use_custom))
+@lru_cache(maxsize=1)
+def _kernel():
+    return jax.jit(_sweep_checked)
+
+
+def warm_up(M: int, N: int) -> None:
+    """Compile the kernel for the buckets around ``(M, N)`` (the neighbouring M bucket and N buckets).
+
+    Run on a background thread by the server so the first move of the K, M or sides controls into a
+    new bucket does not stall; with the persistent compilation cache later sessions start warm.
+    """
+    shapes = {(bucket_M(M), bucket_N(N)), (bucket_M(M) + M_BUCKET, bucket_N(N)),
+              (max(M_BUCKET, bucket_M(M) - M_BUCKET), bucket_N(N))}
+    shapes |= {(bucket_M(M), b) for b in N_BUCKETS[:2]}
+    for Mb, Nb in sorted(shapes):
+        X = np.c_[np.zeros(Mb), np.zeros(Mb), np.linspace(0.0, 1.0, Mb)]
+        angles = 2 * np.pi * np.arange(Nb) / Nb
+        G0 = np.c_[np.cos(angles), np.sin(angles), np.zeros(Nb)]
+        P = np.broadcast_to([0.0, 0.0, 1.0], (Mb, Nb, 3))
+        _kernel()(X, G0, P, np.ones(Mb), np.ones((Mb - 1, Nb), dtype=bool))
 
 
 @dataclass(frozen=True)
@@ -61,15 +122,32 @@ class BuildResult:
     ----------
     tube : ctubes.Tube
     build_s : float
-        Wall time of the jitted construction, seconds (compilation excluded after the first call).
+        Wall time of the construction, seconds (compilation excluded after the first call of a bucket).
     """
 
     tube: Tube
     build_s: float
 
 
+def _pad(X, P, G0, apex, Mb: int, Nb: int):
+    M, N = P.shape[:2]
+    e = X[-1] - X[-2]
+    steps = np.arange(1, Mb - M + 1)[:, None]
+    Xp = np.concatenate([X, X[-1] + steps * e], axis=0)
+    unit = e / np.linalg.norm(e)
+    Pp = np.empty((Mb, Nb, 3))
+    Pp[:M, :N] = P
+    Pp[:M, N:] = P[:, :1]
+    Pp[M:] = unit
+    Gp = np.concatenate([G0, np.repeat(G0[:1], Nb - N, axis=0)], axis=0)
+    ap = np.concatenate([apex, np.ones(Mb - M)])
+    valid = np.zeros((Mb - 1, Nb), dtype=bool)
+    valid[:M - 1, :N] = True
+    return Xp, Gp, Pp, ap, valid
+
+
 def build(design: ExplorerDesign) -> BuildResult:
-    """Construct the tube of ``design`` through the cached jitted pipeline.
+    """Construct the tube of ``design`` through the cached jitted kernel.
 
     Parameters
     ----------
@@ -97,21 +175,32 @@ def build(design: ExplorerDesign) -> BuildResult:
     """
     check_design(design)
     t0 = time.perf_counter()
-    S = sampling_matrix(design.K, design.M, design.closed)
-    use_custom = design.normal_mode == "custom"
-    P_in = design.plane_normals if use_custom else np.zeros((design.M, 3))
-    apex = design.apex_values()
-    f = _compiled(bool(design.closed), use_custom)
-    X, P, V, checks = f(S, design.control_points, design.profile(), np.radians(design.theta), apex, P_in)
-    X, P, V, checks = np.asarray(X), np.asarray(P), np.asarray(V), np.asarray(checks)
-    build_s = time.perf_counter() - t0
-    min_cos, worst, min_edge, finite = checks
+    M, N = design.M, design.N
+    X = sampling_matrix(design.K, M, design.closed) @ design.control_points
+    lengths = np.linalg.norm(np.diff(X, axis=0), axis=1)
     scale = float(np.linalg.norm(np.ptp(design.control_points, axis=0)))
-    if not min_edge > 1e-12 * max(scale, 1e-300):
-        raise DegenerateConstructionError("a directrix edge has (nearly) zero length: two control points "
-                                          "coincide or M is too large for the curve")
+    if not lengths.min() > 1e-12 * max(scale, 1e-300):
+        j = int(np.argmin(lengths))
+        raise DegenerateConstructionError("directrix edge has (nearly) zero length: two control points coincide "
+                                          "or M is too large for the curve", j=j)
+    if design.normal_mode == "custom":
+        P = np.asarray(design.plane_normals, dtype=float)
+        norms = np.linalg.norm(P, axis=-1, keepdims=True)
+        if not norms.min() > 0:
+            raise DegenerateConstructionError("a custom plane normal is the zero vector")
+        P = P / norms
+    else:
+        P = bisector_normals_np(X, design.closed)
+    P_full = np.broadcast_to(P[:, None, :] if P.ndim == 2 else P, (M, N, 3))
+    G0 = place_generatrix_np(X, design.profile(), np.radians(design.theta), P_full[0])
+    apex = design.apex_values()
+    padded = _pad(X, P_full, G0, apex, bucket_M(M), bucket_N(N))
+    V, checks = _kernel()(*padded)
+    V = np.asarray(V)[:M, :N]
+    min_cos, worst, finite = np.asarray(checks)
+    build_s = time.perf_counter() - t0
     if not min_cos >= DENOMINATOR_RTOL:
-        jj, i = divmod(int(worst), V.shape[1])
+        jj, i = divmod(int(worst), padded[1].shape[0])
         raise DegenerateConstructionError(
             "eq. (3) denominator V . P is (nearly) zero: the cone apex lies on or near the directrix, or a "
             "plane normal deviates too far from the directrix tangent (Fig. 7)", j=jj + 1, i=i)

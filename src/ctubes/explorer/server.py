@@ -161,7 +161,7 @@ class ExplorerServer:
     """
 
     def __init__(self, design: ExplorerDesign, host: str = "127.0.0.1", port: int = 0, base=None,
-                 out_dir=".", verbose: bool = False):
+                 out_dir=".", verbose: bool = False, warm_up: bool = False):
         import viser
 
         self.state = ExplorerState(design)
@@ -206,6 +206,11 @@ class ExplorerServer:
             self._render(Change(self.state.design, self.state.tube, None, 0, False, self.state.build_s))
             self.state.subscribe(self._on_change)
         self._set_camera_default()
+        self._warm_thread = None
+        if warm_up:
+            self._warm_thread = threading.Thread(target=_warm_up, args=(design.M, design.N),
+                                                 name="ctubes-explorer-warm-up", daemon=True)
+            self._warm_thread.start()
 
     # -- lifecycle ---------------------------------------------------------------------------------
     def stop(self) -> None:
@@ -213,6 +218,8 @@ class ExplorerServer:
         self._stop_opt.set()
         if self._opt_thread is not None:
             self._opt_thread.join(timeout=10)
+        if self._warm_thread is not None:
+            self._warm_thread.join(timeout=120)  # XLA aborts the process if it exits mid-compilation
         self._edits.shutdown(wait=True, cancel_futures=True)
         self._metrics_worker.stop()
         self._flat_worker.stop()
@@ -695,6 +702,13 @@ class ExplorerServer:
                                       save_immediately=True)
 
 
+def _warm_up(M: int, N: int) -> None:
+    from .pipeline import warm_up
+
+    with contextlib.suppress(Exception):  # only a speed-up; a failure here must not reach the user
+        warm_up(M, N)
+
+
 def _guarded(fn, value) -> None:
     try:
         fn(value)
@@ -777,7 +791,7 @@ def _from_design_file(base) -> ExplorerDesign:
 
 
 def start(design=None, host: str = "127.0.0.1", port: int = 0, open_browser: bool = False, out_dir=".",
-          verbose: bool = False) -> ExplorerServer:
+          verbose: bool = False, warm_up: bool = False) -> ExplorerServer:
     """Start the explorer and return at once.
 
     Parameters
@@ -791,6 +805,9 @@ def start(design=None, host: str = "127.0.0.1", port: int = 0, open_browser: boo
         Open the page in the default browser.
     out_dir : str or Path
         Default folder of Save and Export.
+    warm_up : bool
+        Compile the construction kernel for neighbouring sizes on a background thread
+        (:func:`ctubes.explorer.pipeline.warm_up`); :func:`serve` turns it on.
 
     Returns
     -------
@@ -798,7 +815,8 @@ def start(design=None, host: str = "127.0.0.1", port: int = 0, open_browser: boo
         Call ``.stop()`` when done (or use it as a context manager).
     """
     explorer_design, base = resolve_design(design)
-    server = ExplorerServer(explorer_design, host=host, port=port, base=base, out_dir=out_dir, verbose=verbose)
+    server = ExplorerServer(explorer_design, host=host, port=port, base=base, out_dir=out_dir, verbose=verbose,
+                            warm_up=warm_up)
     if open_browser:
         webbrowser.open(server.url)
     return server
@@ -810,7 +828,7 @@ def serve(design_or_params=None, host: str = "127.0.0.1", port: int = 0, open_br
 
     Parameters are those of :func:`start`. Returns after Ctrl-C, with the server stopped.
     """
-    server = start(design_or_params, host=host, port=port, open_browser=open_browser, out_dir=out_dir)
+    server = start(design_or_params, host=host, port=port, open_browser=open_browser, out_dir=out_dir, warm_up=True)
     print(f"ctubes explorer: {server.url}  (Ctrl-C to stop)", flush=True)
     try:
         while True:
