@@ -66,14 +66,18 @@ def test_planar_motion_matches_the_closed_form(planar_motion):
     assert np.abs(np.linalg.norm(first[2] - first[0]) - np.linalg.norm(last[2] - last[0])) > 0.05
 
 
-def test_trefoil_zigzag_lobe_folds_rigidly_without_self_intersection():
-    """Fig. 19: a zig-zag around a trefoil, split in three lobes that fold independently."""
+def trefoil_zigzag_tube():
     f, _ = curve_function("trefoil")
     base = np.array(f(np.linspace(0, 1, 37)))
     base[-1] = base[0]
     X = zigzag_directrix(base, 0.25)
     up = np.cross(X[1] - X[0], X[0] - base[0])
-    tube = ctubes.build_tube(X, rhombic_profile(0.35), up=up)
+    return ctubes.build_tube(X, rhombic_profile(0.35), up=up)
+
+
+def test_trefoil_zigzag_lobe_folds_rigidly_without_self_intersection():
+    """Fig. 19: a zig-zag around a trefoil, split in three lobes that fold independently."""
+    tube = trefoil_zigzag_tube()
     motions = fold_lobes(tube, 3, np.linspace(1, 0.5, 6))
     summary = folding_summary(motions)
     assert summary["complete"] and summary["self_intersecting_frames"] == 0
@@ -85,6 +89,15 @@ def test_trefoil_zigzag_lobe_folds_rigidly_without_self_intersection():
         assert motion_self_intersections(m) == [0] * 6
         assert rigidity_error(lobe, m.frames[-1]) < 1e-8
         assert np.abs(m.frames[-1] - m.frames[0]).max() > 0.05
+
+
+def test_non_planar_zigzag_stops_at_its_limit_point():
+    """Off a plane this lobe's driving diagonal cannot reach 0: the motion turns back and says so."""
+    lobe = split_lobes(trefoil_zigzag_tube().vertices, 3)[0]
+    m = folding_motion(lobe, np.linspace(1, 0, 11), closed_generatrix=True)
+    assert not m.complete and "turns back" in m.message
+    assert 3 <= len(m.frames) < 11 and m.constraint_error.max() < 1e-8
+    assert np.abs(m.frames[-1] - m.frames[0]).max() > 0.1  # it did fold a good part of the way
 
 
 def test_render_frames_and_gif(tmp_path, planar_motion):

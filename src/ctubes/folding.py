@@ -241,7 +241,7 @@ def _tangent(x, system, previous):
     return t / np.linalg.norm(t)
 
 
-def _continue(x0, system, s, tol, max_iterations, initial_step, max_step, max_steps):
+def _continue(x0, system, s, tol, max_iterations, initial_step, max_step, max_steps, turn_back=0.02):
     # Pseudo-arclength continuation: the fold parameter need not be monotone along the path, and a
     # joint folding up quickly only shortens the steps. Requested fold values are solved exactly where
     # the path crosses them.
@@ -249,8 +249,12 @@ def _continue(x0, system, s, tol, max_iterations, initial_step, max_step, max_st
     tangent = -_tangent(x0, system, J0[-1])  # towards a shorter driving diagonal
     states, iterations = [x0], [0]
     x, fold_x, h, k, steps = x0, 1.0, initial_step, 1, 0
+    lowest, turned = 1.0, False
     for steps in range(1, max_steps + 1):  # noqa: B007  (steps is reported below)
         if k == len(s):
+            break
+        if fold_x > lowest + turn_back:
+            turned = True  # a limit point: the diagonal cannot shrink further along this motion
             break
         pred = x + h * tangent
         y, it = _newton(pred, system, tol, max_iterations, extra=(tangent, pred))
@@ -270,10 +274,14 @@ def _continue(x0, system, s, tol, max_iterations, initial_step, max_step, max_st
             k += 1
         tangent = _tangent(y, system, tangent)
         x, fold_x = y, fold_y
+        lowest = min(lowest, fold_x)
         h = min(h * (1.5 if it <= 3 else 1.0), max_step)
     complete = k == len(s)
     if complete:
         message = f"reached every fold parameter in {steps} continuation steps"
+    elif turned:
+        message = (f"the motion turns back at fold {lowest:.4g}, before {s[k]:.4g}: a limit point where the "
+                   "driving diagonal cannot shrink further (off a plane, zig-zag joints fold up first)")
     elif steps >= max_steps:
         message = f"gave up after {max_steps} continuation steps at fold {fold_x:.4g} (before {s[k]:.4g})"
     else:
