@@ -113,7 +113,7 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     -------
     dict
         The content of ``result.json``: ``status`` (``ok``, ``failed`` or ``interrupted``),
-        ``stages`` (per-stage summary: iterations, times, terms), ``joints`` (mismatch at every
+        ``stages`` (per-stage summary: iterations, times, terms, history), ``joints`` (mismatch at every
         joint in model units and mm), ``max_mismatch_mm``, ``max_quad_nonplanarity``, ``files``,
         ``self_intersections`` (intersecting quad pairs within and between tubes), ``state``
         (the final variables).
@@ -198,7 +198,7 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         "objective": records[-1]["objective"] if records else None,
         "segments": None if fab_summary is None else fab_summary["segments"],
         "sheets": None if fab_summary is None else fab_summary["sheets"],
-        "stages": [{k: v for k, v in r.items() if k != "history"} for r in records],
+        "stages": records,  # with their per-iteration history, as ctubes run writes it
         "initial_max_mismatch_mm": initial["max_mismatch_mm"],
         **joints,
         "max_quad_nonplanarity": max(t.metrics()["max_quad_nonplanarity"] for t in tubes),
