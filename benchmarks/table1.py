@@ -128,6 +128,23 @@ def run_design(design, results: dict) -> dict:
     return row
 
 
+def warm_up_jax() -> float:
+    """Pay JAX's one-time start-up (backend, tracing and lowering machinery) on a tiny scan, outside the timings.
+
+    Like ``import``, this is a cost per process, not per design; ``--no-warmup`` leaves it in the first row.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    t0 = time.perf_counter()
+
+    def f(x):
+        return jax.lax.scan(lambda c, y: (c * y + jnp.sin(c), c), x, jnp.arange(3.0))[0].sum()
+
+    jax.jit(jax.value_and_grad(f))(jnp.ones(2))[1].block_until_ready()
+    return time.perf_counter() - t0
+
+
 def bisection_row() -> dict:
     t0 = time.perf_counter()
     r, steps = closing_minor_radius()
@@ -166,7 +183,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write the rows as JSON to this file")
     ap.add_argument("--only", nargs="*", help="design name prefixes to run (e.g. fig9 fig12-r0.2)")
     ap.add_argument("--max-iterations", type=int, default=None, help="cap every stage (quick runs)")
+    ap.add_argument("--no-warmup", action="store_true", help="leave JAX's per-process start-up in the first design")
     args = ap.parse_args(argv)
+    if not args.no_warmup:
+        print(f"JAX start-up (not in the timings): {warm_up_jax():.2f} s", file=sys.stderr)
     designs = all_designs(args.max_iterations)
     wanted = set()
     if args.only:
