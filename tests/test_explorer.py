@@ -120,6 +120,21 @@ def test_pipeline_reports_degenerate_planes_like_construct():
                                                                  plane_normals=d.plane_normals), d.plane_normals)
 
 
+def test_sizes_within_a_bucket_share_one_compiled_kernel():
+    from ctubes.explorer.pipeline import _kernel, bucket_M, bucket_N
+
+    kernel = _kernel()
+    build(trefoil(M=150))
+    before = kernel._cache_size()
+    for M, K, sides in [(151, 18, 3), (200, 12, 4), (256, 30, 2)]:
+        assert (bucket_M(M), bucket_N(sides)) == (256, 4)
+        d = example_design("trefoil", K=K, M=M, sides=sides, radius=0.3)
+        tube = build(d).tube
+        ref = ctubes.build_tube(d.directrix(), d.profile(), closed_generatrix=d.closed_generatrix)
+        assert np.allclose(tube.vertices, ref.vertices, atol=1e-12)
+    assert kernel._cache_size() == before
+
+
 def test_pipeline_custom_normals_reproduce_bisectors():
     d = trefoil()
     tube = build(d).tube
