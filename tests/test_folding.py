@@ -123,3 +123,24 @@ def test_validation():
         zigzag_directrix(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 0, 0.0]]), 0.1)
     with pytest.raises(InvalidInputError, match="equal lobes"):
         split_lobes(tube.vertices, 4)
+
+
+@pytest.mark.slow
+def test_fig19_design_lobes_fold_rigidly_without_self_intersection(tmp_path):
+    """The optimized Fig. 19 design (closure, 3-fold symmetry): its three congruent lobes fold apart cleanly."""
+    from ctubes.design import load_design
+    from ctubes.io.mesh import read_obj_groups
+    from ctubes.run import run_design
+
+    run_design(load_design("fig19-accordion"), tmp_path, quiet=True, fabrication=False)
+    points, _ = read_obj_groups(tmp_path / "tube.obj")
+    V = points[:13 * 4].reshape(13, 4, 3)
+    lobes = split_lobes(V, 3)
+    dist = [np.linalg.norm(L.reshape(-1, 3)[:, None] - L.reshape(-1, 3)[None], axis=-1) for L in lobes]
+    assert max(np.abs(dist[0] - d).max() for d in dist[1:]) < 1e-3  # congruent lobes
+    motions = fold_lobes(V, 3, np.linspace(1, 0, 21), closed_generatrix=True)
+    summary = folding_summary(motions)
+    print(f"\nFig. 19 lobes: {summary}; {motions[0].message}")
+    assert summary["max_rigidity_error"] < 1e-8 and summary["max_face_nonplanarity"] < 1e-8
+    assert summary["self_intersecting_frames"] == 0
+    assert all(len(m.frames) >= 19 for m in motions)  # folds to 10 % of the diagonal or further
