@@ -285,3 +285,20 @@ def test_run_network_design_applies_overrides_and_returns_an_outcome(tmp_path):
     assert (tmp_path / "small" / "result.json").is_file() and not (tmp_path / "small" / "strips.svg").exists()
     with pytest.raises(DesignError, match="network.K"):
         run_network_design(SMALL, tmp_path / "bad", overrides=["network.K=1"])
+
+
+def test_connector_meshes_end_in_the_tubes_cross_sections(fig21):
+    from ctubes.network.run import connector_meshes
+
+    rng = np.random.default_rng(5)
+    state = _random_state(fig21, rng, 0.05)
+    polys = world_polygons(fig21, state)
+    tubes = network_tubes(fig21, state)
+    A, N = fig21.connector.num_arms, fig21.connector.N
+    for c, (pts, tris) in enumerate(connector_meshes(fig21, state)):
+        assert tris.min() >= 0 and tris.max() < len(pts)
+        ends = pts[A * N:].reshape(A, N, 3)
+        assert np.allclose(ends, polys[c], atol=1e-12)
+    for t, tube in enumerate(tubes):  # each tube starts on the mesh of its start connector's arm
+        c0, a0 = fig21.tubes[t, :2]
+        assert np.allclose(tube.vertices[0], polys[c0, a0], atol=1e-12)
