@@ -207,7 +207,17 @@ def test_material_use_and_counts(written, trefoil):
     area3d = 0.5 * np.linalg.norm(np.cross(q[:, 2] - q[:, 0], q[:, 3] - q[:, 1]), axis=1).sum() * res.scale**2
     sheet_area = opts.sheet_width * opts.sheet_height
     assert sum(res.material_use) * sheet_area >= area3d * (1 - 1e-6)
-    assert set(res.files) == {"svg", "dxf", "pdf", "obj", "png", "supports"}
+    per_sheet = {f"{kind}_sheet{k}" for kind in ("svg", "dxf") for k in range(1, res.sheets + 1)}
+    assert set(res.files) == {"svg", "dxf", "pdf", "obj", "png", "supports"} | (per_sheet if res.sheets > 1 else set())
+    for k in range(1, res.sheets + 1 if res.sheets > 1 else 1):
+        # One file per sheet, the sheet's parts and square only, no sheet border to cut by mistake.
+        root = ET.parse(out / f"strips_sheet{k}.svg").getroot()
+        assert {g.get("id") for g in root.findall("svg:g", NS)} == {"cut", "score", "engrave"}
+        cut = [g for g in root.findall("svg:g", NS) if g.get("id") == "cut"][0]
+        assert len(cut.findall("svg:path", NS)) == len(res.sheet_parts[k - 1]) + 1
+        doc = ezdxf.readfile(out / f"strips_sheet{k}.dxf")
+        assert len(doc.modelspace().query("LWPOLYLINE[layer=='CUT']")) == len(res.sheet_parts[k - 1]) + 1
+        assert not doc.modelspace().query("*[layer=='SHEET']")
     assert not list(out.glob(".*.tmp"))
 
 
@@ -235,7 +245,8 @@ def test_existing_output_replaced_atomically(trefoil, tmp_path):
     target.write_text("old")
     fabricate(trefoil, FabricationOptions(**{**OPTIONS, "formats": ("svg",)}), tmp_path)
     assert target.read_text().startswith("<?xml")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["strips.svg"]
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("strips_sheet")) == ["strips.svg"]
+    assert not list(tmp_path.glob(".*"))
 
 
 def test_inches_and_options_validation(trefoil, tmp_path):

@@ -31,7 +31,7 @@ def nearest_aci(color: str) -> int:
     return min(_ACI.items(), key=lambda kv: sum((a - c) ** 2 for a, c in zip(kv[0], (r, g, b), strict=True)))[1]
 
 
-def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: float = 20.0):
+def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: float = 20.0, borders: bool = True):
     """An ezdxf document of ``sheets`` laid side by side along x, ``gap`` apart.
 
     Layers ``CUT``, ``SCORE`` (linetype DASHED), ``ENGRAVE`` and ``SHEET`` (sheet borders,
@@ -58,7 +58,8 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
             msp.add_lwpolyline(pts, close=closed, dxfattribs={"layer": layer})
 
     for s in sheets:
-        poly([(0, 0), (s.width, 0), (s.width, s.height), (0, s.height)], "SHEET", True)
+        if borders:
+            poly([(0, 0), (s.width, 0), (s.width, s.height), (0, s.height)], "SHEET", True)
         for P in s.outlines:
             poly(P, "CUT", True)
         for P in s.cut_lines:
@@ -77,9 +78,9 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
     return doc
 
 
-def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010") -> None:
+def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010", borders: bool = True) -> None:
     """Write :func:`dxf_document` atomically."""
-    doc = dxf_document(sheets, units, colors, version)
+    doc = dxf_document(sheets, units, colors, version, borders=borders)
     stream = io.StringIO()
     doc.write(stream)
     atomic_write_bytes(path, stream.getvalue().encode(doc.output_encoding, errors="replace"))

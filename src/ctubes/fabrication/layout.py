@@ -461,7 +461,8 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
 
     Writes ``strips.svg``, ``strips.dxf``, ``strips.pdf``, ``strips_flat.obj``,
     ``supports.obj`` and ``strips.png`` (as selected by ``options.formats``),
-    each atomically.
+    each atomically; with several sheets also ``strips_sheet<k>.svg`` / ``.dxf``
+    (``options.per_sheet_files``).
 
     Parameters
     ----------
@@ -505,6 +506,19 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
 
         res.files["dxf"] = out / "strips.dxf"
         write_dxf(res.files["dxf"], sheets, options.units, colors, options.dxf_version)
+    if options.per_sheet_files and len(sheets) > 1 and fmts & {"svg", "dxf"}:
+        from .dxf import write_dxf
+        from .svg import write_svg
+
+        for k, sheet in enumerate(sheets, start=1):
+            if "svg" in fmts:
+                res.files[f"svg_sheet{k}"] = out / f"strips_sheet{k}.svg"
+                write_svg(res.files[f"svg_sheet{k}"], [sheet], options.units, colors, options.stroke_width,
+                          options.mm_per_unit, borders=False)
+            if "dxf" in fmts:
+                res.files[f"dxf_sheet{k}"] = out / f"strips_sheet{k}.dxf"
+                write_dxf(res.files[f"dxf_sheet{k}"], [sheet], options.units, colors, options.dxf_version,
+                          borders=False)
     if "pdf" in fmts:
         from .pdf import write_pdf
 

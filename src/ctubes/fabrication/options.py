@@ -90,6 +90,8 @@ class FabricationOptions:
                         "as flat parts")
     beam_width: float = _f(3.0, "width of the support beams in supports.obj", "units")
     beam_height: float = _f(6.0, "height of the support beams in supports.obj", "units")
+    per_sheet_files: bool = _f(True, "with more than one sheet, also write strips_sheet<k>.svg and .dxf, one "
+                               "file per sheet without sheet borders, ready for the cutter")
     dxf_version: str = _f("R2010", "DXF version: R2010 (LWPOLYLINE) or the older R12 (POLYLINE)", "",
                           ("R2010", "R12"))
     cut_color: str = _f("#ff0000", "stroke colour of the cut layer (SVG; DXF uses the nearest ACI colour)")

@@ -19,13 +19,13 @@ def _fmt(v: float) -> str:
 
 
 def svg_document(sheets, units: str, colors: dict, stroke_width_mm: float, mm_per_unit: float,
-                 gap: float = 20.0) -> bytes:
+                 gap: float = 20.0, borders: bool = True) -> bytes:
     """SVG bytes of ``sheets`` (SheetDrawing) stacked top to bottom, ``gap`` apart.
 
     ``width``/``height`` carry the unit (``mm`` or ``in``) and the ``viewBox`` is in the
     same unit, so one user unit is one millimetre (or inch). Layers are top-level
     groups ``cut``, ``score``, ``engrave`` (Inkscape layers too) with their own stroke
-    colour and hairline width; sheet borders go in a separate ``sheet`` group.
+    colour and hairline width; sheet borders (``borders``) go in a separate ``sheet`` group.
     """
     ET.register_namespace("", SVG_NS)
     ET.register_namespace("inkscape", INKSCAPE_NS)
@@ -40,7 +40,7 @@ def svg_document(sheets, units: str, colors: dict, stroke_width_mm: float, mm_pe
     ET.SubElement(root, f"{{{SVG_NS}}}title").text = "ctubes fabrication layout"
     sw = _fmt(stroke_width_mm / mm_per_unit)
     groups = {}
-    for name in ("sheet",) + LAYERS:
+    for name in (("sheet",) if borders else ()) + LAYERS:
         attrs = {"id": name, f"{{{INKSCAPE_NS}}}groupmode": "layer", f"{{{INKSCAPE_NS}}}label": name,
                  "fill": "none", "stroke": colors.get(name, "#cccccc"), "stroke-width": sw}
         if name == "score":
@@ -55,8 +55,10 @@ def svg_document(sheets, units: str, colors: dict, stroke_width_mm: float, mm_pe
             d = "M " + " L ".join(f"{_fmt(x)} {_fmt(Y(y))}" for x, y in P)
             return d + (" Z" if closed else "")
 
-        ET.SubElement(groups["sheet"], f"{{{SVG_NS}}}rect", {
-            "id": f"sheet{s.index + 1}", "x": "0", "y": _fmt(top), "width": _fmt(s.width), "height": _fmt(s.height)})
+        if borders:
+            ET.SubElement(groups["sheet"], f"{{{SVG_NS}}}rect", {
+                "id": f"sheet{s.index + 1}", "x": "0", "y": _fmt(top), "width": _fmt(s.width),
+                "height": _fmt(s.height)})
         for k, P in enumerate(s.outlines):
             ET.SubElement(groups["cut"], f"{{{SVG_NS}}}path", {"d": path(P, True), "id": f"s{s.index + 1}-cut{k}"})
         for P in s.cut_lines:
@@ -79,6 +81,7 @@ def svg_document(sheets, units: str, colors: dict, stroke_width_mm: float, mm_pe
     return ET.tostring(root, xml_declaration=True, encoding="utf-8")
 
 
-def write_svg(path, sheets, units: str, colors: dict, stroke_width_mm: float, mm_per_unit: float) -> None:
+def write_svg(path, sheets, units: str, colors: dict, stroke_width_mm: float, mm_per_unit: float,
+              borders: bool = True) -> None:
     """Write :func:`svg_document` atomically."""
-    atomic_write_bytes(path, svg_document(sheets, units, colors, stroke_width_mm, mm_per_unit))
+    atomic_write_bytes(path, svg_document(sheets, units, colors, stroke_width_mm, mm_per_unit, borders=borders))
