@@ -77,8 +77,8 @@ class FabricationOptions:
     joining: str = _f("none", "how glued edges are joined: plain edges, glue tabs on one side, interlocking "
                       "zipper tabs (alternating, barbed heads through slits in the partner, Fig. 1) or stitching "
                       "holes on both sides", "", ("none", "tabs", "zipper", "holes"))
-    tab_width: float = _f(6.0, "height of a glue tab out from its edge", "units")
-    tab_angle: float = _f(45.0, "angle of the tab's slanted ends to the edge", "degrees")
+    tab_width: float = _f(6.0, "height of a glue or zipper tab out from its edge", "units")
+    tab_angle: float = _f(45.0, "angle of a glue tab's slanted ends to the edge", "degrees")
     tab_quads: int = _f(4, "quads covered by one tab", "quads")
     tab_side: str = _f("alternate", "which part of a glued edge carries the tabs: alternating along the edge, "
                        "or always the same one", "", ("alternate", "one_sided"))
