@@ -223,7 +223,10 @@ def test_resample_polyline_is_equispaced(count, P, closed):
 
 
 def test_every_gallery_design_validates():
+    from ctubes.network.design import is_network_design
     for name in gallery.names():
+        if is_network_design(name):
+            continue  # read by ctubes.network (see tests/test_gallery.py)
         d = load_design(name)
         assert d.name == name
         assert gallery.summary(name)

@@ -26,7 +26,7 @@ METRICS = ("objective", "closure_error", "defect_angle_deg", "min_gluing_edge_le
 def summary(result: dict) -> dict:
     return {
         **{k: result.get(k) for k in METRICS},
-        "stages": [{"name": s["name"], "variables": s["variables"], "iterations": s["iterations"],
+        "stages": [{"name": s["name"], "variables": s.get("variables"), "iterations": s["iterations"],
                     "terms": s["terms"]} for s in result["stages"]],
     }
 
@@ -47,10 +47,26 @@ def close(a, b, path="") -> None:
         assert a == b, f"{path}: {a!r} != golden {b!r}"
 
 
+def is_network(name: str) -> bool:
+    try:
+        from ctubes.network.design import is_network_design
+    except ImportError:
+        return False
+    return is_network_design(name)
+
+
+def quick_run(name: str, out):
+    if is_network(name):  # [network] designs (Fig. 21) have their own loader and pipeline
+        from ctubes.network.run import run_network_design
+        return run_network_design(name, out, quiet=True, max_iterations=QUICK_ITERATIONS, fabrication=False,
+                                  render_size=(160, 120))
+    design = load_design(name, max_iterations=QUICK_ITERATIONS)
+    return run_design(design, out, quiet=True, render_size=(160, 120), fabrication=False)
+
+
 @pytest.mark.parametrize("name", gallery.names())
 def test_gallery_design_runs(name, tmp_path):
-    design = load_design(name, max_iterations=QUICK_ITERATIONS)
-    outcome = run_design(design, tmp_path / name, quiet=True, render_size=(160, 120), fabrication=False)
+    outcome = quick_run(name, tmp_path / name)
     assert outcome.exit_code == 0, outcome.message
     result = outcome.result
     assert result["max_quad_nonplanarity"] < 1e-10  # exact developability, whatever the design
@@ -85,7 +101,11 @@ EXPECT = {
 @pytest.mark.slow
 @pytest.mark.parametrize("name", gallery.names())
 def test_gallery_design_full_size(name, tmp_path):
-    outcome = run_design(load_design(name), tmp_path / name, quiet=True)
+    if is_network(name):
+        from ctubes.network.run import run_network_design
+        outcome = run_network_design(name, tmp_path / name, quiet=True)
+    else:
+        outcome = run_design(load_design(name), tmp_path / name, quiet=True)
     assert outcome.exit_code == 0, outcome.message
     result = outcome.result
     assert result["max_quad_nonplanarity"] < 1e-10

@@ -111,9 +111,36 @@ def _describe(design, max_iterations=None) -> dict:
     return info
 
 
+def _network(source):
+    """The network-design module when ``source`` is a network design (a ``[network]`` table), else None."""
+    try:
+        from .network import design as network_design
+    except ImportError:
+        return None
+    return network_design if network_design.is_network_design(source) else None
+
+
+def _check_network(module, source, args) -> int:
+    spec = module.load_network_design(source, overrides=args.overrides)
+    info = {"valid": True, "design": spec.name, "kind": "network", "tubes": int(len(spec.tubes)),
+            "connectors": int(len(spec.positions)), "K": spec.K, "M": spec.M,
+            "stages": [st.to_dict() for st in spec.stages]}
+    if args.json:
+        _print_json(info)
+    elif not args.quiet:
+        print(f"{source}: valid network design {spec.name!r}: {info['tubes']} tubes between {info['connectors']} "
+              f"connectors, K={spec.K}, M={spec.M} per tube")
+        for n, st in enumerate(spec.stages):
+            print(f"  stage {n + 1} {st.name}: free {', '.join(st.variables)}; at most {st.max_iterations} iterations")
+    return EXIT_OK
+
+
 def _check(args) -> int:
     from .design import gallery, load_design
-    design = load_design(args.design or gallery.DEFAULT, overrides=args.overrides, max_iterations=args.max_iterations)
+    source = args.design or gallery.DEFAULT
+    if (module := _network(source)) is not None:
+        return _check_network(module, source, args)
+    design = load_design(source, overrides=args.overrides, max_iterations=args.max_iterations)
     info = _describe(design)
     if args.json:
         _print_json({"valid": True, **info})
@@ -143,7 +170,15 @@ def _check(args) -> int:
 def _run(args) -> int:
     from .design import gallery, load_design
     from .run import run_design
-    design = load_design(args.design or gallery.DEFAULT, overrides=args.overrides, max_iterations=args.max_iterations)
+    source = args.design or gallery.DEFAULT
+    if _network(source) is not None:
+        from .network.run import run_network_design
+        if args.resume and not args.quiet:
+            print("ctubes: --resume is not supported for network designs; running from the start", file=sys.stderr)
+        outcome = run_network_design(source, args.out, overrides=args.overrides, quiet=args.quiet,
+                                     max_iterations=args.max_iterations)
+        return _report(outcome, args)
+    design = load_design(source, overrides=args.overrides, max_iterations=args.max_iterations)
     if not args.quiet:
         print(f"ctubes {__version__}: running {design.name!r} from {design.source}", file=sys.stderr)
     outcome = run_design(design, args.out, resume=args.resume, quiet=args.quiet)
