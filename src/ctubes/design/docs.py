@@ -63,6 +63,35 @@ def _terms_section() -> list[str]:
     return lines
 
 
+COMMANDS = """
+## Commands and outputs
+
+| command | what it does |
+|---|---|
+| `ctubes run [DESIGN \\| NAME] [--out DIR]` | validate, optimize every stage, write the outputs (default: \
+`trefoil-lamp` into `./ctubes-out/<name>/`) |
+| `ctubes run ... --resume` | continue an interrupted run from `progress.json` and the stage checkpoint |
+| `ctubes run ... --max-iterations N` | cap every stage (quick looks) |
+| `ctubes check [DESIGN]` | validate and print what `run` would do (initial defect angle, closure, stages) |
+| `ctubes export RUN_DIR [--set fabrication.KEY=VALUE ...]` | rebuild the tube from `design.lock.toml` and \
+write the files again, no optimization |
+| `ctubes examples [NAME] [--write FILE]` | list the built-in designs, print one, or copy it out |
+
+`run`, `check` and `export` take `--set KEY.PATH=VALUE` (TOML value); all take `--quiet` and `--json` (a summary on
+stdout). Exit codes: 0 ok, 2 bad input (invalid design, unreadable file, degenerate construction), 3 optimization
+failed (the last good state is kept in `design.lock.toml`), 130 interrupted (resumable).
+
+The run folder holds `tube.obj` (one group per strip, and the directrix), `render.png` and `render_initial.png`
+(one colour per strip), `history.png` (objective terms per iteration, log scale), `strips_flat.obj`, `strips.svg`,
+`strips.dxf`, `strips.pdf`, `strips.png`, `supports.obj` (as `fabrication.formats` selects), `result.json`
+(stages with variables, terms, iterations, evaluations, times and status; objective, closure error, defect angle,
+quad non-planarity, gluing-edge length, self-intersections, strips, segments, sheets, files),
+`design.lock.toml` (the design with its final variables in `[state]`: `ctubes run` on it starts from them) and a
+self-contained `report.html`. Every file is written atomically; two runs of a design give the same files (only
+the times in `result.json` and `report.html` differ).
+"""
+
+
 def render() -> str:
     """The Markdown text of ``docs/design-files.md``."""
     lines = [
@@ -99,6 +128,8 @@ def render() -> str:
         "```",
         "",
     ]
+    lines.extend(COMMANDS.strip("\n").splitlines())
+    lines.append("")
     for top in SCHEMA.children:
         lines.append(f"## `[{'[' + top.name + ']' if top.kind == 'tables' else top.name}]`")
         lines.append("")
