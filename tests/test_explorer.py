@@ -500,19 +500,23 @@ def test_irregular_profiles_survive_the_explorer_and_the_design_file(tmp_path):
     assert design.replace(sides=5, profile_points=None).profile().shape == (5, 2)
 
 
-def test_stop_interrupts_a_running_optimization(explorer):
+def test_stop_interrupts_a_running_optimization(explorer, monkeypatch):
     explorer.max_iterations.value = 5000
     explorer.update_every.value = 1
     revision = explorer.state.revision
+
+    class PressStopOnFirstIteration(list):
+        def append(self, value):
+            super().append(value)
+            explorer._stop_opt.set()  # what the Stop button does, deterministically mid-run
+
+    monkeypatch.setattr(explorer, "objective_history", PressStopOnFirstIteration())
     assert explorer.start_optimize()
     deadline = time.time() + 120
-    while not explorer.objective_history and time.time() < deadline:
-        time.sleep(0.05)
-    explorer._stop_opt.set()  # what the Stop button does
     while explorer._opt_thread is not None and time.time() < deadline:
         time.sleep(0.05)
     assert explorer.optimize_status == "interrupted", explorer.optimize_html.content
-    assert len(explorer.objective_history) < 5000 and explorer.state.revision > revision
+    assert len(explorer.objective_history) <= 2 and explorer.state.revision > revision
     explorer.state.undo()
 
 

@@ -605,7 +605,7 @@ class ExplorerServer:
             self._set_optimize_status("failed", str(exc))
             return False
         self._stop_opt.clear()
-        self.objective_history = []
+        self.objective_history.clear()
         self.optimize_button.disabled = True
         self.stop_button.disabled = False
         self._set_optimize_status("running", f"stage {stage.name}: compiling ...")
