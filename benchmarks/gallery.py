@@ -21,12 +21,24 @@ import time
 from pathlib import Path
 
 
+def _is_network(name: str) -> bool:
+    try:
+        from ctubes.network.design import is_network_design
+    except ImportError:
+        return False
+    return is_network_design(name)
+
+
 def run_in_process(name: str, out_root: Path) -> dict:
     from ctubes.design import load_design
     from ctubes.run import run_design
 
-    design = load_design(name)
     t0 = time.perf_counter()
+    if _is_network(name):  # Fig. 21: its own loader and pipeline
+        from ctubes.network.run import run_network_design
+        outcome = run_network_design(name, out_root / name, quiet=True)
+        return row(name, None, outcome.result, time.perf_counter() - t0, outcome.status)
+    design = load_design(name)
     outcome = run_design(design, out_root / name, quiet=True)
     wall = time.perf_counter() - t0
     return row(name, design, outcome.result, wall, outcome.status)
@@ -42,21 +54,22 @@ def run_cold(name: str, out_root: Path) -> dict:
                               env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
     result = json.loads((out_root / name / "result.json").read_text()) if proc.returncode in (0, 3) else {}
-    return row(name, load_design(name), result, wall, "ok" if proc.returncode == 0 else f"exit {proc.returncode}")
+    design = None if _is_network(name) else load_design(name)
+    return row(name, design, result, wall, "ok" if proc.returncode == 0 else f"exit {proc.returncode}")
 
 
 def row(name, design, result, wall, status) -> dict:
     stages = result.get("stages", [])
     return {
         "design": name,
-        "figure": design.doc["design"]["figure"],
+        "figure": result.get("figure") if design is None else design.doc["design"]["figure"],
         "status": status,
         "iterations": sum(s["iterations"] for s in stages),
         "evaluations": sum(s["evaluations"] for s in stages),
-        "K": design.doc["directrix"]["K"],
+        "K": result.get("K") if design is None else design.doc["directrix"]["K"],
         "M": result.get("M"),
         "N": result.get("N"),
-        "variables": sorted({v for s in stages for v in s["variables"]}),
+        "variables": sorted({v for s in stages for v in s.get("variables", [])}),
         "terms": sorted({t for s in stages for t in s["terms"]}),
         "time_s": sum(s["time_s"] for s in stages),
         "compile_s": sum(s["compile_s"] for s in stages),
