@@ -94,6 +94,7 @@ EXPECT = {
     "fig12-ctube": {"closure_error": 1e-4},
     "fig15-rocking-chair": {"closure_error": 1e-6, "self_intersections": 0},
     "fig16-bridge-repulsion": {"self_intersections": 0},
+    "fig17-minimal-surface": {"closure_error": 1e-4, "self_intersections": 0},
     "fig19-accordion": {"closure_error": 1e-4},
 }
 
