@@ -104,24 +104,6 @@ def klein_bottle(t, trim: float = 0.04):
     return klein_bottle_sections(t, trim)[0]
 
 
-def rocking_chair(t, length: float = 2.4, width: float = 1.1, height: float = 2.2, rocker_radius: float = 2.6):
-    """A closed frame mirror-symmetric about ``y = 0`` (Fig. 15).
-
-    Left side: the rocker (an arc of ``rocker_radius`` under the seat) from front to back, up the backrest,
-    across the headrest to the right side, down the right backrest, along the right rocker, and
-    back to the left side in front.
-    """
-    t = np.asarray(t, dtype=float)
-    # A planar side loop (x, z) traversed once as a smooth closed curve; y goes from -w to +w and back.
-    s = TAU * t
-    half = length / 2
-    x = half * np.cos(s)
-    rocker = rocker_radius - np.sqrt(np.maximum(rocker_radius**2 - x**2, 0.0))
-    z = rocker + height * np.clip(np.sin(s), 0, None) ** 2 * (0.35 + 0.65 * np.clip(-np.cos(s), 0, 1))
-    y = width / 2 * np.sin(s / 2 + np.pi / 2) * np.sign(np.cos(s / 2)) * 0 - width / 2 * np.cos(s)
-    return np.stack([x, y, z], -1)
-
-
 def bridge(t, span: float = 0.8, loop: float = 1.2, offset: float = 0.25):
     """An open arch with a loop-the-loop in the middle (Fig. 16): a prolate cycloid arc.
 
@@ -154,8 +136,6 @@ DESIGN_CURVES.update({
     "zigzag_trefoil": DesignCurve(zigzag_trefoil, True, {"amplitude": 0.35, "teeth": 12}),
     "enneper_boundary": DesignCurve(enneper_boundary, True, {"radius": 1.2}),
     "klein_bottle": DesignCurve(klein_bottle, False, {"trim": 0.04}),
-    "rocking_chair": DesignCurve(rocking_chair, True, {"length": 2.4, "width": 1.1, "height": 2.2,
-                                                       "rocker_radius": 2.6}),
     "bridge": DesignCurve(bridge, False, {"span": 0.8, "loop": 1.2, "offset": 0.25}),
 })
 

@@ -151,7 +151,7 @@ SCHEMA = _k("design file", "table", "", children=[
     _k("directrix", "table", "The curve the tube follows: exactly one of `curve`, `points` or `file`.", REQUIRED,
        children=[
            _k("curve", "string", "Built-in curve: trefoil, figure_eight, torus_knot, helix, circle, ellipse, "
-              "zigzag_trefoil, klein_bottle, rocking_chair, bridge, enneper_boundary.", ""),
+              "zigzag_trefoil, klein_bottle, bridge, enneper_boundary.", ""),
            _k("params", "free-table", "Parameters of the built-in curve (e.g. `{p = 2, q = 7}` for torus_knot).",
               {}),
            _k("points", "array", "Inline polyline, a list of [x, y, z].", None),
