@@ -240,3 +240,42 @@ def test_run_stages_chains_results():
 def test_m_tube_closing_radius_by_bisection():
     r, steps = closing_minor_radius(tol=1e-4)
     assert r == pytest.approx(0.2054, abs=1e-3) and steps > 3
+
+
+def _abnormal_minimize(monkeypatch):
+    """Make scipy's L-BFGS-B end with an abnormal line search after its real iterations."""
+    import ctubes.optimize.solver as solver
+
+    real = solver.minimize
+
+    def fake(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res.status, res.message, res.success = 2, "ABNORMAL_TERMINATION_IN_LNSRCH", False
+        return res
+
+    monkeypatch.setattr(solver, "minimize", fake)
+
+
+def test_abnormal_line_search_with_a_large_gradient_is_stalled(monkeypatch):
+    _abnormal_minimize(monkeypatch)
+    r = optimize(trefoil(), _quick_stage(4), progress=False)
+    assert r.status == "stalled" and "stalled" in r.message and "max|g|" in r.message
+    assert np.isfinite(r.objective) and r.objective < r.initial_objective
+
+
+def test_abnormal_line_search_at_a_small_relative_gradient_is_converged(monkeypatch):
+    _abnormal_minimize(monkeypatch)
+    stage = Stage("quick", ["control_points"], terms=[Term("target_fit"), Term("closure", 100.0)],
+                  symmetry=Symmetry("rotation", 3), max_iterations=4, gtol=1e3)
+    r = optimize(trefoil(), stage, progress=False)
+    assert r.status == "converged" and "projected gradient" in r.message
+
+
+def test_abnormal_status_rule_is_relative_to_the_objective():
+    from ctubes.optimize.solver import abnormal_status
+
+    g = np.array([0.0, -3e-3, 1e-3])
+    assert abnormal_status(100.0, g, 1e-4)[0] == "converged"  # 3e-3 <= 1e-4 * 100
+    assert abnormal_status(10.0, g, 1e-4)[0] == "stalled"
+    assert abnormal_status(0.01, np.array([5e-5]), 1e-4)[0] == "converged"  # floor of 1 on |J|
+    assert abnormal_status(1.0, np.array([np.inf]), 1e-4)[0] == "failed"

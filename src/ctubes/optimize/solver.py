@@ -31,7 +31,9 @@ class OptimizeResult:
     params : TubeParams
         Final (best) parameters.
     status : str
-        ``"converged"``, ``"max_iterations"``, ``"interrupted"`` (Ctrl-C or the callback) or ``"failed"``.
+        ``"converged"``, ``"max_iterations"``, ``"stalled"`` (the line search could not lower the objective
+        any further at a usable point, see :func:`abnormal_status`), ``"interrupted"`` (Ctrl-C or the
+        callback) or ``"failed"``.
     message : str
     iterations, evaluations : int
     compile_s : float
@@ -89,6 +91,58 @@ class OptimizeResult:
         data = dict(data)
         data["params"] = TubeParams.from_dict(data["params"])
         return cls(**data)
+
+
+def abnormal_status(objective: float, gradient, gtol: float) -> tuple[str, str]:
+    """Status of a run whose L-BFGS-B line search ended abnormally (``ABNORMAL_TERMINATION_IN_LNSRCH``).
+
+    The line search stops abnormally when no step along the search direction
+    lowers the objective by the sufficient-decrease amount, typically because
+    the objective is already as low as round-off lets it go. The best point
+    found is then kept, and it counts as
+
+    * ``"converged"`` when its projected gradient is small relative to the
+      objective: ``max|g_i| <= gtol * max(1, |objective|)`` (scipy's own test is
+      ``max|g_i| <= gtol``, absolute; the relative form accepts the same point at
+      a large objective, where round-off in the objective limits the gradient);
+      there are no bounds, so the projected gradient is the gradient itself;
+    * ``"stalled"`` otherwise: a usable state (finite, no worse than the start)
+      that is not a verified minimum;
+    * ``"failed"`` when the objective or the gradient is not finite.
+
+    Parameters
+    ----------
+    objective : float
+        Objective at the best point.
+    gradient : (n,) float array
+        Gradient of the objective over the free variables at that point.
+    gtol : float
+        The stage's ``gtol``.
+
+    Returns
+    -------
+    (status, message) : tuple of str
+
+    Examples
+    --------
+    >>> abnormal_status(1e4, np.array([0.05, -0.02]), 1e-5)[0]
+    'converged'
+    >>> abnormal_status(1e-2, np.array([0.05, -0.02]), 1e-5)[0]
+    'stalled'
+    >>> abnormal_status(float("nan"), np.zeros(2), 1e-5)[0]
+    'failed'
+    """
+    g = np.asarray(gradient, dtype=float)
+    gmax = float(np.max(np.abs(g))) if g.size else 0.0
+    if not (np.isfinite(objective) and np.isfinite(gmax)):
+        return "failed", "the line search ended abnormally at a non-finite objective or gradient"
+    limit = gtol * max(1.0, abs(float(objective)))
+    if gmax <= limit:
+        return "converged", (f"converged: the line search could not improve further and the projected gradient "
+                             f"max|g| = {gmax:.3g} <= gtol * max(1, |J|) = {limit:.3g}")
+    return "stalled", (f"stalled: the line search could not lower the objective further (ABNORMAL_TERMINATION_IN_"
+                       f"LNSRCH); max|g| = {gmax:.3g} > gtol * max(1, |J|) = {limit:.3g}, so the best state is kept "
+                       f"as a usable but unverified minimum")
 
 
 class _Progress:
@@ -203,7 +257,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
     bar = _Progress(progress, stage.name, problem.term_names, problem.weights)
 
     state = {"evals": 0, "eval_time": 0.0, "nonfinite": 0, "best_f": np.inf, "best_x": x0.copy(),
-             "best_values": None, "last_g": np.zeros_like(x0), "cache": {}, "k": done_iterations,
+             "best_values": None, "best_g": None, "last_g": np.zeros_like(x0), "cache": {}, "k": done_iterations,
              "last_ckpt": time.perf_counter(), "stopped": None}
 
     def fun(x):
@@ -220,7 +274,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         key = x.tobytes()
         state["cache"] = {key: (f, g, values)} | dict(list(state["cache"].items())[:3])
         if f < state["best_f"]:
-            state["best_f"], state["best_x"], state["best_values"] = f, x.copy(), values
+            state["best_f"], state["best_x"], state["best_values"], state["best_g"] = f, x.copy(), values, g
         return f, g
 
     def on_iteration(intermediate_result):
@@ -248,8 +302,8 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
 
     max_iter = max(stage.max_iterations - done_iterations, 0)
     status, message = "failed", ""
-    f0, _, v0 = problem.value_and_grad(x0)
-    state["best_f"], state["best_x"], state["best_values"] = f0, x0.copy(), v0
+    f0, g0, v0 = problem.value_and_grad(x0)
+    state["best_f"], state["best_x"], state["best_values"], state["best_g"] = f0, x0.copy(), v0, g0
     if not np.isfinite(f0):
         status, message = "failed", "the objective is not finite at the initial parameters"
     elif max_iter == 0:
@@ -268,8 +322,10 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
                 status = "converged"
             elif res.status == 1:
                 status = "max_iterations"
+            elif "ABNORMAL" in message.upper():
+                # the line search found no lower point: judge the best state by its gradient
+                status, message = abnormal_status(float(state["best_f"]), state["best_g"], stage.gtol)
             else:
-                # an abnormal line search at the precision limit is still a usable minimum
                 status = "failed"
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted (Ctrl-C); keeping the best state"
