@@ -1,4 +1,4 @@
-"""The ``ctubes`` command: run, check, export designs and browse the built-in gallery.
+"""The ``ctubes`` command: run, check, export designs, browse the built-in gallery, explore in the browser.
 
 Exit codes: 0 ok, 2 bad input (invalid design, unreadable file, degenerate
 construction), 3 optimization failed or diverged, 130 interrupted (checkpoint kept).
@@ -49,6 +49,11 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("result", help="a run folder, its result.json or a design.lock.toml")
     export.add_argument("--out", "-o", default=None, help="where to write (default: the run folder)")
     common(export)
+
+    from .explorer.__main__ import add_arguments as explorer_arguments
+
+    explore = sub.add_parser("explore", help="open the interactive design explorer in the browser (local server)")
+    explorer_arguments(explore)
 
     ex = sub.add_parser("examples", help="list the built-in designs, or write one out to start from")
     ex.add_argument("name", nargs="?", default=None)
@@ -205,6 +210,11 @@ def _export(args) -> int:
     return _report(outcome, args)
 
 
+def _explore(args) -> int:
+    from .explorer.__main__ import run
+    return run(args)
+
+
 def _examples(args) -> int:
     from .design import gallery
     from .design.schema import DesignError, did_you_mean
@@ -240,7 +250,7 @@ def main(argv=None) -> int:
         parser.print_help()
         return EXIT_OK
     from .errors import CTubeError
-    handlers = {"run": _run, "check": _check, "export": _export, "examples": _examples}
+    handlers = {"run": _run, "check": _check, "export": _export, "examples": _examples, "explore": _explore}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

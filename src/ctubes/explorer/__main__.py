@@ -10,8 +10,8 @@ import argparse
 import sys
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ctubes.explorer", description="The ctubes design explorer.")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The explorer's command-line arguments (shared with ``ctubes explore``)."""
     parser.add_argument("design", nargs="?", default=None,
                         help="design file, gallery example or built-in curve name (default: trefoil)")
     parser.add_argument("--host", default="127.0.0.1")
@@ -19,7 +19,10 @@ def main(argv=None) -> int:
     parser.add_argument("--open", action="store_true", help="open the page in the default browser")
     parser.add_argument("--out", default=".", help="folder for Save and Export (default: current folder)")
     parser.add_argument("--snapshot", metavar="FILE.html", help="write a standalone HTML snapshot and exit")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve the explorer (blocking) or write a snapshot; returns the exit code."""
     from ..errors import CTubeError
 
     try:
@@ -39,6 +42,12 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m ctubes.explorer", description="The ctubes design explorer.")
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":
