@@ -23,12 +23,20 @@ QUICK_ITERATIONS = 4
 METRICS = ("objective", "closure_error", "defect_angle_deg", "min_gluing_edge_length", "strips", "M", "N")
 
 
+# result.json entries of the rest-of-paper features, kept in the golden file when a design has them
+FEATURES = ("folding", "network", "smooth", "cone_net", "second_directrix")
+
+
 def summary(result: dict) -> dict:
-    return {
+    got = {
         **{k: result.get(k) for k in METRICS},
         "stages": [{"name": s["name"], "variables": s.get("variables"), "iterations": s["iterations"],
                     "terms": s["terms"]} for s in result["stages"]],
     }
+    for key in FEATURES:
+        if key in result:
+            got[key] = {k: v for k, v in result[key].items() if k not in ("messages", "nfev")}
+    return got
 
 
 def close(a, b, path="") -> None:
@@ -79,6 +87,8 @@ def test_gallery_design_runs(name, tmp_path):
         if not UPDATE:
             pytest.fail(f"golden file {path} was missing and has been written; check it in")
     close(got, json.loads(path.read_text()))
+    for kind, rel in result.get("files", {}).items():
+        assert (tmp_path / name / rel).exists(), (kind, rel)
 
 
 # What the full-size runs reach (measured when the designs were made; the paper's outcome where it gives one).

@@ -10,6 +10,7 @@ Run folder::
     tube.obj  render.png  render_initial.png  history.png  result.json  design.lock.toml
     report.html  strips_flat.obj  strips.svg  strips.dxf  strips.pdf  strips.png  supports.obj
     progress.json  checkpoint/stage-<n>.json
+    and, as the design asks: folding.gif  folding/frame_<k>.png  smooth.obj  supports_second.obj
 """
 
 from __future__ import annotations
@@ -243,8 +244,15 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     out_dir.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
     notes: list[str] = []
-    tube = params.tube()
-    write_obj(out_dir / "tube.obj", tube, directrix=True)
+    from .design import features
+
+    tube = features.main_tube(design, params)
+    network = features.is_network(design)
+    if network:
+        from .networkgen import write_network_obj
+        write_network_obj(out_dir / "tube.obj", tube, directrix=True)
+    else:
+        write_obj(out_dir / "tube.obj", tube, directrix=True)
     files["tube"] = "tube.obj"
     atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
     files["lock"] = "design.lock.toml"
@@ -259,13 +267,14 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
             render_tube(tube, out_dir / "render.png", size=render_size)
             files["render"] = "render.png"
             if initial_params is not None and records:
-                render_tube(initial_params.tube(), out_dir / "render_initial.png", size=render_size)
+                render_tube(features.main_tube(design, initial_params), out_dir / "render_initial.png",
+                            size=render_size)
                 files["render_initial"] = "render_initial.png"
         except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
             notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
 
     fab_summary = {"segments": None, "sheets": None}
-    if fabrication and design.doc["fabrication"]["enabled"]:
+    if fabrication and design.doc["fabrication"]["enabled"] and not network:
         fab_summary = _fabricate(design, tube, out_dir, files, notes, log)
 
     from .report import write_history_plot, write_report
@@ -276,7 +285,8 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
         except Exception as exc:  # noqa: BLE001
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 
-    metrics = tube_metrics(tube)
+    metrics = features.network_metrics(tube) if network else tube_metrics(tube)
+    extra = features.write_features(design, params, tube, out_dir, files, notes, log)
     objective = records[-1]["objective"] if records else None
     result = {
         "design": design.name,
@@ -291,6 +301,7 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
         "segments": fab_summary.get("segments"),
         "sheets": fab_summary.get("sheets"),
         "fabrication": fab_summary,
+        **extra,
         "params": params.to_dict(),
         "notes": notes,
         "files": files,

@@ -88,7 +88,21 @@ def profile(design) -> tuple[np.ndarray, bool]:
     g = design.doc["generatrix"]
     if g["kind"] == "regular":
         return regular_polygon(g["sides"], g["circumradius"], np.radians(g["phase"])), g["closed"]
+    if g["kind"] == "line_network":
+        # optimization sees the graph's vertices as an open polyline: per-vertex terms are unaffected
+        return network_generatrix(design)[0], False
     return np.asarray(g["points"], dtype=float), g["closed"]
+
+
+def network_generatrix(design) -> tuple[np.ndarray, np.ndarray]:
+    """Graph vertices ``(N, 2)`` and edges ``(E, 2)`` of a ``kind = "line_network"`` generatrix."""
+    from ..networkgen import hollow_beam_profile
+
+    g = design.doc["generatrix"]
+    if g["preset"] == "hollow_beam":
+        phase = None if g["phase"] == 0.0 else float(np.radians(g["phase"]))
+        return hollow_beam_profile(g["sides"], g["outer"], g["inner"], g["supports"], phase)
+    return np.asarray(g["points"], dtype=float), np.asarray(g["edges"], dtype=int)
 
 
 def target_directrix(design) -> np.ndarray:

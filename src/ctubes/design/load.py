@@ -147,6 +147,8 @@ def load_design(source, overrides=None, max_iterations: int | None = None) -> De
     _check_stages(doc, problems)
     _check_fabrication(doc, problems)
     _check_state(doc, problems)
+    from .features import check as _check_features
+    _check_features(doc, problems)
     if problems:
         raise DesignError(label, problems)
     name = doc["design"]["name"] or stem
@@ -209,6 +211,12 @@ def _rectangular(value) -> bool:
 
 def _check_generatrix(doc, problems) -> None:
     g = doc["generatrix"]
+    if g["kind"] == "line_network":
+        _check_network(g, problems)
+        return
+    if g["edges"] is not None or g["preset"]:
+        problems.append(("generatrix.edges" if g["edges"] is not None else "generatrix.preset",
+                         "only valid with kind = 'line_network'"))
     if g["kind"] == "regular":
         if g["points"] is not None:
             problems.append(("generatrix.points", "only valid with kind = 'polygon' or 'offsets'"))
@@ -228,6 +236,28 @@ def _check_generatrix(doc, problems) -> None:
     if arr is None or arr.ndim != 2 or arr.shape[1] != width or len(arr) < least:
         problems.append(("generatrix.points", f"expected at least {least} points of {width} coordinates for "
                          f"kind = {g['kind']!r}, got shape {None if arr is None else arr.shape}"))
+
+
+def _check_network(g, problems) -> None:
+    if g["preset"] == "hollow_beam":
+        if g["points"] is not None or g["edges"] is not None:
+            problems.append(("generatrix.preset", "give either preset = 'hollow_beam' or points and edges"))
+        if g["sides"] < 3:
+            problems.append(("generatrix.sides", f"expected at least 3 for a hollow beam, got {g['sides']}"))
+        if not g["outer"] > g["inner"]:
+            problems.append(("generatrix.inner", f"expected inner < outer = {g['outer']:g}, got {g['inner']:g}"))
+        return
+    pts, edges = g["points"], g["edges"]
+    arr = np.asarray(pts, dtype=float) if pts is not None and _rectangular(pts) else None
+    if arr is None or arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 2:
+        problems.append(("generatrix.points", "expected at least 2 points [x, y] for kind = 'line_network' "
+                         f"(or preset = 'hollow_beam'), got shape {None if arr is None else arr.shape}"))
+        return
+    e = np.asarray(edges) if edges is not None and _rectangular(edges) else None
+    if e is None or e.ndim != 2 or e.shape[1] != 2 or len(e) < 1 or not np.all(e == np.round(e)) \
+            or e.min() < 0 or e.max() >= len(arr) or (e[:, 0] == e[:, 1]).any():
+        problems.append(("generatrix.edges", f"expected pairs [i, j] of distinct indices in 0..{len(arr) - 1}, "
+                         f"got {edges!r}"[:200]))
 
 
 def _check_symmetry(doc, problems) -> None:

@@ -167,13 +167,24 @@ SCHEMA = _k("design file", "table", "", children=[
        ]),
     _k("generatrix", "table", "The cross-section placed at the start of the directrix.", {}, children=[
         _k("kind", "choice", "`regular`: regular polygon; `polygon`: 2D points; `offsets`: 3D points "
-           "(non-planar cross-section, Fig. 10).", "regular", choices=("regular", "polygon", "offsets")),
+           "(non-planar cross-section, Fig. 10); `line_network`: a graph of 2D `points` and `edges`, or the "
+           "`preset` (Fig. 20), each edge sweeping one strip.", "regular",
+           choices=("regular", "polygon", "offsets", "line_network")),
         _k("sides", "integer", "Number of sides of the regular polygon.", 3, minimum=2),
         _k("circumradius", "float", "Circumradius of the regular polygon, in design units.", 0.3, minimum=0.0,
            exclusive_minimum=True),
         _k("phase", "float", "Rotation of the regular polygon in its plane, degrees.", 0.0),
         _k("points", "array", "Profile points: (N, 2) for `polygon`, (N, 3) for `offsets` (third coordinate "
            "along the tangent).", None),
+        _k("edges", "array", "For `line_network`: pairs [i, j] of `points` indices, one strip each.", None),
+        _k("preset", "choice", "For `line_network`: `hollow_beam` builds Fig. 20's double-layer beam from "
+           "`sides`, `outer`, `inner` and `supports` instead of `points`/`edges`.", "", choices=("", "hollow_beam")),
+        _k("outer", "float", "`hollow_beam`: outer circumradius.", 0.3, minimum=0.0, exclusive_minimum=True),
+        _k("inner", "float", "`hollow_beam`: inner circumradius (less than `outer`).", 0.18, minimum=0.0,
+           exclusive_minimum=True),
+        _k("supports", "choice", "`hollow_beam`: `radial` joins corner k of both layers (3 strips per gluing "
+           "curve); `zigzag` also joins inner k to outer k + 1 (4 strips).", "radial",
+           choices=("radial", "zigzag")),
         _k("closed", "boolean", "Closed cross-section (N strips) or open (N - 1 strips).", True),
         _k("theta", "float", "Initial rotation about the first directrix edge, degrees.", 0.0),
         _k("scale", "float", "Initial scale of the profile.", 1.0, minimum=0.0, exclusive_minimum=True),
@@ -212,6 +223,42 @@ SCHEMA = _k("design file", "table", "", children=[
                  _k("segments", "integer", "Cut the continuous strips into about this many segments in total "
                     "(sets `max_segment_length`; 0: leave it as given).", 0, minimum=0),
                  *_fabrication_keys()]),
+    _k("folding", "table", "Rigid folding motion of a foldable M-tube (Fig. 19), traced after optimizing; "
+       "omit for none. Writes `folding.gif` and `folding/frame_<k>.png`; result.json gets `folding`.", None,
+       children=[
+           _k("lobes", "integer", "Fold this many congruent lobes independently (M - 1 divisible by it).", 1,
+              minimum=1),
+           _k("steps", "integer", "Fold parameters from 1 (designed) to `end`.", 11, minimum=2),
+           _k("end", "float", "Last fold parameter: the driving diagonal's length over its designed length "
+              "(0: flat for a rhombic cross-section).", 0.0),
+           _k("frames", "integer", "PNG frames of the first lobe's motion to write (evenly spaced, ends kept).",
+              4, minimum=0),
+           _k("gif", "boolean", "Write the animated `folding.gif` (first lobe, there and back).", True),
+           _k("size", "integers", "Pixels [width, height] of the frames.", [320, 240]),
+       ]),
+    _k("smooth", "table", "Also solve the smooth C-tube of the directrix spline (Appendix B, scipy `solve_ivp`): "
+       "normal planes, apex 1, the design's first cross-section. Writes `smooth.obj`; result.json gets `smooth` "
+       "with the discrete tube's `smooth_deviation`. Omit for none.", None, children=[
+           _k("rtol", "float", "Relative tolerance of the ODE solver.", 1e-9, minimum=0.0, exclusive_minimum=True),
+           _k("atol", "float", "Absolute tolerance of the ODE solver.", 1e-11, minimum=0.0, exclusive_minimum=True),
+           _k("samples", "integer", "Samples of the smooth gluing curves written to `smooth.obj`.", 400,
+              minimum=2),
+           _k("M", "integer", "Directrix vertices of the discrete tube compared with the smooth one "
+              "(0: `directrix.M`).", 0, minimum=0),
+       ]),
+    _k("cone_net", "table", "Make the tube a double cone-net (Appendix D): support strip i is a cone with apex "
+       "`apices[i]` (a cylinder for a homogeneous [u, v, w, 0] point at infinity); the generatrix is placed on "
+       "the axes at `lengths`. Replaces `[generatrix]` and `[tube]`; result.json gets `ruling_concurrency`.",
+       None, children=[
+           _k("apices", "array", "Apices V_i, (N, 3) points or (N, 4) homogeneous points.", REQUIRED),
+           _k("lengths", "floats", "Signed distances of the first cross-section's vertices from X_0 along the "
+              "axes towards V_i (non-zero).", REQUIRED),
+       ]),
+    _k("second_directrix", "table", "Also build the same C-tube from a second directrix through the same cone "
+       "apices (Appendix C, Fig. 24): writes `supports_second.obj` (its node axes, a different torsion-free "
+       "support structure); result.json gets `second_directrix`. Omit for none.", None, children=[
+           _k("offset", "floats", "Start of the second directrix, X~_0 = X_0 + offset.", REQUIRED),
+       ]),
     _k("state", "free-table", "Final variables of a previous run (written to `design.lock.toml`): "
        "`control_points`, `plane_normals`, `apex`, `theta`, `scale`. When present the tube starts from them.",
        None),
