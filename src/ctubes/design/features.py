@@ -114,8 +114,8 @@ def write_features(design, params, tube, out_dir: Path, files: dict, notes: list
     extra: dict = {}
     if is_network(design):
         extra["network"] = _write_network(tube, out_dir, files)
-        notes.append("fabrication files skipped: ctubes.fabrication lays out polygon tubes only; "
-                     "strips_flat.obj holds the unrolled network strips")
+        notes.append("fabrication files skipped: ctubes.fabrication.fabricate takes ctubes.Tube only (a "
+                     "NetworkTube has no polygon generatrix); strips_flat.obj holds the unrolled network strips")
     if doc.get("cone_net") is not None:
         from ..conenets import ruling_concurrency, support_apex_residual
 

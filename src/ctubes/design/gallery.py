@@ -21,7 +21,8 @@ ORDER = (
     "trefoil-lamp", "knotted-lamp", "fig9-1-chamfer-closure", "fig9-2-integer-closure", "fig9-3-plane-normals",
     "fig9-4-normals-apex", "fig10-planar", "fig10-nonplanar", "fig11-scaling", "fig12-rmf", "fig12-ctube",
     "fig14-klein-bottle", "fig15-rocking-chair", "fig16-bridge-repulsion", "fig16-bridge-tangency",
-    "fig17-minimal-surface", "fig19-accordion", "fig21-network",
+    "fig17-minimal-surface", "fig18-supports", "fig19-accordion", "fig20-hollow-beam", "fig21-network",
+    "smooth-trefoil", "double-cone-net",
 )
 
 
