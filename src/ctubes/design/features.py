@@ -171,14 +171,19 @@ def _write_smooth(design, params, out_dir: Path, files: dict) -> dict:
     G0 = place_generatrix(X, params.profile, theta=params.theta, scale=params.scale, plane_normals=P)
     sol = solve_smooth_ctube(curve, G0, np.linspace(0.0, 1.0, s["samples"]), rtol=s["rtol"], atol=s["atol"])
     disc = discrete_tube(curve, G0, M, rtol=s["rtol"], atol=s["atol"])
+    # halving the step (2 M - 1 vertices share the M ones) gives the observed order of convergence
+    finer = discrete_tube(curve, G0, 2 * M - 1, rtol=s["rtol"], atol=s["atol"])
+    order = float(np.log2(disc.meta["smooth_deviation"] / finer.meta["smooth_deviation"]))
     _write_curves_obj(out_dir / "smooth.obj", sol.vertices, curve[0](np.linspace(0.0, 1.0, s["samples"])),
                       "smooth C-tube (Appendix B): gluing curves as polylines")
     files["smooth"] = "smooth.obj"
     V = sol.vertices
     return {"samples": int(s["samples"]), "M": int(M), "rtol": s["rtol"], "atol": s["atol"],
-            "smooth_deviation": float(disc.meta["smooth_deviation"]), "nfev": int(sol.nfev),
+            "smooth_deviation": float(disc.meta["smooth_deviation"]),
+            "smooth_deviation_2M": float(finer.meta["smooth_deviation"]), "observed_order": order,
+            "nfev": int(sol.nfev),
             "discrete_max_quad_nonplanarity": float(disc.metrics()["max_quad_nonplanarity"]),
-            "end_gap": float(np.linalg.norm(V[-1] - V[0], axis=-1).max()) if params.closed else None}
+            "open_end_gap": float(np.linalg.norm(V[-1] - V[0], axis=-1).max()) if params.closed else None}
 
 
 def _write_curves_obj(path, vertices, directrix, comment: str) -> None:

@@ -238,7 +238,9 @@ SCHEMA = _k("design file", "table", "", children=[
        ]),
     _k("smooth", "table", "Also solve the smooth C-tube of the directrix spline (Appendix B, scipy `solve_ivp`): "
        "normal planes, apex 1, the design's first cross-section. Writes `smooth.obj`; result.json gets `smooth` "
-       "with the discrete tube's `smooth_deviation`. Omit for none.", None, children=[
+       "with the discrete tube's `smooth_deviation` at `M` and `2 M - 1` vertices, the `observed_order` of "
+       "convergence and, for a closed directrix, `open_end_gap` (the smooth M-tube's end mismatch, its "
+       "holonomy). Omit for none.", None, children=[
            _k("rtol", "float", "Relative tolerance of the ODE solver.", 1e-9, minimum=0.0, exclusive_minimum=True),
            _k("atol", "float", "Absolute tolerance of the ODE solver.", 1e-11, minimum=0.0, exclusive_minimum=True),
            _k("samples", "integer", "Samples of the smooth gluing curves written to `smooth.obj`.", 400,
