@@ -37,7 +37,35 @@ def write_flat_obj(path, flat_strips, names, precision: int = 12) -> None:
         f.write("\n".join(lines + body) + "\n")
 
 
-def strip_rulings_from_chain(flat_near, flat_far, quad_strip, strip: int) -> np.ndarray:
-    """Flat rulings ``(M, 2, 2)`` of one 3D strip taken from its chain's flat quads."""
-    idx = np.flatnonzero(np.asarray(quad_strip) == strip)
-    return np.concatenate([flat_near[idx[:1]], flat_far[idx]], axis=0)
+def strip_rulings_from_chain(flat_near, flat_far, quad_strip, strip: int, quad_j=None) -> np.ndarray:
+    """Flat rulings ``(M, 2, 2)`` of one 3D strip taken from its chain's flat quads.
+
+    With ``quad_j`` the quads are put in directrix order; where a loop chain was
+    opened inside the strip (see ``layout._cyclic_start``) its two flat pieces lie
+    apart, and the later piece is moved rigidly onto the ruling it shares with the
+    earlier one, so the strip is one connected piece again.
+
+    Examples
+    --------
+    >>> fn = np.array([[[0, 0], [1, 0]], [[0, 5], [1, 5]]], dtype=float)
+    >>> ff = fn + [0.0, 1.0]
+    >>> strip_rulings_from_chain(fn, ff, [0, 0], 0, quad_j=[1, 0])[:, :, 1].tolist()
+    [[5.0, 5.0], [6.0, 6.0], [7.0, 7.0]]
+    """
+    qs = np.asarray(quad_strip)
+    idx = np.flatnonzero(qs == strip)
+    if quad_j is not None:
+        idx = idx[np.argsort(np.asarray(quad_j)[idx], kind="stable")]
+    near = np.asarray(flat_near, dtype=float)[idx]
+    far = np.asarray(flat_far, dtype=float)[idx]
+    breaks = np.flatnonzero(np.diff(idx) != 1) + 1
+    for b in breaks:
+        # move quads b.. so that near[b] lands on far[b - 1] (the same 3D ruling)
+        z = lambda p: p[..., 0] + 1j * p[..., 1]  # noqa: E731
+        src, dst = z(near[b]), z(far[b - 1])
+        d_src, d_dst = src[1] - src[0], dst[1] - dst[0]
+        rot = (d_dst / d_src) / abs(d_dst / d_src) if abs(d_src) > 0 and abs(d_dst) > 0 else 1.0
+        for arr in (near, far):
+            w = rot * (z(arr[b:]) - src[0]) + dst[0]
+            arr[b:] = np.stack([w.real, w.imag], axis=-1)
+    return np.concatenate([near[:1], far], axis=0)

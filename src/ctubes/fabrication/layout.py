@@ -98,6 +98,60 @@ def _pad(options: FabricationOptions) -> float:
     return pad + (grow_cells(options.spacing + options.kerf, cell) + 1) * cell
 
 
+def _restart(fc: FlatChain, start: int) -> FlatChain:
+    """The loop chain ``fc`` unrolled from quad ``start`` on: its cut across the seam moves there."""
+    if start % len(fc.quad_j) == 0:
+        return fc
+    roll = lambda a: np.roll(a, -start, axis=0)  # noqa: E731
+    near, far = roll(fc.near), roll(fc.far)
+    fn, ff = unroll_quads(near, far)
+    return FlatChain(fc.name, fc.kind, fc.chain, near, far, fn, ff, roll(fc.quad_strip), roll(fc.quad_j), fc.tube)
+
+
+def _prepare(fc: FlatChain, options: FabricationOptions, scale: float):
+    """Flat rulings (drawing units), self-overlap pairs, first partners and strip width of a chain."""
+    R = fc.rulings(scale)
+    quads = unrolled_quads(scale * fc.flat_near, scale * fc.flat_far)
+    pairs = self_overlaps(quads, loop=fc.chain.loop)
+    partner = first_partner(pairs, len(quads)) if options.split_overlaps else None
+    width = float(np.linalg.norm(R[:, 1] - R[:, 0], axis=1).max())
+    return R, pairs, partner, width, quads
+
+
+def _cyclic_start(fc: FlatChain, options: FabricationOptions, scale: float, W: float, H: float, pad: float,
+                  count: int) -> FlatChain:
+    """Where a closed chain (a loop) is best opened: the seam is only one of its cuts.
+
+    A loop has no natural ends, so its cut positions are chosen cyclically: the
+    chain is split from its seam, then from a few starts inside the first
+    segment (a cyclic cover from the best start needs at most one segment fewer
+    than from any fixed start); the start giving the fewest segments wins, the
+    seam itself on ties.
+    """
+    Q = len(fc.quad_j)
+    if not fc.chain.loop or fc.kind != "strip" or Q < 2:
+        return fc
+
+    def split(f):
+        R, _, partner, _, _ = _prepare(f, options, scale)
+        return split_chain(R, W, H, rotation=options.rotation, max_length=options.max_segment_length,
+                           first_partner=partner, pad=pad, count=count)
+
+    try:
+        ranges = split(fc)
+    except SheetTooSmallError:
+        return fc  # reported by segment_chains
+    first = ranges[0][1]
+    best = (len(ranges), 0)
+    for start in sorted({int(round(first * i / 4)) for i in range(1, 4)} - {0, Q}):
+        try:
+            n = len(split(_restart(fc, start)))
+        except SheetTooSmallError:
+            continue
+        best = min(best, (n, start))
+    return _restart(fc, best[1])
+
+
 def segment_chains(flat_chains, options: FabricationOptions, scale: float):
     """Split every chain into segments; returns the segments and the self-overlap report.
 
@@ -105,33 +159,36 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
     empty, so the cut positions are chosen for rows too: segments limited to a
     ``W x H / k`` box for ``k = 1 .. 4``, keeping the ``k`` whose rectangle packing
     needs the fewest sheets (then the fewest segments).
+
+    A closed chain (``chain.loop``) is cut cyclically: ``segments = n`` gives ``n``
+    parts, one cut of which lies where the chain was opened, chosen by
+    :func:`_cyclic_start`. Such a chain is replaced in ``flat_chains`` (in place) by
+    its re-unrolled copy starting at that cut, so the segments' quad ranges index it.
     """
     W, H, _ = _usable(options)
     pad = _pad(options)
+    counts = [0] * len(flat_chains)
+    if options.segments > 0:
+        lengths = [float(np.linalg.norm(np.diff(fc.rulings(scale).mean(axis=1), axis=0), axis=1).sum())
+                   if fc.kind == "strip" else 0.0 for fc in flat_chains]
+        total = sum(lengths)
+        counts = [max(1, round(options.segments * L / total)) if L > 0 else 0 for L in lengths]
+    for i, fc in enumerate(flat_chains):
+        flat_chains[i] = _cyclic_start(fc, options, scale, W, H, pad, counts[i])
     prepared, overlaps = [], []
     for fc in flat_chains:
-        R = fc.rulings(scale)
-        quads = unrolled_quads(scale * fc.flat_near, scale * fc.flat_far)
-        pairs = self_overlaps(quads, loop=fc.chain.loop)
-        partner = first_partner(pairs, len(quads)) if options.split_overlaps else None
+        R, pairs, partner, width, quads = _prepare(fc, options, scale)
         folded = folded_quads(quads)
         if len(folded):
             q = int(folded[0])
             overlaps.append({"chain": fc.name, "kind": "fold", "quads": (q, q), "count": int(len(folded)),
                              "at": [(int(fc.quad_strip[q]), int(fc.quad_j[q]))], "split": False})
-        width = float(np.linalg.norm(R[:, 1] - R[:, 0], axis=1).max())
         prepared.append((fc, R, pairs, partner, width))
-    best = None
     if options.segment_rows:
         choices = (options.segment_rows,)
     else:
         choices = (1,) if options.max_segment_length > 0 or options.segments > 0 else (1, 2, 3, 4)
-    counts = [0] * len(prepared)
-    if options.segments > 0:
-        lengths = [float(np.linalg.norm(np.diff(R.mean(axis=1), axis=0), axis=1).sum()) if fc.kind == "strip" else 0.0
-                   for fc, R, *_ in prepared]
-        total = sum(lengths)
-        counts = [max(1, round(options.segments * L / total)) if L > 0 else 0 for L in lengths]
+    best = None
     for rows in choices:
         h = H / rows
         if rows > 1 and h - 2 * pad < 1.5 * max(p[4] for p in prepared) and best is not None:
@@ -538,7 +595,7 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
             shift = np.array([-R[..., 0].min(), y - R[..., 1].min()])
             y += float(np.ptp(R[..., 1])) * 1.05 + 1e-9
             for s in sorted(set(fc.chain.strips)):
-                F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s) + shift
+                F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s, fc.quad_j) + shift
                 flats.append((fc.tube, fc.kind, s, F))
         flats.sort(key=lambda t: (t[0], t[1] != "strip", t[2]))
         names = [(f"tube{t}_" if many else "") + (f"strip_{s}" if kind == "strip" else f"support_{s}")
