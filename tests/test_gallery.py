@@ -89,6 +89,32 @@ def test_gallery_design_runs(name, tmp_path):
     close(got, json.loads(path.read_text()))
     for kind, rel in result.get("files", {}).items():
         assert (tmp_path / name / rel).exists(), (kind, rel)
+    # the rest-of-paper features must reach their invariants, not just repeat the golden values
+    if name in FEATURE_CHECKS:
+        assert FEATURE_CHECKS[name](result), {k: result.get(k) for k in FEATURES}
+    for rel in FEATURE_FILES.get(name, ()):
+        assert (tmp_path / name / rel).stat().st_size > 0, rel
+
+
+# Invariants of the rest-of-paper features in the quick runs: what each feature must reach, not just repeat.
+FEATURE_CHECKS = {
+    "fig19-accordion": lambda r: (r["folding"]["max_rigidity_error"] < 1e-8
+                                  and r["folding"]["max_face_nonplanarity"] < 1e-10 and r["folding"]["lobes"] == 3),
+    "fig20-hollow-beam": lambda r: (r["network"]["max_strips_per_gluing_curve"] == 3 and r["strips"] == 12
+                                    and r["network"]["unroll_ruling_length_error"] < 1e-10),
+    "smooth-trefoil": lambda r: (r["smooth"]["smooth_deviation"] < 1e-3
+                                 and abs(r["smooth"]["observed_order"] - 2.0) < 0.1),
+    "double-cone-net": lambda r: r["cone_net"]["ruling_concurrency"] < 1e-9,
+    "fig18-supports": lambda r: (r["second_directrix"]["tube_unchanged"] < 1e-9
+                                 and r["second_directrix"]["torsion_residual"] < 1e-9
+                                 and r["second_directrix"]["mean_distance"] > 0.05),
+}
+FEATURE_FILES = {
+    "fig19-accordion": ("folding.gif", "folding/frame_000.png"),
+    "fig20-hollow-beam": ("strips_flat.obj",),
+    "smooth-trefoil": ("smooth.obj",),
+    "fig18-supports": ("supports_second.obj",),
+}
 
 
 # What the full-size runs reach (measured when the designs were made; the paper's outcome where it gives one).

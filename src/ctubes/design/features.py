@@ -99,13 +99,21 @@ def network_metrics(tube) -> dict:
         "N": int(m["N"]),
         "closure_error": float(np.abs(tube.vertices[-1] - tube.vertices[0]).max()) if closed else None,
         "defect_angle_deg": None,
-        "self_intersections": None,
+        "self_intersections": _self_intersections(tube),
         "max_strips_per_gluing_curve": int(m["max_strips_per_gluing_curve"]),
     }
 
 
 def _v(p) -> str:
     return "v " + " ".join(f"{float(c):.12g}" for c in p)
+
+
+def _self_intersections(tube) -> int | None:
+    try:
+        from ..intersections import self_intersections
+    except ImportError:
+        return None
+    return len(self_intersections(tube))
 
 
 def write_features(design, params, tube, out_dir: Path, files: dict, notes: list, log) -> dict:
