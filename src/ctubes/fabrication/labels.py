@@ -8,6 +8,7 @@ inside the part's strip, crosses no cut and keeps clear of stitching holes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,8 @@ from .geometry import box_corners, box_inside, segments_cross
 
 #: Advance of one character over the text height (monospace fonts are about 0.6).
 CHAR_WIDTH = 0.7
+#: Labels are kept apart from this many of the most recently placed ones (neighbours along the part).
+RECENT = 8
 #: Each retry shrinks a label by this factor until it fits or reaches the smallest height.
 SHRINK = 0.8
 
@@ -177,27 +180,91 @@ class LabelPlacer:
             c1 = np.roll(corners, -1, axis=1).reshape(-1, 2)
             hit = segments_cross(c0, c1, self.cuts[0], self.cuts[1]).reshape(len(items), -1)
             ok &= ~hit.any(axis=1)
-        placed = []
-        for k, (text, x, y, angle) in enumerate(items):
-            if ok[k] and not self._collides(corners[k]):
+        # Collisions with the boxes placed before and among the batch, all at once; then the same
+        # sequential rule as _collides (each against the last RECENT boxes placed).
+        prev = self._boxes[-RECENT:]
+        pool = np.concatenate([np.asarray(prev).reshape(-1, 4, 2), corners])
+        cand = np.flatnonzero(ok)
+        meets = boxes_overlap(corners[cand], pool) if len(cand) else np.zeros((0, len(pool)), bool)
+        order = list(range(len(prev)))  # pool indices of the placed boxes, in placement order
+        placed = [False] * len(items)
+        for row, k in enumerate(cand):
+            if not meets[row, order[-RECENT:]].any():
+                text, x, y, angle = items[k]
                 self.placed.append(Label(text, float(x), float(y), float(angle), height, kind))
                 self._boxes.append(corners[k])
-                placed.append(True)
-            else:
-                placed.append(False)
+                order.append(len(prev) + k)
+                placed[k] = True
         return placed
 
     def _collides(self, b) -> bool:
+        """Whether box ``b (4, 2)`` meets one of the last ``RECENT`` boxes placed.
+
+        One label at a time is checked against at most ``RECENT`` boxes: plain floats
+        beat numpy's per-call overhead on such tiny arrays (same tests as
+        :func:`boxes_overlap`: circumscribed circles, then separating axes).
+        """
         if not self._boxes:
             return False
-        recent = np.asarray(self._boxes[-8:])
-        cb = 0.5 * (b[0] + b[2])
-        rb = 0.5 * float(np.hypot(*(b[2] - b[0])))
-        co = 0.5 * (recent[:, 0] + recent[:, 2])
-        ro = 0.5 * np.hypot(*(recent[:, 2] - recent[:, 0]).T)
-        # Circumscribed circles apart: those boxes cannot meet.
-        near = np.flatnonzero(np.hypot(*(co - cb).T) <= rb + ro)
-        return any(rectangles_overlap(b, recent[k]) for k in near)
+        bl = np.asarray(b, dtype=float).tolist()
+        cx, cy = 0.5 * (bl[0][0] + bl[2][0]), 0.5 * (bl[0][1] + bl[2][1])
+        rb = 0.5 * math.hypot(bl[2][0] - bl[0][0], bl[2][1] - bl[0][1])
+        for o in self._boxes[-RECENT:]:
+            ol = o.tolist()
+            ox, oy = 0.5 * (ol[0][0] + ol[2][0]), 0.5 * (ol[0][1] + ol[2][1])
+            ro = 0.5 * math.hypot(ol[2][0] - ol[0][0], ol[2][1] - ol[0][1])
+            if math.hypot(ox - cx, oy - cy) <= rb + ro and _sat_overlap(bl, ol):
+                return True
+        return False
+
+    def _collisions(self, boxes) -> np.ndarray:
+        """Whether each of ``boxes (K, 4, 2)`` meets one of the last ``RECENT`` boxes placed: ``(K,)`` bool."""
+        if not self._boxes:
+            return np.zeros(len(boxes), dtype=bool)
+        return boxes_overlap(boxes, np.asarray(self._boxes[-RECENT:])).any(axis=1)
+
+
+def _sat_overlap(a, b) -> bool:
+    """:func:`rectangles_overlap` on corner lists ``[[x, y]] * 4`` in plain floats."""
+    for r in (a, b):
+        for k in (1, 3):
+            ex, ey = r[k][0] - r[0][0], r[k][1] - r[0][1]
+            pa = [x * ex + y * ey for x, y in a]
+            pb = [x * ex + y * ey for x, y in b]
+            if max(pa) <= min(pb) or max(pb) <= min(pa):
+                return False
+    return True
+
+
+def _boxes_of(labels) -> np.ndarray:
+    """Corners ``(K, 4, 2)`` of the labels' boxes (as :meth:`Label.box`)."""
+    return np.array([lab.box() for lab in labels]).reshape(-1, 4, 2)
+
+
+def boxes_overlap(a, b) -> np.ndarray:
+    """Pairwise :func:`rectangles_overlap` of ``a (K, 4, 2)`` and ``b (L, 4, 2)``: ``(K, L)`` bool.
+
+    Boxes whose circumscribed circles are apart are not compared further.
+
+    >>> sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    >>> boxes_overlap(np.stack([sq, sq + 3]), np.stack([sq + 0.5, sq + 1.5])).tolist()
+    [[True, False], [False, False]]
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 4, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 4, 2)
+    ca, cb = 0.5 * (a[:, 0] + a[:, 2]), 0.5 * (b[:, 0] + b[:, 2])
+    ra = 0.5 * np.hypot(*(a[:, 2] - a[:, 0]).T)
+    rb = 0.5 * np.hypot(*(b[:, 2] - b[:, 0]).T)
+    d = ca[:, None] - cb[None]
+    out = np.hypot(d[..., 0], d[..., 1]) <= ra[:, None] + rb[None]
+    # separating axes: the two edge directions of each box, as in rectangles_overlap
+    for r, own in ((a, 0), (b, 1)):
+        for e in (r[:, 1] - r[:, 0], r[:, 3] - r[:, 0]):
+            E = e[:, None, None, :] if own == 0 else e[None, :, None, :]
+            pa = a[:, None, :, 0] * E[..., 0] + a[:, None, :, 1] * E[..., 1]  # (K, L, 4)
+            pb = b[None, :, :, 0] * E[..., 0] + b[None, :, :, 1] * E[..., 1]
+            out &= ~((pa.max(axis=-1) <= pb.min(axis=-1)) | (pb.max(axis=-1) <= pa.min(axis=-1)))
+    return out
 
 
 def rectangles_overlap(a, b) -> bool:
