@@ -289,3 +289,42 @@ def test_real_sigint_leaves_resumable_checkpoint(tmp_path):
     assert "resuming fig9-4-normals-apex: 1 of 2" in done.stderr
     result = json.loads((out / "result.json").read_text())
     assert [s["name"] for s in result["stages"]] == ["plane-normals", "normals-and-apex"]
+
+
+def test_run_line_network_design_keeps_shared_gluing_curves(tmp_path):
+    from ctubes.design import tube_params
+    from ctubes.design.features import main_tube
+    from ctubes.io.mesh import read_obj_groups
+
+    out = tmp_path / "beam"
+    assert main(["run", "fig20-hollow-beam", "--out", str(out), "--quiet", "--set", "directrix.M=30"]) == 0
+    pts, groups = read_obj_groups(out / "tube.obj")
+    strips = [g for g in groups if g.startswith("strip_")]
+    assert len(strips) == 12  # 4 outer + 4 inner + 4 supports
+    result = json.loads((out / "result.json").read_text())
+    assert result["network"]["max_strips_per_gluing_curve"] == 3
+    assert result["M"] == 30 and result["N"] == 8 and result["max_quad_nonplanarity"] < 1e-10
+    assert any("fabrication files skipped" in n for n in result["notes"])
+    # the lock file rebuilds the same network tube; its 8 gluing curves are stored once each
+    locked = load_design(out / "design.lock.toml")
+    net = main_tube(locked, tube_params(locked))
+    np.testing.assert_allclose(pts[:30 * 8].reshape(30, 8, 3), net.vertices, atol=1e-11)
+    _, flat_groups = read_obj_groups(out / "strips_flat.obj")
+    assert len([g for g in flat_groups if g.startswith("strip_")]) == 12
+
+
+def test_run_folding_design_writes_gif_and_summary(tmp_path):
+    out = tmp_path / "fold"
+    sets = ["folding.steps=4", "folding.end=0.5", "folding.frames=2", "fabrication.enabled=false"]
+    assert main(["run", "fig19-accordion", "--out", str(out), "--quiet", "--max-iterations", "2",
+                 *[a for s in sets for a in ("--set", s)]]) == 0
+    result = json.loads((out / "result.json").read_text())
+    fold = result["folding"]
+    assert fold["lobes"] == 3 and fold["complete"] and fold["frames"] == 3 * 4
+    assert fold["fold_end"] == [0.5, 0.5, 0.5]
+    assert fold["max_rigidity_error"] < 1e-8
+    assert sorted(p.name for p in (out / "folding").iterdir()) == ["frame_000.png", "frame_001.png"]
+    from PIL import Image
+
+    with Image.open(out / "folding.gif") as gif:
+        assert gif.n_frames == 2 * 4 - 2  # there and back, ends not repeated

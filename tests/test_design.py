@@ -244,3 +244,80 @@ def test_docs_cover_every_key():
             assert f"`{path}`" in text
         else:
             assert f"## `[{path}]`" in text or f"## `[[{path}]]`" in text
+
+
+NETWORK = """
+[directrix]
+curve = "helix"
+K = 8
+M = 20
+
+[generatrix]
+kind = "line_network"
+points = [[0.2, 0.0], [0.0, 0.2], [-0.2, 0.0], [0.0, 0.0]]
+edges = [[0, 1], [1, 2], [2, 3], [3, 0], [1, 3]]
+"""
+
+
+def test_line_network_generatrix_builds_graph_tube(tmp_path):
+    from ctubes.design.features import main_tube
+
+    d = load_design(write(tmp_path, NETWORK))
+    net = main_tube(d, tube_params(d))
+    assert net.num_strips == 5 and net.vertices.shape == (20, 4, 3)
+    assert net.degrees().tolist() == [2, 3, 2, 3]
+    assert net.metrics()["max_quad_nonplanarity"] < 1e-10
+
+
+@pytest.mark.parametrize("edit, key, words", [
+    ('edges = [[0, 1], [1, 7]]', "generatrix.edges", "distinct indices in 0..3"),
+    ('edges = [[0, 0]]', "generatrix.edges", "distinct indices"),
+    ('preset = "hollow_beam"', "generatrix.preset", "either preset"),
+])
+def test_line_network_edges_checked(tmp_path, edit, key, words):
+    text = "\n".join(line for line in NETWORK.splitlines() if not line.startswith("edges")) + "\n" + edit + "\n"
+    problems, _ = problems_of(tmp_path, text)
+    assert words in problems[key]
+
+
+def test_hollow_beam_preset_and_edges_only_for_networks(tmp_path):
+    problems, _ = problems_of(tmp_path, BASE.replace("sides = 3", 'sides = 3\nedges = [[0, 1]]'))
+    assert "only valid with kind = 'line_network'" in problems["generatrix.edges"]
+    beam = BASE.replace("sides = 3", 'kind = "line_network"\npreset = "hollow_beam"\nsides = 4\nouter = 0.2\n'
+                        'inner = 0.3')
+    problems, _ = problems_of(tmp_path, beam)
+    assert "expected inner < outer" in problems["generatrix.inner"]
+
+
+def test_feature_tables_checked(tmp_path):
+    text = BASE + """
+[folding]
+lobes = 5
+end = 1.5
+[cone_net]
+apices = [[0, 0, 1], [0, 0, 0, 1], [1, 0, 0]]
+lengths = [0.1, 0.2]
+[second_directrix]
+offset = [0.0, 1.0]
+"""
+    problems, _ = problems_of(tmp_path, text)
+    assert "do not split into 5 equal lobes" in problems["folding.lobes"]
+    assert "below 1" in problems["folding.end"]
+    assert "expected 3 values" in problems["cone_net.lengths"]
+    assert "[x, y, z]" in problems["second_directrix.offset"]
+
+
+def test_cone_net_design_support_patches_are_cones(tmp_path):
+    from ctubes.conenets import support_apex_residual
+    from ctubes.design.features import main_tube
+
+    text = BASE.replace('curve = "trefoil"', 'curve = "helix"').replace("M = 199", "M = 40") + """
+[cone_net]
+apices = [[0.0, 0.0, 0.5], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.5]]
+lengths = [0.25, 0.2, -0.25]
+"""
+    d = load_design(write(tmp_path, text))
+    tube = main_tube(d, tube_params(d))
+    assert tube.vertices.shape == (40, 3, 3)
+    assert support_apex_residual(tube.vertices, tube.directrix, d.doc["cone_net"]["apices"]).max() < 1e-9
+    assert tube.metrics()["max_quad_nonplanarity"] < 1e-10

@@ -20,11 +20,13 @@ def check(doc: dict, problems: list) -> None:
     """Cross-key rules of the feature tables; append ``(key_path, message)`` to ``problems``."""
     c = doc.get("cone_net")
     if c is not None:
-        from .load import _rectangular
-
-        A = np.asarray(c["apices"], dtype=float) if _rectangular(c["apices"]) else None
-        if A is None or A.ndim != 2 or A.shape[1] not in (3, 4) or len(A) < 2:
-            problems.append(("cone_net.apices", "expected (N, 3) points or (N, 4) homogeneous points, N >= 2"))
+        A = c["apices"]
+        # rows may mix real points [x, y, z] and homogeneous ones [x, y, z, w]
+        if not (isinstance(A, list) and len(A) >= 2 and all(isinstance(r, list) and len(r) in (3, 4)
+                                                               and all(not isinstance(v, list) for v in r)
+                                                               for r in A)):
+            problems.append(("cone_net.apices", "expected N >= 2 rows, each a point [x, y, z] or a homogeneous "
+                             "point [x, y, z, w] (w = 0 at infinity)"))
         elif len(c["lengths"]) != len(A):
             problems.append(("cone_net.lengths", f"expected {len(A)} values (one per apex), got "
                              f"{len(c['lengths'])}"))
