@@ -156,3 +156,8 @@ def test_gallery_design_full_size(name, tmp_path):
             assert result[key] > value, (key, result[key])
         else:
             assert result[key] == value, (key, result[key])
+    if name in FEATURE_CHECKS:
+        assert FEATURE_CHECKS[name](result), {k: result.get(k) for k in FEATURES}
+    if name == "fig19-accordion":  # measured: every lobe folds to 10 % of its diagonal, no frame self-intersects
+        assert result["folding"]["self_intersecting_frames"] == 0
+        assert min(result["folding"]["fold_end"]) <= 0.1 + 1e-9

@@ -92,7 +92,8 @@ def _img(out_dir: Path, name: str | None, alt: str) -> str:
     if not p.is_file():
         return ""
     data = base64.b64encode(p.read_bytes()).decode("ascii")
-    return (f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+    mime = "image/gif" if p.suffix == ".gif" else "image/png"
+    return (f'<figure><img alt="{html.escape(alt)}" src="data:{mime};base64,{data}">'
             f"<figcaption>{html.escape(alt)}</figcaption></figure>")
 
 
@@ -102,6 +103,10 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
     return html.escape(str(v))
+
+
+# result.json entries written by ctubes.design.features, shown as tables of their scalar values
+FEATURE_KEYS = ("folding", "network", "smooth", "cone_net", "second_directrix")
 
 
 def report_html(result: dict, out_dir) -> str:
@@ -125,8 +130,15 @@ def report_html(result: dict, out_dir) -> str:
         _img(out_dir, files.get("render"), "result: one colour per strip"),
         _img(out_dir, files.get("history"), "objective terms over iterations (log scale)"),
         _img(out_dir, files.get("png"), "flat strips"),
+        _img(out_dir, files.get("folding_gif"), "rigid folding motion (first lobe)"),
     ])
     message = f"<p>{html.escape(result['message'])}</p>" if result.get("message") else ""
+    features = "".join(
+        f"<h3>{html.escape(key)}</h3><table>" + "".join(
+            f"<tr><th>{html.escape(k)}</th><td>{_fmt(v)}</td></tr>" for k, v in result[key].items()
+            if not isinstance(v, list | dict)) + "</table>"
+        for key in FEATURE_KEYS if isinstance(result.get(key), dict))
+    features = f"<h2>Features</h2>{features}" if features else ""
     fig = f" &middot; Fig. {html.escape(result['figure'])}" if result.get("figure") else ""
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>ctubes: {html.escape(result.get("design", ""))}</title>
@@ -143,6 +155,7 @@ figcaption {{ font-size: 0.85em; color: #555; }}
 {message}
 <div>{pictures}</div>
 <h2>Metrics</h2><table>{metrics}</table>
+{features}
 <h2>Stages</h2>
 <table><tr><th>stage</th><th>variables</th><th>final terms</th><th>iterations</th><th>evaluations</th>
 <th>time (s)</th><th>status</th></tr>{stage_rows}</table>
