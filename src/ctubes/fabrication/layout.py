@@ -20,7 +20,16 @@ from .pack import pack_rectangles
 from .result import FabricationResult
 from .segments import Segment, SheetTooSmallError, fit_angle, split_chain
 from .supports import support_strips, write_supports_obj
-from .tabs import hole_positions, runs, tab_carriers, tab_path_is_clear, tab_polygon, zipper_slit, zipper_tab
+from .tabs import (
+    body_edges,
+    hole_positions,
+    runs,
+    tab_carriers,
+    tab_path_is_clear,
+    tab_polygon,
+    zipper_slit,
+    zipper_tab,
+)
 from .unroll import unroll_quads, unrolled_quads
 
 
@@ -312,6 +321,7 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
             zipper = options.joining == "zipper"
             tab_polys = []
             body_path = MplPath(seg.body)
+            body_info = body_edges(seg.body)
             for side in (0, 1):
                 carry = tab_carriers(seg.quad_strip, seg.quad_j, side, S, N, closed, options.tab_quads,
                                      "alternate" if zipper else options.tab_side)
@@ -330,9 +340,10 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
                             else:
                                 corners = tab_polygon(base, into, w, options.tab_angle)
                                 outer = None if corners is None else np.array(corners)
-                            if outer is not None and tab_path_is_clear(base, outer, seg.body, tab_polys, body_path):
+                            if outer is not None and tab_path_is_clear(base, outer, seg.body, tab_polys, body_path,
+                                                                       body_info):
                                 tabs[side].append((k0, k1, outer))
-                                tab_polys.append(np.r_[base, outer[::-1]])
+                                tab_polys.append(np.concatenate([base, outer[::-1]]))
                                 seg.folds.append(base.copy())
                                 break
                             w *= 0.5
@@ -398,8 +409,8 @@ def runs_by_key(key) -> list[tuple[int, int]]:
     if not len(key):
         return []
     cut = np.flatnonzero(np.diff(key) != 0) + 1
-    edges = np.r_[0, cut, len(key)]
-    return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
+    edges = [0, *cut.tolist(), len(key)]
+    return list(zip(edges[:-1], edges[1:], strict=True))
 
 
 def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) -> tuple[int, int]:

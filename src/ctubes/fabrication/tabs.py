@@ -49,13 +49,13 @@ def tab_polygon(base, inward, width: float, angle_deg: float):
     L = float(np.hypot(*c))
     if L <= 1e-12:
         return None
+    inset = width / np.tan(np.radians(angle_deg))
+    if 2 * inset >= 0.9 * L:
+        return None  # checked first: most retries on short edges end here
     t = c / L
     n = np.array([t[1], -t[0]])
     if np.dot(n, inward) > 0:
         n = -n
-    inset = width / np.tan(np.radians(angle_deg))
-    if 2 * inset >= 0.9 * L:
-        return None
     # The tab's outer edge sits ``width`` beyond the farthest outward bulge of the base.
     bulge = max(float(np.max((base - base[0]) @ n)), 0.0)
     o0 = base[0] + (width + bulge) * n + (inset + bulge / np.tan(np.radians(angle_deg))) * t
@@ -122,7 +122,24 @@ def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
     return tab_path_is_clear(base, np.array([o0, o1]), body, others, body_path)
 
 
-def tab_path_is_clear(base, outer, body, others, body_path=None) -> bool:
+def body_edges(body) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Edges of a part's body outline for :func:`tab_path_is_clear`, computed once per part.
+
+    Returns
+    -------
+    a, b : (P, 2) float arrays
+        Edge start and end points.
+    lo, hi : (P, 2) float arrays
+        Their bounding boxes.
+    size : float
+        The body's largest extent.
+    """
+    a = np.asarray(body, dtype=float)
+    b = np.concatenate([a[1:], a[:1]])
+    return a, b, np.minimum(a, b), np.maximum(a, b), max(float(np.ptp(a, axis=0).max()), 1e-300)
+
+
+def tab_path_is_clear(base, outer, body, others, body_path=None, edges=None) -> bool:
     """A tab ``base[0] -> outer -> base[-1]`` crosses neither the body nor another tab.
 
     Parameters
@@ -136,6 +153,8 @@ def tab_path_is_clear(base, outer, body, others, body_path=None) -> bool:
         Tabs already on the part.
     body_path : matplotlib.path.Path, optional
         ``Path(body)``, to skip rebuilding it for every tab.
+    edges : tuple, optional
+        ``body_edges(body)``, likewise.
     """
     outer = np.asarray(outer, dtype=float)
     path = np.concatenate([base[:1], outer, base[-1:]])
@@ -145,12 +164,11 @@ def tab_path_is_clear(base, outer, body, others, body_path=None) -> bool:
     inside = points_in_polygon(probe, body) if body_path is None else body_path.contains_points(probe)
     if inside.any():
         return False
-    a, b = body, np.roll(body, -1, axis=0)
+    a, b, elo, ehi, size = body_edges(body) if edges is None else edges
     # Only body edges near the tab can cross it.
-    near = ~((np.maximum(a, b) < lo).any(axis=1) | (np.minimum(a, b) > hi).any(axis=1))
+    near = ~((ehi < lo).any(axis=1) | (elo > hi).any(axis=1))
     a, b = a[near], b[near]
     # Only the base's own end points may touch the body.
-    size = max(float(np.ptp(body, axis=0).max()), 1e-300)
     if segments_cross(p0, p1, a, b, eps=1e-9 * size).any():
         return False
     if len(p0) > 2 and segments_cross(p0[1:-1], p1[1:-1], a, b).any():
@@ -159,9 +177,9 @@ def tab_path_is_clear(base, outer, body, others, body_path=None) -> bool:
         q = np.asarray(poly)
         if (q.max(axis=0) < lo).any() or (q.min(axis=0) > hi).any():
             continue
-        if points_in_polygon(path, q).any() or points_in_polygon(q, np.r_[path, base[::-1][1:-1]]).any():
+        if points_in_polygon(path, q).any() or points_in_polygon(q, np.concatenate([path, base[::-1][1:-1]])).any():
             return False
-        if segments_cross(p0, p1, q, np.roll(q, -1, axis=0), eps=1e-9 * size).any():
+        if segments_cross(p0, p1, q, np.concatenate([q[1:], q[:1]]), eps=1e-9 * size).any():
             return False
     return True
 
