@@ -168,7 +168,7 @@ SCHEMA = _k("design file", "table", "", children=[
     _k("generatrix", "table", "The cross-section placed at the start of the directrix.", {}, children=[
         _k("kind", "choice", "`regular`: regular polygon; `polygon`: 2D points; `offsets`: 3D points "
            "(non-planar cross-section, Fig. 10); `line_network`: a graph of 2D `points` and `edges`, or the "
-           "`preset` (Fig. 20), each edge sweeping one strip.", "regular",
+           "`preset` (Fig. 20), each edge sweeping one strip (stages see its vertices as an open polyline).", "regular",
            choices=("regular", "polygon", "offsets", "line_network")),
         _k("sides", "integer", "Number of sides of the regular polygon.", 3, minimum=2),
         _k("circumradius", "float", "Circumradius of the regular polygon, in design units.", 0.3, minimum=0.0,
@@ -250,7 +250,9 @@ SCHEMA = _k("design file", "table", "", children=[
        ]),
     _k("cone_net", "table", "Make the tube a double cone-net (Appendix D): support strip i is a cone with apex "
        "`apices[i]` (a cylinder for a homogeneous [u, v, w, 0] point at infinity); the generatrix is placed on "
-       "the axes at `lengths`. Replaces `[generatrix]` and `[tube]`; result.json gets `ruling_concurrency`.",
+       "the axes at `lengths`. Replaces `[generatrix]` (but for `closed`) and `[tube].plane_normals` in every "
+       "output; stages, if any, optimize the usual tube and the cone-net is built on their directrix and apex. "
+       "result.json gets `cone_net.ruling_concurrency`.",
        None, children=[
            _k("apices", "array", "Apices V_i, (N, 3) points or (N, 4) homogeneous points.", REQUIRED),
            _k("lengths", "floats", "Signed distances of the first cross-section's vertices from X_0 along the "
