@@ -321,3 +321,26 @@ lengths = [0.25, 0.2, -0.25]
     assert tube.vertices.shape == (40, 3, 3)
     assert support_apex_residual(tube.vertices, tube.directrix, d.doc["cone_net"]["apices"]).max() < 1e-9
     assert tube.metrics()["max_quad_nonplanarity"] < 1e-10
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(3, 7), st.data())
+def test_any_line_network_design_sweeps_planar_strips(n, data):
+    """Whatever graph a design gives (vertices on a circle, random distinct edges), every strip is developable."""
+    from ctubes.design.features import main_tube
+
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    edges = data.draw(st.lists(st.sampled_from(pairs), min_size=1, max_size=len(pairs), unique=True))
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    points = [[float(0.2 * np.cos(a)), float(0.15 * np.sin(a))] for a in angle]
+    text = (NETWORK.split("[generatrix]")[0] + "[generatrix]\nkind = \"line_network\"\n"
+            f"points = {points}\nedges = {[list(e) for e in edges]}\n")
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = load_design(write(Path(tmp), text))
+    net = main_tube(d, tube_params(d))
+    assert net.num_strips == len(edges)
+    assert net.metrics()["max_quad_nonplanarity"] < 1e-10
+    assert net.degrees().sum() == 2 * len(edges)
