@@ -176,19 +176,21 @@ def _write_smooth(design, params, out_dir: Path, files: dict) -> dict:
     curve = spline_curve(params.control_points, params.closed)
     M = s["M"] or params.M
     t = np.linspace(0.0, 1.0, M)
-    X, P, _ = discrete_inputs(curve, t)
+    apex = float(design.doc["tube"]["apex"])
+    X, P, _ = discrete_inputs(curve, t, None, apex)
     # the first cross-section in the exact normal plane at t = 0, which the smooth tube needs
     G0 = place_generatrix(X, params.profile, theta=params.theta, scale=params.scale, plane_normals=P)
-    sol = solve_smooth_ctube(curve, G0, np.linspace(0.0, 1.0, s["samples"]), rtol=s["rtol"], atol=s["atol"])
-    disc = discrete_tube(curve, G0, M, rtol=s["rtol"], atol=s["atol"])
+    sol = solve_smooth_ctube(curve, G0, np.linspace(0.0, 1.0, s["samples"]), None, apex, rtol=s["rtol"],
+                             atol=s["atol"])
+    disc = discrete_tube(curve, G0, M, None, apex, rtol=s["rtol"], atol=s["atol"])
     # halving the step (2 M - 1 vertices share the M ones) gives the observed order of convergence
-    finer = discrete_tube(curve, G0, 2 * M - 1, rtol=s["rtol"], atol=s["atol"])
+    finer = discrete_tube(curve, G0, 2 * M - 1, None, apex, rtol=s["rtol"], atol=s["atol"])
     order = float(np.log2(disc.meta["smooth_deviation"] / finer.meta["smooth_deviation"]))
     _write_curves_obj(out_dir / "smooth.obj", sol.vertices, curve[0](np.linspace(0.0, 1.0, s["samples"])),
                       "smooth C-tube (Appendix B): gluing curves as polylines")
     files["smooth"] = "smooth.obj"
     V = sol.vertices
-    return {"samples": int(s["samples"]), "M": int(M), "rtol": s["rtol"], "atol": s["atol"],
+    return {"samples": int(s["samples"]), "M": int(M), "rtol": s["rtol"], "atol": s["atol"], "apex": apex,
             "smooth_deviation": float(disc.meta["smooth_deviation"]),
             "smooth_deviation_2M": float(finer.meta["smooth_deviation"]), "observed_order": order,
             "nfev": int(sol.nfev),
