@@ -237,7 +237,8 @@ SCHEMA = _k("design file", "table", "", children=[
            _k("size", "integers", "Pixels [width, height] of the frames.", [320, 240]),
        ]),
     _k("smooth", "table", "Also solve the smooth C-tube of the directrix spline (Appendix B, scipy `solve_ivp`): "
-       "normal planes, the constant apex of `[tube].apex`, the design's first cross-section. Writes `smooth.obj`; result.json gets `smooth` "
+       "normal planes, the constant apex of `[tube].apex`, the design's first cross-section. Writes `smooth.obj`; "
+       "result.json gets `smooth` "
        "with the discrete tube's `smooth_deviation` at `M` and `2 M - 1` vertices, the `observed_order` of "
        "convergence and, for a closed directrix, `open_end_gap` (the smooth M-tube's end mismatch, its "
        "holonomy). Omit for none.", None, children=[
