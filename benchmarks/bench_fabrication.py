@@ -17,6 +17,7 @@ sum of unroll + segment + parts/labels + pack), the counts, and the file writing
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -68,17 +69,25 @@ def run_phases(tube, opts):
     t1 = time.perf_counter()
     segments, _ = layout.segment_chains(chains, opts, scale)
     t2 = time.perf_counter()
+    # Parts first, then the labels of every segment: the same work as build_parts with labels on
+    # (a segment's labels only need its own outline, holes, slits and the neighbours' ids).
+    no_labels = dataclasses.replace(opts, labels=False)
     for k, tb in enumerate(tubes):
-        layout.build_parts(segments, tb, opts, scale, k)
+        layout.build_parts(segments, tb, no_labels, scale, k)
+    t2b = time.perf_counter()
+    if opts.labels:
+        for seg in segments:
+            layout._label_segment(seg, opts, segments, None)
     t3 = time.perf_counter()
     sheets = layout.pack_segments(segments, opts)
     t4 = time.perf_counter()
-    times.update(unroll=t1 - t0, segment=t2 - t1, parts_labels=t3 - t2, pack=t4 - t3)
+    times.update(unroll=t1 - t0, segment=t2 - t1, parts=t2b - t2, labels=t3 - t2b, parts_labels=t3 - t2,
+                 pack=t4 - t3)
     times["total"] = t4 - t0
     # CPU time of this process: less sensitive than wall time to other work on a shared machine.
     times["cpu_total"] = time.process_time() - c0
     return times, {"chains": len(chains), "segments": len(segments), "sheets": sheets,
-                   "labels": sum(len(s.labels) for s in segments)}
+                   "labels_placed": sum(len(s.labels) for s in segments)}
 
 
 def main(argv=None) -> int:
@@ -103,7 +112,8 @@ def main(argv=None) -> int:
         rows.append({"workload": name, **runs[0][1], **med, "write_files": write,
                      "material_use_mean": float(np.mean(res.material_use)), "target_s": 2.0,
                      "ok": min(med["total"], med["cpu_total"]) < 2.0})
-    cols = ["workload", "chains", "segments", "sheets", "labels", "unroll", "segment", "parts_labels", "pack",
+    cols = ["workload", "chains", "segments", "sheets", "labels_placed", "unroll", "segment", "parts", "labels",
+            "parts_labels", "pack",
             "total", "cpu_total", "write_files", "material_use_mean", "ok"]
     print("  ".join(f"{c:>12}" for c in cols))
     for r in rows:
