@@ -64,6 +64,14 @@ def main_tube(design, params):
     Returns
     -------
     ctubes.Tube or ctubes.networkgen.NetworkTube
+
+    Examples
+    --------
+    >>> from ctubes.design import load_design, tube_params
+    >>> beam = load_design("fig20-hollow-beam")
+    >>> net = main_tube(beam, tube_params(beam))
+    >>> net.num_strips, int(net.degrees().max())
+    (12, 3)
     """
     doc = design.doc
     if is_network(design):
