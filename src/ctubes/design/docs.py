@@ -76,6 +76,10 @@ COMMANDS = """
 | `ctubes export RUN_DIR [--set fabrication.KEY=VALUE ...]` | rebuild the tube from `design.lock.toml` and \
 write the files again, no optimization |
 | `ctubes examples [NAME] [--write FILE]` | list the built-in designs, print one, or copy it out |
+| `ctubes explore [DESIGN \\| NAME] [--port P] [--open] [--out DIR]` | the interactive explorer in the \
+browser (local server on 127.0.0.1; Save writes this format) |
+| `ctubes explore DESIGN --snapshot FILE.html` | a standalone HTML page that shows the tube \
+in 3D without a server |
 
 `run`, `check` and `export` take `--set KEY.PATH=VALUE` (TOML value); all take `--quiet` and `--json` (a summary on
 stdout). Exit codes: 0 ok, 2 bad input (invalid design, unreadable file, degenerate construction), 3 optimization
