@@ -132,10 +132,11 @@ def _cyclic_start(fc: FlatChain, options: FabricationOptions, scale: float, W: f
     """Where a closed chain (a loop) is best opened: the seam is only one of its cuts.
 
     A loop has no natural ends, so its cut positions are chosen cyclically: the
-    chain is split from its seam, then from a few starts inside the first
-    segment (a cyclic cover from the best start needs at most one segment fewer
-    than from any fixed start); the start giving the fewest segments wins, the
-    seam itself on ties.
+    chain is split from its seam and, unless that already gives the fewest
+    possible (``count``, or the total length over ``max_segment_length``), from a
+    few starts inside the first segment (a cyclic cover from the best start needs
+    at most one segment fewer than from any fixed start); the start giving the
+    fewest segments wins, the seam itself on ties.
     """
     Q = len(fc.quad_j)
     if not fc.chain.loop or fc.kind != "strip" or Q < 2:
@@ -150,6 +151,11 @@ def _cyclic_start(fc: FlatChain, options: FabricationOptions, scale: float, W: f
         ranges = split(fc)
     except SheetTooSmallError:
         return fc  # reported by segment_chains
+    R = fc.rulings(scale)
+    total = float(np.linalg.norm(np.diff(R.mean(axis=1), axis=0), axis=1).sum())
+    fewest = max(count, 1, int(np.ceil(total / options.max_segment_length - 1e-9)) if options.max_segment_length else 1)
+    if len(ranges) <= fewest:
+        return fc  # no start can do better
     first = ranges[0][1]
     best = (len(ranges), 0)
     for start in sorted({int(round(first * i / 4)) for i in range(1, 4)} - {0, Q}):
