@@ -328,3 +328,12 @@ def test_run_folding_design_writes_gif_and_summary(tmp_path):
 
     with Image.open(out / "folding.gif") as gif:
         assert gif.n_frames == 2 * 4 - 2  # there and back, ends not repeated
+
+
+def test_self_intersecting_tube_is_flagged_before_cutting(tmp_path, capsys):
+    out = tmp_path / "bridge"
+    assert main(["run", "fig16-bridge-tangency", "--out", str(out), "--max-iterations", "2"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["self_intersections"] > 0
+    assert any("intersecting quads" in note and "before cutting" in note for note in result["notes"])
+    assert "check the design before cutting" in capsys.readouterr().err

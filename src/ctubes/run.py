@@ -273,8 +273,14 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
         except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
             notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
 
+    metrics = features.network_metrics(tube) if network else tube_metrics(tube)
     fab_summary = {"segments": None, "sheets": None}
     if fabrication and design.doc["fabrication"]["enabled"] and not network:
+        if metrics.get("self_intersections"):
+            warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
+                       "(ctubes.intersections): check the design before cutting")
+            notes.append(f"fabrication: {warning}")
+            log(f"warning: {warning}")
         fab_summary = _fabricate(design, tube, out_dir, files, notes, log)
 
     from .report import write_history_plot, write_report
@@ -285,7 +291,6 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
         except Exception as exc:  # noqa: BLE001
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 
-    metrics = features.network_metrics(tube) if network else tube_metrics(tube)
     extra = features.write_features(design, params, tube, out_dir, files, notes, log)
     objective = records[-1]["objective"] if records else None
     result = {
