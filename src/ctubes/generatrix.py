@@ -52,43 +52,47 @@ def signed_area(profile) -> float:
     return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
 
 
-def start_frame_jax(directrix, up=None):
+def start_frame_jax(directrix, up=None, xp=jnp):
     """Right-handed frame ``(u, v, T)`` at the first directrix vertex, ``T`` along the first edge.
 
     ``v`` is ``up`` made orthogonal to ``T``; by default ``up`` is the z axis, or the
-    y axis when the first edge is within about 25 degrees of z.
+    y axis when the first edge is within about 25 degrees of z. ``xp`` is ``jax.numpy``
+    (default) or ``numpy``.
 
     Returns
     -------
-    (3, 3) jax array with rows ``u, v, T``
+    (3, 3) array with rows ``u, v, T``
     """
     T = directrix[1] - directrix[0]
-    T = T / jnp.linalg.norm(T)
+    T = T / xp.linalg.norm(T)
     if up is None:
-        z, y = jnp.array([0.0, 0.0, 1.0]), jnp.array([0.0, 1.0, 0.0])
-        up = jnp.where(jnp.abs(T @ z) < 0.9, z, y)
-    up = jnp.asarray(up, dtype=float)
+        z, y = xp.array([0.0, 0.0, 1.0]), xp.array([0.0, 1.0, 0.0])
+        up = xp.where(xp.abs(T @ z) < 0.9, z, y)
+    up = xp.asarray(up, dtype=float)
     v = up - (up @ T) * T
-    v = v / jnp.linalg.norm(v)
-    u = jnp.cross(v, T)
-    return jnp.stack([u, v, T])
+    v = v / xp.linalg.norm(v)
+    u = xp.cross(v, T)
+    return xp.stack([u, v, T])
 
 
-def place_generatrix_jax(directrix, profile, theta=0.0, scale=1.0, first_normals=None, up=None):
-    """Pure-JAX :func:`place_generatrix`; ``first_normals`` is ``(3,)`` or ``(N, 3)``."""
-    frame = start_frame_jax(directrix, up)
+def place_generatrix_jax(directrix, profile, theta=0.0, scale=1.0, first_normals=None, up=None, xp=jnp):
+    """Unchecked :func:`place_generatrix`, pure JAX by default (``xp=numpy`` for interactive use).
+
+    ``first_normals`` is ``(3,)`` or ``(N, 3)``.
+    """
+    frame = start_frame_jax(directrix, up, xp)
     u, v, T = frame[0], frame[1], frame[2]
-    profile = jnp.asarray(profile, dtype=float)
+    profile = xp.asarray(profile, dtype=float)
     x, y = profile[:, 0], profile[:, 1]
-    w = profile[:, 2] if profile.shape[1] == 3 else jnp.zeros_like(x)
-    c, s = jnp.cos(theta), jnp.sin(theta)
+    w = profile[:, 2] if profile.shape[1] == 3 else xp.zeros_like(x)
+    c, s = xp.cos(theta), xp.sin(theta)
     pu, pv = c * x - s * y, s * x + c * y
     X0 = directrix[0]
     points = X0 + scale * (pu[:, None] * u + pv[:, None] * v + w[:, None] * T)
     if first_normals is None:
         return points
-    n = jnp.broadcast_to(jnp.asarray(first_normals, dtype=float), points.shape)
-    shift = jnp.sum((points - X0) * n, axis=-1) / (n @ T)
+    n = xp.broadcast_to(xp.asarray(first_normals, dtype=float), points.shape)
+    shift = xp.sum((points - X0) * n, axis=-1) / (n @ T)
     return points - shift[:, None] * T
 
 
@@ -144,4 +148,4 @@ def place_generatrix(directrix, profile, theta: float = 0.0, scale: float = 1.0,
                 np.linalg.norm(np.atleast_2d(first), axis=-1)):
             raise InvalidInputError("plane_normals[0]: the first construction plane contains the first "
                                     "directrix edge, so the profile cannot be projected onto it")
-    return np.asarray(place_generatrix_jax(jnp.asarray(X), prof, theta, scale, first, up))
+    return place_generatrix_jax(X, prof, theta, scale, first, up, xp=np)

@@ -28,8 +28,8 @@ def is_closed(directrix, rtol: float = 1e-9) -> bool:
     return bool(len(X) > 2 and np.linalg.norm(X[-1] - X[0]) <= rtol * max(scale, 1e-300))
 
 
-def bisector_normals_jax(directrix, closed: bool):
-    """Bisecting-plane normals of consecutive directrix edges, pure JAX.
+def bisector_normals_jax(directrix, closed: bool, xp=jnp):
+    """Bisecting-plane normals of consecutive directrix edges, unchecked (pure JAX by default).
 
     Parameters
     ----------
@@ -37,21 +37,24 @@ def bisector_normals_jax(directrix, closed: bool):
     closed : bool
         If True, ``directrix[-1] == directrix[0]`` and the seam's bisector uses the
         wrap-around edges.
+    xp : module
+        ``jax.numpy`` (traceable, differentiable) or ``numpy`` (no dispatch cost, for
+        interactive use).
 
     Returns
     -------
-    (M, 3) jax array of unit normals
+    (M, 3) array of unit normals
     """
     E = directrix[1:] - directrix[:-1]
-    T = E / jnp.linalg.norm(E, axis=-1, keepdims=True)
+    T = E / xp.linalg.norm(E, axis=-1, keepdims=True)
     inner = T[:-1] + T[1:]
     if closed:
         seam = T[-1] + T[0]
         ends = (seam, seam)
     else:
         ends = (T[0], T[-1])
-    P = jnp.concatenate([ends[0][None], inner, ends[1][None]], axis=0)
-    return P / jnp.linalg.norm(P, axis=-1, keepdims=True)
+    P = xp.concatenate([ends[0][None], inner, ends[1][None]], axis=0)
+    return P / xp.linalg.norm(P, axis=-1, keepdims=True)
 
 
 def bisector_normals(directrix, closed: bool | None = None) -> np.ndarray:
@@ -83,7 +86,7 @@ def bisector_normals(directrix, closed: bool | None = None) -> np.ndarray:
     if bad.size:
         raise DegenerateConstructionError("the directrix reverses direction here, so the bisecting plane "
                                           "is undefined", j=int(bad[0]) + 1)
-    return np.asarray(bisector_normals_jax(X, closed))
+    return bisector_normals_jax(X, closed, xp=np)
 
 
 def reflect(vectors, normal):

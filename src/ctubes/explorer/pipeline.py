@@ -2,7 +2,7 @@
 
 Dragging a point or moving a slider rebuilds the tube many times a second. The
 cheap, shape-changing parts (spline sampling, bisector normals, generatrix
-placement) run in numpy; Algorithm 1 (:func:`ctubes.construct_jax`) and the
+placement) run in numpy through the core formulas (``xp=numpy``); Algorithm 1 (:func:`ctubes.construct_jax`) and the
 degeneracy checks run jitted on arrays padded to a few bucket sizes, so moving
 the K, M or sides controls does not compile a new kernel for every value.
 Padding is harmless: extra directrix samples continue the last edge straight
@@ -25,6 +25,8 @@ import numpy as np
 from .. import _jax  # noqa: F401
 from ..construction import DENOMINATOR_RTOL, construct_jax
 from ..errors import DegenerateConstructionError
+from ..generatrix import place_generatrix_jax
+from ..mtube import bisector_normals_jax
 from ..spline import sampling_matrix
 from ..tube import Tube
 from .design import ExplorerDesign, check_design
@@ -50,34 +52,6 @@ def bucket_N(N: int) -> int:
     (4, 8, 24)
     """
     return next((b for b in N_BUCKETS if b >= N), int(N))
-
-
-def bisector_normals_np(X: np.ndarray, closed: bool) -> np.ndarray:
-    """Numpy twin of :func:`ctubes.mtube.bisector_normals_jax` (same formula, no dispatch cost)."""
-    E = X[1:] - X[:-1]
-    T = E / np.linalg.norm(E, axis=-1, keepdims=True)
-    inner = T[:-1] + T[1:]
-    ends = (T[-1] + T[0], T[-1] + T[0]) if closed else (T[0], T[-1])
-    P = np.concatenate([ends[0][None], inner, ends[1][None]], axis=0)
-    return P / np.linalg.norm(P, axis=-1, keepdims=True)
-
-
-def place_generatrix_np(X: np.ndarray, profile: np.ndarray, theta: float, first_normals: np.ndarray) -> np.ndarray:
-    """Numpy twin of :func:`ctubes.generatrix.place_generatrix_jax` with scale 1 and default ``up``."""
-    T = X[1] - X[0]
-    T = T / np.linalg.norm(T)
-    up = np.array([0.0, 0.0, 1.0]) if abs(T[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    v = up - (up @ T) * T
-    v = v / np.linalg.norm(v)
-    u = np.cross(v, T)
-    x, y = profile[:, 0], profile[:, 1]
-    w = profile[:, 2] if profile.shape[1] == 3 else np.zeros_like(x)
-    c, s = np.cos(theta), np.sin(theta)
-    pu, pv = c * x - s * y, s * x + c * y
-    points = X[0] + pu[:, None] * u + pv[:, None] * v + w[:, None] * T
-    n = np.broadcast_to(first_normals, points.shape)
-    shift = np.sum((points - X[0]) * n, axis=-1) / (n @ T)
-    return points - shift[:, None] * T
 
 
 def _sweep_checked(X, G0, P, apex, valid):
@@ -190,9 +164,9 @@ def build(design: ExplorerDesign) -> BuildResult:
             raise DegenerateConstructionError("a custom plane normal is the zero vector")
         P = P / norms
     else:
-        P = bisector_normals_np(X, design.closed)
+        P = bisector_normals_jax(X, design.closed, xp=np)
     P_full = np.broadcast_to(P[:, None, :] if P.ndim == 2 else P, (M, N, 3))
-    G0 = place_generatrix_np(X, design.profile(), np.radians(design.theta), P_full[0])
+    G0 = place_generatrix_jax(X, design.profile(), np.radians(design.theta), 1.0, P_full[0], xp=np)
     apex = design.apex_values()
     padded = _pad(X, P_full, G0, apex, bucket_M(M), bucket_N(N))
     V, checks = _kernel()(*padded)
