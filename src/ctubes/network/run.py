@@ -21,6 +21,7 @@ import numpy as np
 
 from ..io.atomic import atomic_write_text
 from ..io.mesh import tube_mesh
+from ..run import _jsonable
 from .connectors import connector_mesh, rotation_matrix
 from .design import NetworkSpec, load_network_design
 from .problem import NetworkState, initial_state, joint_mismatch, network_tubes
@@ -65,23 +66,6 @@ def write_connectors_obj(path, meshes) -> None:
         lines += ["f " + " ".join(str(base + v + 1) for v in t) for t in tris]
         base += len(pts)
     atomic_write_text(path, "\n".join(lines) + "\n")
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.floating | float):
-        f = float(v)
-        return f if np.isfinite(f) else None
-    if isinstance(v, Path):
-        return str(v)
-    return v
 
 
 def _joint_summary(spec, state) -> dict:
