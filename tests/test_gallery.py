@@ -49,8 +49,11 @@ def close(a, b, path="") -> None:
         for n, (x, y) in enumerate(zip(a, b, strict=True)):
             close(x, y, f"{path}[{n}]")
     elif isinstance(a, float) and isinstance(b, float):
-        # few L-BFGS steps are deterministic on one machine; allow for BLAS differences elsewhere
-        assert math.isclose(a, b, rel_tol=1e-5, abs_tol=1e-10), f"{path}: {a} != golden {b}"
+        # few L-BFGS steps are deterministic on one machine; allow for BLAS differences elsewhere. An adaptive
+        # ODE solve (the smooth C-tube) moves with round-off in its inputs; its deviations and the observed
+        # order derived from them are compared to 1e-3.
+        rtol = 1e-3 if path.startswith(".smooth.") else 1e-5
+        assert math.isclose(a, b, rel_tol=rtol, abs_tol=1e-10), f"{path}: {a} != golden {b}"
     else:
         assert a == b, f"{path}: {a!r} != golden {b!r}"
 

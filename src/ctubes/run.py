@@ -184,6 +184,8 @@ def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool 
                                                f"state saved in {out_dir / 'design.lock.toml'}")
         params = res.params
         _save_progress(design, out_dir, params, records)
+        if res.status == "stalled":  # a usable minimum the line search could not improve: keep going, but say so
+            log(f"warning: stage {n + 1} ({stage.name}) stalled: {res.message}")
         log(f"stage {n + 1} {res.status} after {res.iterations} iterations, objective {res.objective:.6g} "
             f"({res.time_s:.1f} s)")
     return params, records, "ok", ""
@@ -224,17 +226,6 @@ def tube_metrics(tube) -> dict:
         out["closure_shift"] = int(m["best_shift"])
         out["defect_angle_deg"] = float(m["defect_angle_deg"])
     return out
-
-
-def _segment_length(design, tube, options) -> float | None:
-    """``max_segment_length`` that cuts the strips into about ``fabrication.segments`` parts."""
-    count = design.doc["fabrication"]["segments"]
-    if not count:
-        return None
-    from .fabrication.layout import resolve_scale
-
-    total = float(build.strip_lengths(tube).sum()) * float(resolve_scale(tube, options))
-    return total / count * 1.0001
 
 
 def write_outputs(design, params, records, out_dir: Path, *, log, status: str = "ok", message: str = "",
@@ -327,11 +318,7 @@ def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
         notes.append("fabrication files skipped: ctubes.fabrication is not available")
         return {"segments": None, "sheets": None}
     try:
-        options = build.fabrication_options(design.doc)
-        seg = _segment_length(design, tube, options)
-        if seg is not None and not options.max_segment_length:
-            options = build.fabrication_options(design.doc, max_segment_length=seg)
-        res = fabricate(tube, options, out_dir)
+        res = fabricate(tube, build.fabrication_options(design.doc), out_dir)
     except NotImplementedError as exc:
         notes.append(f"fabrication files skipped: {exc}")
         return {"segments": None, "sheets": None}

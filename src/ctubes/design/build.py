@@ -214,7 +214,7 @@ def fabrication_options(doc: dict, **changes):
     """
     from ..fabrication.options import FabricationOptions
 
-    fab = {k: v for k, v in doc["fabrication"].items() if k not in ("enabled", "segments")}
+    fab = {k: v for k, v in doc["fabrication"].items() if k != "enabled"}
     for key, field in UNIT_FIELDS.items():
         fab[field] = doc["units"][key]
     fab.update(changes)

@@ -217,11 +217,9 @@ SCHEMA = _k("design file", "table", "", children=[
        ]),
     _k("stages", "tables", "Optimization stages, run in order; each starts from the previous result. "
        "Omit to only construct the initial tube.", [], children=STAGE_KEYS),
-    _k("fabrication", "table", "Flat strips for cutting. Every key but `enabled` and `segments` is a field of "
+    _k("fabrication", "table", "Flat strips for cutting. Every key but `enabled` is a field of "
        "`ctubes.fabrication.FabricationOptions`; lengths are in `units.length`.", {},
        children=[_k("enabled", "boolean", "Write the fabrication files at all.", True),
-                 _k("segments", "integer", "Cut the continuous strips into about this many segments in total "
-                    "(sets `max_segment_length`; 0: leave it as given).", 0, minimum=0),
                  *_fabrication_keys()]),
     _k("folding", "table", "Rigid folding motion of a foldable M-tube (Fig. 19), traced after optimizing; "
        "omit for none. Writes `folding.gif` and `folding/frame_<k>.png`; result.json gets `folding`.", None,

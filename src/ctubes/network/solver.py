@@ -15,6 +15,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..optimize._blas import single_threaded_blas
+from ..optimize.solver import abnormal_status
 from .design import NetworkSpec, NetworkStage
 from .problem import NetworkProblem, NetworkState
 
@@ -147,8 +148,13 @@ def optimize_network(spec: NetworkSpec, stage: NetworkStage, state: NetworkState
             message = str(res.message)
             if stats["stopped"]:
                 status, message = "interrupted", stats["stopped"]
+            elif res.status in (0, 1):
+                status = "converged" if res.status == 0 else "max_iterations"
+            elif "ABNORMAL" in message.upper():
+                # the line search found no lower point: judge the best state by its gradient
+                status, message = abnormal_status(float(best["f"]), best["g"], stage.gtol)
             else:
-                status = {0: "converged", 1: "max_iterations"}.get(res.status, "failed")
+                status = "failed"
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted (Ctrl-C); keeping the best state"
     if stats["nonfinite"]:

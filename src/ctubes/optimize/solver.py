@@ -372,6 +372,6 @@ def run_stages(params: TubeParams, stages: list[Stage], **kwargs) -> list[Optimi
         r = optimize(current, stage, checkpoint_path=_stage_checkpoint(path, k), **kwargs)
         results.append(r)
         current = r.params
-        if r.status in ("interrupted",):
+        if r.status in ("interrupted", "failed"):
             break
     return results
