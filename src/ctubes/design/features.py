@@ -132,8 +132,6 @@ def write_features(design, params, tube, out_dir: Path, files: dict, notes: list
     extra: dict = {}
     if is_network(design):
         extra["network"] = _write_network(tube, out_dir, files)
-        notes.append("fabrication files skipped: ctubes.fabrication.fabricate takes ctubes.Tube only (a "
-                     "NetworkTube has no polygon generatrix); strips_flat.obj holds the unrolled network strips")
     if doc.get("cone_net") is not None:
         from ..conenets import ruling_concurrency, support_apex_residual
 
@@ -156,6 +154,17 @@ def _write_network(tube, out_dir: Path, files: dict) -> dict:
     from ..networkgen import unroll_network
 
     flat = unroll_network(tube)
+    if files.get("obj") != "strips_flat.obj":  # else ctubes.fabrication wrote it, with the same groups and faces
+        _write_flat_network(flat, out_dir, files)
+    # a flat strip keeps its lengths: the largest change of a ruling's length is the unrolling's isometry error
+    err = max(float(np.abs(np.linalg.norm(f[:, 1] - f[:, 0], axis=-1)
+                           - np.linalg.norm(s[:, 1] - s[:, 0], axis=-1)).max())
+              for f, s in zip(flat, tube.strips(), strict=True))
+    return {"edges": tube.edges.tolist(), "max_strips_per_gluing_curve": int(tube.degrees().max()),
+            "unroll_ruling_length_error": err}
+
+
+def _write_flat_network(flat, out_dir: Path, files: dict) -> None:
     lines = ["# ctubes unrolled line-network strips: one group per strip, in the plane z = 0"]
     count = 0
     for s, rulings in enumerate(flat):
@@ -168,12 +177,6 @@ def _write_network(tube, out_dir: Path, files: dict) -> dict:
         count += 2 * M
     atomic_write_text(out_dir / "strips_flat.obj", "\n".join(lines) + "\n")
     files["strips_flat"] = "strips_flat.obj"
-    # a flat strip keeps its lengths: the largest change of a ruling's length is the unrolling's isometry error
-    err = max(float(np.abs(np.linalg.norm(f[:, 1] - f[:, 0], axis=-1)
-                           - np.linalg.norm(s[:, 1] - s[:, 0], axis=-1)).max())
-              for f, s in zip(flat, tube.strips(), strict=True))
-    return {"edges": tube.edges.tolist(), "max_strips_per_gluing_curve": int(tube.degrees().max()),
-            "unroll_ruling_length_error": err}
 
 
 def _write_smooth(design, params, out_dir: Path, files: dict) -> dict:

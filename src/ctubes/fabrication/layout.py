@@ -23,13 +23,14 @@ from .supports import support_strips, write_supports_obj
 from .tabs import (
     body_edges,
     hole_positions,
+    role_carriers,
     runs,
-    tab_carriers,
     tab_path_is_clear,
     tab_polygon,
     zipper_slit,
     zipper_tab,
 )
+from .topology import curve_degrees, is_network, other_strips, side_curves, tab_first
 from .unroll import unroll_quads, unrolled_quads
 
 
@@ -71,7 +72,11 @@ def unroll_chains(tube, options: FabricationOptions, first_chain: int = 0, tube_
 
     ``first_chain`` offsets the chain letters; ``tube_index`` (several tubes) prefixes support ids.
     """
-    chains, shift, error = seam_chains(tube, options.chain_seams, options.closure_tolerance)
+    if is_network(tube):
+        # each graph edge's strip on its own: a graph has no cyclic order to chain across a seam
+        chains, shift, error = [Chain((s,), False) for s in range(tube.num_strips)], None, None
+    else:
+        chains, shift, error = seam_chains(tube, options.chain_seams, options.closure_tolerance)
     S3 = tube.strips()
     out = []
     t = 0 if tube_index is None else tube_index
@@ -295,7 +300,10 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
     (labels placed, labels skipped)
     """
     N, S, M = tube.N, tube.num_strips, tube.M
-    closed = tube.closed_generatrix
+    sides = side_curves(tube)
+    degree = curve_degrees(sides, N)[sides]  # (S, 2) strips on each side's curve
+    others = other_strips(sides, N)
+    first = tab_first(sides, N)
     lookup = _segment_lookup(segments, S, M, tube_index)
     arc = np.concatenate([np.zeros((1, N)), np.cumsum(np.linalg.norm(np.diff(tube.vertices, axis=0), axis=-1),
                                                       axis=0)]) * scale  # (M, N)
@@ -310,11 +318,12 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
         glued = {}
         if is_strip:
             s = seg.quad_strip
-            glued[0] = np.ones(n, bool) if closed else s > 0
-            glued[1] = np.ones(n, bool) if closed else s + 1 < S
-            nb = {0: (s - 1) % N, 1: (s + 1) % N}
-            seg.neighbours = {side: np.where(glued[side], lookup[np.clip(nb[side], 0, S - 1), seg.quad_j], -1)
-                              for side in (0, 1)}
+            for side in (0, 1):
+                glued[side] = degree[s, side] >= 2
+                nb = others[s, side]  # (n, D)
+                ids = np.where(nb >= 0, lookup[np.clip(nb, 0, S - 1), seg.quad_j[:, None]], -1)
+                seg.neighbour_sets[side] = ids
+                seg.neighbours[side] = ids[:, 0]
         body = np.concatenate([B, A[::-1]])
         seg.body = body if polygon_area(body) > 0 else body[::-1].copy()
         inward = {0: B - A, 1: A - B}
@@ -329,8 +338,9 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
             body_path = MplPath(seg.body)
             body_info = body_edges(seg.body)
             for side in (0, 1):
-                carry = tab_carriers(seg.quad_strip, seg.quad_j, side, S, N, closed, options.tab_quads,
-                                     "alternate" if zipper else options.tab_side)
+                tabbed = degree[seg.quad_strip, side] == 2  # tabs only where exactly two strips meet
+                carry = role_carriers(seg.quad_j, tabbed, first[seg.quad_strip, side], options.tab_quads,
+                                      "alternate" if zipper else options.tab_side)
                 key = seg.quad_strip * (M + 1) + seg.quad_j // options.tab_quads
                 for a, b in runs(carry):
                     for a2, b2 in runs_by_key(key[a:b]):
@@ -354,7 +364,7 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
                                 break
                             w *= 0.5
                 if zipper:
-                    for a, b in runs(glued[side] & ~carry):
+                    for a, b in runs(tabbed & ~carry):
                         for a2, b2 in runs_by_key(key[a:b]):
                             k0, k1 = a + a2, a + b2
                             if not _whole_group(seg.quad_j, k0, k1, options.tab_quads):
@@ -382,13 +392,19 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
         grow = options.outline_offset + (0.5 * options.kerf if options.kerf_compensation else 0.0)
         seg.outline = offset_polygon(outline, grow) if grow else outline
         # Stitching holes at matching gluing-curve arc lengths on both parts.
-        if is_strip and options.joining == "holes":
+        stitched = {}
+        if is_strip:
+            for side in (0, 1):
+                multi = degree[seg.quad_strip, side] >= 3  # no tab can join three parts: holes (topology.py)
+                stitched[side] = glued[side] if options.joining == "holes" else (
+                    multi if options.joining in ("tabs", "zipper") else np.zeros(n, bool))
+        if is_strip and any(stitched[side].any() for side in (0, 1)):
             r_hole = 0.5 * options.hole_diameter - (0.5 * options.kerf if options.kerf_compensation else 0.0)
             for side in (0, 1):
-                g = (seg.quad_strip + side) % N
+                g = sides[seg.quad_strip, side]
                 step = np.linalg.norm(np.diff(R[:, side], axis=0), axis=1)
                 start = arc[seg.quad_j, g]
-                for run_a, run_b in runs(glued[side]):
+                for run_a, run_b in runs(stitched[side]):
                     pts, index, edge = hole_positions(
                         R[run_a:run_b + 1, side], start[run_a:run_b], step[run_a:run_b], options.hole_spacing,
                         options.hole_inset, inward[side][run_a:run_b + 1], options.hole_inset + options.hole_diameter)
@@ -419,6 +435,20 @@ def runs_by_key(key) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:], strict=True))
 
 
+def runs_by_rows(key) -> list[tuple[int, int]]:
+    """Runs of equal consecutive rows ``[a, b)`` of a 2-D array.
+
+    >>> runs_by_rows(np.array([[1, 2], [1, 2], [3, -1]]))
+    [(0, 2), (2, 3)]
+    """
+    key = np.asarray(key)
+    if not len(key):
+        return []
+    cut = np.flatnonzero((np.diff(key, axis=0) != 0).any(axis=1)) + 1
+    edges = [0, *cut.tolist(), len(key)]
+    return list(zip(edges[:-1], edges[1:], strict=True))
+
+
 def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) -> tuple[int, int]:
     R = seg.rulings
     n = seg.num_quads
@@ -438,6 +468,7 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
     small = 0.6 * options.label_height
     for side in (0, 1):
         nbrs = seg.neighbours[side]
+        nset = seg.neighbour_sets.get(side, nbrs[:, None])
         # Index ticks every few quads, at the same directrix index on both parts of a glued edge.
         ticks = [r for r in range(1, n)
                  if options.tick_every and jr[r] % options.tick_every == 0 and nbrs[min(r, n - 1)] >= 0]
@@ -466,14 +497,15 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
             if not ok:
                 placer.place(text, r, where, heading[r], "index", max_height=small * SHRINK)
         # The neighbour's id along each run of quads glued to the same segment.
-        for a, b in runs_by_key(nbrs):
+        # a gluing curve shared by three or more strips names every other part on it
+        for a, b in runs_by_rows(nset):
             if nbrs[a] < 0:
                 continue
             r = (a + b) // 2
             if options.tick_every:
                 # Between two ticks so the texts do not collide.
                 r = min(max(a, r - (jr[r] % options.tick_every) + options.tick_every // 2), b)
-            text = "to " + segments[nbrs[a]].id
+            text = "to " + ",".join(segments[k].id for k in nset[a] if k >= 0)
 
             def where(rr, h, side=side):
                 p, u, L = side_frame(R, rr, side)
@@ -661,7 +693,7 @@ def plan(tube, options: FabricationOptions) -> dict:
         fcs, shift, error = unroll_chains(tb, options, first, t if many else None)
         flat_chains += fcs
         shifts.append(shift)
-        if tb.closed_directrix and shift is None and options.chain_seams and error is not None:
+        if getattr(tb, "closed_directrix", False) and shift is None and options.chain_seams and error is not None:
             warnings.append(f"{f'tube {t + 1}: ' if many else ''}closed directrix but the ends do not match "
                             f"(closure error {error:.3g} > {options.closure_tolerance:g}): strips not chained "
                             "across the seam")

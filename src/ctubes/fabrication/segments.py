@@ -43,6 +43,7 @@ class Segment:
     engrave: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) engraved lines (ticks)
     labels: list = field(default_factory=list)  # Label
     neighbours: dict = field(default_factory=dict)  # side (0: A, 1: B) -> (n,) array of neighbour ids
+    neighbour_sets: dict = field(default_factory=dict)  # side -> (n, D) every part on that curve, -1 padded
     fit_angle: float | None = None  # an orientation known to fit the sheet, see fit_angle()
     angle: float = 0.0
     offset: tuple = (0.0, 0.0)

@@ -28,6 +28,37 @@ def tab_carriers(quad_strip, quad_j, side: int, num_strips: int, N: int, closed_
     return glued & ((group % 2 == 0) if side == 1 else (group % 2 == 1))
 
 
+def role_carriers(quad_j, tabbed, first, tab_quads: int, tab_side: str) -> np.ndarray:
+    """Which quads carry a tab on one side, from each quad's role on its gluing curve.
+
+    The general form of :func:`tab_carriers` (any generatrix graph, see
+    :mod:`ctubes.fabrication.topology`): ``tabbed`` marks quads glued to exactly one
+    partner, ``first`` those that are their curve's first part.
+
+    Parameters
+    ----------
+    quad_j : (n,) int array
+    tabbed, first : (n,) bool arrays
+    tab_quads : int
+    tab_side : {"alternate", "one_sided"}
+
+    Returns
+    -------
+    (n,) bool array
+
+    Examples
+    --------
+    >>> role_carriers(np.arange(4), np.ones(4, bool), np.ones(4, bool), 2, "alternate").tolist()
+    [True, True, False, False]
+    """
+    tabbed = np.asarray(tabbed, dtype=bool)
+    first = np.asarray(first, dtype=bool)
+    if tab_side == "one_sided":
+        return tabbed & first
+    even = (np.asarray(quad_j) // tab_quads) % 2 == 0
+    return tabbed & np.where(first, even, ~even)
+
+
 def runs(mask) -> list[tuple[int, int]]:
     """Maximal runs ``[a, b)`` of True in a 1-D bool array.
 
