@@ -266,7 +266,7 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
 
     metrics = features.network_metrics(tube) if network else tube_metrics(tube)
     fab_summary = {"segments": None, "sheets": None}
-    if fabrication and design.doc["fabrication"]["enabled"] and not network:
+    if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
         if metrics.get("self_intersections"):
             warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
                        "(ctubes.intersections): check the design before cutting")

@@ -51,7 +51,9 @@ def other_strips(sides, num_curves: int) -> np.ndarray:
 
     Examples
     --------
-    >>> other_strips([[0, 1], [1, 2], [1, 3]], 4)[:, 1].tolist()
+    Three strips on curve 1 (side 1 of strip 0, side 0 of strips 1 and 2):
+
+    >>> other_strips([[0, 1], [1, 2], [1, 3]], 4)[[0, 1, 2], [1, 0, 0]].tolist()
     [[1, 2], [0, 2], [0, 1]]
     """
     sc = np.asarray(sides, dtype=np.int64)
