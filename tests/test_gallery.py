@@ -99,6 +99,33 @@ def test_gallery_design_runs(name, tmp_path):
         assert (tmp_path / name / rel).stat().st_size > 0, rel
 
 
+def test_fig20_hollow_beam_fabricates(tmp_path):
+    """Fig. 20's line network is cut like any tube: files written, every flat quad keeps its 3D edge lengths."""
+    import numpy as np
+
+    from ctubes.design import tube_params
+    from ctubes.design.features import main_tube
+    from ctubes.io.mesh import read_obj_groups
+
+    design = load_design("fig20-hollow-beam", max_iterations=QUICK_ITERATIONS)
+    out = tmp_path / "fig20"
+    outcome = run_design(design, out, quiet=True, render_size=(160, 120))
+    assert outcome.exit_code == 0, outcome.message
+    result = outcome.result
+    for name in ("strips.svg", "strips.dxf", "strips.pdf", "strips_flat.obj", "supports.obj"):
+        assert (out / name).stat().st_size > 0, name
+    assert result["segments"] >= result["strips"] == 12 and result["sheets"] >= 1
+    assert not [n for n in result["notes"] if "fabrication failed" in n or "skipped" in n]
+    net = main_tube(design, tube_params(design))  # no stages: the run's tube is the initial one
+    pts, groups = read_obj_groups(out / "strips_flat.obj")
+    for s, S in enumerate(net.strips()):
+        F = pts[np.array(groups[f"strip_{s}"])][..., :2]
+        Q = np.stack([S[:-1, 0], S[:-1, 1], S[1:, 1], S[1:, 0]], axis=1)
+        flat = np.linalg.norm(F - np.roll(F, -1, axis=1), axis=-1)
+        space = np.linalg.norm(Q - np.roll(Q, -1, axis=1), axis=-1)
+        assert np.abs(flat - space).max() < 1e-9, s
+
+
 # Invariants of the rest-of-paper features in the quick runs: what each feature must reach, not just repeat.
 FEATURE_CHECKS = {
     "fig19-accordion": lambda r: (r["folding"]["max_rigidity_error"] < 1e-8
