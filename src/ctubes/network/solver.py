@@ -1,4 +1,4 @@
-"""L-BFGS-B on a :class:`NetworkProblem`, with the conventions of :func:`ctubes.optimize.optimize`.
+"""L-BFGS-B on a :class:`NetworkProblem`: the driver of :func:`ctubes.optimize.optimize`, network results.
 
 Stopping rules ``gtol`` and ``ftol`` from the stage (Table 1: 1e-5 and 1e-10), a progress line
 at most twice a second, one history row per iteration, non-finite evaluations backed off, and
@@ -11,11 +11,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-from scipy.optimize import minimize
-
-from ..optimize._blas import single_threaded_blas
-from ..optimize.solver import abnormal_status
+from ..optimize.driver import minimize_lbfgsb
 from .design import NetworkSpec, NetworkStage
 from .problem import NetworkProblem, NetworkState
 
@@ -92,80 +88,29 @@ def optimize_network(spec: NetworkSpec, stage: NetworkStage, state: NetworkState
     stream = stream or sys.stderr
     problem = NetworkProblem(spec, stage, state)
     compile_s = problem.compile()
-    x0 = problem.x0
-    f0, g0, v0 = problem.value_and_grad(x0)
-    best = {"f": f0, "x": x0.copy(), "v": v0, "g": g0}
-    stats = {"evals": 1, "eval_time": 0.0, "k": 0, "last": 0.0, "stopped": None, "nonfinite": 0}
-    cache: dict = {}
-    history: list = []
+    last_line = [0.0]
 
-    def fun(x):
-        t0 = time.perf_counter()
-        f, g, v = problem.value_and_grad(x)
-        stats["eval_time"] += time.perf_counter() - t0
-        stats["evals"] += 1
-        if not (np.isfinite(f) and np.isfinite(g).all()):
-            stats["nonfinite"] += 1
-            return abs(best["f"]) * 1e6 + 1e10, best["g"]
-        cache.clear()
-        cache[x.tobytes()] = (f, g, v)
-        if f < best["f"]:
-            best.update(f=f, x=x.copy(), v=v, g=g)
-        return f, g
-
-    def on_iteration(intermediate_result):
-        x = np.asarray(intermediate_result.x)
-        hit = cache.get(x.tobytes())
-        f, g, v = hit if hit is not None else problem.value_and_grad(x)
-        stats["k"] += 1
-        k = stats["k"]
-        gnorm = float(np.linalg.norm(g))
-        terms = problem.name_values(v)
-        history.append({"iteration": k, "objective": float(f), "grad_norm": gnorm, "terms": terms,
-                        "time_s": time.perf_counter() - t_start})
+    def show(k, f, gnorm, values, terms):
         now = time.perf_counter()
-        if progress and now - stats["last"] >= 0.5:
-            stats["last"] = now
+        if progress and now - last_line[0] >= 0.5:
+            last_line[0] = now
             parts = " ".join(f"{n}={terms[n]:.2e}" for n in terms)
             stream.write(f"[{stage.name}] it {k:5d}  J {f:.6e}  |g| {gnorm:.2e}  {parts}\n")
             stream.flush()
-        if callback is not None and callback(k, {"objective": float(f), "grad_norm": gnorm, "terms": terms}):
-            stats["stopped"] = "stopped by the callback"
-            raise StopIteration
 
-    status, message = "failed", ""
-    if not np.isfinite(f0):
-        message = "the objective is not finite at the initial state"
-    elif stage.max_iterations == 0:
-        status, message = "max_iterations", "no iterations"
-    else:
-        try:
-            with single_threaded_blas():
-                res = minimize(fun, x0, jac=True, method="L-BFGS-B", callback=on_iteration,
-                               options={"maxiter": stage.max_iterations,
-                                        "maxfun": max(15000, 20 * stage.max_iterations),
-                                        "gtol": stage.gtol, "ftol": stage.ftol, "maxcor": 10})
-            message = str(res.message)
-            if stats["stopped"]:
-                status, message = "interrupted", stats["stopped"]
-            elif res.status in (0, 1):
-                status = "converged" if res.status == 0 else "max_iterations"
-            elif "ABNORMAL" in message.upper():
-                # the line search found no lower point: judge the best state by its gradient
-                status, message = abnormal_status(float(best["f"]), best["g"], stage.gtol)
-            else:
-                status = "failed"
-        except KeyboardInterrupt:
-            status, message = "interrupted", "interrupted (Ctrl-C); keeping the best state"
-    if stats["nonfinite"]:
-        message += f"; {stats['nonfinite']} non-finite evaluation(s) backed off"
+    def should_stop(k, x, info):
+        return callback is not None and callback(k, info)
+
+    run = minimize_lbfgsb(problem.value_and_grad, problem.x0, max_iterations=stage.max_iterations, gtol=stage.gtol,
+                          ftol=stage.ftol, describe=problem.name_values, should_stop=should_stop, progress=show,
+                          t_start=t_start, backoff_gradient="best", start_name="state",
+                          no_iterations_message="no iterations")
     if progress:
-        stream.write(f"[{stage.name}] {status} after {stats['k']} iterations: J {best['f']:.6e}\n")
+        stream.write(f"[{stage.name}] {run.status} after {run.iterations} iterations: J {run.f_best:.6e}\n")
         stream.flush()
     return NetworkResult(
-        state=problem.state_from(best["x"]), status=status, message=message, iterations=stats["k"],
-        evaluations=stats["evals"], compile_s=compile_s, time_s=time.perf_counter() - t_start,
-        objective=float(best["f"]), terms=problem.name_values(best["v"]), initial_objective=float(f0),
-        initial_terms=problem.name_values(v0), history=history,
-        eval_ms=1e3 * stats["eval_time"] / max(stats["evals"] - 1, 1), stage=stage.name,
+        state=problem.state_from(run.x_best), status=run.status, message=run.message, iterations=run.iterations,
+        evaluations=run.evaluations, compile_s=compile_s, time_s=time.perf_counter() - t_start,
+        objective=run.f_best, terms=problem.name_values(run.values_best), initial_objective=run.f0,
+        initial_terms=problem.name_values(run.values0), history=run.history, eval_ms=run.eval_ms, stage=stage.name,
         num_variables=problem.size)

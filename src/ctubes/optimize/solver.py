@@ -1,4 +1,4 @@
-"""Algorithm 2: scipy L-BFGS-B on the compiled value-and-gradient, with history, progress and checkpoints."""
+"""Algorithm 2: the shared L-BFGS-B driver on the compiled value-and-gradient, with progress and checkpoints."""
 
 from __future__ import annotations
 
@@ -14,7 +14,10 @@ from scipy.optimize import minimize
 
 from ..errors import InvalidInputError
 from ..io.atomic import atomic_write_text
-from ._blas import single_threaded_blas
+from .driver import (
+    abnormal_status,  # noqa: F401  (public here, as before the driver existed)
+    minimize_lbfgsb,
+)
 from .objective import Problem
 from .params import TubeParams
 from .stage import Stage
@@ -93,58 +96,6 @@ class OptimizeResult:
         return cls(**data)
 
 
-def abnormal_status(objective: float, gradient, gtol: float) -> tuple[str, str]:
-    """Status of a run whose L-BFGS-B line search ended abnormally (``ABNORMAL_TERMINATION_IN_LNSRCH``).
-
-    The line search stops abnormally when no step along the search direction
-    lowers the objective by the sufficient-decrease amount, typically because
-    the objective is already as low as round-off lets it go. The best point
-    found is then kept, and it counts as
-
-    * ``"converged"`` when its projected gradient is small relative to the
-      objective: ``max|g_i| <= gtol * max(1, |objective|)`` (scipy's own test is
-      ``max|g_i| <= gtol``, absolute; the relative form accepts the same point at
-      a large objective, where round-off in the objective limits the gradient);
-      there are no bounds, so the projected gradient is the gradient itself;
-    * ``"stalled"`` otherwise: a usable state (finite, no worse than the start)
-      that is not a verified minimum;
-    * ``"failed"`` when the objective or the gradient is not finite.
-
-    Parameters
-    ----------
-    objective : float
-        Objective at the best point.
-    gradient : (n,) float array
-        Gradient of the objective over the free variables at that point.
-    gtol : float
-        The stage's ``gtol``.
-
-    Returns
-    -------
-    (status, message) : tuple of str
-
-    Examples
-    --------
-    >>> abnormal_status(1e4, np.array([0.05, -0.02]), 1e-5)[0]
-    'converged'
-    >>> abnormal_status(1e-2, np.array([0.05, -0.02]), 1e-5)[0]
-    'stalled'
-    >>> abnormal_status(float("nan"), np.zeros(2), 1e-5)[0]
-    'failed'
-    """
-    g = np.asarray(gradient, dtype=float)
-    gmax = float(np.max(np.abs(g))) if g.size else 0.0
-    if not (np.isfinite(objective) and np.isfinite(gmax)):
-        return "failed", "the line search ended abnormally at a non-finite objective or gradient"
-    limit = gtol * max(1.0, abs(float(objective)))
-    if gmax <= limit:
-        return "converged", (f"converged: the line search could not improve further and the projected gradient "
-                             f"max|g| = {gmax:.3g} <= gtol * max(1, |J|) = {limit:.3g}")
-    return "stalled", (f"stalled: the line search could not lower the objective further (ABNORMAL_TERMINATION_IN_"
-                       f"LNSRCH); max|g| = {gmax:.3g} > gtol * max(1, |J|) = {limit:.3g}, so the best state is kept "
-                       f"as a usable but unverified minimum")
-
-
 class _Progress:
     def __init__(self, enabled: bool, stage: str, names: list[str], weights: np.ndarray, stream=None):
         self.enabled = enabled
@@ -174,10 +125,6 @@ class _Progress:
         else:
             self.stream.write(text + "\n")
         self.stream.flush()
-
-
-class _Stop(Exception):
-    pass
 
 
 def _checkpoint(path: Path, problem: Problem, initial: TubeParams, x, iteration, evaluations, objective, history,
@@ -256,98 +203,36 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         raise InvalidInputError(f"checkpoint: {x0.size} free values, the stage has {problem.x0.size}")
     bar = _Progress(progress, stage.name, problem.term_names, problem.weights)
 
-    state = {"evals": 0, "eval_time": 0.0, "nonfinite": 0, "best_f": np.inf, "best_x": x0.copy(),
-             "best_values": None, "best_g": None, "last_g": np.zeros_like(x0), "cache": {}, "k": done_iterations,
-             "last_ckpt": time.perf_counter(), "stopped": None}
+    last_ckpt = [time.perf_counter()]
 
-    def fun(x):
-        t0 = time.perf_counter()
-        f, g, values = problem.value_and_grad(x)
-        state["eval_time"] += time.perf_counter() - t0
-        state["evals"] += 1
-        if not (np.isfinite(f) and np.isfinite(g).all()):
-            # back off: a huge value makes the line search shrink the step; keep a sane gradient
-            state["nonfinite"] += 1
-            big = abs(state["best_f"]) * 1e6 + 1e10 if np.isfinite(state["best_f"]) else 1e30
-            return big, state["last_g"]
-        state["last_g"] = g
-        key = x.tobytes()
-        state["cache"] = {key: (f, g, values)} | dict(list(state["cache"].items())[:3])
-        if f < state["best_f"]:
-            state["best_f"], state["best_x"], state["best_values"], state["best_g"] = f, x.copy(), values, g
-        return f, g
+    def save_checkpoint(k, x, f, values, evaluations):
+        if ckpt_path is not None and time.perf_counter() - last_ckpt[0] >= checkpoint_every:
+            # counts the evaluations L-BFGS-B asked for, as checkpoints always have
+            _checkpoint(ckpt_path, problem, initial, x, k, done_evaluations + evaluations - 1, f, history)
+            last_ckpt[0] = time.perf_counter()
 
-    def on_iteration(intermediate_result):
-        x = np.asarray(intermediate_result.x)
-        hit = state["cache"].get(x.tobytes())
-        if hit is None:
-            f, g, values = problem.value_and_grad(x)
-        else:
-            f, g, values = hit
-        state["k"] += 1
-        k = state["k"]
-        gnorm = float(np.linalg.norm(g))
-        terms = problem.name_values(values)
-        history.append({"iteration": k, "objective": float(f), "grad_norm": gnorm, "terms": terms,
-                        "time_s": time.perf_counter() - t_start})
-        bar.update(k, f, gnorm, values)
-        if ckpt_path is not None and time.perf_counter() - state["last_ckpt"] >= checkpoint_every:
-            _checkpoint(ckpt_path, problem, initial, x, k, done_evaluations + state["evals"], f, history)
-            state["last_ckpt"] = time.perf_counter()
-        if callback is not None:
-            info = {"objective": float(f), "grad_norm": gnorm, "terms": terms}
-            if callback(k, problem.params_from(x), info):
-                state["stopped"] = "stopped by the callback"
-                raise StopIteration
+    def should_stop(k, x, info):
+        return callback is not None and callback(k, problem.params_from(x), info)
 
-    max_iter = max(stage.max_iterations - done_iterations, 0)
-    status, message = "failed", ""
-    f0, g0, v0 = problem.value_and_grad(x0)
-    state["best_f"], state["best_x"], state["best_values"], state["best_g"] = f0, x0.copy(), v0, g0
-    if not np.isfinite(f0):
-        status, message = "failed", "the objective is not finite at the initial parameters"
-    elif max_iter == 0:
-        status, message = "max_iterations", "no iterations left"
-    else:
-        t_solve = time.perf_counter()
-        try:
-            with single_threaded_blas():
-                res = minimize(fun, x0, jac=True, method="L-BFGS-B", callback=on_iteration,
-                               options={"maxiter": max_iter, "maxfun": max(15000, 20 * max_iter),
-                                        "gtol": stage.gtol, "ftol": stage.ftol, "maxcor": 10})
-            message = str(res.message)
-            if state["stopped"]:
-                status, message = "interrupted", state["stopped"]
-            elif res.status == 0:
-                status = "converged"
-            elif res.status == 1:
-                status = "max_iterations"
-            elif "ABNORMAL" in message.upper():
-                # the line search found no lower point: judge the best state by its gradient
-                status, message = abnormal_status(float(state["best_f"]), state["best_g"], stage.gtol)
-            else:
-                status = "failed"
-        except KeyboardInterrupt:
-            status, message = "interrupted", "interrupted (Ctrl-C); keeping the best state"
-        state["solve_s"] = time.perf_counter() - t_solve
-    if state["nonfinite"]:
-        message += f"; {state['nonfinite']} non-finite evaluation(s) backed off"
-    x_best = state["best_x"]
-    values = state["best_values"]
-    final_params = problem.params_from(x_best)
-    f_best = float(state["best_f"])
-    bar.update(state["k"], f_best, float(np.linalg.norm(state["last_g"])), values, force=True)
-    evals = state["evals"]
+    run = minimize_lbfgsb(problem.value_and_grad, x0, max_iterations=max(stage.max_iterations - done_iterations, 0),
+                          gtol=stage.gtol, ftol=stage.ftol, describe=problem.name_values,
+                          on_iteration=save_checkpoint, should_stop=should_stop,
+                          progress=lambda k, f, gnorm, values, terms: bar.update(k, f, gnorm, values),
+                          first_iteration=done_iterations, history=history, t_start=t_start,
+                          minimizer=minimize)  # looked up here so tests can patch solver.minimize
+    status, f_best, values = run.status, run.f_best, run.values_best
+    bar.update(run.iterations, f_best, float(np.linalg.norm(run.last_g)), values, force=True)
     result = OptimizeResult(
-        params=final_params, status=status, message=message, iterations=state["k"],
-        evaluations=done_evaluations + evals + 1, compile_s=compile_s, time_s=time.perf_counter() - t_start,
-        objective=f_best, terms=problem.name_values(values), history=history,
-        eval_ms=1e3 * state["eval_time"] / max(evals, 1), nonfinite_evaluations=state["nonfinite"], stage=stage.name,
-        solve_s=state.get("solve_s", 0.0), initial_objective=float(f0), initial_terms=problem.name_values(v0))
+        params=problem.params_from(run.x_best), status=status, message=run.message, iterations=run.iterations,
+        evaluations=done_evaluations + run.evaluations, compile_s=compile_s, time_s=time.perf_counter() - t_start,
+        objective=f_best, terms=problem.name_values(values), history=history, eval_ms=run.eval_ms,
+        nonfinite_evaluations=run.nonfinite, stage=stage.name, solve_s=run.solve_s, initial_objective=run.f0,
+        initial_terms=problem.name_values(run.values0))
     if ckpt_path is not None:
         # an interrupted run stays resumable; a finished one is returned as it is on resume
         done = None if status == "interrupted" else result.summary()
-        _checkpoint(ckpt_path, problem, initial, x_best, state["k"], result.evaluations, f_best, history, done=done)
+        _checkpoint(ckpt_path, problem, initial, run.x_best, run.iterations, result.evaluations, f_best, history,
+                    done=done)
     return result
 
 
