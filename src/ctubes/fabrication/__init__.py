@@ -1,7 +1,9 @@
 """Fabrication: flat strips for laser, vinyl or paper cutting, and torsion-free supports (Appendix C).
 
-:func:`fabricate` turns a :class:`ctubes.Tube` (or a list of them, e.g. a network)
-into files a cutter takes as they are; :class:`FabricationOptions` holds every
+:func:`fabricate` turns a :class:`ctubes.Tube` (or a list of them, e.g. a network),
+or a line-network tube (:class:`ctubes.networkgen.NetworkTube`, Fig. 20: one part per
+graph edge, see :mod:`ctubes.fabrication.topology` for how shared gluing curves are
+joined) into files a cutter takes as they are; :class:`FabricationOptions` holds every
 setting as a flat, documented field (``FabricationOptions.FIELDS``).
 
 Pipeline (each step a small module with pure functions):

@@ -572,9 +572,12 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
 
     Parameters
     ----------
-    tube : ctubes.Tube or list of ctubes.Tube
+    tube : ctubes.Tube, ctubes.networkgen.NetworkTube or a list of them
         Several tubes (a network) share the sheets; each gets its own ``supports_tube<k>.obj``
-        and ``tube<k>_`` prefixed groups in ``strips_flat.obj``.
+        and ``tube<k>_`` prefixed groups in ``strips_flat.obj``. A NetworkTube's strips are
+        one chain each (never chained across a seam); a glued edge is labelled with every
+        other part on its gluing curve, tabs only join curves of exactly two strips and
+        curves of three or more get stitching holes (:mod:`ctubes.fabrication.topology`).
     options : FabricationOptions, optional
     out_dir : str or Path
         Created if missing.
@@ -664,7 +667,7 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
 def _as_tubes(tube) -> list:
     tubes = [tube] if hasattr(tube, "vertices") else list(tube)
     if not tubes or not all(hasattr(t, "vertices") and hasattr(t, "directrix") for t in tubes):
-        raise InvalidInputError(f"tube: expected a ctubes.Tube or a non-empty list of them, received "
+        raise InvalidInputError(f"tube: expected a ctubes.Tube, a NetworkTube or a non-empty list of them, received "
                                 f"{type(tube).__name__}")
     return tubes
 
@@ -674,7 +677,7 @@ def plan(tube, options: FabricationOptions) -> dict:
 
     Parameters
     ----------
-    tube : ctubes.Tube or list of ctubes.Tube
+    tube : ctubes.Tube, ctubes.networkgen.NetworkTube or a list of them
         Several tubes (a network) share the sheets; their chains are lettered on.
     options : FabricationOptions
 
