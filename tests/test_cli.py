@@ -304,7 +304,8 @@ def test_run_line_network_design_keeps_shared_gluing_curves(tmp_path):
     result = json.loads((out / "result.json").read_text())
     assert result["network"]["max_strips_per_gluing_curve"] == 3
     assert result["M"] == 30 and result["N"] == 8 and result["max_quad_nonplanarity"] < 1e-10
-    assert any("fabrication files skipped" in n for n in result["notes"])
+    # line networks are fabricated now (one part per graph edge)
+    assert (out / "strips.svg").is_file() and result["segments"] >= 12
     # the lock file rebuilds the same network tube; its 8 gluing curves are stored once each
     locked = load_design(out / "design.lock.toml")
     net = main_tube(locked, tube_params(locked))
