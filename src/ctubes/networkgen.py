@@ -23,6 +23,7 @@ from .generatrix import place_generatrix, regular_polygon
 from .io.atomic import atomic_write
 from .metrics import quad_nonplanarity
 from .mtube import bisector_normals
+from .tube import SweptShape
 
 
 def validate_edges(edges, num_vertices: int) -> np.ndarray:
@@ -121,7 +122,7 @@ def vertex_degrees(edges, num_vertices: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class NetworkTube:
+class NetworkTube(SweptShape):
     """A C-tube whose generatrix is a graph.
 
     Attributes
@@ -143,21 +144,8 @@ class NetworkTube:
     meta: dict = field(default_factory=dict, compare=False)
 
     @property
-    def M(self) -> int:
-        return self.vertices.shape[0]
-
-    @property
-    def N(self) -> int:
-        return self.vertices.shape[1]
-
-    @property
     def num_strips(self) -> int:
         return len(self.edges)
-
-    @property
-    def gluing_curves(self) -> np.ndarray:
-        """(N, M, 3) float array."""
-        return self.vertices.transpose(1, 0, 2)
 
     def faces(self) -> tuple[np.ndarray, np.ndarray]:
         """See :func:`network_faces`."""

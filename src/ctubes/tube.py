@@ -12,8 +12,25 @@ from .metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_l
 from .mtube import bisector_normals, defect_angle, is_closed
 
 
+class SweptShape:
+    """Shape accessors shared by every swept tube: anything with ``vertices (M, N, 3)``."""
+
+    @property
+    def M(self) -> int:
+        return self.vertices.shape[0]
+
+    @property
+    def N(self) -> int:
+        return self.vertices.shape[1]
+
+    @property
+    def gluing_curves(self) -> np.ndarray:
+        """(N, M, 3) float array: gluing curve ``i`` is ``gluing_curves[i]``."""
+        return self.vertices.transpose(1, 0, 2)
+
+
 @dataclass(frozen=True)
-class Tube:
+class Tube(SweptShape):
     """A discrete C-tube: the construction's inputs and its gluing curves.
 
     Attributes
@@ -35,21 +52,8 @@ class Tube:
     meta: dict = field(default_factory=dict, compare=False)
 
     @property
-    def M(self) -> int:
-        return self.vertices.shape[0]
-
-    @property
-    def N(self) -> int:
-        return self.vertices.shape[1]
-
-    @property
     def closed_directrix(self) -> bool:
         return is_closed(self.directrix)
-
-    @property
-    def gluing_curves(self) -> np.ndarray:
-        """(N, M, 3) float array: gluing curve ``i`` is ``gluing_curves[i]``."""
-        return self.vertices.transpose(1, 0, 2)
 
     @property
     def num_strips(self) -> int:

@@ -120,21 +120,13 @@ def design_text(d: ExplorerDesign, base=None) -> str:
     """
     try:
         from ..design.load import Design
-        from ..design.lock import lock_text
+        from ..design.lock import _strip_none, lock_text
     except ImportError as exc:
         raise FeatureUnavailableError(f"design files are not available: {exc}") from None
     doc = _strip_none(design_document(d, base))
     shell = Design(name=d.name, source="explorer", base_dir=Path("."), doc=doc, text="")
     text = lock_text(shell, tube_params(d))
     return text.replace("# Locked design", "# Saved from the ctubes explorer: design", 1)
-
-
-def _strip_none(v):
-    if isinstance(v, dict):
-        return {k: _strip_none(x) for k, x in v.items() if x is not None}
-    if isinstance(v, list):
-        return [_strip_none(x) for x in v]
-    return v
 
 
 def save_design(d: ExplorerDesign, path, base=None) -> Path:
