@@ -8,12 +8,12 @@ Regenerate the golden files after an intended change with
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
 import pytest
 
+from _golden import assert_close
 from ctubes.design import gallery, load_design
 from ctubes.run import run_design
 
@@ -39,23 +39,11 @@ def summary(result: dict) -> dict:
     return got
 
 
-def close(a, b, path="") -> None:
-    if isinstance(a, dict):
-        assert set(a) == set(b), path
-        for k in a:
-            close(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, list):
-        assert len(a) == len(b), path
-        for n, (x, y) in enumerate(zip(a, b, strict=True)):
-            close(x, y, f"{path}[{n}]")
-    elif isinstance(a, float) and isinstance(b, float):
-        # few L-BFGS steps are deterministic on one machine; allow for BLAS differences elsewhere. An adaptive
-        # ODE solve (the smooth C-tube) moves with round-off in its inputs; its deviations and the observed
-        # order derived from them are compared to 1e-3.
-        rtol = 1e-3 if path.startswith(".smooth.") else 1e-5
-        assert math.isclose(a, b, rel_tol=rtol, abs_tol=1e-10), f"{path}: {a} != golden {b}"
-    else:
-        assert a == b, f"{path}: {a!r} != golden {b!r}"
+def close(a, b) -> None:
+    # few L-BFGS steps are deterministic on one machine; allow for BLAS differences elsewhere. An adaptive
+    # ODE solve (the smooth C-tube) moves with round-off in its inputs; its deviations and the observed
+    # order derived from them are compared to 1e-3.
+    assert_close(a, b, rel_tol=1e-5, abs_tol=1e-10, rel_tol_by_prefix={".smooth.": 1e-3})
 
 
 def is_network(name: str) -> bool:

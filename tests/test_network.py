@@ -14,6 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from _golden import assert_close
 from ctubes.design import DesignError
 from ctubes.io.mesh import read_obj_groups
 from ctubes.network import (
@@ -181,21 +182,6 @@ def _quick_summary(result):
                        for s in result["stages"]]}
 
 
-def _close(a, b, path=""):
-    if isinstance(a, dict):
-        assert set(a) == set(b), path
-        for k in a:
-            _close(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, list):
-        assert len(a) == len(b), path
-        for k, (x, y) in enumerate(zip(a, b, strict=True)):
-            _close(x, y, f"{path}[{k}]")
-    elif isinstance(a, float):
-        assert math.isclose(a, b, rel_tol=1e-5, abs_tol=1e-12), f"{path}: {a} != golden {b}"
-    else:
-        assert a == b, path
-
-
 def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
     out = tmp_path / "fig21"
     result = run_network(fig21, out, quiet=True, max_iterations=3, render_size=(200, 150))
@@ -223,7 +209,7 @@ def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
         path.write_text(json.dumps(got, indent=2) + "\n")
         if not UPDATE:
             pytest.fail(f"golden file {path} was missing and has been written; check it in")
-    _close(got, json.loads(path.read_text()))
+    assert_close(got, json.loads(path.read_text()), abs_tol=1e-12)
 
 
 @pytest.mark.parametrize("patch, key", [
