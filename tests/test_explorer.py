@@ -340,6 +340,50 @@ def test_server_updates_mesh_buffers_in_place(explorer):
     explorer.state.undo()
 
 
+@pytest.mark.parametrize("reverse", [False, True])
+def test_culled_strips_face_away_from_the_directrix(reverse):
+    """With back faces culled, every triangle the page draws must face out of the tube, whatever the profile's order."""
+    from ctubes.explorer.server import _faces_point_inward, _strip_buffers, _strip_faces, _strip_side
+
+    tube = build(example_design("trefoil", K=18, M=120, radius=0.3)).tube
+    V = tube.vertices[:, ::-1] if reverse else tube.vertices
+    assert _strip_side(tube) == "front"
+    faces = _strip_faces(tube.M, _faces_point_inward(V, tube.directrix))
+    for s, buf in enumerate(_strip_buffers(V, True)):
+        A, B, C = (buf[faces[:, i]].astype(float) for i in range(3))
+        normals = np.cross(B - A, C - A)
+        j = faces[:, 0] // 2  # the rung each triangle starts on
+        outward = (A + B + C) / 3 - tube.directrix[j]
+        assert np.all(np.sum(normals * outward, axis=1) > 0), (reverse, s)
+
+
+def test_open_tubes_are_drawn_double_sided():
+    from ctubes.explorer.server import _strip_side
+
+    open_tube = build(example_design("helix", K=12, M=80, radius=0.2)).tube
+    assert not open_tube.closed_directrix and _strip_side(open_tube) == "double"
+
+
+@pytest.mark.parametrize("M, cap", [(2, 256), (199, 256), (257, 256), (258, 256), (2000, 256), (2000, 7)])
+def test_drawn_directrix_keeps_its_ends_and_at_most_the_cap(M, cap):
+    from ctubes.explorer.server import _drawn_polyline
+
+    P = np.random.default_rng(M).normal(size=(M, 3))
+    Q = _drawn_polyline(P, cap)
+    assert len(Q) - 1 <= cap and np.array_equal(Q[0], P[0].astype(np.float32))
+    assert np.array_equal(Q[-1], P[-1].astype(np.float32))
+    assert len(Q) == M if M - 1 <= cap else len(Q) > cap // 2
+
+
+def test_lighting_presets_and_a_bad_name(explorer):
+    explorer._set_lighting("studio")
+    assert explorer._hemisphere is None
+    explorer._set_lighting("fast")
+    assert explorer._hemisphere is not None
+    with pytest.raises(ValueError, match=r"lighting: expected one of \['fast', 'studio'\], received 'dim'"):
+        explorer._set_lighting("dim")
+
+
 def test_server_metrics_follow_the_newest_revision(explorer):
     assert explorer.state.apply(theta=7.0)
     assert explorer.wait_idle(30)

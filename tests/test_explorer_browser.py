@@ -1,8 +1,9 @@
 """The explorer in a real browser: Debian's headless Chromium driven by playwright.
 
 Each test keeps a screenshot in ``test-artifacts/`` when it fails. Latencies measured
-from the page (input event -> the new revision in the page's metrics, plus one
-animation frame) are printed; run with ``-s`` to see them.
+from the page (input event -> the new strip buffers uploaded to WebGL and that frame
+handed on, :mod:`ctubes.explorer.probe`) are printed; run with ``-s`` to see them.
+``benchmarks/bench_explorer_page.py`` prints them as a table.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ctubes.explorer import probe
+from ctubes.explorer.probe import drag_control_point, visible_control_point
+
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -29,71 +33,25 @@ if not Path(CHROMIUM).exists():
     pytest.skip(f"headless Chromium not found at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
 
-#: JavaScript that timestamps every key press and every change of the metrics' revision.
-PROBE = """
-() => {
-  window.__ctubes = {t0: null, latencies: [], revision: null, inputs: [], revisionTimes: []};
-  const read = () => {
-    const el = document.querySelector('.ctubes-revision');
-    return el ? el.textContent : null;
-  };
-  window.__ctubes.revision = read();
-  // The oldest input not yet answered by a new revision: a conservative latency under coalescing.
-  const mark = () => {
-    const now = performance.now();
-    window.__ctubes.inputs.push(now);
-    if (window.__ctubes.t0 === null) window.__ctubes.t0 = now;
-  };
-  document.addEventListener('keydown', mark, true);
-  document.addEventListener('pointerdown', mark, true);
-  window.__ctubes.trackMoves = () => document.addEventListener('pointermove', (e) => {
-    if (e.buttons) mark();
-  }, true);
-  new MutationObserver(() => {
-    const r = read();
-    if (r !== null && r !== window.__ctubes.revision) {
-      window.__ctubes.revision = r;
-      window.__ctubes.revisionTimes.push(performance.now());
-      if (window.__ctubes.t0 !== null) {
-        const t0 = window.__ctubes.t0;
-        requestAnimationFrame(() => window.__ctubes.latencies.push(performance.now() - t0));
-        window.__ctubes.t0 = null;
-      }
-    }
-  }).observe(document.body, {subtree: true, childList: true, characterData: true});
-}
-"""
+def read_latencies(page, explorer, M: int | None = None):
+    """Each input since the last ``RESET`` -> the new tube drawn in the page (:mod:`ctubes.explorer.probe`)."""
+    record = page.evaluate(probe.READ)
+    M = explorer.state.tube.M if M is None else M
+    return probe.latencies(record, M, [t.sent_at for t in explorer.timings])
 
 
-#: Init script: timestamps every message batch the page's main thread receives from viser's websocket worker,
-#: to split the latency into input -> first server batch (browser -> server -> browser, including the build and
-#: the mesh transfer: the mesh is the first batch an edit produces) and that arrival -> revision on screen.
-WS_PROBE = """
-(() => {
-  const Orig = window.Worker;
-  window.__ws = [];
-  function Probed(...args) {
-    const w = new Orig(...args);
-    w.addEventListener('message', () => window.__ws.push([performance.now(), 1]));
-    return w;
-  }
-  Probed.prototype = Orig.prototype;
-  window.Worker = Probed;
-})();
-"""
+def wait_drawn(page, M: int, count: int = 1, timeout: float = 30_000) -> None:
+    """Wait until ``count`` strip-sized vertex uploads have reached the screen (see the probe module)."""
+    page.wait_for_function(
+        f"() => window.__ctubesProbe.uploads.filter(u => u[1] === {probe.strip_bytes(M)} && u[2] !== null)"
+        f".length >= {count}", timeout=timeout)
 
 
-def split_latency(page, inputs: list) -> list[tuple[float, float]]:
-    """For each input time, (input -> first server batch after it, that arrival -> next revision on screen)."""
-    arrivals = page.evaluate("() => window.__ws")
-    revisions = page.evaluate("() => window.__ctubes.revisionTimes")
-    out = []
-    for t in inputs:
-        a = next((ta for ta, _ in arrivals if ta >= t), None)
-        r = next((tr for tr in revisions if a is not None and tr >= a), None)
-        if a is not None and r is not None:
-            out.append((a - t, r - a))
-    return out
+def report(rows) -> str:
+    s = probe.summary(rows)
+    return (f"median {s['median']:.1f} ms, p90 {s['p90']:.1f} ms over {s['n']} inputs; legs (medians): "
+            f"input -> server built and sent {s['to_server_sent']:.1f}, -> page {s['to_page']:.1f}, "
+            f"-> drawn {s['to_screen']:.1f}")
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +69,7 @@ def browser_context():
     with sync_api.sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
                                                    viewport={"width": 960, "height": 640}, accept_downloads=True)
-        ctx.add_init_script(WS_PROBE)
+        ctx.add_init_script(probe.PAGE_PROBE)
         yield ctx
         ctx.close()
     shutil.rmtree(profile, ignore_errors=True)
@@ -166,73 +124,23 @@ def test_slider_changes_the_tube(page, explorer):
         before = canvas_pixels(page)
         sides0 = explorer.state.design.sides
         revision = explorer.state.revision
-        page.evaluate(PROBE)
+        page.evaluate(probe.RESET)
         thumb = page.locator(f"[role=slider][aria-valuemin='2'][aria-valuemax='12'][aria-valuenow='{sides0}']").first
         thumb.focus()
         page.keyboard.press("ArrowRight")
         wait_revision(explorer, revision)
         assert explorer.state.design.sides == sides0 + 1
         assert explorer.state.tube.N == sides0 + 1
-        page.wait_for_function("() => window.__ctubes.latencies.length > 0", timeout=30_000)
+        wait_drawn(page, explorer.state.tube.M)
         page.wait_for_timeout(500)
         after = canvas_pixels(page)
         changed = np.mean(np.any(np.abs(after - before) > 24, axis=-1))
         assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
-        latency = page.evaluate("() => window.__ctubes.latencies[0]")
-        legs = split_latency(page, page.evaluate("() => window.__ctubes.inputs"))
-        split = f" (input -> first server batch {legs[0][0]:.1f} ms, -> on screen {legs[0][1]:.1f} ms)" if legs else ""
-        print(f"\nslider -> new tube in page (M={explorer.state.design.M}): {latency:.1f} ms{split}")
+        rows = read_latencies(page, explorer)
+        assert rows and all(r.total > 0 for r in rows)
+        print(f"\nsides slider -> new tube drawn in the page (M={explorer.state.design.M}, new strip meshes): "
+              f"{report(rows)}")
         explorer.state.undo()
-
-
-@pytest.mark.slow
-def drag_report(page) -> str:
-    """Pointer move -> next server batch (the new mesh) in the page, over the drag's moves."""
-    inputs = page.evaluate("() => window.__ctubes.inputs")
-    arrivals = [t for t, _ in page.evaluate("() => window.__ws")]
-    legs = [next((a for a in arrivals if a >= t), np.nan) - t for t in inputs]
-    legs = np.array([v for v in legs if np.isfinite(v)])
-    if not len(legs):
-        return "no server batches seen"
-    return (f"pointer move -> new mesh arrives in the page, ms: median {np.median(legs):.1f}, max {legs.max():.1f} "
-            f"over {len(legs)} moves (metrics refresh at most every 0.25 s while dragging)")
-
-
-def screen_position(explorer, box, point) -> tuple[float, float]:
-    """Pixel position of a world point in the page's canvas, from the client's camera (OpenCV convention)."""
-    import viser.transforms as tf
-
-    client = next(iter(explorer.server.get_clients().values()))
-    cam = client.camera
-    R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
-    pc = R.T @ (np.asarray(point, dtype=float) - cam.position)
-    f = (box["height"] / 2) / np.tan(cam.fov / 2)
-    return box["x"] + box["width"] / 2 + f * pc[0] / pc[2], box["y"] + box["height"] / 2 + f * pc[1] / pc[2]
-
-
-def visible_control_point(page, explorer) -> int:
-    """The control point drawn farthest left in the view (clear of the control panel on the right)."""
-    box = page.locator("canvas").first.bounding_box()
-    xs = [screen_position(explorer, box, q)[0] for q in explorer.state.design.control_points]
-    return int(np.argmin(xs))
-
-
-def drag_control_point(page, explorer, k: int, steps: int = 10, pixels: float = 5.0) -> np.ndarray:
-    """Drag the z arrow of control point ``k``'s handle upwards; returns the point's displacement."""
-    q = explorer.state.design.control_points[k].copy()
-    box = page.locator("canvas").first.bounding_box()
-    x, y = screen_position(explorer, box, q + [0.0, 0.0, 0.7 * 0.05 * explorer._size])
-    page.mouse.move(x, y)
-    page.mouse.down()
-    for i in range(1, steps + 1):
-        page.mouse.move(x, y - pixels * i)
-        page.wait_for_timeout(50)
-    page.mouse.up()
-    deadline = time.time() + 30
-    while explorer.state._drag_start is not None or explorer._dragging is not None:
-        assert time.time() < deadline, "the drag did not end"
-        time.sleep(0.05)
-    return explorer.state.design.control_points[k] - q
 
 
 def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, explorer):
@@ -241,8 +149,7 @@ def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, expl
         page.mouse.click(150, 560)  # dismiss focus from the panel
         undo_before = len(explorer.state._undo)
         revision = explorer.state.revision
-        page.evaluate(PROBE)
-        page.evaluate("() => window.__ctubes.trackMoves()")
+        page.evaluate(probe.RESET)
         k = visible_control_point(page, explorer)
         moved = drag_control_point(page, explorer, k)
         assert moved[2] > 0 and np.allclose(moved[:2], 0.0, atol=1e-6 * explorer._size), moved  # float32 in the page
@@ -256,7 +163,9 @@ def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, expl
             for j, R in images(Q, k, **d.symmetry_args()):
                 assert np.allclose(Q[j], R @ Q[k], atol=1e-9)
         page.wait_for_timeout(300)
-        print(f"\ndrag (M={d.M}): {drag_report(page)}")
+        rows = read_latencies(page, explorer)
+        assert len(rows) >= 5  # most moves are followed by a drawn tube
+        print(f"\ndrag (M={d.M}): pointer move -> new tube drawn: {report(rows)}")
         assert explorer.state.undo()
 
 
@@ -272,32 +181,28 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
             time.sleep(0.05)
         assert explorer.state.design.M == 2000
         page.wait_for_timeout(1500)
-        page.evaluate(PROBE)
+        page.evaluate(probe.RESET)
         thumb = page.locator("[role=slider][aria-valuemin='-180']").first
         thumb.focus()
-        latencies = []
-        for n in range(8):
+        for n in range(1, 9):
             revision = explorer.state.revision
             page.keyboard.press("ArrowRight")
             wait_revision(explorer, revision)
-            page.wait_for_function(f"() => window.__ctubes.latencies.length > {n}", timeout=30_000)
-            latencies.append(page.evaluate(f"() => window.__ctubes.latencies[{n}]"))
-        server_side = [t.build_s + t.scene_s for t in list(explorer.timings)[-8:]]
-        print(f"\nM=2000 slider -> new revision in page (+1 frame), ms: median {np.median(latencies):.1f}, "
-              f"max {np.max(latencies):.1f}; server build+scene median {1e3 * np.median(server_side):.1f} ms "
-              "(measured under shared load)")
-        assert len(latencies) == 8 and all(v > 0 for v in latencies)
+            wait_drawn(page, 2000, n)
+            page.wait_for_timeout(300)  # let the metrics and the flat view land: one input at a time
+        rows = read_latencies(page, explorer, 2000)
+        assert len(rows) == 8 and all(r.total > 0 for r in rows)
         assert explorer.state.tube.M == 2000
-        legs = np.array(split_latency(page, page.evaluate("() => window.__ctubes.inputs")))
-        if len(legs):
-            print(f"  split (median): input -> first server batch arrives {np.median(legs[:, 0]):.1f} ms; "
-                  f"arrival -> revision on screen {np.median(legs[:, 1]):.1f} ms")
+        server_side = [t.build_s + t.scene_s for t in list(explorer.timings)[-8:]]
+        print(f"\nM=2000 rotation slider -> new tube drawn: {report(rows)}; "
+              f"server build + scene median {1e3 * np.median(server_side):.1f} ms")
         page.mouse.click(150, 560)
-        page.evaluate(PROBE)
-        page.evaluate("() => window.__ctubes.trackMoves()")
+        page.evaluate(probe.RESET)
         moved = drag_control_point(page, explorer, visible_control_point(page, explorer), steps=20)
         assert moved[2] > 0
-        print(f"M=2000 drag: {drag_report(page)}")
+        rows = read_latencies(page, explorer, 2000)
+        assert len(rows) >= 10
+        print(f"M=2000 drag: pointer move -> new tube drawn: {report(rows)}")
         while explorer.state.design.M == 2000 and explorer.state.undo():
             pass
 

@@ -67,18 +67,29 @@ WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "glui
                 "quad_distance", "self_repulsion", "end_match")
 
 
+NO_ERROR_HTML = '<div id="ctubes-error"></div>'
+#: The page's lighting presets (see ``ExplorerServer._set_lighting``).
+LIGHTING = ("fast", "studio")
+#: Most segments drawn for the directrix: a smooth curve needs no more on screen, and every drawn segment
+#: costs the page (at M = 2000 the full polyline took ~40 ms a frame in software WebGL).
+DIRECTRIX_DRAW_SEGMENTS = 256
+
 #: Shortest interval between metric refreshes while dragging, seconds (always refreshed when a drag ends).
 PREVIEW_METRICS_INTERVAL = 0.25
 
 
 @dataclass
 class UpdateTiming:
-    """Server-side cost of one update, seconds: construction and scene update (mesh buffers sent)."""
+    """Server-side cost of one update, seconds: construction and scene update (mesh buffers sent).
+
+    ``sent_at`` is the wall-clock time (``time.time()``) the mesh messages were flushed to the page.
+    """
 
     revision: int
     build_s: float
     scene_s: float
     preview: bool
+    sent_at: float = 0.0
 
 
 class LatestWorker:
@@ -133,10 +144,40 @@ def _strip_buffers(vertices: np.ndarray, closed_generatrix: bool) -> list[np.nda
     return [np.stack([V[:, s], V[:, (s + 1) % N]], axis=1).reshape(-1, 3) for s in range(count)]
 
 
-def _strip_faces(M: int) -> np.ndarray:
+def _drawn_polyline(points: np.ndarray, max_segments: int) -> np.ndarray:
+    """Every k-th point of a polyline (first and last kept) so that at most ``max_segments`` segments are drawn."""
+    P = np.asarray(points, dtype=np.float32)
+    step = max(1, -(-(len(P) - 1) // max_segments))
+    index = np.arange(0, len(P), step)
+    if index[-1] != len(P) - 1:
+        index = np.append(index, len(P) - 1)
+    return P[index]
+
+
+def _strip_faces(M: int, flip: bool = False) -> np.ndarray:
     j = np.arange(M - 1, dtype=np.uint32)[:, None]
     a, b, c, d = 2 * j, 2 * j + 1, 2 * j + 3, 2 * j + 2
+    if flip:
+        b, d = d, b
     return np.concatenate([np.hstack([a, b, c]), np.hstack([a, c, d])], axis=0)
+
+
+def _faces_point_inward(vertices: np.ndarray, directrix: np.ndarray) -> bool:
+    """Whether :func:`_strip_faces`' triangles face the directrix (their normals point into the tube)."""
+    V = np.asarray(vertices, dtype=float)
+    A, B, C = V[:-1], V[:-1, np.r_[1:V.shape[1], 0]], V[1:, np.r_[1:V.shape[1], 0]]  # a, b, c of each quad
+    normal = np.cross(B - A, C - A)
+    outward = (A + B + C) / 3 - np.asarray(directrix, dtype=float)[:-1, None]
+    return float(np.sum(normal * outward)) < 0.0
+
+
+def _strip_side(tube) -> str:
+    """``"front"`` when the tube is closed all round (no view of its inside); else ``"double"``.
+
+    Culling the inside halves the triangles the page rasterizes, which is most of a frame's cost at
+    M = 2000 when the browser has no GPU.
+    """
+    return "front" if tube.closed_generatrix and tube.closed_directrix else "double"
 
 
 class ExplorerServer:
@@ -179,6 +220,7 @@ class ExplorerServer:
         self._points_handle = None
         self._last_preview_metrics = 0.0
         self._gizmos = []
+        self._hemisphere = None
         self._dragging: int | None = None
         self._partners = None
         self._pending = None
@@ -201,6 +243,7 @@ class ExplorerServer:
         self.server.scene.set_up_direction("+z")
         # Shadows cost a second render pass per frame and add nothing to judging a tube's shape.
         self.server.scene.configure_default_lights(True, cast_shadow=False)
+        self._set_lighting("fast")
         self._build_gui()
         with self.state._lock:
             self._render(Change(self.state.design, self.state.tube, None, 0, False, self.state.build_s))
@@ -251,7 +294,7 @@ class ExplorerServer:
         size = float(np.linalg.norm(np.ptp(d.control_points, axis=0))) or 1.0
         self._size = size
         gui.configure_theme(control_width="large")
-        self.error_html = gui.add_html('<div id="ctubes-error"></div>')
+        self.error_html = gui.add_html(NO_ERROR_HTML)
         self.metrics_html = gui.add_html("")
         with gui.add_folder("History"):
             self.undo_button = gui.add_button("Undo", icon=None, disabled=True)
@@ -268,6 +311,8 @@ class ExplorerServer:
                 self.K = gui.add_slider("K", 3 if d.closed else 2, max(60, d.K), 1, int(d.K))
                 self.M = gui.add_number("M", int(d.M), step=1)
                 self.show_handles = gui.add_checkbox("drag handles", True)
+            with gui.add_folder("View", expand_by_default=False):
+                self.lighting = gui.add_dropdown("lighting", tuple(LIGHTING), initial_value="fast")
             with gui.add_folder("Construction"):
                 self.apex_mode = gui.add_dropdown("apex mode", APEX_MODES, initial_value=d.apex_mode)
                 self.apex_value = gui.add_slider("apex value", 0.0, 2.0, 0.01, float(d.apex_value))
@@ -325,6 +370,7 @@ class ExplorerServer:
         on(self.symmetry_order, lambda v: self.state.apply(symmetry_order=int(v)))
         on(self.stage, lambda v: self._apply_stage_weights(v))
         on(self.show_handles, lambda v: self._set_handles_visible(bool(v)))
+        on(self.lighting, lambda v: self._set_lighting(v))
         for name, handle in self.weights.items():
             on(handle, lambda v, name=name: self.state.apply(weights={**self.state.design.weights, name: float(v)}))
         self.optimize_button.on_click(lambda _: self.start_optimize())
@@ -365,6 +411,25 @@ class ExplorerServer:
             self.state.design = self.state.design.replace(weights=full, stage=name)
             self._sync_gui(self.state.design)
 
+    def _set_lighting(self, name: str) -> None:
+        """``fast``: default lights plus a hemisphere light; ``studio``: viser's image-based (HDRI) lighting.
+
+        The HDRI costs about 40 % of each frame when the browser renders WebGL in software (no GPU).
+        """
+        if name not in LIGHTING:
+            raise ValueError(f"lighting: expected one of {sorted(LIGHTING)}, received {name!r}")
+        scene = self.server.scene
+        if name == "studio":
+            scene.configure_environment_map("warehouse")
+            if self._hemisphere is not None:
+                self._hemisphere.remove()
+                self._hemisphere = None
+        else:
+            scene.configure_environment_map(None)
+            if self._hemisphere is None:
+                self._hemisphere = scene.add_light_hemisphere(
+                    "/lights/hemisphere", sky_color=(255, 255, 255), ground_color=(90, 90, 100), intensity=1.5)
+
     def _set_handles_visible(self, visible: bool) -> None:
         for g in self._gizmos:
             g.visible = visible
@@ -403,14 +468,14 @@ class ExplorerServer:
             if not change.preview:
                 self._sync_gui(change.design)  # put the rejected control back to the last good value
             return
-        self.error_html.content = '<div id="ctubes-error"></div>'
+        self.error_html.content = NO_ERROR_HTML
         tube, design = change.tube, change.design
         with self.server.atomic():
             self._update_meshes(tube)
             self._update_directrix(tube, design)
         self.server.flush()  # send now rather than at the end of viser's 1/60 s message window
         scene_s = time.perf_counter() - t0
-        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, change.preview))
+        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, change.preview, time.time()))
         # Metrics and the flat view run on their own threads, newest tube only: they never hold up the next edit.
         self._metrics_worker.submit(lambda: self._update_metrics(tube, change.revision, exact=not change.preview))
         if not change.preview:
@@ -435,22 +500,24 @@ class ExplorerServer:
 
     def _update_meshes(self, tube) -> None:
         buffers = _strip_buffers(tube.vertices, tube.closed_generatrix)
-        topology = (tube.M, len(buffers))
+        side = _strip_side(tube)
+        flip = side == "front" and _faces_point_inward(tube.vertices, tube.directrix)
+        topology = (tube.M, len(buffers), side, flip)
         if topology == self._topology:
             for handle, buf in zip(self._strip_handles, buffers, strict=True):
                 handle.vertices = buf
             return
         for handle in self._strip_handles:
             handle.remove()
-        faces = _strip_faces(tube.M)
+        faces = _strip_faces(tube.M, flip)
         self._strip_handles = [
-            self.server.scene.add_mesh_simple(f"/tube/strip_{s}", buf, faces, color=strip_color(s), side="double",
+            self.server.scene.add_mesh_simple(f"/tube/strip_{s}", buf, faces, color=strip_color(s), side=side,
                                               flat_shading=False, cast_shadow=False, receive_shadow=False)
             for s, buf in enumerate(buffers)]
         self._topology = topology
 
     def _update_directrix(self, tube, design: ExplorerDesign) -> None:
-        X = tube.directrix.astype(np.float32)
+        X = _drawn_polyline(tube.directrix, DIRECTRIX_DRAW_SEGMENTS)
         segments = np.stack([X[:-1], X[1:]], axis=1)
         Q = np.asarray(design.control_points, dtype=np.float32)
         # Same sizes: replace the buffers in place (the page keeps its geometry objects); else re-create.
@@ -480,7 +547,8 @@ class ExplorerServer:
 
     def _add_gizmo(self, k: int, q):
         g = self.server.scene.add_transform_controls(
-            f"/handles/q{k}", scale=0.05 * self._size, disable_rotations=True, depth_test=False, opacity=0.8,
+            f"/handles/q{k}", scale=0.05 * self._size, disable_rotations=True, disable_sliders=True,
+            depth_test=False, opacity=0.8,
             position=tuple(float(v) for v in q), visible=bool(self.show_handles.value))
 
         # An async handler runs on the event loop in arrival order; the work goes to one worker thread,

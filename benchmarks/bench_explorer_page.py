@@ -1,0 +1,125 @@
+"""Explorer latency, page side: an input in a real browser -> the new tube drawn in the page.
+
+Starts the explorer on the trefoil lamp, opens it in Debian's headless Chromium (playwright with
+``executable_path``), and for each configuration presses the rotation slider's arrow key 8 times (one
+at a time) and drags a control point's handle in 20 moves 50 ms apart. Each input is timed up to the
+frame after the page uploaded the new strip vertex buffers to WebGL (:mod:`ctubes.explorer.probe`),
+and split into legs:
+
+- server: input -> the server has built the tube and flushed the mesh messages;
+- to page: -> the batch reaches the page's main thread (waits while the main thread is busy drawing);
+- drawn: -> the page has applied the update and handed on the frame holding it (viser applies scene
+  messages at the start of a frame and the new geometry is drawn in the frame after).
+
+"frame" is the median interval between animation frames while dragging: what one redraw of the scene
+costs in this browser. Headless Chromium has no GPU here: "software" composites the page on the CPU
+(``--disable-gpu``, the main thread waits for each WebGL frame to be read back), "gpu-swiftshader"
+composites with SwiftShader's Vulkan (``--enable-unsafe-swiftshader --use-angle=swiftshader``), which is
+closer to a browser with a GPU. Both rasterize WebGL in software on this machine's 2 cores.
+
+Run: ``python benchmarks/bench_explorer_page.py [--sizes 199,2000] [--viewports 960x640,480x320]
+[--compositors software,gpu-swiftshader]``. The target is 50 ms for M up to 2000.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CHROMIUM = "/usr/bin/chromium"
+BASE_ARGS = ["--headless", "--no-sandbox", "--disable-quic", "--no-first-run", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync"]
+COMPOSITORS = {
+    "software": ["--disable-gpu"],
+    "gpu-swiftshader": ["--enable-unsafe-swiftshader", "--use-angle=swiftshader"],
+}
+
+
+def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dict:
+    from ctubes.explorer import probe, start
+
+    server = start("trefoil-lamp", out_dir=tempfile.mkdtemp(prefix="ctubes-bench-"), warm_up=False)
+    profile = tempfile.mkdtemp(prefix="ctubes-chromium-")
+    try:
+        if server.state.design.M != M:
+            server.state.apply(M=M)
+        with sync_api.sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=BASE_ARGS + COMPOSITORS[compositor], headless=True,
+                viewport={"width": viewport[0], "height": viewport[1]})
+            ctx.add_init_script(probe.PAGE_PROBE)
+            page = ctx.new_page()
+            page.goto(server.url)
+            page.wait_for_selector(".ctubes-revision", timeout=60_000)
+            page.wait_for_timeout(2500)
+            page.evaluate(probe.RESET)
+            thumb = page.locator("[role=slider][aria-valuemin='-180']").first
+            thumb.focus()
+            for n in range(1, 9):
+                revision = server.state.revision
+                page.keyboard.press("ArrowRight")
+                deadline = time.time() + 30
+                while server.state.revision <= revision and time.time() < deadline:
+                    time.sleep(0.005)
+                page.wait_for_function(
+                    f"() => window.__ctubesProbe.uploads.filter(u => u[1] === {probe.strip_bytes(M)} "
+                    f"&& u[2] !== null).length >= {n}", timeout=30_000)
+                page.wait_for_timeout(400)
+            sent = [t.sent_at for t in server.timings]
+            slider = probe.summary(probe.latencies(page.evaluate(probe.READ), M, sent))
+            page.mouse.click(10, viewport[1] - 10)  # focus off the panel
+            page.evaluate(probe.RESET)
+            page.evaluate("() => window.__ctubesProbe.startFrames()")
+            k = probe.visible_control_point(page, server)
+            probe.drag_control_point(page, server, k, steps=20)
+            record = page.evaluate(probe.READ)
+            drag = probe.summary(probe.latencies(record, M, [t.sent_at for t in server.timings]))
+            ctx.close()
+        builds = [1e3 * (t.build_s + t.scene_s) for t in list(server.timings)[-20:]]
+        return {"slider": slider, "drag": drag, "frame": probe.frame_interval(record),
+                "server": sorted(builds)[len(builds) // 2]}
+    finally:
+        server.stop()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="199,2000")
+    parser.add_argument("--viewports", default="960x640,480x320")
+    parser.add_argument("--compositors", default="software,gpu-swiftshader")
+    args = parser.parse_args(argv)
+    if not Path(CHROMIUM).exists():
+        print(f"headless Chromium not found at {CHROMIUM} (apt-get install chromium)", file=sys.stderr)
+        return 2
+    from playwright import sync_api
+
+    sizes = [int(v) for v in args.sizes.split(",")]
+    viewports = [tuple(int(x) for x in v.split("x")) for v in args.viewports.split(",")]
+    compositors = args.compositors.split(",")
+    for c in compositors:
+        if c not in COMPOSITORS:
+            parser.error(f"--compositors: expected names from {sorted(COMPOSITORS)}, received {c!r}")
+    print("input -> new tube drawn in the page, ms (median; p90 for the total); legs are medians\n")
+    print("| M | viewport | compositor | frame | slider | (server / to page / drawn) | drag | drag p90 "
+          "| (server / to page / drawn) | server build+scene |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for M in sizes:
+        for vw, vh in viewports:
+            for c in compositors:
+                r = measure(sync_api, M, (vw, vh), c)
+                s, d = r["slider"], r["drag"]
+                print(f"| {M} | {vw}×{vh} | {c} | {r['frame']:.0f} | {s['median']:.0f} "
+                      f"| {s['to_server_sent']:.0f} / {s['to_page']:.0f} / {s['to_screen']:.0f} "
+                      f"| {d['median']:.0f} | {d['p90']:.0f} "
+                      f"| {d['to_server_sent']:.0f} / {d['to_page']:.0f} / {d['to_screen']:.0f} "
+                      f"| {r['server']:.1f} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
