@@ -18,6 +18,8 @@ from ..curves import CURVES, sample_curve
 from ..errors import InvalidInputError
 from ..spline import sampling_matrix
 
+KINDS = ("tube", "line_network", "cone_net")
+
 APEX_MODES = ("ones", "constant", "custom")
 NORMAL_MODES = ("bisector", "custom")
 SYMMETRIES = ("none", "rotation", "mirror")
@@ -32,12 +34,16 @@ LIMITS = {
 }
 
 
-def _frozen(a) -> np.ndarray | None:
+def _frozen(a, dtype=float) -> np.ndarray | None:
     if a is None:
         return None
-    arr = np.array(a, dtype=float)
+    arr = np.array(a, dtype=dtype)
     arr.setflags(write=False)
     return arr
+
+
+class TubeNetworkDesignError(InvalidInputError):
+    """The design is a network of tubes (a ``[network]`` table); the explorer edits one tube at a time."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +80,19 @@ class ExplorerDesign:
         A profile that is not a regular polygon (from a design file), scaled so that its mean
         circumradius is ``radius``; None for the regular polygon of ``sides``.
     profile_closed : bool
-        Whether ``profile_points`` is a closed cross-section.
+        Whether ``profile_points`` is a closed cross-section (for a double cone-net: whether its
+        generatrix is closed).
+    edges : (E, 2) int array, optional
+        A line-network generatrix (Fig. 20): the graph on the vertices ``profile_points``; edge ``e``
+        sweeps strip ``e``. None for a polygon.
+    network_preset : dict, optional
+        The preset the graph came from, ``{"preset": "hollow_beam", "outer", "inner", "supports", "phase"}``
+        (``phase`` in degrees, 0 for the preset's default); changing ``sides`` rebuilds it.
+    cone_apices : (N, 4) float array, optional
+        A double cone-net (Appendix D): the support-strip apices as homogeneous points (``w = 0`` at infinity).
+    cone_lengths : (N,) float array, optional
+        The cone-net's signed distances of the first cross-section from ``X_0`` along the axes, scaled so
+        that their mean magnitude is ``radius``.
     """
 
     control_points: np.ndarray
@@ -98,9 +116,17 @@ class ExplorerDesign:
     name: str = "design"
     profile_points: np.ndarray | None = None
     profile_closed: bool = True
+    edges: np.ndarray | None = None
+    network_preset: dict | None = None
+    cone_apices: np.ndarray | None = None
+    cone_lengths: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "profile_points", _frozen(self.profile_points))
+        object.__setattr__(self, "edges", _frozen(self.edges, np.int64))
+        object.__setattr__(self, "network_preset", None if self.network_preset is None else dict(self.network_preset))
+        object.__setattr__(self, "cone_apices", _frozen(self.cone_apices))
+        object.__setattr__(self, "cone_lengths", _frozen(self.cone_lengths))
         object.__setattr__(self, "control_points", _frozen(self.control_points))
         object.__setattr__(self, "apex", _frozen(self.apex))
         object.__setattr__(self, "plane_normals", _frozen(self.plane_normals))
@@ -111,6 +137,25 @@ class ExplorerDesign:
     @property
     def K(self) -> int:
         return int(self.control_points.shape[0])
+
+    @property
+    def kind(self) -> str:
+        """``"line_network"`` (a graph generatrix), ``"cone_net"`` (a double cone-net) or ``"tube"``."""
+        if self.edges is not None:
+            return "line_network"
+        if self.cone_apices is not None:
+            return "cone_net"
+        return "tube"
+
+    @property
+    def sides_shown(self) -> int:
+        """The value of the page's ``sides`` control: the preset's polygon sides for a preset network, else N."""
+        return int(self.sides) if self.network_preset is not None else self.N
+
+    def cone_net_lengths(self) -> np.ndarray:
+        """(N,) float array: ``cone_lengths`` scaled so that their mean magnitude is ``radius``."""
+        L = np.asarray(self.cone_lengths)
+        return L * (self.radius / float(np.abs(L).mean()))
 
     def replace(self, **changes) -> ExplorerDesign:
         """A copy with ``changes`` applied and checked (see :func:`check_design`)."""
@@ -131,10 +176,17 @@ class ExplorerDesign:
 
     @property
     def closed_generatrix(self) -> bool:
-        return bool(self.profile_closed) if self.profile_points is not None else self.sides >= 3
+        """Whether the strips close around (False for a line network: its strips are the graph's edges)."""
+        if self.edges is not None:
+            return False
+        if self.profile_points is not None or self.cone_apices is not None:
+            return bool(self.profile_closed)
+        return self.sides >= 3
 
     @property
     def N(self) -> int:
+        if self.cone_apices is not None:
+            return len(self.cone_apices)
         return len(self.profile_points) if self.profile_points is not None else int(self.sides)
 
     def directrix(self) -> np.ndarray:
@@ -215,6 +267,7 @@ def check_design(d: ExplorerDesign) -> None:
         if P is None or P.shape not in {(d.M, 3), (d.M, N, 3)}:
             raise InvalidInputError(f"plane_normals: custom normal mode needs shape ({d.M}, 3) or ({d.M}, {N}, 3), "
                                     f"received {None if P is None else P.shape}")
+    _check_features(d)
     for name in ("symmetry_axis", "symmetry_center", "mirror_normal"):
         v = np.asarray(getattr(d, name))
         if v.shape != (3,) or not np.isfinite(v).all() or (name != "symmetry_center" and not np.any(v)):
@@ -223,6 +276,70 @@ def check_design(d: ExplorerDesign) -> None:
     for key, w in d.weights.items():
         if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0):
             raise InvalidInputError(f"weights[{key!r}]: expected a finite weight >= 0, received {w!r}")
+
+
+def _check_features(d: ExplorerDesign) -> None:
+    if d.edges is not None:
+        if d.profile_points is None:
+            raise InvalidInputError("edges: a line-network generatrix needs its vertices in profile_points, "
+                                    "received None")
+        if d.cone_apices is not None:
+            raise InvalidInputError("cone_apices: not available with a line-network generatrix (edges)")
+        from ..networkgen import validate_edges
+
+        validate_edges(d.edges, len(d.profile_points))
+    if d.network_preset is not None and d.network_preset.get("preset") != "hollow_beam":
+        raise InvalidInputError(f"network_preset: expected {{'preset': 'hollow_beam', ...}}, "
+                                f"received {d.network_preset!r}")
+    if (d.cone_apices is None) != (d.cone_lengths is None):
+        raise InvalidInputError("cone_apices, cone_lengths: a double cone-net needs both, received one")
+    if d.cone_apices is not None:
+        A, L = d.cone_apices, d.cone_lengths
+        if A.ndim != 2 or A.shape[1] != 4 or len(A) < 2 or not np.isfinite(A).all():
+            raise InvalidInputError(f"cone_apices: expected finite homogeneous points of shape (N, 4) with N >= 2, "
+                                    f"received shape {A.shape}")
+        if L.shape != (len(A),) or not np.isfinite(L).all() or (L == 0).any():
+            raise InvalidInputError(f"cone_lengths: expected {len(A)} finite non-zero lengths (one per apex), "
+                                    f"received {L.tolist()}")
+        if d.normal_mode != "bisector":
+            raise InvalidInputError(f"normal_mode: a double cone-net takes its planes from the apices (expected "
+                                    f"'bisector'), received {d.normal_mode!r}")
+
+
+def with_sides(d: ExplorerDesign, sides: int) -> ExplorerDesign:
+    """Change the ``sides`` control: a regular polygon, or a new hollow-beam preset for a preset line network.
+
+    Raises
+    ------
+    InvalidInputError
+        For a line network given by points and edges, or a double cone-net (their N is fixed by the design).
+
+    Examples
+    --------
+    >>> from ctubes.networkgen import hollow_beam_profile
+    >>> P, E = hollow_beam_profile(4, 0.3, 0.18)
+    >>> beam = example_design("helix", K=8, M=40).replace(
+    ...     profile_points=P, profile_closed=False, edges=E, radius=0.24, sides=4,
+    ...     network_preset={"preset": "hollow_beam", "outer": 0.3, "inner": 0.18, "supports": "radial", "phase": 0.0})
+    >>> hexagon = with_sides(beam, 6)
+    >>> hexagon.N, len(hexagon.edges), hexagon.kind
+    (12, 18, 'line_network')
+    """
+    sides = int(sides)
+    if d.network_preset is not None:
+        from ..networkgen import hollow_beam_profile
+
+        p = d.network_preset
+        phase = None if float(p.get("phase", 0.0)) == 0.0 else float(np.radians(p["phase"]))
+        P, E = hollow_beam_profile(sides, float(p["outer"]), float(p["inner"]), p.get("supports", "radial"), phase)
+        return d.replace(sides=sides, profile_points=P, edges=E)
+    if d.edges is not None:
+        raise InvalidInputError(f"sides: this line-network generatrix is given by points and edges, it has no "
+                                f"sides to change (received {sides})")
+    if d.cone_apices is not None:
+        raise InvalidInputError(f"sides: a double cone-net has one generatrix vertex per apex (N = {d.N}); change "
+                                f"[cone_net] apices in the design file instead (received {sides})")
+    return d.replace(sides=sides, profile_points=None)
 
 
 def resample_control_points(control_points, closed: bool, K: int) -> np.ndarray:

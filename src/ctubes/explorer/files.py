@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import CTubeError
 from ..io.atomic import atomic_write_text
-from .design import ExplorerDesign
+from .design import ExplorerDesign, profile_radius
 
 
 class FeatureUnavailableError(CTubeError):
@@ -85,7 +85,16 @@ def design_document(d: ExplorerDesign, base=None) -> dict:
     doc["directrix"] = {"points": np.asarray(d.control_points).tolist(), "closed": bool(d.closed), "K": d.K,
                         "M": int(d.M)}
     gen = {"kind": "regular", "sides": int(d.sides), "circumradius": float(d.radius), "theta": float(d.theta)}
-    if d.sides == 2 or d.profile_points is not None:
+    if d.kind == "line_network":
+        gen = _network_table(d)
+    elif d.kind == "cone_net":
+        g0 = (base.doc.get("generatrix") or {}) if base is not None else {}
+        # Only N and closed enter the cone-net; the polygon is what stages (if any) optimize.
+        radius = float(g0["circumradius"]) if g0.get("kind") == "regular" else float(d.radius)
+        gen = {"kind": "regular", "sides": int(d.N), "circumradius": radius, "closed": bool(d.closed_generatrix),
+               "theta": float(d.theta)}
+        doc["cone_net"] = {"apices": np.asarray(d.cone_apices).tolist(), "lengths": d.cone_net_lengths().tolist()}
+    elif d.sides == 2 or d.profile_points is not None:
         prof = d.profile()
         gen = {"kind": "offsets" if prof.shape[1] == 3 else "polygon", "points": prof.tolist(),
                "closed": bool(d.closed_generatrix), "theta": float(d.theta)}
@@ -99,15 +108,28 @@ def design_document(d: ExplorerDesign, base=None) -> dict:
         doc.pop("symmetry", None)
     else:
         doc["symmetry"] = sym
-    stages = doc.get("stages") or [{"name": d.stage, "variables": ["control_points"], "max_iterations": 200,
-                                    "terms": [{"name": "target_fit", "weight": 1.0},
-                                              {"name": "closure", "weight": 1.0}]}]
+    stages = doc.get("stages") or []
+    if not stages and d.kind == "tube":  # the page cannot optimize the other kinds, so it adds no stage to them
+        stages = [{"name": d.stage, "variables": ["control_points"], "max_iterations": 200,
+                   "terms": [{"name": "target_fit", "weight": 1.0}, {"name": "closure", "weight": 1.0}]}]
     for stage in stages:
         for term in stage.get("terms", []):
             if term.get("name") in d.weights:
                 term["weight"] = float(d.weights[term["name"]])
     doc["stages"] = stages
     return doc
+
+
+def _network_table(d: ExplorerDesign) -> dict:
+    """The ``kind = "line_network"`` generatrix table: the preset scaled to ``radius``, or points and edges."""
+    if d.network_preset is not None:
+        p = d.network_preset
+        k = d.radius / profile_radius(d.profile_points)
+        return {"kind": "line_network", "preset": "hollow_beam", "sides": int(d.sides), "outer": float(p["outer"]) * k,
+                "inner": float(p["inner"]) * k, "supports": str(p["supports"]), "phase": float(p["phase"]),
+                "theta": float(d.theta)}
+    return {"kind": "line_network", "points": d.profile().tolist(), "edges": np.asarray(d.edges).tolist(),
+            "theta": float(d.theta)}
 
 
 def design_text(d: ExplorerDesign, base=None) -> str:

@@ -60,12 +60,18 @@ def unroll_strip(left, right) -> tuple[np.ndarray, np.ndarray]:
     return a2, b2
 
 
-def unrolled_strips(vertices, closed_generatrix: bool) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Unroll every strip of a tube, see :func:`unroll_strip`."""
+def unrolled_strips(vertices, closed_generatrix: bool, edges=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Unroll every strip of a tube, see :func:`unroll_strip`.
+
+    ``edges`` (E, 2) int array: a line network's strips, one per graph edge ``(u, v)`` between gluing
+    curves ``u`` and ``v``; None for the strips around the generatrix polygon.
+    """
     V = np.asarray(vertices, dtype=float)
     N = V.shape[1]
-    count = N if closed_generatrix else N - 1
-    return [unroll_strip(V[:, s], V[:, (s + 1) % N]) for s in range(count)]
+    if edges is None:
+        count = N if closed_generatrix else N - 1
+        edges = [(s, (s + 1) % N) for s in range(count)]
+    return [unroll_strip(V[:, u], V[:, v]) for u, v in np.asarray(edges).reshape(-1, 2)]
 
 
 def layout(strips2d, gap: float = 0.1) -> list[np.ndarray]:
@@ -89,9 +95,12 @@ def layout(strips2d, gap: float = 0.1) -> list[np.ndarray]:
     return outlines
 
 
-def flat_view_png(vertices, closed_generatrix: bool, size=(560, 360)) -> bytes:
-    """PNG of the unrolled strips with their labels ``S0, S1, ...`` (one colour per strip, as in 3D)."""
-    outlines = layout(unrolled_strips(vertices, closed_generatrix))
+def flat_view_png(vertices, closed_generatrix: bool, edges=None, size=(560, 360)) -> bytes:
+    """PNG of the unrolled strips with their labels ``S0, S1, ...`` (one colour per strip, as in 3D).
+
+    ``edges``: a line network's graph, see :func:`unrolled_strips`.
+    """
+    outlines = layout(unrolled_strips(vertices, closed_generatrix, edges))
     W, H = size
     img = Image.new("RGB", (W, H), (255, 255, 255))
     draw = ImageDraw.Draw(img)

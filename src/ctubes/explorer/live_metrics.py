@@ -7,7 +7,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_lengths
+from ..metrics import (
+    closure_error,
+    closure_report,
+    max_quad_nonplanarity,
+    quad_nonplanarity,
+    signed_gluing_edge_lengths,
+)
 from ..mtube import defect_angle
 from ..tube import Tube
 
@@ -124,8 +130,13 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
     -------
     list of Metric
         closure error and defect angle (closed directrix only), minimal gluing-edge length,
-        planarity, self-intersections.
+        planarity, self-intersections. A line network (a tube with ``edges``) has no cyclic order of
+        its gluing curves: its closure error takes no shift, its defect angle reads "n/a", and the
+        largest number of strips per gluing curve is added. A double cone-net (``tube.meta["cone_apices"]``)
+        adds how far each strip is from a cone (:func:`ctubes.conenets.ruling_concurrency`).
     """
+    if hasattr(tube, "edges"):
+        return _network_metrics(tube, exact)
     out = []
     if tube.closed_directrix:
         rep = closure_report(tube.vertices)
@@ -146,9 +157,46 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
     planar = max_quad_nonplanarity(tube.vertices, tube.closed_generatrix)
     out.append(Metric("planarity", "max non-planarity", planar, planar <= PLANARITY_MAX, f"{planar:.1e}",
                       f"<= {PLANARITY_MAX:g}"))
+    out.append(_intersections(tube, exact))
+    if tube.meta.get("cone_apices") is not None and tube.M >= 3:
+        from ..conenets import ruling_concurrency
+
+        worst = float(ruling_concurrency(tube.vertices, tube.closed_generatrix).max())
+        out.append(Metric("cone_rulings", "strip rulings off one point", worst, worst <= CONE_RULINGS_MAX,
+                          f"{worst:.1e}", f"<= {CONE_RULINGS_MAX:g} (cones)"))
+    return out
+
+
+#: Largest :func:`ctubes.conenets.ruling_concurrency` of a double cone-net's strips (rounding only).
+CONE_RULINGS_MAX = 1e-8
+
+
+def _intersections(tube, exact: bool) -> Metric:
     count, how = intersection_count(tube, exact)
-    out.append(Metric("self_intersections", "self-intersections", float(count), count == 0, f"{count} ({how})",
-                      "0"))
+    return Metric("self_intersections", "self-intersections", float(count), count == 0, f"{count} ({how})", "0")
+
+
+def _network_metrics(tube, exact: bool) -> list[Metric]:
+    """:func:`live_metrics` of a line-network tube, on its graph's strips."""
+    out = []
+    V = tube.vertices
+    if tube.closed_directrix:
+        # The graph's vertices have no cyclic order, so the ends must meet vertex by vertex (no shift).
+        err = closure_error(V, 0)
+        out.append(Metric("closure_error", "closure error", err, err <= CLOSURE_MAX, f"{err:.2e} (no shift)",
+                          f"<= {CLOSURE_MAX:g}"))
+    out.append(Metric("defect_angle", "defect angle", float("nan"), True, "n/a", "a graph has no holonomy angle"))
+    lengths = np.asarray(signed_gluing_edge_lengths(V, tube.directrix))
+    lmin = float(lengths.min())
+    out.append(Metric("min_gluing_edge_length", "min gluing edge", lmin, lmin > 0, f"{lmin:.3g}", "> 0"))
+    faces, _ = tube.faces()
+    planar = float(quad_nonplanarity(V.reshape(-1, 3)[faces]).max())
+    out.append(Metric("planarity", "max non-planarity", planar, planar <= PLANARITY_MAX, f"{planar:.1e}",
+                      f"<= {PLANARITY_MAX:g}"))
+    out.append(_intersections(tube, exact))
+    degree = int(tube.degrees().max())
+    out.append(Metric("max_strips_per_gluing_curve", "max strips per gluing curve", float(degree), True,
+                      f"{degree} ({tube.num_strips} strips)", "-"))
     return out
 
 

@@ -10,6 +10,12 @@ Padding is harmless: extra directrix samples continue the last edge straight
 vertices repeat the first one; gluing curves are swept independently, so the
 real rows are exactly those of the unpadded construction, and they are sliced
 off before anything else sees them.
+
+The same kernel builds the two other single-tube kinds, since Algorithm 1 only ever
+moves vertices: a line-network generatrix (Fig. 20) is swept on all its graph vertices
+and only its strips (the graph's edges) differ (:class:`ExplorerNetworkTube`); a double
+cone-net (Appendix D) takes its first cross-section and planes from the apices
+(:func:`ctubes.conenets.conical_generatrix`, :func:`ctubes.conenets.conical_plane_normals`).
 """
 
 from __future__ import annotations
@@ -26,7 +32,8 @@ from .. import _jax  # noqa: F401
 from ..construction import DENOMINATOR_RTOL, construct_jax
 from ..errors import DegenerateConstructionError
 from ..generatrix import place_generatrix_jax
-from ..mtube import bisector_normals_jax
+from ..mtube import bisector_normals_jax, is_closed
+from ..networkgen import NetworkTube
 from ..spline import sampling_matrix
 from ..tube import Tube
 from .design import ExplorerDesign, check_design
@@ -89,12 +96,45 @@ def warm_up(M: int, N: int) -> None:
 
 
 @dataclass(frozen=True)
+class ExplorerNetworkTube(NetworkTube):
+    """A :class:`ctubes.networkgen.NetworkTube` with the two flags the page's drawing code reads.
+
+    Its strips are open surfaces (``closed_generatrix`` is False: they are drawn double-sided);
+    fabrication, intersections and metrics see an ordinary NetworkTube (they test for ``edges``).
+    """
+
+    @property
+    def closed_generatrix(self) -> bool:
+        return False
+
+    @property
+    def closed_directrix(self) -> bool:
+        return is_closed(self.directrix)
+
+
+def strip_edges(tube) -> np.ndarray:
+    """The gluing curves on the two sides of every strip: ``(S, 2)`` int array.
+
+    A line network's graph edges, else consecutive vertices (the last one back to the first
+    when the generatrix is closed).
+
+    >>> from ctubes.explorer.design import example_design
+    >>> strip_edges(build(example_design("trefoil", M=40)).tube).tolist()
+    [[0, 1], [1, 2], [2, 0]]
+    """
+    if hasattr(tube, "edges"):
+        return np.asarray(tube.edges, dtype=np.int64).reshape(-1, 2)
+    s = np.arange(tube.num_strips)
+    return np.stack([s, (s + 1) % tube.N], axis=1)
+
+
+@dataclass(frozen=True)
 class BuildResult:
     """A constructed tube and how long it took.
 
     Attributes
     ----------
-    tube : ctubes.Tube
+    tube : ctubes.Tube or ExplorerNetworkTube
     build_s : float
         Wall time of the construction, seconds (compilation excluded after the first call of a bucket).
     """
@@ -157,7 +197,13 @@ def build(design: ExplorerDesign) -> BuildResult:
         j = int(np.argmin(lengths))
         raise DegenerateConstructionError("directrix edge has (nearly) zero length: two control points coincide "
                                           "or M is too large for the curve", j=j)
-    if design.normal_mode == "custom":
+    if design.kind == "cone_net":
+        from ..conenets import conical_generatrix, conical_plane_normals
+
+        P_full = conical_plane_normals(X, design.cone_apices)
+        P = P_full
+        G0 = conical_generatrix(X, design.cone_apices, design.cone_net_lengths())
+    elif design.normal_mode == "custom":
         P = np.asarray(design.plane_normals, dtype=float)
         norms = np.linalg.norm(P, axis=-1, keepdims=True)
         if not norms.min() > 0:
@@ -165,8 +211,9 @@ def build(design: ExplorerDesign) -> BuildResult:
         P = P / norms
     else:
         P = bisector_normals_jax(X, design.closed, xp=np)
-    P_full = np.broadcast_to(P[:, None, :] if P.ndim == 2 else P, (M, N, 3))
-    G0 = place_generatrix_jax(X, design.profile(), np.radians(design.theta), 1.0, P_full[0], xp=np)
+    if design.kind != "cone_net":
+        P_full = np.broadcast_to(P[:, None, :] if P.ndim == 2 else P, (M, N, 3))
+        G0 = place_generatrix_jax(X, design.profile(), np.radians(design.theta), 1.0, P_full[0], xp=np)
     apex = design.apex_values()
     padded = _pad(X, P_full, G0, apex, bucket_M(M), bucket_N(N))
     V, checks = _kernel()(*padded)
@@ -180,6 +227,14 @@ def build(design: ExplorerDesign) -> BuildResult:
             "plane normal deviates too far from the directrix tangent (Fig. 7)", j=jj + 1, i=i)
     if not finite:
         raise DegenerateConstructionError("construction produced a non-finite vertex")
-    tube = Tube(directrix=X, vertices=V, plane_normals=P, apex=np.asarray(apex, dtype=float),
-                closed_generatrix=design.closed_generatrix, meta={"name": design.name})
+    apex = np.asarray(apex, dtype=float)
+    if design.kind == "line_network":
+        tube = ExplorerNetworkTube(directrix=X, vertices=V, edges=np.array(design.edges), plane_normals=P, apex=apex,
+                                   meta={"name": design.name})
+    else:
+        meta = {"name": design.name}
+        if design.kind == "cone_net":
+            meta["cone_apices"] = np.array(design.cone_apices)
+        tube = Tube(directrix=X, vertices=V, plane_normals=P, apex=apex, closed_generatrix=design.closed_generatrix,
+                    meta=meta)
     return BuildResult(tube=tube, build_s=build_s)

@@ -31,10 +31,12 @@ from .design import (
     NORMAL_MODES,
     SYMMETRIES,
     ExplorerDesign,
+    TubeNetworkDesignError,
     example_design,
     profile_radius,
     with_K,
     with_M,
+    with_sides,
 )
 from .files import (
     FeatureUnavailableError,
@@ -68,6 +70,15 @@ WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "glui
 
 
 NO_ERROR_HTML = '<div id="ctubes-error"></div>'
+#: Why Optimize is off for the single-tube kinds the explorer's optimizer does not model.
+OPTIMIZE_UNAVAILABLE = {
+    "line_network": "Optimize is off for line-network generatrices: the explorer's optimizer works on a polygon's "
+                    "strips, not the graph's (its strip terms would be wrong). Edit the design here, Save, and "
+                    "add stages to the design file for `ctubes run`.",
+    "cone_net": "Optimize is off for double cone-nets: the optimizer changes the usual tube's variables, not the "
+                "cone-net's construction (apices and lengths). `ctubes run` optimizes the usual tube and builds "
+                "the cone-net on its directrix.",
+}
 #: The page's lighting presets (see ``ExplorerServer._set_lighting``).
 LIGHTING = ("fast", "studio")
 #: Most segments drawn for the directrix: a smooth curve needs no more on screen, and every drawn segment
@@ -136,12 +147,18 @@ class LatestWorker:
         self._thread.join(timeout=10)
 
 
-def _strip_buffers(vertices: np.ndarray, closed_generatrix: bool) -> list[np.ndarray]:
-    """Per-strip vertex buffers ``(2M, 3)`` float32: rung ``j`` is rows ``2j`` (curve s) and ``2j + 1`` (curve s+1)."""
+def _strip_buffers(vertices: np.ndarray, closed_generatrix: bool, edges=None) -> list[np.ndarray]:
+    """Per-strip vertex buffers ``(2M, 3)`` float32: rung ``j`` is rows ``2j`` (curve u) and ``2j + 1`` (curve v).
+
+    Strip ``s`` lies between gluing curves ``(u, v) = edges[s]`` (a line network's graph edges), or
+    ``(s, s + 1)`` around the generatrix when ``edges`` is None.
+    """
     V = np.asarray(vertices, dtype=np.float32)
     N = V.shape[1]
-    count = N if closed_generatrix else N - 1
-    return [np.stack([V[:, s], V[:, (s + 1) % N]], axis=1).reshape(-1, 3) for s in range(count)]
+    if edges is None:
+        count = N if closed_generatrix else N - 1
+        edges = [(s, (s + 1) % N) for s in range(count)]
+    return [np.stack([V[:, u], V[:, v]], axis=1).reshape(-1, 3) for u, v in np.asarray(edges).reshape(-1, 2)]
 
 
 def _drawn_polyline(points: np.ndarray, max_segments: int) -> np.ndarray:
@@ -304,7 +321,8 @@ class ExplorerServer:
         tabs = gui.add_tab_group()
         with tabs.add_tab("Design"):
             with gui.add_folder("Generatrix"):
-                self.sides = gui.add_slider("sides", 2, max(12, d.N), 1, int(d.N))
+                self.feature_html = gui.add_html(_feature_note(d))
+                self.sides = gui.add_slider("sides", 2, max(12, d.sides_shown), 1, int(d.sides_shown))
                 self.radius = gui.add_number("radius", float(d.radius), step=size * 1e-3)
                 self.theta = gui.add_slider("rotation (deg)", -180.0, 180.0, 1.0, float(d.theta))
             with gui.add_folder("Directrix"):
@@ -348,6 +366,7 @@ class ExplorerServer:
             self.files_html = gui.add_html('<div id="ctubes-files"></div>')
         if not self.state.design.weights:
             self._apply_stage_weights(self.stage.value, record=False)
+        self._disable_controls_that_do_not_apply(d)
 
         def on(handle, fn):
             # Async: runs on the event loop in arrival order and hands the edit to the one edit worker, so
@@ -358,7 +377,7 @@ class ExplorerServer:
                     return
                 self._edits.submit(_guarded, fn, event.target.value)
 
-        on(self.sides, lambda v: self.state.apply(sides=int(v), profile_points=None))
+        on(self.sides, lambda v: self.state.apply(lambda d: with_sides(d, int(v))))
         on(self.radius, lambda v: self.state.apply(radius=float(v)))
         on(self.theta, lambda v: self.state.apply(theta=float(v)))
         on(self.K, lambda v: self.state.apply(lambda d: with_K(d, int(v))))
@@ -382,6 +401,20 @@ class ExplorerServer:
         self.download_design.on_click(lambda e: self._download_design(e.client))
         self.download_export.on_click(lambda e: self._download_export(e.client))
         self.download_snapshot.on_click(lambda e: self._download_snapshot(e.client))
+
+    def _disable_controls_that_do_not_apply(self, d: ExplorerDesign) -> None:
+        """Line networks and double cone-nets: controls their construction ignores are disabled (see the note)."""
+        if d.kind == "tube":
+            return
+        if d.kind == "cone_net":
+            # N is one vertex per apex, the cross-section lies on the axes and the planes contain them.
+            for handle in (self.sides, self.theta, self.normal_mode):
+                handle.disabled = True
+        elif d.network_preset is None:
+            self.sides.disabled = True
+        reason = OPTIMIZE_UNAVAILABLE[d.kind]
+        self.optimize_button.disabled = True
+        self._set_optimize_status("unavailable", reason)
 
     def _stage_names(self) -> list[str]:
         names = []
@@ -437,7 +470,7 @@ class ExplorerServer:
     def _sync_gui(self, d: ExplorerDesign) -> None:
         self._syncing = True
         try:
-            self.sides.value = int(min(d.N, self.sides.max))
+            self.sides.value = int(min(d.sides_shown, self.sides.max))
             self.radius.value = float(d.radius)
             self.theta.value = float(np.clip(d.theta, -180, 180))
             self.K.value = int(min(d.K, self.K.max))
@@ -499,7 +532,7 @@ class ExplorerServer:
         return self._metrics_worker.wait_idle(timeout) and self._flat_worker.wait_idle(timeout)
 
     def _update_meshes(self, tube) -> None:
-        buffers = _strip_buffers(tube.vertices, tube.closed_generatrix)
+        buffers = _strip_buffers(tube.vertices, tube.closed_generatrix, getattr(tube, "edges", None))
         side = _strip_side(tube)
         flip = side == "front" and _faces_point_inward(tube.vertices, tube.directrix)
         topology = (tube.M, len(buffers), side, flip)
@@ -599,7 +632,8 @@ class ExplorerServer:
 
     def _update_flat(self) -> None:
         try:
-            png = flat_view_png(self.state.tube.vertices, self.state.tube.closed_generatrix)
+            tube = self.state.tube
+            png = flat_view_png(tube.vertices, tube.closed_generatrix, getattr(tube, "edges", None))
         except (ValueError, FloatingPointError, ZeroDivisionError) as exc:
             self.files_html.content = f'<div style="color:#d1242f">flat view failed: {_escape(str(exc))}</div>'
             return
@@ -661,6 +695,10 @@ class ExplorerServer:
         """Run the current stage in the background; False (and a message in the page) if it cannot start."""
         if self._opt_thread is not None:
             return False
+        kind = self.state.design.kind
+        if kind in OPTIMIZE_UNAVAILABLE:
+            self._set_optimize_status("unavailable", OPTIMIZE_UNAVAILABLE[kind])
+            return False
         try:
             from ..optimize import optimize
             stage = self.make_stage()
@@ -713,7 +751,7 @@ class ExplorerServer:
 
     def _set_optimize_status(self, status: str, text: str) -> None:
         self.optimize_status = status
-        color = {"failed": "#d1242f", "running": "#0969da"}.get(status, "#1a7f37")
+        color = {"failed": "#d1242f", "running": "#0969da", "unavailable": "#888"}.get(status, "#1a7f37")
         self.optimize_html.content = (f'<div id="ctubes-optimize" data-status="{status}" '
                                       f'style="color:{color};font-size:12px">{_escape(text)}</div>')
 
@@ -770,6 +808,27 @@ class ExplorerServer:
                                       save_immediately=True)
 
 
+def _feature_note(d: ExplorerDesign) -> str:
+    """The note above the generatrix controls for a line network or a double cone-net (empty for a tube)."""
+    if d.kind == "line_network":
+        E = len(d.edges)
+        degree = int(np.bincount(np.asarray(d.edges).ravel(), minlength=d.N).max())
+        text = (f"Line-network generatrix (Fig. 20): {d.N} vertices, {E} edges, one strip per edge, up to "
+                f"{degree} strips per gluing curve. ")
+        if d.network_preset is not None:
+            text += "sides rebuilds the hollow-beam preset; radius scales it."
+        else:
+            text += "sides is off (the graph is given by points and edges); radius scales it."
+    elif d.kind == "cone_net":
+        text = (f"Double cone-net (Appendix D): {d.N} apices; the cross-section lies on the axes towards them and "
+                f"the planes contain the axes, so sides, rotation and plane normals are off; radius scales "
+                f"the lengths.")
+    else:
+        return '<div id="ctubes-feature"></div>'
+    return (f'<div id="ctubes-feature" data-kind="{d.kind}" style="font-size:12px;color:#555">'
+            f"{_escape(text)}</div>")
+
+
 def _warm_up(M: int, N: int) -> None:
     from .pipeline import warm_up
 
@@ -820,8 +879,23 @@ def resolve_design(source=None):
         from ..design import load_design
     except ImportError as exc:
         raise FeatureUnavailableError(f"design files are not available ({exc}); pass a curve name") from None
+    _refuse_tube_network(text)
     base = load_design(text)
     return _from_design_file(base), base
+
+
+def _refuse_tube_network(source: str) -> None:
+    """Raise :class:`TubeNetworkDesignError` for a ``[network]`` design (Fig. 21): the explorer edits one tube."""
+    try:
+        from ..network.design import is_network_design
+    except ImportError:
+        return
+    if not is_network_design(source):
+        return
+    raise TubeNetworkDesignError(
+        f"{source}: this is a network of tubes between connectors (a [network] table, Fig. 21); the explorer "
+        f"edits single tubes. Run `ctubes run {source}` to optimize the network and write its outputs "
+        f"(`ctubes check {source}` validates it).")
 
 
 def _from_params(params, name: str) -> ExplorerDesign:
@@ -844,6 +918,10 @@ def _from_design_file(base) -> ExplorerDesign:
     g = base.doc.get("generatrix", {})
     if g.get("kind") == "regular":
         d = d.replace(sides=int(g["sides"]), radius=float(g["circumradius"]) * float(g.get("scale", 1.0)))
+    if g.get("kind") == "line_network":
+        d = _with_network(d, base)
+    if base.doc.get("cone_net") is not None:
+        d = _with_cone_net(d, base.doc)
     s = base.doc.get("symmetry")
     if s:
         d = d.replace(symmetry=s["kind"], symmetry_order=max(2, int(s.get("order") or 2)),
@@ -856,6 +934,31 @@ def _from_design_file(base) -> ExplorerDesign:
     if base.stages:
         d = d.replace(stage=base.stages[0].get("name") or "stage-1")
     return d
+
+
+def _with_network(d: ExplorerDesign, base) -> ExplorerDesign:
+    """The graph of a ``kind = "line_network"`` generatrix (Fig. 20); ``profile_points`` already holds its vertices."""
+    from ..design.build import network_generatrix
+
+    g = base.doc["generatrix"]
+    _, edges = network_generatrix(base)
+    if g.get("preset") == "hollow_beam":
+        preset = {"preset": "hollow_beam", "outer": float(g["outer"]), "inner": float(g["inner"]),
+                  "supports": str(g["supports"]), "phase": float(g["phase"])}
+        return d.replace(edges=edges, network_preset=preset, sides=int(g["sides"]))
+    return d.replace(edges=edges)
+
+
+def _with_cone_net(d: ExplorerDesign, doc: dict) -> ExplorerDesign:
+    """A double cone-net (Appendix D): apices and lengths from ``[cone_net]``; its planes come from the apices."""
+    from ..conenets import homogeneous_apices
+
+    c = doc["cone_net"]
+    lengths = np.asarray(c["lengths"], dtype=float)
+    # The file's planes and profile do not enter the cone-net's construction (as in ctubes.design.features).
+    return d.replace(cone_apices=homogeneous_apices(c["apices"]), cone_lengths=lengths,
+                     radius=float(np.abs(lengths).mean()), profile_points=None, sides=len(lengths),
+                     profile_closed=bool(doc["generatrix"]["closed"]), normal_mode="bisector", plane_normals=None)
 
 
 def start(design=None, host: str = "127.0.0.1", port: int = 0, open_browser: bool = False, out_dir=".",

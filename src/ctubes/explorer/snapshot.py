@@ -22,10 +22,10 @@ _VIEWER_JS = r"""
   const canvas = document.getElementById('ctubes-canvas');
   const ctx = canvas.getContext('2d');
   const M = data.M, N = data.N, V = data.vertices, X = data.directrix;
-  const strips = data.closed_generatrix ? N : N - 1;
+  const E = data.edges;
   const quads = [];
-  for (let s = 0; s < strips; s++) {
-    const i0 = s, i1 = (s + 1) % N;
+  for (let s = 0; s < E.length; s++) {
+    const i0 = E[s][0], i1 = E[s][1];
     for (let j = 0; j < M - 1; j++) {
       quads.push([(j * N + i0), (j * N + i1), ((j + 1) * N + i1), ((j + 1) * N + i0), s]);
     }
@@ -127,13 +127,19 @@ def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, backg
 
         raise InvalidInputError(f"tube.vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
     M, N, _ = V.shape
-    strips = N if tube.closed_generatrix else N - 1
+    if hasattr(tube, "edges"):  # a line network: one strip per graph edge
+        edges = np.asarray(tube.edges, dtype=int).reshape(-1, 2)
+    else:
+        s = np.arange(N if tube.closed_generatrix else N - 1)
+        edges = np.stack([s, (s + 1) % N], axis=1)
+    strips = len(edges)
     if caption is None:
         caption = f"{html.escape(title)}: M = {M}, N = {N}, {strips} developable strips. Drag to orbit, wheel to zoom."
     payload = {
         "M": M,
         "N": N,
-        "closed_generatrix": bool(tube.closed_generatrix),
+        "closed_generatrix": bool(getattr(tube, "closed_generatrix", False)),
+        "edges": edges.tolist(),
         "vertices": [float(f"{v:.{digits}g}") for v in V.reshape(-1)],
         "directrix": [float(f"{v:.{digits}g}") for v in np.asarray(tube.directrix, dtype=float).reshape(-1)],
         "palette": PALETTE.tolist(),
@@ -149,8 +155,9 @@ def write_html(tube, path, title: str = "C-tube", caption: str | None = None, ba
 
     Parameters
     ----------
-    tube : ctubes.Tube
-        Anything with ``vertices (M, N, 3)``, ``directrix (M, 3)`` and ``closed_generatrix``.
+    tube : ctubes.Tube or ctubes.networkgen.NetworkTube
+        Anything with ``vertices (M, N, 3)``, ``directrix (M, 3)`` and ``closed_generatrix``, or a
+        line network's ``edges`` (one strip per graph edge).
     path : str or Path
     title, caption : str
         Page title and the line under the view (default: size and strip count).
