@@ -288,3 +288,53 @@ def test_connector_meshes_end_in_the_tubes_cross_sections(fig21):
     for t, tube in enumerate(tubes):  # each tube starts on the mesh of its start connector's arm
         c0, a0 = fig21.tubes[t, :2]
         assert np.allclose(tube.vertices[0], polys[c0, a0], atol=1e-12)
+
+
+def test_lock_file_holds_the_state_exactly_and_export_rebuilds_the_run(tmp_path):
+    from ctubes.network.problem import NetworkState
+    from ctubes.run import export_result
+
+    out = tmp_path / "run"
+    result = run_network_design(SMALL, out, quiet=True, render_size=(120, 90),
+                                overrides=["network.stages.0.max_iterations=3", "network.stages.1.max_iterations=2"]
+                                ).result
+    lock = out / "design.lock.toml"
+    assert result["files"]["lock"] == "design.lock.toml" and (out / "report.html").is_file()
+    spec = load_network_design(lock)
+    assert spec.state is not None
+    saved, reached = NetworkState.from_dict(spec.state), NetworkState.from_dict(result["state"])
+    for name in ("control_points", "positions", "rotation_vectors", "targets", "shifts"):
+        assert np.array_equal(getattr(saved, name), getattr(reached, name)), name  # floats written exactly
+    again = export_result(out, tmp_path / "export", overrides=["network.fabrication.enabled=true"], quiet=True)
+    assert again.exit_code == 0 and again.result["stages"] == result["stages"]
+    assert again.result["max_mismatch_mm"] == result["max_mismatch_mm"]
+    assert (tmp_path / "export" / "tube.obj").read_text() == (out / "tube.obj").read_text()
+    assert again.result["fabrication"]["strips"] == 8 and (tmp_path / "export" / "strips.svg").is_file()
+    with pytest.raises(DesignError, match=r"network.state.positions: expected finite numbers of shape \(2, 3\)"):
+        load_network_design({**SMALL, "network": {**SMALL["network"], "state": {**spec.state, "positions": [[0.0]]}}})
+
+
+def test_an_interrupted_network_run_resumes_at_the_interrupted_stage(tmp_path, monkeypatch):
+    import ctubes.network.run as network_run
+
+    overrides = ["network.stages.0.max_iterations=4", "network.stages.1.max_iterations=6"]
+    real = network_run.optimize_network
+
+    def interrupt_second_stage(spec, stage, state, **kw):
+        if stage.name == "ctube":
+            kw["callback"] = lambda k, info: k >= 2  # as Ctrl-C does: stop, keep the best state
+        return real(spec, stage, state, **kw)
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(network_run, "optimize_network", interrupt_second_stage)
+    first = run_network_design(SMALL, out, quiet=True, render_size=(120, 90), overrides=overrides)
+    assert first.exit_code == 130 and first.status == "interrupted"
+    progress = json.loads((out / "progress.json").read_text())
+    assert [s["name"] for s in progress["stages"]] == ["mtube"] and (out / "design.lock.toml").is_file()
+    monkeypatch.setattr(network_run, "optimize_network", real)
+    second = run_network_design(SMALL, out, quiet=True, render_size=(120, 90), overrides=overrides, resume=True)
+    assert second.exit_code == 0 and [s["name"] for s in second.result["stages"]] == ["mtube", "ctube"]
+    assert second.result["stages"][0] == first.result["stages"][0]  # not run again
+    assert second.result["stages"][1]["iterations"] <= 6
+    fresh = run_network_design(SMALL, tmp_path / "fresh", quiet=True, render_size=(120, 90), overrides=overrides)
+    assert second.result["max_mismatch_mm"] <= fresh.result["stages"][0]["max_mismatch_mm"]

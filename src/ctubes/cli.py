@@ -178,10 +178,8 @@ def _run(args) -> int:
     source = args.design or gallery.DEFAULT
     if _network(source) is not None:
         from .network.run import run_network_design
-        if args.resume and not args.quiet:
-            print("ctubes: --resume is not supported for network designs; running from the start", file=sys.stderr)
         outcome = run_network_design(source, args.out, overrides=args.overrides, quiet=args.quiet,
-                                     max_iterations=args.max_iterations)
+                                     max_iterations=args.max_iterations, resume=args.resume)
         return _report(outcome, args)
     design = load_design(source, overrides=args.overrides, max_iterations=args.max_iterations)
     if not args.quiet:

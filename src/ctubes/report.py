@@ -116,9 +116,12 @@ def report_html(result: dict, out_dir) -> str:
     title = result.get("title") or result.get("design", "")
     metric_keys = ["status", "objective", "closure_error", "defect_angle_deg", "max_quad_nonplanarity",
                    "min_gluing_edge_length", "self_intersections", "strips", "segments", "sheets", "M", "N"]
+    if result.get("kind") == "network":  # no closure for tubes between connectors: the joints instead
+        metric_keys = ["status", "objective", "tubes", "connectors", "initial_max_mismatch_mm", "max_mismatch_mm",
+                       "connector_displacement_mm"] + metric_keys[4:]
     metrics = "".join(f"<tr><th>{k}</th><td>{_fmt(result.get(k))}</td></tr>" for k in metric_keys)
     stage_rows = "".join(
-        f"<tr><td>{html.escape(s['name'])}</td><td>{html.escape(', '.join(s['variables']))}</td>"
+        f"<tr><td>{html.escape(s['name'])}</td><td>{html.escape(', '.join(s.get('variables', [])))}</td>"
         f"<td>{html.escape(', '.join(f'{k}={_fmt(v)}' for k, v in s['terms'].items()))}</td>"
         f"<td>{s['iterations']}</td><td>{s['evaluations']}</td><td>{s['time_s']:.2f}</td>"
         f"<td>{html.escape(s['status'])}</td></tr>" for s in result.get("stages", []))

@@ -409,6 +409,12 @@ def export_result(result_path, out=None, overrides=None, quiet: bool = False) ->
     if not lock.is_file():
         raise DesignError(str(result_path), [("", "no design.lock.toml found: expected a run folder, its "
                                                   "result.json or a lock file")])
+    from .network.design import is_network_design
+
+    if is_network_design(lock):
+        from .network.run import export_network
+
+        return export_network(lock, out, overrides=overrides, quiet=quiet)
     design = load_design(lock, overrides=overrides)
     out_dir = Path(out) if out is not None else lock.parent
     old = {}

@@ -165,8 +165,23 @@ def render() -> str:
         mark = " (default)" if name == gallery.DEFAULT else ""
         lines.append(f"| `{name}`{mark} | {_cell(gallery.summary(name))} |")
     lines.append("")
+    lines.extend(_network_section())
     lines.extend(_terms_section())
     return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def _network_section() -> list[str]:
+    """The ``[network]`` format (Fig. 21), from the network loader's own docstring."""
+    from ..network import design as network_design
+
+    doc = network_design.__doc__
+    body = doc[doc.index("    [network]"):doc.index("Unknown keys")].rstrip()
+    return ["## Tube networks: `[network]`", "",
+            "A design with a top-level `[network]` table (instead of `[directrix]`) is a network of C-tubes "
+            "between rigid, identical connectors (Fig. 21). `ctubes run`, `check`, `export` and `--resume` take it "
+            "like any design; the run folder also holds `connectors.obj` and the mismatch at every joint in "
+            "`result.json`. `--resume` continues at the stage that was interrupted, from its best state.", "",
+            "```toml", *[line[4:] for line in body.splitlines()], "```", ""]
 
 
 def main(argv=None) -> int:

@@ -42,6 +42,10 @@ other gallery files) and a top-level ``[network]`` table::
     enabled = true
     joining = "tabs"
 
+    [network.state]             # written by a run into design.lock.toml: the variables it reached
+    control_points = [...]      # (T, K, 3); also plane_normals (T, M, 3), positions (C, 3),
+                                # rotation_vectors (C, 3), targets (T, M, 3), shifts (T,)
+
 Unknown keys are errors, reported with their key path (``network.connector.sides``).
 """
 
@@ -127,6 +131,11 @@ class NetworkSpec:
     stages : list of NetworkStage
     fabrication : dict or None
         FabricationOptions fields (``scale`` defaults to ``unit_mm``); None: no fabrication files.
+    state : dict or None
+        A saved :class:`ctubes.network.problem.NetworkState` (``to_dict()``) to start from: the
+        ``[network.state]`` of a run's ``design.lock.toml``. None: the initial curves.
+    doc : dict or None
+        The document as read (after ``--set`` overrides), for writing the lock file.
     """
 
     name: str
@@ -143,6 +152,8 @@ class NetworkSpec:
     fabrication: dict | None = None
     title: str = ""
     figure: str = ""
+    state: dict | None = None
+    doc: dict | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         self.positions = np.asarray(self.positions, dtype=float)
@@ -322,7 +333,11 @@ if not FIG21_PATH.is_file():  # until the CLI dispatches network designs, the fi
 
 # -- loading ----------------------------------------------------------------------------------------------------
 
-_TOP = {"graph", "radius", "unit_mm", "K", "M", "handle", "l_min", "connector", "explicit", "stages", "fabrication"}
+_TOP = {"graph", "radius", "unit_mm", "K", "M", "handle", "l_min", "connector", "explicit", "stages", "fabrication",
+        "state"}
+#: Arrays of a saved ``[network.state]`` (a run's ``design.lock.toml``) and their shapes ("T" tubes, "C" connectors).
+_STATE = {"control_points": ("T", "K", 3), "plane_normals": ("T", "M", 3), "positions": ("C", 3),
+          "rotation_vectors": ("C", 3), "targets": ("T", "M", 3), "shifts": ("T",)}
 _CONNECTOR = {"sides", "circumradius", "phase_deg", "arm_length", "arm_tilt_deg", "arm_twist_deg", "hub_fraction"}
 _EXPLICIT = {"positions", "rotations", "arms", "ups", "tubes"}
 _STAGE = {"name", "variables", "weights", "max_iterations", "gtol", "ftol"}
@@ -572,9 +587,41 @@ def load_network_design(source, overrides=None) -> NetworkSpec:
                 FabricationOptions.from_dict({**fab, "scale": fab.get("scale", unit_mm)})
             except ValueError as exc:
                 r.problems.append(("network.fabrication", str(exc)))
+    state = None
+    if tubes is not None and positions is not None and isinstance(K, int) and isinstance(M, int):
+        state = _read_state(r, net.get("state"), T=len(tubes), C=len(positions), K=K, M=M)
     if r.problems:
         raise DesignError(label, r.problems)
     return NetworkSpec(name=name, connector=connector, positions=positions, rotations=rotations, tubes=tubes,
                        K=int(K), M=int(M), unit_mm=float(unit_mm), handle=float(handle), l_min=float(l_min),
                        stages=stages, fabrication=fab if enabled else None, title=str(header.get("title", "")),
-                       figure=str(header.get("figure", "")))
+                       figure=str(header.get("figure", "")), state=state,
+                       doc=doc if "network" in doc else {"network": doc})
+
+
+def _read_state(r: _Reader, table, *, T: int, C: int, K: int, M: int) -> dict | None:
+    """Check a ``[network.state]`` table against the network's sizes; the arrays as lists, or None."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        r.problems.append(("network.state", "expected a table (a run's saved variables)"))
+        return None
+    r.unknown(table, set(_STATE), "network.state")
+    sizes = {"T": T, "C": C, "K": K, "M": M}
+    out = {}
+    for key, dims in _STATE.items():
+        if key not in table:
+            if key != "plane_normals":  # absent: bisecting planes
+                r.problems.append((f"network.state.{key}", "missing"))
+            continue
+        expected = tuple(sizes.get(d, d) for d in dims)
+        try:
+            a = np.asarray(table[key], dtype=float)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != expected or not np.all(np.isfinite(a)):
+            got = "not a numeric array" if a is None else f"shape {a.shape}"
+            r.problems.append((f"network.state.{key}", f"expected finite numbers of shape {expected}, received {got}"))
+            continue
+        out[key] = a.astype(int).tolist() if key == "shifts" else a.tolist()
+    return out

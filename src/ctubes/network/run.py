@@ -8,6 +8,8 @@ Run folder::
     history.png       objective terms over the iterations of both stages
     result.json       per-stage iterations, times and terms; the mismatch at every joint in mm
     strips.svg ...    fabrication files (ctubes.fabrication, every tube on shared sheets)
+    design.lock.toml  the design with the variables reached, [network.state] (ctubes export re-exports it)
+    progress.json     the stages done and the state after them (ctubes run --resume continues from it)
 """
 
 from __future__ import annotations
@@ -75,14 +77,39 @@ def _joint_summary(spec, state) -> dict:
             "max_start_mismatch_mm": max(j["mismatch_mm"] for j in joints if j["end"] == "start")}
 
 
+def network_lock_text(spec: NetworkSpec, state: NetworkState) -> str:
+    """``design.lock.toml`` of a network run: the design as read plus ``[network.state]`` (floats exact)."""
+    import copy
+
+    from ..design.lock import toml_dumps
+
+    if spec.doc is None:
+        raise ValueError(f"network {spec.name!r} was not read from a design document: no lock file can rebuild it")
+    doc = copy.deepcopy(spec.doc)
+    doc.setdefault("design", {}).setdefault("name", spec.name)
+    doc["network"]["state"] = state.to_dict()
+    header = (f"# ctubes lock file: the design {spec.name!r} as run, with the variables it reached in\n"
+              "# [network.state]. `ctubes export` re-exports it; `ctubes run` on it continues from that state.\n")
+    return header + toml_dumps(doc)
+
+
+def _save_progress(spec, out: Path, state, records) -> None:
+    """After each stage: ``progress.json`` (for ``--resume``) and the lock file with the state so far."""
+    progress = {"design": spec.name, "stages_total": len(spec.stages), "stages": records, "state": state.to_dict()}
+    atomic_write_text(out / "progress.json", json.dumps(_jsonable(progress)))
+    if spec.doc is not None:
+        atomic_write_text(out / "design.lock.toml", network_lock_text(spec, state))
+
+
 def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | None = None,
-                fabrication: bool = True, render_size=(900, 700), stream=None) -> dict:
+                fabrication: bool = True, render_size=(900, 700), stream=None, resume: bool = False) -> dict:
     """Optimize a network's stages and write its outputs into ``out_dir``.
 
     Parameters
     ----------
     spec : NetworkSpec, dict, str or Path
-        A spec, or anything :func:`ctubes.network.load_network_design` reads.
+        A spec, or anything :func:`ctubes.network.load_network_design` reads (a lock file too: then
+        the stages start from its ``[network.state]``).
     out_dir : str or Path
         Created if missing.
     quiet : bool
@@ -92,6 +119,10 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     fabrication : bool
         False skips the fabrication files whatever the design says.
     render_size : (width, height)
+    resume : bool
+        Continue a run in ``out_dir`` that was interrupted (or failed): the stages recorded in its
+        ``progress.json`` are skipped and the next one starts from the state saved there (the best
+        state of an interrupted stage; the L-BFGS memory is not kept).
 
     Returns
     -------
@@ -116,23 +147,52 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
             stream.flush()
 
     state0 = initial_state(spec)
+    state = NetworkState.from_dict(spec.state) if spec.state is not None else state0
+    records, status, done = [], "ok", 0
+    progress = out / "progress.json"
+    if resume and progress.is_file():
+        saved = json.loads(progress.read_text())
+        if saved.get("design") == spec.name and saved.get("stages_total") == len(spec.stages):
+            records, done = list(saved["stages"]), len(saved["stages"])
+            state = NetworkState.from_dict(saved["state"])
+            log(f"resuming {spec.name}: {done} of {len(spec.stages)} stage(s) already done")
+        else:
+            log(f"{progress} belongs to another design or stage list: running from the start")
     log(f"{spec.name}: {spec.num_tubes} tubes, {spec.num_connectors} connectors, K={spec.K}, M={spec.M}")
-    initial = _joint_summary(spec, state0)
-    state, records, status = state0, [], "ok"
-    for stage in spec.stages:
+    for stage in spec.stages[done:]:
         res = optimize_network(spec, stage, state, progress=not quiet, stream=stream)
-        state = res.state
-        rec = {"name": stage.name, **res.summary()}
+        rec = {"name": stage.name, "variables": list(stage.variables), **res.summary()}
         rec["history"] = res.history
-        rec["max_mismatch_mm"] = _joint_summary(spec, state)["max_mismatch_mm"]
-        records.append(rec)
+        rec["max_mismatch_mm"] = _joint_summary(spec, res.state)["max_mismatch_mm"]
         log(f"[{stage.name}] {res.status}: {res.iterations} iterations, {res.time_s:.1f} s, "
             f"max joint mismatch {rec['max_mismatch_mm']:.3g} mm")
+        state = res.state  # the best state reached, also when interrupted or failed
         if res.status in ("interrupted", "failed"):
+            _save_progress(spec, out, state, records)  # the stage is redone on --resume, from its best state
+            records.append(rec)
             status = res.status
-            if res.status == "interrupted":
-                break
+            break
+        records.append(rec)
+        _save_progress(spec, out, state, records)
     t_opt = time.perf_counter()
+    result = write_network_outputs(spec, state, state0, records, out, status=status, fabrication=fabrication,
+                                   render_size=render_size, log=log, optimization_time_s=t_opt - t_start,
+                                   t_start=t_start)
+    if status != "ok":
+        log(f"state saved in {out / 'design.lock.toml'}; continue with `ctubes run <design> --out {out} --resume`")
+    return result
+
+
+def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: NetworkState, records: list, out: Path,
+                          *, status: str = "ok", fabrication: bool = True, render_size=(900, 700), log=None,
+                          optimization_time_s: float = 0.0, t_start: float | None = None) -> dict:
+    """Every output of a network in ``state`` (meshes, renders, plot, fabrication, lock, ``result.json``).
+
+    ``state0`` is the initial state (``render_initial.png`` and the initial mismatch). Returns the
+    content of ``result.json`` (also written); ``total_time_s`` counts from ``t_start`` (default: now).
+    """
+    t0 = time.perf_counter() if t_start is None else t_start
+    log = log or (lambda text: None)
     files, notes = {}, []
     tubes = network_tubes(spec, state)
     write_network_obj(out / "tube.obj", tubes)
@@ -147,7 +207,7 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     render_tube(network_tubes(spec, state0), out / "render_initial.png", size=render_size,
                 extra_meshes=connector_meshes(spec, state0))
     files["render_initial"] = "render_initial.png"
-    if records and any(r["history"] for r in records):
+    if records and any(r.get("history") for r in records):
         try:
             from ..report import write_history_plot
 
@@ -168,6 +228,10 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
             notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
         except ValueError as exc:
             notes.append(f"fabrication failed: {exc}")
+    if spec.doc is not None:  # a spec built in Python (fig21_spec()) has no document to lock
+        atomic_write_text(out / "design.lock.toml", network_lock_text(spec, state))
+        files["lock"] = "design.lock.toml"
+    initial = _joint_summary(spec, state0)
     joints = _joint_summary(spec, state)
     try:
         from ..intersections import tube_intersections
@@ -191,17 +255,53 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         "intersecting_quads": None if hits is None else [list(map(list, h)) for h in hits[:20]],
         "connector_displacement_mm": float(np.max(np.linalg.norm(state.positions - spec.positions, axis=1))
                                            * spec.unit_mm),
-        "optimization_time_s": t_opt - t_start, "total_time_s": time.perf_counter() - t_start,
+        "optimization_time_s": optimization_time_s, "total_time_s": time.perf_counter() - t0,
         "fabrication": fab_summary, "files": files, "notes": notes,
         "state": state.to_dict(),
     }
+    from ..report import write_report
+
+    files["result"] = "result.json"
+    files["report"] = "report.html"
+    write_report(_jsonable(result), out / "report.html")
     atomic_write_text(out / "result.json", json.dumps(_jsonable(result), indent=1))
     log(f"wrote {out}: max joint mismatch {joints['max_mismatch_mm']:.3g} mm")
     return _jsonable(result)
 
 
+def export_network(lock, out=None, *, overrides=None, quiet: bool = False, stream=None):
+    """Re-export a network run from its ``design.lock.toml`` without optimizing (``ctubes export``).
+
+    Returns a :class:`ctubes.run.RunOutcome`; ``--set network.fabrication.*=...`` style overrides change
+    the fabrication files.
+    """
+    from ..design.schema import DesignError
+    from ..run import EXIT_OK, RunOutcome
+
+    lock = Path(lock)
+    spec = load_network_design(lock, overrides=overrides)
+    if spec.state is None:
+        raise DesignError(str(lock), [("network.state", "missing: not a run's lock file (nothing to export)")])
+    out_dir = Path(out) if out is not None else lock.parent
+    out_dir.mkdir(parents=True, exist_ok=True)
+    old = {}
+    if (lock.parent / "result.json").is_file():
+        old = json.loads((lock.parent / "result.json").read_text())
+    records = old.get("stages", []) if old.get("design") == spec.name else []
+    stream = stream or sys.stderr
+
+    def log(text):
+        if not quiet:
+            stream.write(text + "\n")
+            stream.flush()
+
+    result = write_network_outputs(spec, NetworkState.from_dict(spec.state), initial_state(spec), records, out_dir,
+                                   log=log)
+    return RunOutcome("ok", EXIT_OK, out_dir, result, "re-exported")
+
+
 def run_network_design(source, out=None, *, overrides=None, quiet: bool = False, max_iterations: int | None = None,
-                       fabrication: bool = True, render_size=(900, 700), stream=None):
+                       fabrication: bool = True, render_size=(900, 700), stream=None, resume: bool = False):
     """CLI entry point: load (with ``--set`` style overrides), run, and return a :class:`ctubes.run.RunOutcome`.
 
     ``out`` defaults to ``ctubes-out/<design name>``. Bad input raises
@@ -213,7 +313,7 @@ def run_network_design(source, out=None, *, overrides=None, quiet: bool = False,
     spec = load_network_design(source, overrides=overrides)
     out_dir = Path(out) if out is not None else Path("ctubes-out") / spec.name
     result = run_network(spec, out_dir, quiet=quiet, max_iterations=max_iterations, fabrication=fabrication,
-                         render_size=render_size, stream=stream)
+                         render_size=render_size, stream=stream, resume=resume)
     status = result["status"]
     code = {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_OPTIMIZATION)
     failed = [s for s in result["stages"] if s["status"] in ("failed", "interrupted")]
