@@ -117,15 +117,38 @@ def test_beam_export_fabricates_the_network(beam, tmp_path):
     assert files, beam.files_html.content
     assert re.search(r"exported \d+ files", beam.files_html.content)
     assert beam.last_export is files
+    groups = re.findall(r"^g (strip_\d+)$", files["obj"].read_text(), re.M)
+    assert groups == [f"strip_{s}" for s in range(12)]  # one flat part per graph edge
     assert beam.update_sheets(), beam.sheets_html.content
     assert "of 12 strips" in beam.sheets_html.content
 
 
-def test_beam_optimize_is_disabled_with_a_reason(beam):
-    assert beam.optimize_button.disabled
-    assert not beam.start_optimize()
-    assert 'data-status="unavailable"' in beam.optimize_html.content and "line-network" in beam.optimize_html.content
+def test_beam_optimize_uses_only_per_vertex_terms_and_keeps_the_network(beam):
+    import time
+
     assert 'data-kind="line_network"' in beam.feature_html.content
+    assert beam.stage.value == "network-fit" and "closure" not in beam.stage.options
+    assert beam.state.apply(weights={**beam.state.design.weights, "orientation": 1.0})
+    assert not beam.start_optimize()  # a strip term would read the graph's vertices as a polygon
+    assert "orientation&#x27; measures the strips of a polygon" in beam.optimize_html.content
+    beam.state.undo()
+    Q0 = beam.state.design.control_points.copy()
+    beam.drag_to(4, Q0[4] + [0.0, 0.15, 0.0])  # away from the fitting target
+    beam.state.commit_preview()
+    beam.max_iterations.value = 12
+    beam.update_every.value = 1
+    assert beam.start_optimize(), beam.optimize_html.content
+    deadline = time.time() + 120
+    while beam._opt_thread is not None and time.time() < deadline:
+        time.sleep(0.1)
+    assert beam.optimize_status in {"converged", "max_iterations"}, beam.optimize_html.content
+    history = beam.objective_history
+    assert len(history) >= 2 and history[-1] < 0.9 * history[0]
+    d, tube = beam.state.design, beam.state.tube
+    assert d.kind == "line_network" and d.normal_mode == "custom" and tube.num_strips == 12
+    assert len(beam._strip_handles) == 12 and tube.metrics()["max_quad_nonplanarity"] < 1e-10
+    assert beam.state.undo() and beam.state.undo()
+    assert np.array_equal(beam.state.design.control_points, Q0)
 
 
 def test_network_without_preset_keeps_sides_off_and_round_trips(tmp_path):

@@ -63,6 +63,17 @@ PRESET_STAGES = {
                {"target_fit": 1.0, "closure": 1.0, "normal_smoothness": 0.1, "apex_smoothness": 0.1,
                 "unit_normals": 1.0}),
 }
+#: Terms a line-network generatrix can be optimized with: each is a sum over gluing curves (vertices) or over
+#: the directrix, so the graph's strips do not enter. The others measure the polygon's strips or cyclic order.
+NETWORK_TERMS = ("target_fit", "pointwise_fit", "closure_exact", "gluing_edges", "normal_smoothness",
+                 "apex_smoothness", "unit_normals", "diameter")
+#: Stages offered for a line network when the design file has none.
+NETWORK_PRESET_STAGES = {
+    "network-fit": (["control_points", "plane_normals", "apex"],
+                    {"target_fit": 1.0, "gluing_edges": 1.0, "normal_smoothness": 0.1, "apex_smoothness": 0.1,
+                     "unit_normals": 1.0}),
+    "closure_exact": PRESET_STAGES["closure_exact"],
+}
 #: Term names shown with a weight input, in the page's order.
 WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "gluing_edges", "normal_smoothness",
                 "apex_smoothness", "unit_normals", "diameter", "surface", "orientation", "tangency",
@@ -72,9 +83,6 @@ WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "glui
 NO_ERROR_HTML = '<div id="ctubes-error"></div>'
 #: Why Optimize is off for the single-tube kinds the explorer's optimizer does not model.
 OPTIMIZE_UNAVAILABLE = {
-    "line_network": "Optimize is off for line-network generatrices: the explorer's optimizer works on a polygon's "
-                    "strips, not the graph's (its strip terms would be wrong). Edit the design here, Save, and "
-                    "add stages to the design file for `ctubes run`.",
     "cone_net": "Optimize is off for double cone-nets: the optimizer changes the usual tube's variables, not the "
                 "cone-net's construction (apices and lengths). `ctubes run` optimizes the usual tube and builds "
                 "the cone-net on its directrix.",
@@ -410,17 +418,22 @@ class ExplorerServer:
             # N is one vertex per apex, the cross-section lies on the axes and the planes contain them.
             for handle in (self.sides, self.theta, self.normal_mode):
                 handle.disabled = True
-        elif d.network_preset is None:
+            self.optimize_button.disabled = True
+            self._set_optimize_status("unavailable", OPTIMIZE_UNAVAILABLE[d.kind])
+            return
+        if d.network_preset is None:
             self.sides.disabled = True
-        reason = OPTIMIZE_UNAVAILABLE[d.kind]
-        self.optimize_button.disabled = True
-        self._set_optimize_status("unavailable", reason)
+        self._set_optimize_status("idle", "line network: only terms summed over gluing curves or the directrix "
+                                          "are offered (" + ", ".join(NETWORK_TERMS) + ")")
 
     def _stage_names(self) -> list[str]:
         names = []
         if self.base is not None:
             names = [s.get("name") or f"stage-{n + 1}" for n, s in enumerate(self.base.stages)]
-        return names + [n for n in PRESET_STAGES if n not in names]
+        return names + [n for n in self._presets() if n not in names]
+
+    def _presets(self) -> dict:
+        return NETWORK_PRESET_STAGES if self.state.design.kind == "line_network" else PRESET_STAGES
 
     def _stage_spec(self, name: str) -> tuple[list[str], dict[str, float], dict[str, dict], int | None]:
         """Variables, default weights, term args and max iterations of stage ``name``."""
@@ -430,7 +443,7 @@ class ExplorerServer:
                     weights = {t["name"]: float(t["weight"]) for t in s["terms"]}
                     args = {t["name"]: dict(t.get("args") or {}) for t in s["terms"]}
                     return list(s["variables"]), weights, args, int(s.get("max_iterations", 200))
-        variables, weights = PRESET_STAGES[name]
+        variables, weights = self._presets()[name]
         return list(variables), dict(weights), {}, None
 
     def _apply_stage_weights(self, name: str, record: bool = True) -> None:
@@ -672,12 +685,15 @@ class ExplorerServer:
             raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
         d = self.state.design
         variables, _, args, _ = self._stage_spec(d.stage)
+        network = d.kind == "line_network"
         terms = []
         for name, w in d.weights.items():
             if w <= 0:
                 continue
             a = dict(args.get(name, {}))
-            if name == "closure_exact" and "shift" not in a and self.state.tube.closed_directrix:
+            if network:
+                _check_network_term(name, a)
+            elif name == "closure_exact" and "shift" not in a and self.state.tube.closed_directrix:
                 a["shift"] = int(closure_report(self.state.tube.vertices)["best_shift"])
             terms.append(Term(name, float(w), a))
         if not terms:
@@ -806,6 +822,17 @@ class ExplorerServer:
             html = snapshot_html(self.state.tube, title=self.state.design.name)
             client.send_file_download(f"{self.state.design.name}.html", html.encode("utf-8"),
                                       save_immediately=True)
+
+
+def _check_network_term(name: str, args: dict) -> None:
+    """Refuse a term that would measure a line network's vertices as a polygon's strips (see NETWORK_TERMS)."""
+    if name not in NETWORK_TERMS:
+        raise FeatureUnavailableError(
+            f"optimize: term {name!r} measures the strips of a polygon generatrix, not of this line network; "
+            f"set its weight to 0 (terms for line networks: {', '.join(NETWORK_TERMS)})")
+    if int(args.get("shift", 0)) != 0:
+        raise FeatureUnavailableError(f"optimize: {name}.shift = {args['shift']} matches graph vertex i with "
+                                      f"i + shift, which is no symmetry of the graph; expected 0")
 
 
 def _feature_note(d: ExplorerDesign) -> str:
