@@ -1,8 +1,8 @@
 """Explorer latency, page side: an input in a real browser -> the new tube drawn in the page.
 
 Starts the explorer on the trefoil lamp, opens it in Debian's headless Chromium (playwright with
-``executable_path``), and for each configuration presses the rotation slider's arrow key 8 times (one
-at a time) and drags a control point's handle in 20 moves 50 ms apart. Each input is timed up to the
+``executable_path``), and for each configuration drags the rotation slider's thumb with the mouse in 12
+moves 60 ms apart and a control point's handle in 20 moves 50 ms apart. Each input is timed up to the
 frame after the page uploaded the new strip vertex buffers to WebGL (:mod:`ctubes.explorer.probe`),
 and split into legs:
 
@@ -58,20 +58,13 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
             page.wait_for_timeout(2500)
             page.evaluate(probe.RESET)
             thumb = page.locator("[role=slider][aria-valuemin='-180']").first
-            thumb.focus()
-            for n in range(1, 9):
-                revision = server.state.revision
-                page.keyboard.press("ArrowRight")
-                deadline = time.time() + 30
-                while server.state.revision <= revision and time.time() < deadline:
-                    time.sleep(0.005)
-                page.wait_for_function(
-                    f"() => window.__ctubesProbe.uploads.filter(u => u[1] === {probe.strip_bytes(M)} "
-                    f"&& u[2] !== null).length >= {n}", timeout=30_000)
-                page.wait_for_timeout(400)
+            revision = server.state.revision
+            probe.drag_slider(page, thumb, steps=12)
+            page.wait_for_timeout(1000)
+            if server.state.revision <= revision:
+                raise RuntimeError("the rotation slider did not move (is the panel open?)")
             sent = [t.sent_at for t in server.timings]
             slider = probe.summary(probe.latencies(page.evaluate(probe.READ), M, sent))
-            page.mouse.click(10, viewport[1] - 10)  # focus off the panel
             page.evaluate(probe.RESET)
             page.evaluate("() => window.__ctubesProbe.startFrames()")
             k = probe.visible_control_point(page, server)

@@ -202,3 +202,19 @@ def drag_control_point(page, server, k: int, steps: int = 10, pixels: float = 5.
             raise TimeoutError("the drag did not end within 30 s")
         time.sleep(0.05)
     return server.state.design.control_points[k] - q
+
+
+def drag_slider(page, thumb, steps: int = 10, pixels: float = 4.0, pause_ms: float = 60.0) -> None:
+    """Drag a slider's thumb (a playwright locator) to the right in ``steps`` moves, as a user does.
+
+    The mouse, not the arrow keys: viser's camera also orbits on arrow keys pressed on a focused
+    slider thumb (it only ignores keys typed into form fields), which would redraw the scene twice.
+    """
+    box = thumb.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for i in range(1, steps + 1):
+        page.mouse.move(x + pixels * i, y)
+        page.wait_for_timeout(pause_ms)
+    page.mouse.up()
