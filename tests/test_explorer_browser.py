@@ -294,3 +294,30 @@ def test_standalone_snapshot_draws_the_tube_without_a_server(browser_context, tm
             assert np.mean(np.any(np.abs(after - before) > 24, axis=-1)) > 0.005  # orbiting redraws the view
     finally:
         page.close()
+
+
+def test_line_network_page_draws_the_graph_strips_and_rebuilds_the_preset(browser_context, tmp_path):
+    """Fig. 20's hollow beam: its note is shown, and the sides slider rebuilds the beam (one mesh per graph edge)."""
+    from ctubes.explorer import start
+
+    with start("fig20-hollow-beam", out_dir=tmp_path) as beam:
+        page = browser_context.new_page()
+        try:
+            with artifact_on_failure(page, "line_network"):
+                page.goto(beam.url)
+                page.wait_for_selector(".ctubes-revision", timeout=60_000)
+                assert page.get_by_text("Line-network generatrix (Fig. 20)").first.is_visible()
+                before = canvas_pixels(page)
+                revision = beam.state.revision
+                page.evaluate(probe.RESET)
+                thumb = page.locator("[role=slider][aria-valuemin='2'][aria-valuemax='12'][aria-valuenow='4']").first
+                thumb.focus()
+                page.keyboard.press("ArrowRight")
+                wait_revision(beam, revision)
+                assert beam.state.design.kind == "line_network" and beam.state.tube.num_strips == 15
+                wait_drawn(page, beam.state.tube.M, count=15)
+                page.wait_for_timeout(300)
+                changed = np.mean(np.any(np.abs(canvas_pixels(page) - before) > 24, axis=-1))
+                assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
+        finally:
+            page.close()
