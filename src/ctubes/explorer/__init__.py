@@ -5,6 +5,10 @@ and blocks until Ctrl-C; ``start(design)`` returns an :class:`ExplorerServer`
 (``.url``, ``.state``, ``.stop()``) for scripts and tests. ``design`` is a design
 file, a gallery example name, a built-in curve name, a ``ctubes.design.Design``,
 a ``ctubes.optimize.TubeParams`` or an :class:`ExplorerDesign` (None: the trefoil).
+Besides polygon-generatrix tubes the page shows and edits the two other single-tube
+kinds of the gallery: line-network generatrices (Fig. 20, one strip per graph edge) and
+double cone-nets (Appendix D). A network of tubes (a ``[network]`` design, Fig. 21) is
+refused with a :class:`ctubes.explorer.design.TubeNetworkDesignError` naming ``ctubes run``.
 ``python -m ctubes.explorer [DESIGN] [--port P] [--open] [--snapshot FILE.html]``
 does the same from a shell.
 

@@ -3,7 +3,9 @@
 :class:`ExplorerDesign` is an immutable snapshot, so undo and redo are a list of
 snapshots and a change is ``design.replace(field=value)``. It converts to and
 from the optimizer's :class:`ctubes.optimize.TubeParams` when that package is
-present, and to a plain dict otherwise.
+present, and to a plain dict otherwise. Its :attr:`ExplorerDesign.kind` is ``"tube"``
+(a polygon generatrix), ``"line_network"`` (``edges`` on the vertices ``profile_points``,
+Fig. 20) or ``"cone_net"`` (``cone_apices`` and ``cone_lengths``, Appendix D).
 """
 
 from __future__ import annotations
