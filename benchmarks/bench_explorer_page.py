@@ -27,7 +27,6 @@ import argparse
 import shutil
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 CHROMIUM = "/usr/bin/chromium"

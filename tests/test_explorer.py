@@ -596,3 +596,26 @@ def test_any_sequence_of_page_edits_keeps_a_good_tube_and_undoes_to_the_start(ed
     while s.undo():
         pass
     assert s.design.equal(start_design) and np.array_equal(s.tube.vertices, start_vertices)
+
+
+def test_quick_values_of_one_control_are_one_undo_step(monkeypatch):
+    import ctubes.explorer.state as state_module
+
+    s = ExplorerState(example_design("circle", K=8, M=40, radius=0.1))
+    with s.merging("radius"):
+        for r in (0.2, 0.25, 0.3):
+            assert s.apply(radius=r)
+    with s.merging("rotation"):  # another control: a new step
+        assert s.apply(theta=10.0)
+    assert len(s._undo) == 2
+    with s.merging("rotation"):
+        assert s.apply(theta=20.0)
+    assert len(s._undo) == 2 and s.undo() and s.design.theta == 0.0 and s.design.radius == 0.3
+    with s.merging("rotation"):  # an undo in between ends the run of merged values
+        assert s.apply(theta=5.0)
+    assert len(s._undo) == 2
+    monkeypatch.setattr(state_module, "UNDO_MERGE_S", 0.0)  # values far apart in time: one step each
+    with s.merging("rotation"):
+        assert s.apply(theta=6.0)
+    assert len(s._undo) == 3
+    assert s.apply(theta=7.0) and s.apply(theta=8.0) and len(s._undo) == 5  # outside merging: every value

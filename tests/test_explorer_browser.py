@@ -118,24 +118,34 @@ def wait_revision(explorer, revision: int, timeout: float = 30.0) -> None:
     assert explorer.state.revision > revision, "the server did not accept the change"
 
 
+def camera_position(explorer) -> np.ndarray:
+    return np.array(next(iter(explorer.server.get_clients().values())).camera.position, dtype=float)
+
+
 def test_slider_changes_the_tube(page, explorer):
+    """Drag the sides slider's thumb one step with the mouse: a new tube on screen, the camera where it was."""
     with artifact_on_failure(page, "slider_changes_the_tube"):
         show_tab(page, "Design")
         before = canvas_pixels(page)
+        camera = camera_position(explorer)
         sides0 = explorer.state.design.sides
+        undo_before = len(explorer.state._undo)
         revision = explorer.state.revision
         page.evaluate(probe.RESET)
         thumb = page.locator(f"[role=slider][aria-valuemin='2'][aria-valuemax='12'][aria-valuenow='{sides0}']").first
-        thumb.focus()
-        page.keyboard.press("ArrowRight")
+        root = thumb.locator("xpath=ancestor::*[contains(@class, 'Slider-root')][1]")
+        step = root.bounding_box()["width"] / (12 - 2)
+        probe.drag_slider(page, thumb, steps=4, pixels=1.2 * step / 4)
         wait_revision(explorer, revision)
         assert explorer.state.design.sides == sides0 + 1
         assert explorer.state.tube.N == sides0 + 1
         wait_drawn(page, explorer.state.tube.M)
         page.wait_for_timeout(500)
         after = canvas_pixels(page)
+        assert np.allclose(camera_position(explorer), camera, atol=1e-9)  # the pixels changed with the tube only
         changed = np.mean(np.any(np.abs(after - before) > 24, axis=-1))
         assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
+        assert len(explorer.state._undo) == undo_before + 1  # one slider gesture, one undo step
         rows = read_latencies(page, explorer)
         assert rows and all(r.total > 0 for r in rows)
         print(f"\nsides slider -> new tube drawn in the page (M={explorer.state.design.M}, new strip meshes): "
@@ -183,15 +193,12 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
         page.wait_for_timeout(1500)
         page.evaluate(probe.RESET)
         thumb = page.locator("[role=slider][aria-valuemin='-180']").first
-        thumb.focus()
-        for n in range(1, 9):
-            revision = explorer.state.revision
-            page.keyboard.press("ArrowRight")
-            wait_revision(explorer, revision)
-            wait_drawn(page, 2000, n)
-            page.wait_for_timeout(300)  # let the metrics and the flat view land: one input at a time
+        undo_before = len(explorer.state._undo)
+        probe.drag_slider(page, thumb, steps=8)
+        page.wait_for_timeout(1000)
+        assert len(explorer.state._undo) == undo_before + 1
         rows = read_latencies(page, explorer, 2000)
-        assert len(rows) == 8 and all(r.total > 0 for r in rows)
+        assert len(rows) >= 4 and all(r.total > 0 for r in rows)
         assert explorer.state.tube.M == 2000
         server_side = [t.build_s + t.scene_s for t in list(explorer.timings)[-8:]]
         print(f"\nM=2000 rotation slider -> new tube drawn: {report(rows)}; "

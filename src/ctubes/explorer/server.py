@@ -383,7 +383,7 @@ class ExplorerServer:
             async def _(event):
                 if event.client is None or self._syncing:
                     return
-                self._edits.submit(_guarded, fn, event.target.value)
+                self._edits.submit(_guarded, lambda v: self._merged(handle.label, fn, v), event.target.value)
 
         on(self.sides, lambda v: self.state.apply(lambda d: with_sides(d, int(v))))
         on(self.radius, lambda v: self.state.apply(radius=float(v)))
@@ -456,6 +456,12 @@ class ExplorerServer:
         else:
             self.state.design = self.state.design.replace(weights=full, stage=name)
             self._sync_gui(self.state.design)
+
+    def _merged(self, key: str, fn, value) -> None:
+        # viser sends a slider's every value while it is dragged and no "end": quick successive values of one
+        # control make one undo step (ExplorerState.merging).
+        with self.state.merging(key):
+            fn(value)
 
     def _set_lighting(self, name: str) -> None:
         """``fast``: default lights plus a hemisphere light; ``studio``: viser's image-based (HDRI) lighting.

@@ -10,7 +10,9 @@ Thread safe: viser runs callbacks in a thread pool.
 
 from __future__ import annotations
 
+import contextlib
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -21,6 +23,8 @@ from .pipeline import build
 
 #: Undo steps kept.
 HISTORY_LIMIT = 200
+#: Applies of one control less than this many seconds apart are one undo step (a slider dragged through values).
+UNDO_MERGE_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,8 @@ class ExplorerState:
         self._redo: list[ExplorerDesign] = []
         self._drag_start: ExplorerDesign | None = None
         self._listeners: list[Callable[[Change], None]] = []
+        self._merge_key: str | None = None
+        self._last_step: tuple[str | None, float] | None = None  # (merge key, time) of the newest undo step
 
     # -- listeners ---------------------------------------------------------------------------------
     def subscribe(self, listener: Callable[[Change], None]) -> None:
@@ -132,11 +138,38 @@ class ExplorerState:
                 return False
             ok = self._try(new)
             if ok and not new.equal(before):
-                self._undo.append(before)
-                del self._undo[:-HISTORY_LIMIT]
+                now, key = time.monotonic(), self._merge_key
+                last = self._last_step
+                extends = (key is not None and last is not None and last[0] == key and now - last[1] < UNDO_MERGE_S
+                           and bool(self._undo))
+                if not extends:
+                    self._undo.append(before)
+                    del self._undo[:-HISTORY_LIMIT]
                 self._redo.clear()
+                self._last_step = (key, now)
             self._notify(False)
             return ok
+
+    @contextlib.contextmanager
+    def merging(self, key: str):
+        """Applies made inside this block with the same ``key`` extend the previous undo step.
+
+        Only while they come less than :data:`UNDO_MERGE_S` apart and nothing else was done between
+        them: a slider dragged through twenty values is one undo step, two separate moves are two.
+
+        >>> from ctubes.explorer.design import example_design
+        >>> s = ExplorerState(example_design("circle", K=8, M=40, radius=0.1))
+        >>> with s.merging("radius"):
+        ...     _ = [s.apply(radius=r) for r in (0.2, 0.25, 0.3)]
+        >>> s.can_undo, s.undo(), s.design.radius, s.can_undo
+        (True, True, 0.1, False)
+        """
+        with self._lock:
+            previous, self._merge_key = self._merge_key, key
+            try:
+                yield self
+            finally:
+                self._merge_key = previous
 
     def _resolve(self, design, changes) -> ExplorerDesign:
         if design is None:
@@ -164,6 +197,7 @@ class ExplorerState:
         """Make the previews since the last commit one undo step."""
         with self._lock:
             start, self._drag_start = self._drag_start, None
+            self._last_step = None
             if start is not None and not start.equal(self.design):
                 self._undo.append(start)
                 del self._undo[:-HISTORY_LIMIT]
@@ -181,6 +215,7 @@ class ExplorerState:
     def _step(self, source: list, target: list) -> bool:
         with self._lock:
             self._drag_start = None
+            self._last_step = None
             while source:
                 design = source.pop()
                 current = self.design
