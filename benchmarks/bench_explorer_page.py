@@ -67,8 +67,10 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
             page.evaluate(probe.RESET)
             page.evaluate("() => window.__ctubesProbe.startFrames()")
             k = probe.visible_control_point(page, server)
-            probe.drag_control_point(page, server, k, steps=20)
+            moved = probe.drag_control_point(page, server, k, steps=20)
             record = page.evaluate(probe.READ)
+            if not moved.any():  # the handle was under the control panel (small viewports)
+                record["inputs"] = []
             drag = probe.summary(probe.latencies(record, M, [t.sent_at for t in server.timings]))
             ctx.close()
         builds = [1e3 * (t.build_s + t.scene_s) for t in list(server.timings)[-20:]]
@@ -77,6 +79,10 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
     finally:
         server.stop()
         shutil.rmtree(profile, ignore_errors=True)
+
+
+def _ms(v: float) -> str:
+    return "–" if v != v else f"{v:.0f}"  # NaN: nothing measured
 
 
 def main(argv=None) -> int:
@@ -105,10 +111,10 @@ def main(argv=None) -> int:
             for c in compositors:
                 r = measure(sync_api, M, (vw, vh), c)
                 s, d = r["slider"], r["drag"]
-                print(f"| {M} | {vw}×{vh} | {c} | {r['frame']:.0f} | {s['median']:.0f} "
-                      f"| {s['to_server_sent']:.0f} / {s['to_page']:.0f} / {s['to_screen']:.0f} "
-                      f"| {d['median']:.0f} | {d['p90']:.0f} "
-                      f"| {d['to_server_sent']:.0f} / {d['to_page']:.0f} / {d['to_screen']:.0f} "
+                print(f"| {M} | {vw}×{vh} | {c} | {_ms(r['frame'])} | {_ms(s['median'])} "
+                      f"| {_ms(s['to_server_sent'])} / {_ms(s['to_page'])} / {_ms(s['to_screen'])} "
+                      f"| {_ms(d['median'])} | {_ms(d['p90'])} "
+                      f"| {_ms(d['to_server_sent'])} / {_ms(d['to_page'])} / {_ms(d['to_screen'])} "
                       f"| {r['server']:.1f} |", flush=True)
     return 0
 

@@ -210,6 +210,7 @@ def drag_slider(page, thumb, steps: int = 10, pixels: float = 4.0, pause_ms: flo
     The mouse, not the arrow keys: viser's camera also orbits on arrow keys pressed on a focused
     slider thumb (it only ignores keys typed into form fields), which would redraw the scene twice.
     """
+    thumb.scroll_into_view_if_needed()
     box = thumb.bounding_box()
     x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     page.mouse.move(x, y)
