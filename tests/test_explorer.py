@@ -619,3 +619,19 @@ def test_quick_values_of_one_control_are_one_undo_step(monkeypatch):
         assert s.apply(theta=6.0)
     assert len(s._undo) == 3
     assert s.apply(theta=7.0) and s.apply(theta=8.0) and len(s._undo) == 5  # outside merging: every value
+
+
+def test_tubes_show_themselves_in_jupyter_as_the_snapshot():
+    import html as html_module
+
+    from ctubes.networkgen import build_network_tube, hollow_beam_profile
+
+    tube = build(example_design("trefoil", K=18, M=120, radius=0.3)).tube
+    shown = tube._repr_html_()
+    srcdoc = re.fullmatch(r'<iframe srcdoc="([^"]*)" [^>]*></iframe>', shown).group(1)
+    assert html_module.unescape(srcdoc) == snapshot_html(tube, title="Tube")
+    profile, edges = hollow_beam_profile(4)
+    X = ctubes.sample_spline(ctubes.curves.sample_curve("helix", 8), 40, closed=False)
+    beam = build_network_tube(X, 0.2 * profile, edges)
+    assert '"edges":' + json.dumps(np.asarray(edges).tolist(), separators=(",", ":")) in \
+        html_module.unescape(beam._repr_html_())  # one strip per graph edge

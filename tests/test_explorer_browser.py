@@ -328,3 +328,23 @@ def test_line_network_page_draws_the_graph_strips_and_rebuilds_the_preset(browse
                 assert changed > 0.002, f"only {changed:.4%} of the canvas changed"
         finally:
             page.close()
+
+
+def test_a_tube_drawn_in_a_notebook_cell(browser_context, tmp_path):
+    """``Tube._repr_html_`` (what Jupyter shows) draws the tube inside its sandboxed iframe."""
+    from ctubes.explorer.design import example_design
+    from ctubes.explorer.pipeline import build
+
+    tube = build(example_design("trefoil", K=18, M=150, radius=0.3)).tube
+    path = tmp_path / "cell.html"
+    path.write_text(f"<!doctype html><html><body><div class='output'>{tube._repr_html_()}</div></body></html>")
+    page = browser_context.new_page()
+    try:
+        with artifact_on_failure(page, "notebook_cell"):
+            page.goto(path.as_uri())
+            frame = page.frame_locator("iframe")
+            frame.locator("#ctubes-canvas[data-drawn]").wait_for(timeout=30_000)
+            pixels = canvas_pixels(page, "iframe")
+            assert np.mean(np.any(pixels < 200, axis=-1)) > 0.01  # the tube covers part of the cell
+    finally:
+        page.close()

@@ -28,6 +28,19 @@ class SweptShape:
         """(N, M, 3) float array: gluing curve ``i`` is ``gluing_curves[i]``."""
         return self.vertices.transpose(1, 0, 2)
 
+    def _repr_html_(self) -> str:
+        """Jupyter shows the tube in 3D: the standalone snapshot (:func:`ctubes.explorer.write_html`) in an iframe.
+
+        Drag to orbit, wheel to zoom; no server, no WebGL, nothing fetched.
+        """
+        import html
+
+        from .explorer.snapshot import snapshot_html
+
+        page = snapshot_html(self, title=type(self).__name__)
+        return (f'<iframe srcdoc="{html.escape(page, quote=True)}" width="100%" height="460" '
+                'style="border: 1px solid #ddd" sandbox="allow-scripts"></iframe>')
+
 
 @dataclass(frozen=True)
 class Tube(SweptShape):
