@@ -4,9 +4,10 @@
     python benchmarks/gallery.py trefoil-lamp fig12-ctube --json out.json
     python benchmarks/gallery.py --cold trefoil-lamp  # `ctubes run` in a fresh process with an empty JIT cache
 
-Columns: design, figure, iterations (all stages), K, M, N, optimization time (compile included), whole run
-time (outputs included), variables, terms, final objective, closure error, defect angle, self-intersecting
-quads, segments, sheets. Times depend on the machine's load; re-run rather than compare across machines.
+Columns: design, figure, iterations (all stages) beside the paper's (Table 1), K, M, N, optimization time
+(compile included) beside the paper's (seconds, PyTorch on an 8-core M1), whole run time (outputs included),
+variables, terms, final objective, closure error, defect angle, self-intersecting quads, segments, sheets.
+Times depend on the machine's load; re-run rather than compare across machines.
 """
 
 from __future__ import annotations
@@ -19,6 +20,18 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+#: The paper's Table 1 (iterations, optimization time in seconds on an 8-core M1, PyTorch) for the designs that
+#: reproduce one of its rows; "*" marks a row that stopped at its iteration cap. Fig. 12 (top) is the RMF
+#: comparison, (bottom) ours; Fig. 17 is its top-right row; Fig. 21 sums its two stages.
+PAPER = {
+    "knotted-lamp": ("2000*", 88), "fig9-1-chamfer-closure": ("9", 1), "fig9-2-integer-closure": ("47", 5),
+    "fig9-3-plane-normals": ("203", 14), "fig9-4-normals-apex": ("1000*", 78), "fig10-planar": ("1459", 37),
+    "fig10-nonplanar": ("1254", 29), "fig11-scaling": ("416", 17), "fig12-rmf": ("641", 104),
+    "fig12-ctube": ("764", 124), "fig14-klein-bottle": ("829", 18), "fig15-rocking-chair": ("1000*", 159),
+    "fig16-bridge-repulsion": ("82", 10), "fig16-bridge-tangency": ("158", 23), "fig17-minimal-surface": ("200*", 12),
+    "fig19-accordion": ("69", 23), "fig21-network": ("6000*", 421),
+}
 
 
 def _is_network(name: str) -> bool:
@@ -60,6 +73,7 @@ def run_cold(name: str, out_root: Path) -> dict:
 
 def row(name, design, result, wall, status) -> dict:
     stages = result.get("stages", [])
+    paper_iterations, paper_s = PAPER.get(name, (None, None))
     return {
         "design": name,
         "figure": result.get("figure") if design is None else design.doc["design"]["figure"],
@@ -72,6 +86,8 @@ def row(name, design, result, wall, status) -> dict:
         "variables": sorted({v for s in stages for v in s.get("variables", [])}),
         "terms": sorted({t for s in stages for t in s["terms"]}),
         "time_s": sum(s["time_s"] for s in stages),
+        "paper_iterations": paper_iterations,
+        "paper_s": None if paper_s is None else float(paper_s),
         "compile_s": sum(s["compile_s"] for s in stages),
         "run_s": wall,
         "objective": result.get("objective"),
@@ -106,9 +122,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     names = args.names or gallery.names()
     rows = []
-    cols = [("design", 24), ("figure", 6), ("status", 14), ("iterations", 10), ("K", 4), ("M", 4), ("N", 3),
-            ("time_s", 8), ("run_s", 8), ("objective", 9), ("closure_error", 13), ("defect_angle_deg", 16),
-            ("self_intersections", 18), ("segments", 8), ("sheets", 6), ("variables", 34), ("terms", 60)]
+    cols = [("design", 24), ("figure", 6), ("status", 14), ("iterations", 10), ("paper_iterations", 16), ("K", 4),
+            ("M", 4), ("N", 3), ("time_s", 8), ("paper_s", 7), ("run_s", 8), ("objective", 9), ("closure_error", 13),
+            ("defect_angle_deg", 16), ("self_intersections", 18), ("segments", 8), ("sheets", 6), ("variables", 34),
+            ("terms", 60)]
     print(" ".join(c.ljust(w) for c, w in cols))
     with tempfile.TemporaryDirectory() as tmp:
         out_root = Path(args.out) if args.out else Path(tmp)
