@@ -22,13 +22,14 @@ import time
 from pathlib import Path
 
 #: The paper's Table 1 (iterations, optimization time in seconds on an 8-core M1, PyTorch) for the designs that
-#: reproduce one of its rows; "*" marks a row that stopped at its iteration cap. Fig. 12 (top) is the RMF
-#: comparison, (bottom) ours; Fig. 17 is its top-right row; Fig. 21 sums its two stages.
+#: reproduce one of its rows; "*" marks a row that stopped at its iteration cap. fig12-ctube (r = 0.25) is the
+#: bottom row of Fig. 12 (fig12-rmf is the RMF tube, not optimized); Fig. 17 is its top-right row; Fig. 21 sums
+#: its two stages.
 PAPER = {
     "knotted-lamp": ("2000*", 88), "fig9-1-chamfer-closure": ("9", 1), "fig9-2-integer-closure": ("47", 5),
     "fig9-3-plane-normals": ("203", 14), "fig9-4-normals-apex": ("1000*", 78), "fig10-planar": ("1459", 37),
-    "fig10-nonplanar": ("1254", 29), "fig11-scaling": ("416", 17), "fig12-rmf": ("641", 104),
-    "fig12-ctube": ("764", 124), "fig14-klein-bottle": ("829", 18), "fig15-rocking-chair": ("1000*", 159),
+    "fig10-nonplanar": ("1254", 29), "fig11-scaling": ("416", 17), "fig12-ctube": ("764", 124),
+    "fig14-klein-bottle": ("829", 18), "fig15-rocking-chair": ("1000*", 159),
     "fig16-bridge-repulsion": ("82", 10), "fig16-bridge-tangency": ("158", 23), "fig17-minimal-surface": ("200*", 12),
     "fig19-accordion": ("69", 23), "fig21-network": ("6000*", 421),
 }
