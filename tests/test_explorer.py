@@ -635,3 +635,21 @@ def test_tubes_show_themselves_in_jupyter_as_the_snapshot():
     beam = build_network_tube(X, 0.2 * profile, edges)
     assert '"edges":' + json.dumps(np.asarray(edges).tolist(), separators=(",", ":")) in \
         html_module.unescape(beam._repr_html_())  # one strip per graph edge
+
+
+def test_delayed_jobs_run_once_the_control_rests():
+    from ctubes.explorer.server import LatestWorker
+
+    worker = LatestWorker("test-worker")
+    ran = []
+    try:
+        t0 = time.monotonic()
+        for k in range(5):  # a slider dragged through five values, 20 ms apart
+            worker.submit(lambda k=k: ran.append((k, time.monotonic() - t0)), delay=0.15)
+            time.sleep(0.02)
+        assert worker.wait_idle(5.0)
+        assert [k for k, _ in ran] == [4] and ran[0][1] >= 0.08 + 0.15  # only the newest, after the pause
+        worker.submit(lambda: ran.append(("now", 0.0)))
+        assert worker.wait_idle(5.0) and ran[-1][0] == "now"
+    finally:
+        worker.stop()

@@ -93,6 +93,10 @@ LIGHTING = ("fast", "studio")
 #: costs the page (at M = 2000 the full polyline took ~40 ms a frame in software WebGL).
 DIRECTRIX_DRAW_SEGMENTS = 256
 
+#: The flat view is redrawn once a control has rested this long, s (at M = 2000 it costs ~110 ms of CPU, which a
+#: dragged slider would otherwise spend on every value while the browser needs the cores to draw).
+FLAT_VIEW_QUIET_S = 0.25
+
 #: Shortest interval between metric refreshes while dragging, seconds (always refreshed when a drag ends).
 PREVIEW_METRICS_INTERVAL = 0.25
 
@@ -112,26 +116,33 @@ class UpdateTiming:
 
 
 class LatestWorker:
-    """A thread that runs the most recently submitted job; older pending jobs are dropped."""
+    """A thread that runs the most recently submitted job; older pending jobs are dropped.
+
+    ``submit(job, delay)`` holds the job until ``delay`` seconds have passed with no newer submission,
+    so work that only matters once a control rests (the flat view) is not redone for every value of a
+    dragged slider.
+    """
 
     def __init__(self, name: str):
         self._cv = threading.Condition()
         self._job = None
+        self._due = 0.0
         self._busy = False
         self._stopped = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def submit(self, job) -> None:
+    def submit(self, job, delay: float = 0.0) -> None:
         with self._cv:
             self._job = job
+            self._due = time.monotonic() + delay
             self._cv.notify_all()
 
     def _run(self) -> None:
         while True:
             with self._cv:
-                while self._job is None and not self._stopped:
-                    self._cv.wait()
+                while not self._stopped and (self._job is None or time.monotonic() < self._due):
+                    self._cv.wait(None if self._job is None else max(self._due - time.monotonic(), 0.0))
                 if self._stopped:
                     return
                 job, self._job, self._busy = self._job, None, True
@@ -533,7 +544,7 @@ class ExplorerServer:
         if not change.preview:
             self._sync_gui(design)
             if self.flat_auto.value and self._opt_thread is None:
-                self._flat_worker.submit(self._update_flat)
+                self._flat_worker.submit(self._update_flat, delay=FLAT_VIEW_QUIET_S)
 
     def _update_metrics(self, tube, revision: int, exact: bool) -> None:
         t0 = time.perf_counter()
