@@ -653,3 +653,21 @@ def test_delayed_jobs_run_once_the_control_rests():
         assert worker.wait_idle(5.0) and ran[-1][0] == "now"
     finally:
         worker.stop()
+
+
+def test_spaced_jobs_start_at_most_once_an_interval_and_the_newest_one_follows():
+    from ctubes.explorer.server import LatestWorker
+
+    worker = LatestWorker("test-metrics", min_interval=0.2)
+    starts = []
+    try:
+        t0 = time.monotonic()
+        for k in range(10):  # 10 tubes in 0.3 s
+            worker.submit(lambda k=k: starts.append((k, time.monotonic() - t0)))
+            time.sleep(0.03)
+        assert worker.wait_idle(5.0)
+        ks = [k for k, _ in starts]
+        assert ks[0] == 0 and ks[-1] == 9 and len(ks) <= 3  # the first at once, then at most one an interval
+        assert all(b[1] - a[1] >= 0.19 for a, b in zip(starts, starts[1:], strict=False))
+    finally:
+        worker.stop()

@@ -97,8 +97,9 @@ DIRECTRIX_DRAW_SEGMENTS = 256
 #: dragged slider would otherwise spend on every value while the browser needs the cores to draw).
 FLAT_VIEW_QUIET_S = 0.25
 
-#: Shortest interval between metric refreshes while dragging, seconds (always refreshed when a drag ends).
-PREVIEW_METRICS_INTERVAL = 0.25
+#: Shortest interval between live-metric refreshes, seconds: each one re-renders the page's panel. The newest
+#: tube's metrics always follow (at the end of the interval).
+METRICS_INTERVAL = 0.25
 
 
 @dataclass
@@ -120,13 +121,17 @@ class LatestWorker:
 
     ``submit(job, delay)`` holds the job until ``delay`` seconds have passed with no newer submission,
     so work that only matters once a control rests (the flat view) is not redone for every value of a
-    dragged slider.
+    dragged slider. ``min_interval`` spaces the starts of consecutive jobs (the newest one runs at the
+    end of the interval): live metrics refresh a few times a second while something moves, and at once
+    after a rest.
     """
 
-    def __init__(self, name: str):
+    def __init__(self, name: str, min_interval: float = 0.0):
         self._cv = threading.Condition()
         self._job = None
         self._due = 0.0
+        self._min_interval = float(min_interval)
+        self._last_start = -np.inf
         self._busy = False
         self._stopped = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -135,7 +140,7 @@ class LatestWorker:
     def submit(self, job, delay: float = 0.0) -> None:
         with self._cv:
             self._job = job
-            self._due = time.monotonic() + delay
+            self._due = max(time.monotonic() + delay, self._last_start + self._min_interval)
             self._cv.notify_all()
 
     def _run(self) -> None:
@@ -146,6 +151,7 @@ class LatestWorker:
                 if self._stopped:
                     return
                 job, self._job, self._busy = self._job, None, True
+                self._last_start = time.monotonic()
             try:
                 job()
             except Exception as exc:  # noqa: BLE001  (a failing preview must not kill the worker)
@@ -254,7 +260,6 @@ class ExplorerServer:
         self._strip_handles = []
         self._directrix_handle = None
         self._points_handle = None
-        self._last_preview_metrics = 0.0
         self._gizmos = []
         self._hemisphere = None
         self._dragging: int | None = None
@@ -266,7 +271,7 @@ class ExplorerServer:
         self._edits = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-explorer-edits")
         self.metrics_timings: deque[float] = deque(maxlen=1000)
         self.metrics_revision = -1
-        self._metrics_worker = LatestWorker("ctubes-explorer-metrics")
+        self._metrics_worker = LatestWorker("ctubes-explorer-metrics", min_interval=METRICS_INTERVAL)
         self._flat_worker = LatestWorker("ctubes-explorer-flat")
         self._opt_thread: threading.Thread | None = None
         self._stop_opt = threading.Event()
@@ -548,11 +553,6 @@ class ExplorerServer:
 
     def _update_metrics(self, tube, revision: int, exact: bool) -> None:
         t0 = time.perf_counter()
-        if not exact:
-            # While dragging, a few metric refreshes a second suffice, and each one re-renders the page's panel.
-            if t0 - self._last_preview_metrics < PREVIEW_METRICS_INTERVAL:
-                return
-            self._last_preview_metrics = t0
         self.metrics_html.content = metrics_markdown(live_metrics(tube, exact=exact), revision=revision)
         self.metrics_timings.append(time.perf_counter() - t0)
         self.metrics_revision = revision
