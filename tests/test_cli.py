@@ -338,3 +338,19 @@ def test_self_intersecting_tube_is_flagged_before_cutting(tmp_path, capsys):
     assert result["self_intersections"] > 0
     assert any("intersecting quads" in note and "before cutting" in note for note in result["notes"])
     assert "check the design before cutting" in capsys.readouterr().err
+
+
+def test_network_run_export_and_check_of_its_lock_file(tmp_path):
+    """A tube network (Fig. 21) end to end from the shell: run, re-export with other sheets, check the lock."""
+    out = tmp_path / "net"
+    proc = ctubes_cmd("run", "fig21-network", "--out", str(out), "--max-iterations", "2", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    first = json.loads((out / "result.json").read_text())
+    proc = ctubes_cmd("export", str(out), "--out", str(tmp_path / "wide"), "--set",
+                      "network.fabrication.sheet_width=900", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["status"] == "ok" and summary["sheets"] < first["sheets"]  # wider sheets, fewer of them
+    assert summary["max_mismatch_mm"] == first["max_mismatch_mm"]  # same tubes, not optimized again
+    proc = ctubes_cmd("check", str(out / "design.lock.toml"), "--json", cwd=tmp_path)
+    assert proc.returncode == 0 and json.loads(proc.stdout)["saved_state"] is True

@@ -129,12 +129,14 @@ def _check_network(module, source, args) -> int:
     spec = module.load_network_design(source, overrides=args.overrides)
     info = {"valid": True, "design": spec.name, "kind": "network", "tubes": int(len(spec.tubes)),
             "connectors": int(len(spec.positions)), "K": spec.K, "M": spec.M,
-            "stages": [st.to_dict() for st in spec.stages]}
+            "stages": [st.to_dict() for st in spec.stages], "saved_state": spec.state is not None}
     if args.json:
         _print_json(info)
     elif not args.quiet:
         print(f"{source}: valid network design {spec.name!r}: {info['tubes']} tubes between {info['connectors']} "
               f"connectors, K={spec.K}, M={spec.M} per tube")
+        if spec.state is not None:
+            print("  starts from the variables saved in [network.state] (a run's lock file)")
         for n, st in enumerate(spec.stages):
             print(f"  stage {n + 1} {st.name}: free {', '.join(st.variables)}; at most {st.max_iterations} iterations")
     return EXIT_OK
