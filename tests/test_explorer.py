@@ -671,3 +671,20 @@ def test_spaced_jobs_start_at_most_once_an_interval_and_the_newest_one_follows()
         assert all(b[1] - a[1] >= 0.19 for a, b in zip(starts, starts[1:], strict=False))
     finally:
         worker.stop()
+
+
+def test_a_snapshot_of_several_tubes_and_grey_meshes():
+    """Networks: every tube's strips and the connectors' triangles in one page, strips coloured in turn."""
+    a = build(example_design("trefoil", K=18, M=40, radius=0.3)).tube
+    b = build(example_design("helix", K=8, M=30, radius=0.2)).tube
+    box = (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float), np.array([[0, 1, 2], [0, 1, 3]]))
+    text = snapshot_html([a, b], title="two", extra_meshes=[box])
+    data = json.loads(re.search(r'id="ctubes-data">(.*?)</script>', text, re.S).group(1))
+    Q = np.reshape(data["quads"], (-1, 5))
+    assert len(Q) == a.num_strips * (a.M - 1) + b.num_strips * (b.M - 1) + 2
+    assert len(data["vertices"]) == 3 * (a.M * a.N + b.M * b.N + 4) and "M" not in data
+    assert sorted(set(Q[:, 4])) == [-1, *range(a.num_strips + b.num_strips)]  # grey last, then one colour a strip
+    assert Q[:, :4].max() == a.M * a.N + b.M * b.N + 3
+    assert f"2 tubes, {a.num_strips + b.num_strips} developable strips" in text
+    with pytest.raises(InvalidInputError, match="non-empty list"):
+        snapshot_html([])

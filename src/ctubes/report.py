@@ -11,6 +11,8 @@ import html
 import io
 from pathlib import Path
 
+import numpy as np
+
 from .io.atomic import atomic_write_bytes, atomic_write_text
 
 
@@ -109,8 +111,27 @@ def _fmt(v) -> str:
 FEATURE_KEYS = ("folding", "network", "smooth", "cone_net", "second_directrix")
 
 
-def report_html(result: dict, out_dir) -> str:
-    """The report page of a run (a string); pictures are read from ``out_dir``."""
+#: Largest tube (vertices times 3) whose interactive 3D view is embedded in the report (~25 bytes a coordinate).
+VIEW_MAX_COORDINATES = 300_000
+
+
+def view_iframe(tubes, extra_meshes=None, title: str = "C-tube") -> str:
+    """An interactive 3D view (the standalone snapshot) as a sandboxed ``<iframe srcdoc>``, or "" if too large."""
+    from .explorer.snapshot import snapshot_html
+
+    group = list(tubes) if isinstance(tubes, list | tuple) else [tubes]
+    if sum(int(np.asarray(t.vertices).size) for t in group) > VIEW_MAX_COORDINATES:
+        return ""
+    page = snapshot_html(group if len(group) > 1 else group[0], title=title, extra_meshes=extra_meshes)
+    return (f'<iframe class="view" srcdoc="{html.escape(page, quote=True)}" sandbox="allow-scripts" '
+            'title="3D view"></iframe>')
+
+
+def report_html(result: dict, out_dir, view: str = "") -> str:
+    """The report page of a run (a string); pictures are read from ``out_dir``.
+
+    ``view`` is an interactive 3D view to embed (:func:`view_iframe`), shown first.
+    """
     out_dir = Path(out_dir)
     files = result.get("files", {})
     title = result.get("title") or result.get("design", "")
@@ -152,10 +173,12 @@ img {{ max-width: 520px; border: 1px solid #ddd; }}
 table {{ border-collapse: collapse; margin: 1em 0; }}
 th, td {{ border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; font-size: 0.9em; }}
 figcaption {{ font-size: 0.85em; color: #555; }}
+iframe.view {{ width: 100%; height: 520px; border: 1px solid #ddd; }}
 </style></head><body>
 <h1>{html.escape(title)}</h1>
 <p><code>{html.escape(result.get("design", ""))}</code>{fig}</p>
 {message}
+{"<h2>3D view</h2>" + view if view else ""}
 <div>{pictures}</div>
 <h2>Metrics</h2><table>{metrics}</table>
 {features}
@@ -168,7 +191,7 @@ figcaption {{ font-size: 0.85em; color: #555; }}
 """
 
 
-def write_report(result: dict, path) -> None:
-    """Write ``report.html`` atomically beside the run's other files."""
+def write_report(result: dict, path, view: str = "") -> None:
+    """Write ``report.html`` atomically beside the run's other files (``view``: see :func:`report_html`)."""
     path = Path(path)
-    atomic_write_text(path, report_html(result, path.parent))
+    atomic_write_text(path, report_html(result, path.parent, view=view))

@@ -274,7 +274,7 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
             log(f"warning: {warning}")
         fab_summary = _fabricate(design, tube, out_dir, files, notes, log)
 
-    from .report import write_history_plot, write_report
+    from .report import view_iframe, write_history_plot, write_report
     if records:
         try:
             write_history_plot(records, out_dir / "history.png")
@@ -306,7 +306,7 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     }
     files["result"] = "result.json"
     files["report"] = "report.html"
-    write_report(result, out_dir / "report.html")
+    write_report(result, out_dir / "report.html", view=view_iframe(tube, title=design.name))
     write_json(out_dir / "result.json", result)
     return result
 

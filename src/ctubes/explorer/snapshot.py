@@ -21,15 +21,9 @@ _VIEWER_JS = r"""
   const data = JSON.parse(document.getElementById('ctubes-data').textContent);
   const canvas = document.getElementById('ctubes-canvas');
   const ctx = canvas.getContext('2d');
-  const M = data.M, N = data.N, V = data.vertices, X = data.directrix;
-  const E = data.edges;
-  const quads = [];
-  for (let s = 0; s < E.length; s++) {
-    const i0 = E[s][0], i1 = E[s][1];
-    for (let j = 0; j < M - 1; j++) {
-      quads.push([(j * N + i0), (j * N + i1), ((j + 1) * N + i1), ((j + 1) * N + i0), s]);
-    }
-  }
+  const V = data.vertices, Q = data.quads;
+  const quads = [];  // [a, b, c, d, colour]: vertex indices (a triangle repeats c) and a palette index, -1 grey
+  for (let k = 0; k < Q.length; k += 5) quads.push(Q.slice(k, k + 5));
   let cx = 0, cy = 0, cz = 0;
   for (let k = 0; k < V.length; k += 3) { cx += V[k]; cy += V[k + 1]; cz += V[k + 2]; }
   const nv = V.length / 3; cx /= nv; cy /= nv; cz /= nv;
@@ -60,7 +54,7 @@ _VIEWER_JS = r"""
       let nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
       const len = Math.hypot(nx, ny, nz) || 1;
       const lam = 0.35 + 0.65 * Math.abs((nx * light[0] + ny * light[1] + nz * light[2]) / len);
-      const col = data.palette[q[4] % data.palette.length];
+      const col = q[4] < 0 ? [175, 175, 175] : data.palette[q[4] % data.palette.length];
       ctx.fillStyle = 'rgb(' + Math.round(col[0] * lam) + ',' + Math.round(col[1] * lam) + ',' +
         Math.round(col[2] * lam) + ')';
       ctx.strokeStyle = ctx.fillStyle;
@@ -118,51 +112,91 @@ html, body {{ margin: 0; height: 100%; font-family: system-ui, sans-serif; backg
 """
 
 
+def _strip_edges(tube) -> np.ndarray:
+    if hasattr(tube, "edges"):  # a line network: one strip per graph edge
+        return np.asarray(tube.edges, dtype=int).reshape(-1, 2)
+    N = tube.vertices.shape[1]
+    s = np.arange(N if tube.closed_generatrix else N - 1)
+    return np.stack([s, (s + 1) % N], axis=1)
+
+
+def _tube_quads(M: int, N: int, edges: np.ndarray, offset: int, colour: int) -> np.ndarray:
+    """``(S (M - 1), 5)`` rows ``a, b, c, d, colour`` of every strip quad, vertices numbered from ``offset``."""
+    j = np.arange(M - 1)[None, :]
+    i0, i1 = edges[:, :1], edges[:, 1:]
+    strip = colour + np.arange(len(edges))[:, None] + 0 * j
+    quads = np.stack([j * N + i0, j * N + i1, (j + 1) * N + i1, (j + 1) * N + i0], axis=-1) + offset
+    return np.concatenate([quads, strip[..., None]], axis=-1).reshape(-1, 5)
+
+
 def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, background: str = "#ffffff",
-                  digits: int = 6) -> str:
-    """The HTML text of a snapshot of ``tube`` (see :func:`write_html`)."""
-    V = np.asarray(tube.vertices, dtype=float)
-    if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
+                  digits: int = 6, extra_meshes=None) -> str:
+    """The HTML text of a snapshot of ``tube`` (see :func:`write_html`).
+
+    ``tube`` may also be a list of tubes (a network, each tube's strips in the palette's colours
+    in turn) and ``extra_meshes`` a list of ``(points (P, 3), triangles (T, 3))`` drawn in grey
+    (connectors).
+    """
+    tubes = list(tube) if isinstance(tube, list | tuple) else [tube]
+    if not tubes:
         from ..errors import InvalidInputError
 
-        raise InvalidInputError(f"tube.vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
-    M, N, _ = V.shape
-    if hasattr(tube, "edges"):  # a line network: one strip per graph edge
-        edges = np.asarray(tube.edges, dtype=int).reshape(-1, 2)
-    else:
-        s = np.arange(N if tube.closed_generatrix else N - 1)
-        edges = np.stack([s, (s + 1) % N], axis=1)
-    strips = len(edges)
+        raise InvalidInputError("tube: expected a tube or a non-empty list of tubes, received an empty list")
+    points, quads, offset, colour, strips = [], [], 0, 0, 0
+    for t in tubes:
+        V = np.asarray(t.vertices, dtype=float)
+        if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
+            from ..errors import InvalidInputError
+
+            raise InvalidInputError(f"tube.vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
+        edges = _strip_edges(t)
+        quads.append(_tube_quads(V.shape[0], V.shape[1], edges, offset, colour))
+        points.append(V.reshape(-1, 3))
+        offset += V.shape[0] * V.shape[1]
+        colour += len(edges)
+        strips += len(edges)
+    for P, T in extra_meshes or ():
+        P, T = np.asarray(P, dtype=float).reshape(-1, 3), np.asarray(T, dtype=int).reshape(-1, 3)
+        quads.append(np.c_[T + offset, T[:, 2:] + offset, np.full(len(T), -1)])
+        points.append(P)
+        offset += len(P)
+    first = tubes[0]
+    M, N = first.vertices.shape[:2]
     if caption is None:
-        caption = f"{html.escape(title)}: M = {M}, N = {N}, {strips} developable strips. Drag to orbit, wheel to zoom."
+        size = f"M = {M}, N = {N}" if len(tubes) == 1 else f"{len(tubes)} tubes"
+        caption = f"{html.escape(title)}: {size}, {strips} developable strips. Drag to orbit, wheel to zoom."
     payload = {
-        "M": M,
-        "N": N,
-        "closed_generatrix": bool(getattr(tube, "closed_generatrix", False)),
-        "edges": edges.tolist(),
-        "vertices": [float(f"{v:.{digits}g}") for v in V.reshape(-1)],
-        "directrix": [float(f"{v:.{digits}g}") for v in np.asarray(tube.directrix, dtype=float).reshape(-1)],
+        "vertices": [float(f"{v:.{digits}g}") for v in np.concatenate(points).reshape(-1)],
+        "quads": np.concatenate(quads).astype(int).reshape(-1).tolist(),
         "palette": PALETTE.tolist(),
         "background": background,
     }
+    if len(tubes) == 1:  # what one tube is, for readers of the page's data
+        payload.update({"M": int(M), "N": int(N), "edges": _strip_edges(first).tolist(),
+                        "closed_generatrix": bool(getattr(first, "closed_generatrix", False)),
+                        "directrix": [float(f"{v:.{digits}g}")
+                                      for v in np.asarray(first.directrix, dtype=float).reshape(-1)]})
     data = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
     return _PAGE.format(title=html.escape(title), caption=caption, data=data, script=_VIEWER_JS,
                         background=background)
 
 
-def write_html(tube, path, title: str = "C-tube", caption: str | None = None, background: str = "#ffffff") -> None:
+def write_html(tube, path, title: str = "C-tube", caption: str | None = None, background: str = "#ffffff",
+               extra_meshes=None) -> None:
     """Write a self-contained HTML page that shows ``tube`` in 3D without a server.
 
     Parameters
     ----------
-    tube : ctubes.Tube or ctubes.networkgen.NetworkTube
+    tube : ctubes.Tube, ctubes.networkgen.NetworkTube or list of them
         Anything with ``vertices (M, N, 3)``, ``directrix (M, 3)`` and ``closed_generatrix``, or a
-        line network's ``edges`` (one strip per graph edge).
+        line network's ``edges`` (one strip per graph edge); a list draws every tube (a network).
     path : str or Path
     title, caption : str
         Page title and the line under the view (default: size and strip count).
     background : str
         CSS colour.
+    extra_meshes : list of ((P, 3) float array, (T, 3) int array), optional
+        Triangle meshes drawn in grey beside the strips (a network's connectors).
 
     Examples
     --------
@@ -175,4 +209,5 @@ def write_html(tube, path, title: str = "C-tube", caption: str | None = None, ba
     >>> "ctubes-canvas" in out.read_text() and "http" not in out.read_text().split("<script>")[1]
     True
     """
-    atomic_write_text(path, snapshot_html(tube, title=title, caption=caption, background=background))
+    atomic_write_text(path, snapshot_html(tube, title=title, caption=caption, background=background,
+                                          extra_meshes=extra_meshes))

@@ -259,11 +259,11 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
         "fabrication": fab_summary, "files": files, "notes": notes,
         "state": state.to_dict(),
     }
-    from ..report import write_report
+    from ..report import view_iframe, write_report
 
     files["result"] = "result.json"
     files["report"] = "report.html"
-    write_report(_jsonable(result), out / "report.html")
+    write_report(_jsonable(result), out / "report.html", view=view_iframe(tubes, meshes, title=spec.name))
     atomic_write_text(out / "result.json", json.dumps(_jsonable(result), indent=1))
     log(f"wrote {out}: max joint mismatch {joints['max_mismatch_mm']:.3g} mm")
     return _jsonable(result)
