@@ -254,3 +254,17 @@ def test_tube_networks_are_refused_with_what_to_do_instead(capsys):
     err = capsys.readouterr().err
     assert "explorer edits single tubes" in err and "`ctubes run fig21-network`" in err
     assert "directrix" not in err
+
+
+def test_a_tube_network_can_still_be_looked_at_as_a_snapshot(tmp_path, capsys):
+    import json
+
+    from ctubes.explorer.__main__ import main
+
+    path = tmp_path / "net.html"
+    assert main(["fig21-network", "--snapshot", str(path)]) == 0
+    data = json.loads(re.search(r'id="ctubes-data">(.*?)</script>', path.read_text(), re.S).group(1))
+    quads = np.reshape(data["quads"], (-1, 5))
+    assert (quads[:, 4] >= 0).sum() == 16 * 4 * (15 - 1)  # 16 tubes of 4 strips, M = 15
+    assert (quads[:, 4] < 0).sum() > 0  # and the connectors, in grey
+    assert "16 tubes, 64 developable strips" in path.read_text()

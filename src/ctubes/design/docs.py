@@ -91,8 +91,8 @@ The run folder holds `tube.obj` (one group per strip, and the directrix), `rende
 (stages with variables, terms, iterations, evaluations, times and status; objective, closure error, defect angle,
 quad non-planarity, gluing-edge length, self-intersections, strips, segments, sheets, files),
 `design.lock.toml` (the design with its final variables in `[state]`: `ctubes run` on it starts from them) and a
-self-contained `report.html` (with an interactive 3D view of the tube). Every file is written atomically; two runs of a design give the same files (only
-the times in `result.json` and `report.html` differ).
+self-contained `report.html` (with an interactive 3D view of the tube). Every file is written atomically; two
+runs of a design give the same files (only the times in `result.json` and `report.html` differ).
 """
 
 

@@ -1,7 +1,8 @@
 """``python -m ctubes.explorer [DESIGN | EXAMPLE] [--host H] [--port P] [--open] [--out DIR]``.
 
 The same as ``ctubes explore``; also ``--snapshot FILE.html`` writes the design's
-standalone HTML snapshot and exits.
+standalone HTML snapshot and exits (for a tube network, Fig. 21, too: its tubes and
+connectors as designed, or as a run's ``design.lock.toml`` saved them).
 """
 
 from __future__ import annotations
@@ -27,12 +28,18 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         if args.snapshot:
-            from .pipeline import build
-            from .server import resolve_design
             from .snapshot import write_html
 
-            design, _ = resolve_design(args.design)
-            write_html(build(design).tube, args.snapshot, title=design.name)
+            network = _network_view(args.design)
+            if network is not None:  # a tube network is not edited here, but it can be looked at
+                name, tubes, meshes = network
+                write_html(tubes, args.snapshot, title=name, extra_meshes=meshes)
+            else:
+                from .pipeline import build
+                from .server import resolve_design
+
+                design, _ = resolve_design(args.design)
+                write_html(build(design).tube, args.snapshot, title=design.name)
             print(f"wrote {args.snapshot}")
             return 0
         from .server import serve
@@ -42,6 +49,22 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _network_view(source):
+    """``(name, tubes, connector meshes)`` of a ``[network]`` design (its saved state if it is a lock file), or None."""
+    if source is None:
+        return None
+    from ..network.design import is_network_design, load_network_design
+
+    if not is_network_design(str(source)):
+        return None
+    from ..network.problem import NetworkState, initial_state, network_tubes
+    from ..network.run import connector_meshes
+
+    spec = load_network_design(str(source))
+    state = NetworkState.from_dict(spec.state) if spec.state is not None else initial_state(spec)
+    return spec.name, network_tubes(spec, state), connector_meshes(spec, state)
 
 
 def main(argv=None) -> int:
