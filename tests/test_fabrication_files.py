@@ -208,7 +208,8 @@ def test_material_use_and_counts(written, trefoil):
     sheet_area = opts.sheet_width * opts.sheet_height
     assert sum(res.material_use) * sheet_area >= area3d * (1 - 1e-6)
     per_sheet = {f"{kind}_sheet{k}" for kind in ("svg", "dxf") for k in range(1, res.sheets + 1)}
-    assert set(res.files) == {"svg", "dxf", "pdf", "obj", "png", "supports"} | (per_sheet if res.sheets > 1 else set())
+    assert set(res.files) == {"svg", "dxf", "pdf", "obj", "png", "supports", "assembly"} | (per_sheet if res.sheets > 1
+                                                                                       else set())
     for k in range(1, res.sheets + 1 if res.sheets > 1 else 1):
         # One file per sheet, the sheet's parts and square only, no sheet border to cut by mistake.
         root = ET.parse(out / f"strips_sheet{k}.svg").getroot()

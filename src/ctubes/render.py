@@ -30,9 +30,32 @@ def view_rotation(azimuth: float, elevation: float) -> np.ndarray:
     return np.stack([right, up, back])
 
 
+class Projection:
+    """The orthographic camera of :func:`rasterize`: world points to pixel ``x``, ``y`` and depth (nearer larger)."""
+
+    def __init__(self, rotation: np.ndarray, center: np.ndarray, scale: float, size):
+        self.rotation, self.center, self.scale, self.size = rotation, center, float(scale), size
+
+    def __call__(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cam = np.asarray(points, dtype=float) @ self.rotation.T
+        W, H = self.size
+        x = (cam[..., 0] - self.center[0]) * self.scale + W / 2
+        return x, H / 2 - (cam[..., 1] - self.center[1]) * self.scale, cam[..., 2]
+
+
+def projection(points, size, azimuth: float = 35.0, elevation: float = 25.0, margin: float = 0.06) -> Projection:
+    """The camera that fits ``points (P, 3)`` into ``size`` pixels with ``margin`` (a fraction) left on each side."""
+    W, H = size
+    R = view_rotation(azimuth, elevation)
+    cam = np.asarray(points, dtype=float).reshape(-1, 3) @ R.T
+    lo, hi = cam[:, :2].min(axis=0), cam[:, :2].max(axis=0)
+    extent = np.maximum(hi - lo, 1e-12)
+    return Projection(R, 0.5 * (lo + hi), (1 - 2 * margin) * min(W / extent[0], H / extent[1]), (W, H))
+
+
 def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 35.0, elevation: float = 25.0,
               background=(255, 255, 255), margin: float = 0.06, supersample: int = 2, lines=(),
-              line_color=(40, 40, 48)) -> Image.Image:
+              line_color=(40, 40, 48), depth_out: dict | None = None) -> Image.Image:
     """Render triangles with flat two-sided Lambert shading and a z-buffer.
 
     Parameters
@@ -45,6 +68,10 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
     azimuth, elevation : float
         Camera direction in degrees (orthographic camera, z up).
 
+    depth_out : dict, optional
+        Receives ``zbuf`` (the depth buffer, ``supersample`` times the size, larger nearer; -inf where
+        nothing is drawn) and ``projection`` (its :class:`Projection`), to test what is in sight.
+
     Returns
     -------
     PIL.Image.Image (RGB)
@@ -53,15 +80,10 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
     tris = np.asarray(triangles, dtype=int)
     cols = np.asarray(face_colors, dtype=float)
     W, H = int(size[0]) * supersample, int(size[1]) * supersample
-    R = view_rotation(azimuth, elevation)
+    project = projection(pts, (W, H), azimuth, elevation, margin)
+    R, center, s = project.rotation, project.center, project.scale
     cam = pts @ R.T
-    lo, hi = cam[:, :2].min(axis=0), cam[:, :2].max(axis=0)
-    extent = np.maximum(hi - lo, 1e-12)
-    s = (1 - 2 * margin) * min(W / extent[0], H / extent[1])
-    center = 0.5 * (lo + hi)
-    px = (cam[:, 0] - center[0]) * s + W / 2
-    py = H / 2 - (cam[:, 1] - center[1]) * s
-    depth = cam[:, 2]  # larger is nearer the camera
+    px, py, depth = project(pts)  # depth: larger is nearer the camera
 
     a, b, c = cam[tris[:, 0]], cam[tris[:, 1]], cam[tris[:, 2]]
     n = np.cross(b - a, c - a)
@@ -113,6 +135,8 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
             jx = np.clip(ix + dx - supersample // 2, 0, W - 1)
             visible = sz >= zbuf[iy, jx] - 2e-3 * span
             image[iy[visible], jx[visible]] = line_color
+    if depth_out is not None:
+        depth_out.update(zbuf=zbuf, projection=project)
     img = Image.fromarray(np.round(image).astype(np.uint8), "RGB")
     if supersample > 1:
         img = img.resize((int(size[0]), int(size[1])), Image.Resampling.LANCZOS)

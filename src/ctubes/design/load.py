@@ -375,10 +375,9 @@ def _check_term(term, where, terms, problems) -> None:
             problems.append((f"{where}.args.{arg}", f"missing required argument of {name!r}: {info.doc}"))
 
 
-FORMATS = ("svg", "dxf", "pdf", "obj", "png", "supports")
-
-
 def _check_fabrication(doc, problems) -> None:
+    from ..fabrication.options import FORMATS
+
     f = doc["fabrication"]
     bad = False
     for fmt in f["formats"]:

@@ -566,7 +566,8 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
     """Write cutting files for ``tube`` into ``out_dir``.
 
     Writes ``strips.svg``, ``strips.dxf``, ``strips.pdf``, ``strips_flat.obj``,
-    ``supports.obj`` and ``strips.png`` (as selected by ``options.formats``),
+    ``supports.obj``, ``strips.png`` and ``assembly.png`` (the tube with each part's id where it
+    goes) as selected by ``options.formats``,
     each atomically; with several sheets also ``strips_sheet<k>.svg`` / ``.dxf``
     (``options.per_sheet_files``).
 
@@ -654,6 +655,11 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
                  for t, kind, s, _ in flats]
         res.files["obj"] = out / "strips_flat.obj"
         write_flat_obj(res.files["obj"], [F for *_, F in flats], names)
+    if "assembly" in fmts:
+        from .assembly import write_assembly_png
+
+        res.files["assembly"] = out / "assembly.png"
+        write_assembly_png(res.files["assembly"], tubes, segments)
     if "supports" in fmts:
         for t, tb in enumerate(tubes):
             name = f"supports_tube{t}.obj" if many else "supports.obj"

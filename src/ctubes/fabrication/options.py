@@ -19,6 +19,10 @@ def _f(default, doc: str, unit: str = "", choices: tuple = ()):
     return field(default=default, metadata={"doc": doc, "unit": unit, "choices": choices})
 
 
+#: Every file kind ``fabrication.formats`` can ask for (all of them by default).
+FORMATS = ("svg", "dxf", "pdf", "obj", "png", "supports", "assembly")
+
+
 @dataclass(frozen=True)
 class FabricationOptions:
     """How to turn a tube into cutting files. Lengths are in ``units`` unless stated otherwise.
@@ -99,8 +103,9 @@ class FabricationOptions:
     engrave_color: str = _f("#000000", "stroke colour of the engrave (labels) layer")
     stroke_width: float = _f(0.01, "hairline stroke width in the SVG", "mm")
     png_dpi: float = _f(60.0, "resolution of strips.png", "dots per inch of the drawing")
-    formats: tuple = _f(("svg", "dxf", "pdf", "obj", "png", "supports"),
-                        "files to write: svg, dxf, pdf, obj (strips_flat.obj), png, supports (supports.obj)")
+    formats: tuple = _f(FORMATS,
+                        "files to write: svg, dxf, pdf, obj (strips_flat.obj), png, supports (supports.obj), "
+                        "assembly (assembly.png: the tube with every part's id where it goes)")
 
     FIELDS = None  # set below: {name: {"default", "doc", "unit", "choices", "type"}}
 
@@ -132,10 +137,10 @@ class FabricationOptions:
         if 2 * self.margin >= min(self.sheet_width, self.sheet_height):
             raise InvalidInputError(f"fabrication.margin: {self.margin!r} leaves no room on a "
                                     f"{self.sheet_width} x {self.sheet_height} sheet")
-        unknown = set(self.formats) - {"svg", "dxf", "pdf", "obj", "png", "supports"}
+        unknown = set(self.formats) - set(FORMATS)
         if unknown:
             raise InvalidInputError(f"fabrication.formats: unknown format(s) {sorted(unknown)}; expected a subset "
-                                    "of svg, dxf, pdf, obj, png, supports")
+                                    f"of {', '.join(FORMATS)}")
 
     @property
     def mm_per_unit(self) -> float:
