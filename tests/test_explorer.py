@@ -448,6 +448,7 @@ def test_server_export_and_sheet_layout_use_the_fabrication_pipeline(explorer, t
     assert explorer.update_sheets()
     match = re.search(r'data-sheets="(\d+)"', explorer.sheets_html.content)
     assert match and int(match.group(1)) >= 1 and "data:image/png;base64," in explorer.sheets_html.content
+    assert '<img alt="assembly" src="data:image/png;base64,' in explorer.sheets_html.content  # where parts go
 
 
 def test_server_optimize_lowers_the_objective(explorer):

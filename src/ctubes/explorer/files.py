@@ -197,16 +197,19 @@ def export_fabrication(tube, out_dir, base=None) -> dict:
     return {k: Path(v) for k, v in result.files.items()}
 
 
-def sheets_png(tube, base=None) -> tuple[bytes, object]:
+def sheets_png(tube, base=None, assembly: bool = False):
     """The fabrication layout as a PNG (every sheet with its parts and labels) and the FabricationResult.
 
-    Written to a temporary folder and read back, so nothing is left on disk.
+    Written to a temporary folder and read back, so nothing is left on disk. With ``assembly`` the
+    assembly map's PNG (the tube with each part's id where it goes) comes third.
     """
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="ctubes-sheets-") as tmp:
-        result = _fabricate(tube, tmp, base, formats=("png",))
+        result = _fabricate(tube, tmp, base, formats=("png", "assembly") if assembly else ("png",))
         png = Path(result.files["png"]).read_bytes()
+        if assembly:
+            return png, result, Path(result.files["assembly"]).read_bytes()
     return png, result
 
 

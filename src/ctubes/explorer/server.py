@@ -679,18 +679,22 @@ class ExplorerServer:
 
         self.sheets_html.content = '<div id="ctubes-sheets" data-state="running">laying out ...</div>'
         try:
-            png, result = sheets_png(self.state.tube, self.base)
+            png, result, assembly = sheets_png(self.state.tube, self.base, assembly=True)
         except (CTubeError, OSError) as exc:
             self.sheets_html.content = (f'<div id="ctubes-sheets" data-state="failed" style="color:#d1242f;'
                                         f'font-size:12px">sheet layout failed: {_escape(str(exc))}</div>')
             return False
         data = base64.b64encode(png).decode("ascii")
+        where = base64.b64encode(assembly).decode("ascii")
         summary = (f"{result.sheets} sheet(s), {result.segments} part(s) from {result.chains} chain(s) of "
                    f"{result.strips} strips; scroll sideways")
         self.sheets_html.content = (
             f'<div id="ctubes-sheets" data-state="done" data-sheets="{result.sheets}" style="font-size:12px">'
             f'{_escape(summary)}<div style="overflow-x:auto;border:1px solid #ddd;background:#fff">'
-            f'<img alt="sheets" src="data:image/png;base64,{data}" style="height:300px;max-width:none"></div></div>')
+            f'<img alt="sheets" src="data:image/png;base64,{data}" style="height:300px;max-width:none"></div>'
+            f'<div style="margin-top:4px">where each part goes:</div>'
+            f'<img alt="assembly" src="data:image/png;base64,{where}" style="width:100%;border:1px solid #ddd">'
+            f'</div>')
         return True
 
     # -- optimize ----------------------------------------------------------------------------------
