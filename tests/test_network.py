@@ -195,7 +195,9 @@ def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
                  "strips.svg", "strips.dxf", "strips.pdf"):
         assert (out / name).is_file(), name
     assert not list(out.glob(".*.tmp"))
-    assert '<iframe class="view" srcdoc=' in (out / "report.html").read_text()  # the network in 3D, connectors too
+    report = (out / "report.html").read_text()
+    assert '<iframe class="view" srcdoc=' in report  # the network in 3D, connectors too
+    assert report.count("data:image/png;base64,") == 5  # renders, history, flat strips, assembly map
     on_disk = json.loads((out / "result.json").read_text())
     assert on_disk["max_mismatch_mm"] == result["max_mismatch_mm"]
     _, groups = read_obj_groups(out / "tube.obj")

@@ -153,8 +153,10 @@ def report_html(result: dict, out_dir, view: str = "") -> str:
         _img(out_dir, files.get("render_initial"), "initial tube"),
         _img(out_dir, files.get("render"), "result: one colour per strip"),
         _img(out_dir, files.get("history"), "objective terms over iterations (log scale)"),
-        _img(out_dir, files.get("png"), "flat strips"),
-        _img(out_dir, files.get("assembly"), "assembly: each part's id where it goes on the tube"),
+        # a network run lists its fabrication files as fabrication_<kind>
+        _img(out_dir, files.get("png") or files.get("fabrication_png"), "flat strips"),
+        _img(out_dir, files.get("assembly") or files.get("fabrication_assembly"),
+             "assembly: each part's id where it goes on the tube"),
         _img(out_dir, files.get("folding_gif"), "rigid folding motion (first lobe)"),
     ])
     message = f"<p>{html.escape(result['message'])}</p>" if result.get("message") else ""
