@@ -943,7 +943,8 @@ def _refuse_tube_network(source: str) -> None:
     raise TubeNetworkDesignError(
         f"{source}: this is a network of tubes between connectors (a [network] table, Fig. 21); the explorer "
         f"edits single tubes. Run `ctubes run {source}` to optimize the network and write its outputs "
-        f"(`ctubes check {source}` validates it).")
+        f"(`ctubes check {source}` validates it), or `ctubes explore {source} --snapshot network.html` to look "
+        f"at it in 3D.")
 
 
 def _from_params(params, name: str) -> ExplorerDesign:
