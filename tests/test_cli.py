@@ -101,7 +101,7 @@ def test_default_run_end_to_end(tmp_path):
     assert not (out / "checkpoint").exists() and not (out / "progress.json").exists()
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and 'href="tube.obj"' in html
-    view = html_module.unescape(re.search(r'<iframe class="view" srcdoc="([^"]*)"', html).group(1))
+    view = html_module.unescape(re.search(r'<iframe srcdoc="([^"]*)" class="view"', html).group(1))
     data = json.loads(re.search(r'id="ctubes-data">(.*?)</script>', view, re.S).group(1))
     assert (data["M"], data["N"]) == (result["M"], result["N"])  # the optimized tube, in 3D, inside the report
     assert not list(out.glob(".*.tmp"))  # atomic writes leave no temporaries

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -196,7 +197,7 @@ def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
         assert (out / name).is_file(), name
     assert not list(out.glob(".*.tmp"))
     report = (out / "report.html").read_text()
-    assert '<iframe class="view" srcdoc=' in report  # the network in 3D, connectors too
+    assert re.search(r'<iframe srcdoc="[^"]+" class="view"', report)  # the network in 3D, connectors too
     assert report.count("data:image/png;base64,") == 5  # renders, history, flat strips, assembly map
     on_disk = json.loads((out / "result.json").read_text())
     assert on_disk["max_mismatch_mm"] == result["max_mismatch_mm"]

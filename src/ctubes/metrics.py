@@ -40,6 +40,16 @@ def strip_faces(M: int, N: int, closed_generatrix: bool) -> tuple[np.ndarray, np
     return faces, np.repeat(np.arange(S), M - 1)
 
 
+def strip_edges(N: int, closed_generatrix: bool = True) -> np.ndarray:
+    """The two gluing curves of every strip around an ``N``-gon generatrix: ``(S, 2)`` int array ``(s, s + 1)``.
+
+    >>> strip_edges(3).tolist(), strip_edges(3, closed_generatrix=False).tolist()
+    ([[0, 1], [1, 2], [2, 0]], [[0, 1], [1, 2]])
+    """
+    s = np.arange(N if closed_generatrix else N - 1)
+    return np.stack([s, (s + 1) % N], axis=1)
+
+
 def strips(vertices, closed_generatrix: bool = True) -> np.ndarray:
     """The developable strips as pairs of gluing curves.
 

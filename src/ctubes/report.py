@@ -117,14 +117,13 @@ VIEW_MAX_COORDINATES = 300_000
 
 def view_iframe(tubes, extra_meshes=None, title: str = "C-tube") -> str:
     """An interactive 3D view (the standalone snapshot) as a sandboxed ``<iframe srcdoc>``, or "" if too large."""
-    from .explorer.snapshot import snapshot_html
+    from .explorer.snapshot import snapshot_iframe
 
     group = list(tubes) if isinstance(tubes, list | tuple) else [tubes]
     if sum(int(np.asarray(t.vertices).size) for t in group) > VIEW_MAX_COORDINATES:
         return ""
-    page = snapshot_html(group if len(group) > 1 else group[0], title=title, extra_meshes=extra_meshes)
-    return (f'<iframe class="view" srcdoc="{html.escape(page, quote=True)}" sandbox="allow-scripts" '
-            'title="3D view"></iframe>')
+    return snapshot_iframe(group if len(group) > 1 else group[0], 'class="view" title="3D view"', title=title,
+                           extra_meshes=extra_meshes)
 
 
 def report_html(result: dict, out_dir, view: str = "") -> str:

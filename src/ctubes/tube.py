@@ -33,13 +33,10 @@ class SweptShape:
 
         Drag to orbit, wheel to zoom; no server, no WebGL, nothing fetched.
         """
-        import html
+        from .explorer.snapshot import snapshot_iframe
 
-        from .explorer.snapshot import snapshot_html
-
-        page = snapshot_html(self, title=type(self).__name__)
-        return (f'<iframe srcdoc="{html.escape(page, quote=True)}" width="100%" height="460" '
-                'style="border: 1px solid #ddd" sandbox="allow-scripts"></iframe>')
+        return snapshot_iframe(self, 'width="100%" height="460" style="border: 1px solid #ddd"',
+                               title=type(self).__name__)
 
 
 @dataclass(frozen=True)

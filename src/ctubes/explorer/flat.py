@@ -14,6 +14,7 @@ import io
 import numpy as np
 from PIL import Image, ImageDraw
 
+from ..metrics import strip_edges
 from .palette import strip_color
 
 
@@ -69,8 +70,7 @@ def unrolled_strips(vertices, closed_generatrix: bool, edges=None) -> list[tuple
     V = np.asarray(vertices, dtype=float)
     N = V.shape[1]
     if edges is None:
-        count = N if closed_generatrix else N - 1
-        edges = [(s, (s + 1) % N) for s in range(count)]
+        edges = strip_edges(N, closed_generatrix)
     return [unroll_strip(V[:, u], V[:, v]) for u, v in np.asarray(edges).reshape(-1, 2)]
 
 

@@ -112,22 +112,6 @@ class ExplorerNetworkTube(NetworkTube):
         return is_closed(self.directrix)
 
 
-def strip_edges(tube) -> np.ndarray:
-    """The gluing curves on the two sides of every strip: ``(S, 2)`` int array.
-
-    A line network's graph edges, else consecutive vertices (the last one back to the first
-    when the generatrix is closed).
-
-    >>> from ctubes.explorer.design import example_design
-    >>> strip_edges(build(example_design("trefoil", M=40)).tube).tolist()
-    [[0, 1], [1, 2], [2, 0]]
-    """
-    if hasattr(tube, "edges"):
-        return np.asarray(tube.edges, dtype=np.int64).reshape(-1, 2)
-    s = np.arange(tube.num_strips)
-    return np.stack([s, (s + 1) % tube.N], axis=1)
-
-
 @dataclass(frozen=True)
 class BuildResult:
     """A constructed tube and how long it took.

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CTubeError
-from ..metrics import closure_report
+from ..metrics import closure_report, strip_edges
 from .design import (
     APEX_MODES,
     NORMAL_MODES,
@@ -181,8 +181,7 @@ def _strip_buffers(vertices: np.ndarray, closed_generatrix: bool, edges=None) ->
     V = np.asarray(vertices, dtype=np.float32)
     N = V.shape[1]
     if edges is None:
-        count = N if closed_generatrix else N - 1
-        edges = [(s, (s + 1) % N) for s in range(count)]
+        edges = strip_edges(N, closed_generatrix)
     return [np.stack([V[:, u], V[:, v]], axis=1).reshape(-1, 3) for u, v in np.asarray(edges).reshape(-1, 2)]
 
 

@@ -14,6 +14,7 @@ import json
 import numpy as np
 
 from ..io.atomic import atomic_write_text
+from ..metrics import strip_edges
 from .palette import PALETTE
 
 _VIEWER_JS = r"""
@@ -115,9 +116,7 @@ html, body {{ margin: 0; height: 100%; font-family: system-ui, sans-serif; backg
 def _strip_edges(tube) -> np.ndarray:
     if hasattr(tube, "edges"):  # a line network: one strip per graph edge
         return np.asarray(tube.edges, dtype=int).reshape(-1, 2)
-    N = tube.vertices.shape[1]
-    s = np.arange(N if tube.closed_generatrix else N - 1)
-    return np.stack([s, (s + 1) % N], axis=1)
+    return strip_edges(tube.vertices.shape[1], tube.closed_generatrix)
 
 
 def _tube_quads(M: int, N: int, edges: np.ndarray, offset: int, colour: int) -> np.ndarray:
@@ -179,6 +178,15 @@ def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, backg
     data = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
     return _PAGE.format(title=html.escape(title), caption=caption, data=data, script=_VIEWER_JS,
                         background=background)
+
+
+def snapshot_iframe(tube, attributes: str = "", title: str = "C-tube", extra_meshes=None) -> str:
+    """The snapshot as a sandboxed ``<iframe srcdoc>`` (scripts only) to embed in another page or a notebook.
+
+    ``attributes`` are added to the iframe tag (size, class, style).
+    """
+    page = snapshot_html(tube, title=title, extra_meshes=extra_meshes)
+    return f'<iframe srcdoc="{html.escape(page, quote=True)}" {attributes} sandbox="allow-scripts"></iframe>'
 
 
 def write_html(tube, path, title: str = "C-tube", caption: str | None = None, background: str = "#ffffff",
