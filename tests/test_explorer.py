@@ -645,11 +645,12 @@ def test_delayed_jobs_run_once_the_control_rests():
     ran = []
     try:
         t0 = time.monotonic()
-        for k in range(5):  # a slider dragged through five values, 20 ms apart
-            worker.submit(lambda k=k: ran.append((k, time.monotonic() - t0)), delay=0.15)
+        for k in range(5):  # a slider dragged through five values, 20 ms apart (well within the 0.5 s rest)
+            worker.submit(lambda k=k: ran.append((k, time.monotonic() - t0)), delay=0.5)
             time.sleep(0.02)
+        last_submit = time.monotonic() - t0
         assert worker.wait_idle(5.0)
-        assert [k for k, _ in ran] == [4] and ran[0][1] >= 0.08 + 0.15  # only the newest, after the pause
+        assert [k for k, _ in ran] == [4] and ran[0][1] >= last_submit - 0.02 + 0.5  # only the newest, after the rest
         worker.submit(lambda: ran.append(("now", 0.0)))
         assert worker.wait_idle(5.0) and ran[-1][0] == "now"
     finally:
@@ -663,12 +664,14 @@ def test_spaced_jobs_start_at_most_once_an_interval_and_the_newest_one_follows()
     starts = []
     try:
         t0 = time.monotonic()
-        for k in range(10):  # 10 tubes in 0.3 s
+        for k in range(10):  # 10 tubes in about 0.3 s
             worker.submit(lambda k=k: starts.append((k, time.monotonic() - t0)))
             time.sleep(0.03)
+        submitting = time.monotonic() - t0
         assert worker.wait_idle(5.0)
         ks = [k for k, _ in starts]
-        assert ks[0] == 0 and ks[-1] == 9 and len(ks) <= 3  # the first at once, then at most one an interval
+        # the first at once, then at most one an interval while submitting, and the newest last
+        assert ks[0] == 0 and ks[-1] == 9 and len(ks) <= 2 + int(submitting / 0.2) < len(range(10))
         assert all(b[1] - a[1] >= 0.19 for a, b in zip(starts, starts[1:], strict=False))
     finally:
         worker.stop()
