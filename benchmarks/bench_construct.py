@@ -38,9 +38,9 @@ def main(argv=None) -> int:
     import numpy as np
 
     import ctubes
-    from ctubes.generatrix import place_generatrix_jax
-    from ctubes.mtube import bisector_normals_jax
-    from ctubes.spline import sampling_matrix
+    from ctubes.core.generatrix import place_generatrix_jax
+    from ctubes.core.mtube import bisector_normals_jax
+    from ctubes.core.spline import sampling_matrix
 
     def timed(fn, *a):
         jax.block_until_ready(fn(*a))

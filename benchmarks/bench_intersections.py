@@ -1,4 +1,4 @@
-"""Speed of the self-intersection check (:mod:`ctubes.intersections`).
+"""Speed of the self-intersection check (:mod:`ctubes.core.intersections`).
 
 Trefoil M-tubes with an octagon, M = 500 ... 4000: a thin one (no intersections, the
 common case) and a fat one (thousands of intersecting pairs). Prints the candidate
@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     import ctubes
-    from ctubes.intersections import _candidate_pairs, self_intersections
+    from ctubes.core.intersections import _candidate_pairs, self_intersections
 
     print(f"{'M':>6s} {'N':>3s} {'radius':>7s} {'quads':>7s} {'candidates':>11s} {'found':>7s} {'time [s]':>9s}")
     for M in (500, 1000, 2000, 4000):

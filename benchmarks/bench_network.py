@@ -16,8 +16,9 @@ import argparse
 import json
 import sys
 
+from ctubes.design.network import fig21_spec, load_network_design
 from ctubes.io.atomic import atomic_write_text
-from ctubes.network import fig21_spec, initial_state, joint_mismatch, load_network_design, network_tubes
+from ctubes.network import initial_state, joint_mismatch, network_tubes
 from ctubes.network.solver import optimize_network
 
 SHORT = {"control_points": "Q", "plane_normals": "P", "positions": "Y", "rotations": "Y_rot"}

@@ -6,7 +6,7 @@ Prints two tables:
    helix with tilted planes and a varying apex function, for rtol = 1e-6 ... 1e-12:
    wall time, right-hand-side evaluations and the developability residual det(T, R, R')
    of eq. (17) (R' from differences of the dense output);
-2. the max distance between Algorithm 1 (with :func:`ctubes.smooth.discrete_inputs`) and
+2. the max distance between Algorithm 1 (with :func:`ctubes.variants.smooth.discrete_inputs`) and
    the smooth gluing curves, by M, with the observed order of convergence.
 
     python benchmarks/bench_smooth.py [--json FILE]
@@ -31,8 +31,8 @@ def main(argv=None) -> int:
     import numpy as np
 
     import ctubes
-    from ctubes.curves import curve_function
-    from ctubes.smooth import developability_residual, discrete_inputs, solve_smooth_ctube
+    from ctubes.core.curves import curve_function
+    from ctubes.variants.smooth import developability_residual, discrete_inputs, solve_smooth_ctube
 
     trefoil, _ = curve_function("trefoil")
     helix, _ = curve_function("helix", radius=1.0, pitch=0.8, turns=1.0)

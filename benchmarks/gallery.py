@@ -37,7 +37,7 @@ PAPER = {
 
 def _is_network(name: str) -> bool:
     try:
-        from ctubes.network.design import is_network_design
+        from ctubes.design.network import is_network_design
     except ImportError:
         return False
     return is_network_design(name)
@@ -45,11 +45,11 @@ def _is_network(name: str) -> bool:
 
 def run_in_process(name: str, out_root: Path) -> dict:
     from ctubes.design import load_design
-    from ctubes.run import run_design
+    from ctubes.runs.pipeline import run_design
 
     t0 = time.perf_counter()
     if _is_network(name):  # Fig. 21: its own loader and pipeline
-        from ctubes.network.run import run_network_design
+        from ctubes.runs.network import run_network_design
         outcome = run_network_design(name, out_root / name, quiet=True)
         return row(name, None, outcome.result, time.perf_counter() - t0, outcome.status)
     design = load_design(name)

@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 
+from ctubes.core.metrics import closure_report, max_quad_nonplanarity
+from ctubes.core.mtube import defect_angle
 from ctubes.io.atomic import atomic_write_text
-from ctubes.metrics import closure_report, max_quad_nonplanarity
-from ctubes.mtube import defect_angle
 from ctubes.optimize import TERMS, Symmetry, run_stages
 from ctubes.optimize.designs import (
     all_designs,

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 import ctubes
-from ctubes import run as run_module
 from ctubes.cli import main
 from ctubes.design import gallery, load_design
+from ctubes.runs import pipeline as run_module
+from ctubes.runs.outcome import TIMING_KEYS
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 REQUIRED_KEYS = {"design", "stages", "objective", "closure_error", "defect_angle_deg", "max_quad_nonplanarity",
@@ -63,7 +64,7 @@ def ctubes_cmd(*args, cwd):
 def without_timings(result: dict) -> dict:
     def strip(v):
         if isinstance(v, dict):
-            return {k: strip(x) for k, x in v.items() if k not in run_module.TIMING_KEYS}
+            return {k: strip(x) for k, x in v.items() if k not in TIMING_KEYS}
         if isinstance(v, list):
             return [strip(x) for x in v]
         return v
@@ -298,8 +299,8 @@ def test_real_sigint_leaves_resumable_checkpoint(tmp_path):
 
 def test_run_line_network_design_keeps_shared_gluing_curves(tmp_path):
     from ctubes.design import tube_params
-    from ctubes.design.features import main_tube
     from ctubes.io.mesh import read_obj_groups
+    from ctubes.runs.features import main_tube
 
     out = tmp_path / "beam"
     assert main(["run", "fig20-hollow-beam", "--out", str(out), "--quiet", "--set", "directrix.M=30"]) == 0

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ctubes
-from ctubes.conenets import (
+from ctubes.errors import DegenerateConstructionError, InvalidInputError
+from ctubes.variants.conenets import (
     conical_plane_normals,
     double_cone_net,
     homogeneous_apices,
@@ -18,7 +19,6 @@ from ctubes.conenets import (
     support_apex_residual,
     torsion_residual,
 )
-from ctubes.errors import DegenerateConstructionError, InvalidInputError
 
 X_HELIX = ctubes.sample_spline(ctubes.sample_curve("helix", 8), 60, closed=False)
 X_TREFOIL = ctubes.sample_spline(ctubes.sample_curve("trefoil", 12), 120, closed=True)

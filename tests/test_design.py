@@ -223,7 +223,7 @@ def test_resample_polyline_is_equispaced(count, P, closed):
 
 
 def test_every_gallery_design_validates():
-    from ctubes.network.design import is_network_design
+    from ctubes.design.network import is_network_design
     for name in gallery.names():
         if is_network_design(name):
             continue  # read by ctubes.network (see tests/test_gallery.py)
@@ -260,7 +260,7 @@ edges = [[0, 1], [1, 2], [2, 3], [3, 0], [1, 3]]
 
 
 def test_line_network_generatrix_builds_graph_tube(tmp_path):
-    from ctubes.design.features import main_tube
+    from ctubes.runs.features import main_tube
 
     d = load_design(write(tmp_path, NETWORK))
     net = main_tube(d, tube_params(d))
@@ -308,8 +308,8 @@ offset = [0.0, 1.0]
 
 
 def test_cone_net_design_support_patches_are_cones(tmp_path):
-    from ctubes.conenets import support_apex_residual
-    from ctubes.design.features import main_tube
+    from ctubes.runs.features import main_tube
+    from ctubes.variants.conenets import support_apex_residual
 
     text = BASE.replace('curve = "trefoil"', 'curve = "helix"').replace("M = 199", "M = 40") + """
 [cone_net]
@@ -327,7 +327,7 @@ lengths = [0.25, 0.2, -0.25]
 @given(st.integers(3, 7), st.data())
 def test_any_line_network_design_sweeps_planar_strips(n, data):
     """Whatever graph a design gives (vertices on a circle, random distinct edges), every strip is developable."""
-    from ctubes.design.features import main_tube
+    from ctubes.runs.features import main_tube
 
     pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
     edges = data.draw(st.lists(st.sampled_from(pairs), min_size=1, max_size=len(pairs), unique=True))

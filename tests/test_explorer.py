@@ -24,9 +24,9 @@ from ctubes.explorer.design import (
 from ctubes.explorer.flat import flat_view_png, layout, unroll_strip, unrolled_strips
 from ctubes.explorer.live_metrics import live_metrics, metrics_markdown, self_intersections
 from ctubes.explorer.pipeline import build
-from ctubes.explorer.snapshot import snapshot_html, write_html
 from ctubes.explorer.state import ExplorerState
 from ctubes.explorer.symmetry import images, symmetric_move
+from ctubes.viz.snapshot import snapshot_html, write_html
 
 GOLDEN = Path(__file__).parent / "golden" / "explorer"
 FAST = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -287,7 +287,7 @@ def test_flat_view_png_shows_every_strip():
     from PIL import Image
 
     img = np.asarray(Image.open(BytesIO(png)).convert("RGB")).reshape(-1, 3)
-    from ctubes.explorer.palette import strip_color
+    from ctubes.viz.palette import strip_color
 
     for s in range(3):
         assert np.any(np.all(img == strip_color(s), axis=1)), f"strip {s} colour missing"
@@ -625,14 +625,14 @@ def test_quick_values_of_one_control_are_one_undo_step(monkeypatch):
 def test_tubes_show_themselves_in_jupyter_as_the_snapshot():
     import html as html_module
 
-    from ctubes.networkgen import build_network_tube, hollow_beam_profile
+    from ctubes.variants.line_network import build_network_tube, hollow_beam_profile
 
     tube = build(example_design("trefoil", K=18, M=120, radius=0.3)).tube
     shown = tube._repr_html_()
     srcdoc = re.fullmatch(r'<iframe srcdoc="([^"]*)" [^>]*></iframe>', shown).group(1)
     assert html_module.unescape(srcdoc) == snapshot_html(tube, title="Tube")
     profile, edges = hollow_beam_profile(4)
-    X = ctubes.sample_spline(ctubes.curves.sample_curve("helix", 8), 40, closed=False)
+    X = ctubes.sample_spline(ctubes.core.curves.sample_curve("helix", 8), 40, closed=False)
     beam = build_network_tube(X, 0.2 * profile, edges)
     assert '"edges":' + json.dumps(np.asarray(edges).tolist(), separators=(",", ":")) in \
         html_module.unescape(beam._repr_html_())  # one strip per graph edge

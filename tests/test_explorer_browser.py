@@ -278,7 +278,7 @@ def test_save_writes_a_design_file_that_rebuilds_the_tube(page, explorer, tmp_pa
 def test_standalone_snapshot_draws_the_tube_without_a_server(browser_context, tmp_path):
     from ctubes.explorer.design import example_design
     from ctubes.explorer.pipeline import build
-    from ctubes.explorer.snapshot import write_html
+    from ctubes.viz.snapshot import write_html
 
     path = tmp_path / "snapshot.html"
     write_html(build(example_design("trefoil", K=18, M=300, radius=0.3)).tube, path, title="trefoil")

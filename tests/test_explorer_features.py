@@ -8,11 +8,12 @@ import re
 import numpy as np
 import pytest
 
-from ctubes.design import features, load_design, tube_params
+from ctubes.design import load_design, tube_params
 from ctubes.explorer.design import TubeNetworkDesignError, with_sides
 from ctubes.explorer.live_metrics import live_metrics
 from ctubes.explorer.pipeline import build
 from ctubes.explorer.server import resolve_design
+from ctubes.runs import features
 
 
 def _main_tube(source):
@@ -174,7 +175,7 @@ def test_network_without_preset_keeps_sides_off_and_round_trips(tmp_path):
 def test_snapshot_draws_the_graph_strips(tmp_path):
     import json
 
-    from ctubes.explorer.snapshot import snapshot_html
+    from ctubes.viz.snapshot import snapshot_html
 
     design, _ = resolve_design("fig20-hollow-beam")
     html = snapshot_html(build(design).tube)
@@ -193,7 +194,7 @@ def cone(tmp_path_factory):
 
 
 def _assert_conical(tube, apices):
-    from ctubes.conenets import ruling_concurrency, support_apex_residual
+    from ctubes.variants.conenets import ruling_concurrency, support_apex_residual
 
     assert ruling_concurrency(tube.vertices, tube.closed_generatrix).max() < 1e-9
     assert support_apex_residual(tube.vertices, tube.directrix, apices).max() < 1e-9
@@ -219,7 +220,7 @@ def test_cone_net_drag_and_radius_rebuild_the_cone_net(cone):
     assert np.isclose(np.abs(d.cone_net_lengths()).mean(), 0.3)
     _assert_conical(tube, d.cone_apices)
     # an independent build with the core function on the page's directrix
-    from ctubes.conenets import double_cone_net
+    from ctubes.variants.conenets import double_cone_net
 
     V = double_cone_net(d.directrix(), d.cone_apices, d.cone_net_lengths(), d.apex_values())
     assert np.abs(V - tube.vertices).max() < 1e-12

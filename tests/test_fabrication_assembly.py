@@ -11,7 +11,7 @@ from ctubes.fabrication import FabricationOptions, fabricate
 from ctubes.fabrication.assembly import assembly_image, quad_parts
 from ctubes.fabrication.layout import plan
 from ctubes.fabrication.samples import closing_trefoil
-from ctubes.render import PALETTE
+from ctubes.viz.render import PALETTE
 
 
 @pytest.fixture(scope="module")

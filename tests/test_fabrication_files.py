@@ -347,8 +347,8 @@ def test_zipper_tabs_and_slits(trefoil, tmp_path):
 
 
 def test_self_overlap_reported_and_split(trefoil, written):
+    from ctubes.core.unroll import unrolled_quads
     from ctubes.fabrication.overlap import self_overlaps
-    from ctubes.fabrication.unroll import unrolled_quads
 
     out, res, opts = written
     json.dumps(res.to_dict())  # the summary is JSON-able

@@ -14,7 +14,7 @@ from ctubes.fabrication import FabricationOptions, fabricate, plan
 from ctubes.fabrication.tabs import role_carriers
 from ctubes.fabrication.topology import curve_degrees, other_strips, side_curves, tab_first
 from ctubes.io.mesh import read_obj_groups
-from ctubes.networkgen import build_network_tube, hollow_beam_profile
+from ctubes.variants.line_network import build_network_tube, hollow_beam_profile
 
 
 @pytest.fixture(scope="module")

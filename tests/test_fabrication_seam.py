@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import ctubes
+from ctubes.core.metrics import closure_report
 from ctubes.fabrication import FabricationOptions, layout
 from ctubes.fabrication.flatobj import strip_rulings_from_chain
-from ctubes.metrics import closure_report
 
 
 def looped_tube(M=61, N=3, shift=1):

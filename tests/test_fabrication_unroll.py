@@ -9,12 +9,12 @@ from hypothesis import strategies as st
 
 import ctubes
 from _random_tubes import admissible_normals, smooth_directrix
+from ctubes.core.unroll import unroll_quads, unroll_strip, unrolled_quads
 from ctubes.errors import DegenerateConstructionError
 from ctubes.fabrication import FabricationOptions
 from ctubes.fabrication.chain import Chain, chain_rulings, seam_chains, seam_cycles
 from ctubes.fabrication.layout import unroll_chains
 from ctubes.fabrication.overlap import self_overlaps
-from ctubes.fabrication.unroll import unroll_quads, unroll_strip, unrolled_quads
 
 PAIRS = [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)]  # four edges, two diagonals
 

@@ -7,9 +7,9 @@ import pytest
 from PIL import Image
 
 import ctubes
-from ctubes.curves import curve_function
+from ctubes.core.curves import curve_function
 from ctubes.errors import InvalidInputError
-from ctubes.folding import (
+from ctubes.variants.folding import (
     flatness,
     fold_lobes,
     folding_motion,
@@ -130,7 +130,7 @@ def test_fig19_design_lobes_fold_rigidly_without_self_intersection(tmp_path):
     """The optimized Fig. 19 design (closure, 3-fold symmetry): its three congruent lobes fold apart cleanly."""
     from ctubes.design import load_design
     from ctubes.io.mesh import read_obj_groups
-    from ctubes.run import run_design
+    from ctubes.runs.pipeline import run_design
 
     run_design(load_design("fig19-accordion"), tmp_path, quiet=True, fabrication=False)
     points, _ = read_obj_groups(tmp_path / "tube.obj")

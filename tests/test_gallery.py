@@ -15,7 +15,7 @@ import pytest
 
 from _golden import assert_close
 from ctubes.design import gallery, load_design
-from ctubes.run import run_design
+from ctubes.runs.pipeline import run_design
 
 GOLDEN = Path(__file__).parent / "golden" / "gallery"
 UPDATE = os.environ.get("CTUBES_UPDATE_GOLDEN") == "1"
@@ -48,7 +48,7 @@ def close(a, b) -> None:
 
 def is_network(name: str) -> bool:
     try:
-        from ctubes.network.design import is_network_design
+        from ctubes.design.network import is_network_design
     except ImportError:
         return False
     return is_network_design(name)
@@ -56,7 +56,7 @@ def is_network(name: str) -> bool:
 
 def quick_run(name: str, out):
     if is_network(name):  # [network] designs (Fig. 21) have their own loader and pipeline
-        from ctubes.network.run import run_network_design
+        from ctubes.runs.network import run_network_design
         return run_network_design(name, out, quiet=True, max_iterations=QUICK_ITERATIONS, fabrication=False,
                                   render_size=(160, 120))
     design = load_design(name, max_iterations=QUICK_ITERATIONS)
@@ -92,8 +92,8 @@ def test_fig20_hollow_beam_fabricates(tmp_path):
     import numpy as np
 
     from ctubes.design import tube_params
-    from ctubes.design.features import main_tube
     from ctubes.io.mesh import read_obj_groups
+    from ctubes.runs.features import main_tube
 
     design = load_design("fig20-hollow-beam", max_iterations=QUICK_ITERATIONS)
     out = tmp_path / "fig20"
@@ -157,7 +157,7 @@ EXPECT = {
 @pytest.mark.parametrize("name", gallery.names())
 def test_gallery_design_full_size(name, tmp_path):
     if is_network(name):
-        from ctubes.network.run import run_network_design
+        from ctubes.runs.network import run_network_design
         outcome = run_network_design(name, tmp_path / name, quiet=True)
     else:
         outcome = run_design(load_design(name), tmp_path / name, quiet=True)

@@ -7,8 +7,8 @@ import pytest
 
 import ctubes
 from _random_tubes import admissible_normals, random_apex
-from ctubes.generatrix import place_generatrix_jax
-from ctubes.spline import sampling_matrix
+from ctubes.core.generatrix import place_generatrix_jax
+from ctubes.core.spline import sampling_matrix
 
 K, M, SIDES = 7, 25, 4
 

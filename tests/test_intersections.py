@@ -8,14 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ctubes
-from ctubes.errors import InvalidInputError
-from ctubes.intersections import (
+from ctubes.core.intersections import (
     _penetrate,
     quad_location,
     quad_mesh_intersections,
     self_intersections,
     tube_intersections,
 )
+from ctubes.errors import InvalidInputError
 
 SQUARE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
 
@@ -97,7 +97,7 @@ def test_broad_phase_equals_brute_force_on_a_self_intersecting_tube():
     M, N, _ = tube.vertices.shape
     faces, _ = ctubes.strip_faces(M, N, True)
     pts = tube.vertices.reshape(-1, 3)
-    from ctubes.intersections import _seam_ids
+    from ctubes.core.intersections import _seam_ids
 
     ids = _seam_ids(tube.vertices, 1e-3)
     expected = _brute_force(pts, faces, ids)
@@ -147,7 +147,7 @@ def test_validation():
 
 
 def test_network_tube_uses_its_graph_faces():
-    from ctubes.networkgen import build_network_tube, hollow_beam_profile
+    from ctubes.variants.line_network import build_network_tube, hollow_beam_profile
 
     X = np.c_[np.linspace(0, 2, 30), np.zeros(30), np.zeros(30)]
     profile, edges = hollow_beam_profile(4, 0.3, 0.15)

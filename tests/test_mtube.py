@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import ctubes
 from _random_tubes import smooth_directrix
-from ctubes.curves import curve_function
+from ctubes.core.curves import curve_function
 
 
 @settings(max_examples=40, deadline=None)
@@ -31,7 +31,7 @@ def test_mtube_edges_parallel_and_cross_sections_reflect(seed, sides):
         w = V[j] - X[j]
         before = w - np.outer(w @ T[j - 1], T[j - 1])
         after = w - np.outer(w @ T[j], T[j])
-        np.testing.assert_allclose(ctubes.mtube.reflect(before, B[j]), after, atol=1e-13)
+        np.testing.assert_allclose(ctubes.core.mtube.reflect(before, B[j]), after, atol=1e-13)
 
 
 def test_closed_mtube_seam_uses_wraparound_bisector():

@@ -17,22 +17,19 @@ from hypothesis import strategies as st
 
 from _golden import assert_close
 from ctubes.design import DesignError
+from ctubes.design.network import fig21_spec, is_network_design, load_network_design
 from ctubes.io.mesh import read_obj_groups
 from ctubes.network import (
     NetworkProblem,
     NetworkStage,
-    fig21_spec,
     initial_state,
-    is_network_design,
     joint_mismatch,
-    load_network_design,
     network_tubes,
     optimize_network,
-    run_network,
-    run_network_design,
 )
 from ctubes.network.connectors import rotation_matrix, rotation_vector
 from ctubes.network.problem import reversed_correspondence, world_polygons
+from ctubes.runs.network import run_network, run_network_design
 
 GOLDEN = Path(__file__).parent / "golden" / "network"
 UPDATE = os.environ.get("CTUBES_UPDATE_GOLDEN") == "1"
@@ -242,7 +239,7 @@ def test_explicit_tubes_are_checked():
 
 
 def test_design_file_loads(tmp_path):
-    from ctubes.network.design import FIG21_PATH
+    from ctubes.design.network import FIG21_PATH
 
     spec = load_network_design(FIG21_PATH)
     assert spec.name == "fig21-network" and spec.figure == "21" and spec.unit_mm == 250.0
@@ -278,7 +275,7 @@ def test_run_network_design_applies_overrides_and_returns_an_outcome(tmp_path):
 
 
 def test_connector_meshes_end_in_the_tubes_cross_sections(fig21):
-    from ctubes.network.run import connector_meshes
+    from ctubes.runs.network import connector_meshes
 
     rng = np.random.default_rng(5)
     state = _random_state(fig21, rng, 0.05)
@@ -296,7 +293,7 @@ def test_connector_meshes_end_in_the_tubes_cross_sections(fig21):
 
 def test_lock_file_holds_the_state_exactly_and_export_rebuilds_the_run(tmp_path):
     from ctubes.network.problem import NetworkState
-    from ctubes.run import export_result
+    from ctubes.runs.pipeline import export_result
 
     out = tmp_path / "run"
     result = run_network_design(SMALL, out, quiet=True, render_size=(120, 90),
@@ -319,7 +316,7 @@ def test_lock_file_holds_the_state_exactly_and_export_rebuilds_the_run(tmp_path)
 
 
 def test_an_interrupted_network_run_resumes_at_the_interrupted_stage(tmp_path, monkeypatch):
-    import ctubes.network.run as network_run
+    import ctubes.runs.network as network_run
 
     overrides = ["network.stages.0.max_iterations=4", "network.stages.1.max_iterations=6"]
     real = network_run.optimize_network

@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ctubes
+from ctubes.core.intersections import quad_mesh_intersections
 from ctubes.errors import InvalidInputError
-from ctubes.intersections import quad_mesh_intersections
 from ctubes.io.mesh import read_obj_groups
-from ctubes.networkgen import (
+from ctubes.variants.line_network import (
     build_network_tube,
     hollow_beam_profile,
     network_faces,

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 
 import ctubes
 from ctubes import regular_polygon
-from ctubes.metrics import closure_report
+from ctubes.core.metrics import closure_report
+from ctubes.core.spline import sampling_matrix
 from ctubes.optimize import Problem, Stage, Symmetry, Term, TubeParams, optimize, run_stages
 from ctubes.optimize.designs import closing_minor_radius, fig9_designs
 from ctubes.optimize.symmetry import apex_expansion, control_point_expansion, normal_expansion
-from ctubes.spline import sampling_matrix
 
 GOLDEN = Path(__file__).parent / "golden" / "optimize"
 

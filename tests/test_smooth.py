@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import ctubes
-from ctubes.curves import curve_function
+from ctubes.core.curves import curve_function
 from ctubes.errors import DegenerateConstructionError
-from ctubes.smooth import (
+from ctubes.variants.smooth import (
     developability_residual,
     discrete_inputs,
     frenet_frame,
@@ -176,7 +176,7 @@ def test_degenerate_planes_are_refused_with_the_parameter():
 
 
 def test_discrete_tube_is_exactly_developable_and_close_to_the_smooth_one():
-    from ctubes.smooth import discrete_tube
+    from ctubes.variants.smooth import discrete_tube
 
     G0 = general_generatrix()
     coarse = discrete_tube(HELIX, G0, 60, tilted_planes, apex_function, rtol=1e-11, atol=1e-13)

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 import ctubes
-from ctubes.curves import load_polyline, sample_curve
+from ctubes.core.curves import load_polyline, sample_curve
+from ctubes.core.spline import sampling_matrix
 from ctubes.errors import InvalidInputError
 from ctubes.io import write_obj, write_ply
 from ctubes.io.mesh import read_obj_groups
-from ctubes.spline import sampling_matrix
 
 
 @pytest.mark.parametrize("closed", [True, False])

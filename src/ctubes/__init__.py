@@ -12,12 +12,11 @@ gluing curves (Algorithm 1), and every quad of every strip is planar.
 True
 """
 
-from . import _jax  # noqa: F401  (float64, compilation cache: must come first)
-from .construction import construct, construct_jax
-from .curves import CURVES, load_polyline, sample_curve
-from .errors import CTubeError, DegenerateConstructionError, InvalidInputError
-from .generatrix import place_generatrix, regular_polygon
-from .metrics import (
+from ctubes import _jax  # noqa: F401  (float64, compilation cache: must come first)
+from ctubes.core.construction import construct, construct_jax
+from ctubes.core.curves import CURVES, load_polyline, sample_curve
+from ctubes.core.generatrix import place_generatrix, regular_polygon
+from ctubes.core.metrics import (
     closure_chamfer,
     closure_exact,
     closure_report,
@@ -26,9 +25,13 @@ from .metrics import (
     strip_faces,
     strips,
 )
-from .mtube import bisector_normals, defect_angle, is_closed, transport
-from .spline import sample_spline, sampling_matrix
-from .tube import Tube, build_tube
+from ctubes.core.mtube import bisector_normals, defect_angle, is_closed, transport
+from ctubes.core.spline import sample_spline, sampling_matrix
+from ctubes.core.tube import Tube, build_tube
+from ctubes.errors import CTubeError, DegenerateConstructionError, InvalidInputError
+from ctubes.viz.snapshot import install_notebook_display
+
+install_notebook_display()  # tubes show themselves in 3D in Jupyter
 
 __version__ = "0.1.0"
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidInputError
+from ctubes.errors import InvalidInputError
 
 
 def _shape_str(spec) -> str:

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import __version__
+from ctubes import __version__
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_OPTIMIZATION, EXIT_INTERRUPTED = 0, 2, 3, 130
 
@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--out", "-o", default=None, help="where to write (default: the run folder)")
     common(export)
 
-    from .explorer.__main__ import add_arguments as explorer_arguments
+    from ctubes.explorer.__main__ import add_arguments as explorer_arguments
 
     explore = sub.add_parser("explore", help="open the interactive design explorer in the browser (local server)")
     explorer_arguments(explore)
@@ -63,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _print_json(data) -> None:
-    from .run import _jsonable
+    from ctubes.runs.outcome import _jsonable
     print(json.dumps(_jsonable(data), indent=2))
 
 
@@ -91,7 +91,7 @@ def _summary_table(result: dict, out_dir) -> str:
 
 
 def _describe(design, max_iterations=None) -> dict:
-    from .design import build
+    from ctubes.design import build
     doc = design.doc
     p = build.tube_params(design)
     d, g = doc["directrix"], doc["generatrix"]
@@ -119,7 +119,7 @@ def _describe(design, max_iterations=None) -> dict:
 def _network(source):
     """The network-design module when ``source`` is a network design (a ``[network]`` table), else None."""
     try:
-        from .network import design as network_design
+        from ctubes.design import network as network_design
     except ImportError:
         return None
     return network_design if network_design.is_network_design(source) else None
@@ -143,7 +143,7 @@ def _check_network(module, source, args) -> int:
 
 
 def _check(args) -> int:
-    from .design import gallery, load_design
+    from ctubes.design import gallery, load_design
     source = args.design or gallery.DEFAULT
     if (module := _network(source)) is not None:
         return _check_network(module, source, args)
@@ -175,11 +175,11 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
-    from .design import gallery, load_design
-    from .run import run_design
+    from ctubes.design import gallery, load_design
+    from ctubes.runs.pipeline import run_design
     source = args.design or gallery.DEFAULT
     if _network(source) is not None:
-        from .network.run import run_network_design
+        from ctubes.runs.network import run_network_design
         outcome = run_network_design(source, args.out, overrides=args.overrides, quiet=args.quiet,
                                      max_iterations=args.max_iterations, resume=args.resume)
         return _report(outcome, args)
@@ -205,19 +205,19 @@ def _report(outcome, args) -> int:
 
 
 def _export(args) -> int:
-    from .run import export_result
+    from ctubes.runs.pipeline import export_result
     outcome = export_result(args.result, args.out, overrides=args.overrides, quiet=args.quiet)
     return _report(outcome, args)
 
 
 def _explore(args) -> int:
-    from .explorer.__main__ import run
+    from ctubes.explorer.__main__ import run
     return run(args)
 
 
 def _examples(args) -> int:
-    from .design import gallery
-    from .design.schema import DesignError, did_you_mean
+    from ctubes.design import gallery
+    from ctubes.design.schema import DesignError, did_you_mean
     if args.name is None:
         if args.json:
             _print_json([{"name": n, "summary": gallery.summary(n), "default": n == gallery.DEFAULT}
@@ -233,7 +233,7 @@ def _examples(args) -> int:
                                            "run `ctubes examples` for the list")])
     text = gallery.text(args.name)
     if args.write:
-        from .io.atomic import atomic_write_text
+        from ctubes.io.atomic import atomic_write_text
         atomic_write_text(Path(args.write), text)
         if not args.quiet:
             print(f"wrote {args.write}: edit it, then `ctubes run {args.write}`", file=sys.stderr)
@@ -249,7 +249,7 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_OK
-    from .errors import CTubeError
+    from ctubes.errors import CTubeError
     handlers = {"run": _run, "check": _check, "export": _export, "examples": _examples, "explore": _explore}
     try:
         return handlers[args.command](args)

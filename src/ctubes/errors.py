@@ -39,3 +39,21 @@ class DegenerateConstructionError(CTubeError):
             where.append(f"generatrix index i={i}")
         prefix = f"at {', '.join(where)}: " if where else ""
         super().__init__(prefix + reason)
+
+
+class DesignError(CTubeError):
+    """A design file is invalid.
+
+    Attributes
+    ----------
+    source : str
+        The file (or example name) that was read.
+    problems : list of (key_path, message)
+        Every problem found, in file order.
+    """
+
+    def __init__(self, source: str, problems: list[tuple[str, str]]):
+        self.source = source
+        self.problems = list(problems)
+        lines = [f"{source}: {path}: {msg}" if path else f"{source}: {msg}" for path, msg in self.problems]
+        super().__init__("\n".join(lines))

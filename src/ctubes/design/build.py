@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..generatrix import regular_polygon
-from ..mtube import bisector_normals
-from .curves import DESIGN_CURVES, sample_design_curve
-from .schema import UNIT_FIELDS
+from ctubes.core.generatrix import regular_polygon
+from ctubes.core.mtube import bisector_normals
+from ctubes.design.curves import DESIGN_CURVES, sample_design_curve
+from ctubes.design.schema import UNIT_FIELDS
+from ctubes.errors import InvalidInputError
 
 
 def resample_polyline(points, count: int, closed: bool) -> np.ndarray:
@@ -74,7 +74,7 @@ def control_points(design) -> tuple[np.ndarray, bool]:
         if d["points"] is not None:
             pts = np.asarray(d["points"], dtype=float)
         else:
-            from ..curves import load_polyline
+            from ctubes.core.curves import load_polyline
             pts = load_polyline(d["file"])
         closed = bool(d["closed"])
         Q = pts if (len(pts) == K and not (closed and np.allclose(pts[0], pts[-1]))) else \
@@ -96,7 +96,7 @@ def profile(design) -> tuple[np.ndarray, bool]:
 
 def network_generatrix(design) -> tuple[np.ndarray, np.ndarray]:
     """Graph vertices ``(N, 2)`` and edges ``(E, 2)`` of a ``kind = "line_network"`` generatrix."""
-    from ..networkgen import hollow_beam_profile
+    from ctubes.variants.line_network import hollow_beam_profile
 
     g = design.doc["generatrix"]
     if g["preset"] == "hollow_beam":
@@ -107,14 +107,14 @@ def network_generatrix(design) -> tuple[np.ndarray, np.ndarray]:
 
 def target_directrix(design) -> np.ndarray:
     """The directrix of the design's initial control points, the fitting target ``X_target`` of eq. (5)."""
-    from ..spline import sampling_matrix
+    from ctubes.core.spline import sampling_matrix
     Q, closed = control_points(design)
     return sampling_matrix(len(Q), design.doc["directrix"]["M"], closed) @ Q
 
 
 def tube_params(design, initial: bool = False):
     """The design's :class:`ctubes.optimize.TubeParams`: from ``[state]`` if present (unless ``initial``)."""
-    from ..optimize.params import TubeParams
+    from ctubes.optimize.params import TubeParams
 
     Q, closed = control_points(design)
     prof, closed_g = profile(design)
@@ -141,7 +141,7 @@ def symmetry(design):
     s = design.doc["symmetry"]
     if s is None:
         return None
-    from ..optimize.symmetry import Symmetry
+    from ctubes.optimize.symmetry import Symmetry
     order = s["order"] if s["kind"] == "rotation" else 2
     return Symmetry(s["kind"], order=order, axis=tuple(s["axis"]), center=tuple(s["center"]),
                     plane_normal=tuple(s["plane_normal"]))
@@ -183,7 +183,7 @@ def term_args(design, term: dict) -> dict:
     if term["name"] == "surface" and isinstance(args.get("mesh"), str):
         name, _, param = args["mesh"].partition(":")
         if name in BUILTIN_SURFACES:
-            from . import curves
+            from ctubes.design import curves
             V, F = getattr(curves, BUILTIN_SURFACES[name])(*( [float(param)] if param else []))
             del args["mesh"]
             args["vertices"], args["faces"] = V.tolist(), F.tolist()
@@ -194,7 +194,7 @@ def term_args(design, term: dict) -> dict:
 
 def stages(design) -> list:
     """The design's stages as :class:`ctubes.optimize.Stage` objects."""
-    from ..optimize import Stage, Term
+    from ctubes.optimize import Stage, Term
 
     sym = symmetry(design)
     out = []
@@ -212,7 +212,7 @@ def fabrication_options(doc: dict, **changes):
 
     ``changes`` override single fields (e.g. ``max_segment_length``).
     """
-    from ..fabrication.options import FabricationOptions
+    from ctubes.fabrication.options import FabricationOptions
 
     fab = {k: v for k, v in doc["fabrication"].items() if k != "enabled"}
     for key, field in UNIT_FIELDS.items():

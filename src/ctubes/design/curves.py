@@ -1,4 +1,4 @@
-"""Curves a design can name: the core's :data:`ctubes.curves.CURVES` plus the gallery's own shapes.
+"""Curves a design can name: the core's :data:`ctubes.core.curves.CURVES` plus the gallery's own shapes.
 
 Every curve maps parameters ``t`` in ``[0, 1]`` to points ``(n, 3)``; closed
 curves satisfy ``f(0) == f(1)``.
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..curves import CURVES
+from ctubes.core.curves import CURVES
 
 TAU = 2.0 * np.pi
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from . import gallery
-from .curves import DESIGN_CURVES
-from .schema import REQUIRED, SCHEMA, walk
+from ctubes.design import gallery
+from ctubes.design.curves import DESIGN_CURVES
+from ctubes.design.schema import REQUIRED, SCHEMA, walk
 
 DEFAULT_PATH = Path(__file__).resolve().parents[3] / "docs" / "design-files.md"
 
@@ -41,7 +41,7 @@ def _cell(text: str) -> str:
 
 def _terms_section() -> list[str]:
     try:
-        from ..optimize import TERMS
+        from ctubes.optimize import TERMS
     except ImportError:
         return []
     lines = ["## Objective terms", "",
@@ -172,7 +172,7 @@ def render() -> str:
 
 def _network_section() -> list[str]:
     """The ``[network]`` format (Fig. 21), from the network loader's own docstring."""
-    from ..network import design as network_design
+    from ctubes.design import network as network_design
 
     doc = network_design.__doc__
     body = doc[doc.index("    [network]"):doc.index("Unknown keys")].rstrip()
@@ -196,7 +196,7 @@ def main(argv=None) -> int:
             print(f"{path} is out of date: run `python -m ctubes.design.docs`", file=sys.stderr)
             return 1
         return 0
-    from ..io.atomic import atomic_write_text
+    from ctubes.io.atomic import atomic_write_text
     atomic_write_text(path, text)
     print(f"wrote {path}")
     return 0

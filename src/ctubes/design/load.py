@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import CTubeError
-from . import gallery
-from .curves import design_curve_names, design_curve_params
-from .schema import UNIT_FIELDS, VARIABLES, DesignError, did_you_mean, validate
+from ctubes.design import gallery
+from ctubes.design.curves import design_curve_names, design_curve_params
+from ctubes.design.schema import UNIT_FIELDS, VARIABLES, DesignError, did_you_mean, validate
+from ctubes.errors import CTubeError
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,7 @@ def load_design(source, overrides=None, max_iterations: int | None = None) -> De
     _check_stages(doc, problems)
     _check_fabrication(doc, problems)
     _check_state(doc, problems)
-    from .features import check as _check_features
+    from ctubes.design.features import check as _check_features
     _check_features(doc, problems)
     if problems:
         raise DesignError(label, problems)
@@ -189,7 +189,7 @@ def _check_directrix(doc, base_dir: Path, problems) -> None:
         if not path.is_file():
             problems.append(("directrix.file", f"file {str(path)!r} does not exist"))
         else:
-            from ..curves import load_polyline
+            from ctubes.core.curves import load_polyline
             try:
                 load_polyline(path)
             except CTubeError as exc:
@@ -286,7 +286,7 @@ def _check_symmetry(doc, problems) -> None:
 
 def _directrix_closed(d) -> bool:
     if d["curve"]:
-        from .curves import design_curve_closed
+        from ctubes.design.curves import design_curve_closed
         try:
             return design_curve_closed(d["curve"])
         except KeyError:
@@ -296,7 +296,7 @@ def _directrix_closed(d) -> bool:
 
 def _term_registry():
     try:
-        from ..optimize import TERMS
+        from ctubes.optimize import TERMS
     except ImportError:
         return None
     return TERMS
@@ -376,7 +376,7 @@ def _check_term(term, where, terms, problems) -> None:
 
 
 def _check_fabrication(doc, problems) -> None:
-    from ..fabrication.options import FORMATS
+    from ctubes.fabrication.options import FORMATS
 
     f = doc["fabrication"]
     bad = False
@@ -387,7 +387,7 @@ def _check_fabrication(doc, problems) -> None:
                              f"expected some of {', '.join(FORMATS)}"))
     if bad:
         return
-    from .build import fabrication_options
+    from ctubes.design.build import fabrication_options
     try:
         fabrication_options(doc)
     except CTubeError as exc:

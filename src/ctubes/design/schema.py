@@ -17,27 +17,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..errors import CTubeError
+from ctubes.errors import DesignError
 
 REQUIRED = object()
-
-
-class DesignError(CTubeError):
-    """A design file is invalid.
-
-    Attributes
-    ----------
-    source : str
-        The file (or example name) that was read.
-    problems : list of (key_path, message)
-        Every problem found, in file order.
-    """
-
-    def __init__(self, source: str, problems: list[tuple[str, str]]):
-        self.source = source
-        self.problems = list(problems)
-        lines = [f"{source}: {path}: {msg}" if path else f"{source}: {msg}" for path, msg in self.problems]
-        super().__init__("\n".join(lines))
 
 
 @dataclass(frozen=True)
@@ -115,7 +97,7 @@ UNIT_FIELDS = {"length": "units", "scale": "scale", "target_length": "target_len
 
 def _fabrication_keys() -> list[Key]:
     """Schema keys of the ``[fabrication]`` table, one per :class:`FabricationOptions` field."""
-    from ..fabrication.options import FabricationOptions
+    from ctubes.fabrication.options import FabricationOptions
 
     keys = []
     for name, info in FabricationOptions.FIELDS.items():

@@ -29,20 +29,20 @@ last good tube), :mod:`.server` (the viser page), :mod:`.live_metrics`,
 
 from __future__ import annotations
 
-from .design import ExplorerDesign, example_design
-from .snapshot import write_html
+from ctubes.explorer.design import ExplorerDesign, example_design
+from ctubes.viz.snapshot import write_html
 
 
 def start(*args, **kwargs):
     """Start the explorer without blocking, see :func:`ctubes.explorer.server.start`."""
-    from .server import start as _start
+    from ctubes.explorer.server import start as _start
 
     return _start(*args, **kwargs)
 
 
 def serve(*args, **kwargs):
     """Start the explorer, print its URL and block until Ctrl-C, see :func:`ctubes.explorer.server.serve`."""
-    from .server import serve as _serve
+    from ctubes.explorer.server import serve as _serve
 
     return _serve(*args, **kwargs)
 

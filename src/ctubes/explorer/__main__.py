@@ -24,25 +24,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve the explorer (blocking) or write a snapshot; returns the exit code."""
-    from ..errors import CTubeError
+    from ctubes.errors import CTubeError
 
     try:
         if args.snapshot:
-            from .snapshot import write_html
+            from ctubes.viz.snapshot import write_html
 
             network = _network_view(args.design)
             if network is not None:  # a tube network is not edited here, but it can be looked at
                 name, tubes, meshes = network
                 write_html(tubes, args.snapshot, title=name, extra_meshes=meshes)
             else:
-                from .pipeline import build
-                from .server import resolve_design
+                from ctubes.explorer.pipeline import build
+                from ctubes.explorer.server import resolve_design
 
                 design, _ = resolve_design(args.design)
                 write_html(build(design).tube, args.snapshot, title=design.name)
             print(f"wrote {args.snapshot}")
             return 0
-        from .server import serve
+        from ctubes.explorer.server import serve
 
         serve(args.design, host=args.host, port=args.port, open_browser=args.open, out_dir=args.out)
     except CTubeError as exc:
@@ -55,12 +55,12 @@ def _network_view(source):
     """``(name, tubes, connector meshes)`` of a ``[network]`` design (its saved state if it is a lock file), or None."""
     if source is None:
         return None
-    from ..network.design import is_network_design, load_network_design
+    from ctubes.design.network import is_network_design, load_network_design
 
     if not is_network_design(str(source)):
         return None
-    from ..network.problem import NetworkState, initial_state, network_tubes
-    from ..network.run import connector_meshes
+    from ctubes.network.problem import NetworkState, initial_state, network_tubes
+    from ctubes.runs.network import connector_meshes
 
     spec = load_network_design(str(source))
     state = NetworkState.from_dict(spec.state) if spec.state is not None else initial_state(spec)

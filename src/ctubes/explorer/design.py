@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..curves import CURVES, sample_curve
-from ..errors import InvalidInputError
-from ..spline import sampling_matrix
+from ctubes.core.curves import CURVES, sample_curve
+from ctubes.core.spline import sampling_matrix
+from ctubes.errors import InvalidInputError
 
 KINDS = ("tube", "line_network", "cone_net")
 
@@ -287,7 +287,7 @@ def _check_features(d: ExplorerDesign) -> None:
                                     "received None")
         if d.cone_apices is not None:
             raise InvalidInputError("cone_apices: not available with a line-network generatrix (edges)")
-        from ..networkgen import validate_edges
+        from ctubes.variants.line_network import validate_edges
 
         validate_edges(d.edges, len(d.profile_points))
     if d.network_preset is not None and d.network_preset.get("preset") != "hollow_beam":
@@ -318,7 +318,7 @@ def with_sides(d: ExplorerDesign, sides: int) -> ExplorerDesign:
 
     Examples
     --------
-    >>> from ctubes.networkgen import hollow_beam_profile
+    >>> from ctubes.variants.line_network import hollow_beam_profile
     >>> P, E = hollow_beam_profile(4, 0.3, 0.18)
     >>> beam = example_design("helix", K=8, M=40).replace(
     ...     profile_points=P, profile_closed=False, edges=E, radius=0.24, sides=4,
@@ -329,7 +329,7 @@ def with_sides(d: ExplorerDesign, sides: int) -> ExplorerDesign:
     """
     sides = int(sides)
     if d.network_preset is not None:
-        from ..networkgen import hollow_beam_profile
+        from ctubes.variants.line_network import hollow_beam_profile
 
         p = d.network_preset
         phase = None if float(p.get("phase", 0.0)) == 0.0 else float(np.radians(p["phase"]))
@@ -400,7 +400,7 @@ def with_M(d: ExplorerDesign, M: int) -> ExplorerDesign:
 
 def example_design(name: str = "trefoil", K: int = 12, M: int = 200, sides: int = 3, radius: float | None = None,
                    **curve_params) -> ExplorerDesign:
-    """A design whose control points sample one of :data:`ctubes.curves.CURVES`.
+    """A design whose control points sample one of :data:`ctubes.core.curves.CURVES`.
 
     Examples
     --------

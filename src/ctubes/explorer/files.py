@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import CTubeError
-from ..io.atomic import atomic_write_text
-from .design import ExplorerDesign, profile_radius
+from ctubes.errors import CTubeError
+from ctubes.explorer.design import ExplorerDesign, profile_radius
+from ctubes.io.atomic import atomic_write_text
 
 
 class FeatureUnavailableError(CTubeError):
@@ -34,7 +34,7 @@ def tube_params(design: ExplorerDesign):
         ``ctubes.optimize`` is missing.
     """
     try:
-        from ..optimize.params import TubeParams
+        from ctubes.optimize.params import TubeParams
     except ImportError as exc:
         raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
     normals = np.asarray(design.plane_normals) if design.normal_mode == "custom" else None
@@ -141,8 +141,8 @@ def design_text(d: ExplorerDesign, base=None) -> str:
         ``ctubes.design`` is missing.
     """
     try:
-        from ..design.load import Design
-        from ..design.lock import _strip_none, lock_text
+        from ctubes.design.load import Design
+        from ctubes.design.lock import _strip_none, lock_text
     except ImportError as exc:
         raise FeatureUnavailableError(f"design files are not available: {exc}") from None
     doc = _strip_none(design_document(d, base))
@@ -156,7 +156,7 @@ def save_design(d: ExplorerDesign, path, base=None) -> Path:
     text = design_text(d, base)
     path = Path(path)
     atomic_write_text(path, text)
-    from ..design import load_design
+    from ctubes.design import load_design
 
     load_design(str(path))
     return path
@@ -164,13 +164,13 @@ def save_design(d: ExplorerDesign, path, base=None) -> Path:
 
 def _fabricate(tube, out_dir, base, **changes):
     try:
-        from ..fabrication import FabricationOptions, fabricate
+        from ctubes.fabrication import FabricationOptions, fabricate
     except ImportError as exc:
         raise FeatureUnavailableError(f"fabrication is not available: {exc}") from None
     options = None
     if base is not None:
         try:
-            from ..design import fabrication_options
+            from ctubes.design import fabrication_options
 
             options = fabrication_options(base.doc, **changes)
         except (ImportError, CTubeError, KeyError, TypeError):

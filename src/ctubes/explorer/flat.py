@@ -14,8 +14,8 @@ import io
 import numpy as np
 from PIL import Image, ImageDraw
 
-from ..metrics import strip_edges
-from .palette import strip_color
+from ctubes.core.metrics import strip_edges
+from ctubes.viz.palette import strip_color
 
 
 def unroll_strip(left, right) -> tuple[np.ndarray, np.ndarray]:

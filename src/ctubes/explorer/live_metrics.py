@@ -7,15 +7,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..metrics import (
+from ctubes.core.metrics import (
     closure_error,
     closure_report,
     max_quad_nonplanarity,
     quad_nonplanarity,
     signed_gluing_edge_lengths,
 )
-from ..mtube import defect_angle
-from ..tube import Tube
+from ctubes.core.mtube import defect_angle
+from ctubes.core.tube import Tube
 
 #: Bounds: planarity as the package guarantees, closure as a fabrication tolerance (relative to
 #: the cross-section size), defect angle within one degree of an angle that closes a regular n-gon.
@@ -100,7 +100,7 @@ def _nearest_closing_angle(phi_deg: float, n: int) -> float:
     return abs((phi_deg + 0.5 * step) % step - 0.5 * step)
 
 
-#: Quads up to which the exact self-intersection test (:mod:`ctubes.intersections`) runs on committed changes.
+#: Quads up to which the exact self-intersection test (:mod:`ctubes.core.intersections`) runs on committed changes.
 EXACT_INTERSECTION_QUADS = 2400
 
 
@@ -108,7 +108,7 @@ def intersection_count(tube: Tube, exact: bool) -> tuple[int, str]:
     """Self-intersections and how they were counted (``"exact"`` quad pairs or ``"approx."`` section pairs)."""
     if exact and (tube.M - 1) * tube.num_strips <= EXACT_INTERSECTION_QUADS:
         try:
-            from ..intersections import self_intersections as exact_self_intersections
+            from ctubes.core.intersections import self_intersections as exact_self_intersections
         except ImportError:
             pass
         else:
@@ -133,7 +133,7 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
         planarity, self-intersections. A line network (a tube with ``edges``) has no cyclic order of
         its gluing curves: its closure error takes no shift, its defect angle reads "n/a", and the
         largest number of strips per gluing curve is added. A double cone-net (``tube.meta["cone_apices"]``)
-        adds how far each strip is from a cone (:func:`ctubes.conenets.ruling_concurrency`).
+        adds how far each strip is from a cone (:func:`ctubes.variants.conenets.ruling_concurrency`).
     """
     if hasattr(tube, "edges"):
         return _network_metrics(tube, exact)
@@ -159,7 +159,7 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
                       f"<= {PLANARITY_MAX:g}"))
     out.append(_intersections(tube, exact))
     if tube.meta.get("cone_apices") is not None and tube.M >= 3:
-        from ..conenets import ruling_concurrency
+        from ctubes.variants.conenets import ruling_concurrency
 
         worst = float(ruling_concurrency(tube.vertices, tube.closed_generatrix).max())
         out.append(Metric("cone_rulings", "strip rulings off one point", worst, worst <= CONE_RULINGS_MAX,
@@ -167,7 +167,7 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
     return out
 
 
-#: Largest :func:`ctubes.conenets.ruling_concurrency` of a double cone-net's strips (rounding only).
+#: Largest :func:`ctubes.variants.conenets.ruling_concurrency` of a double cone-net's strips (rounding only).
 CONE_RULINGS_MAX = 1e-8
 
 

@@ -1,21 +1,8 @@
-"""Strip colours shared by the 3D view, the flat view and the HTML snapshot."""
+"""Old import path, kept for one release: use :mod:`ctubes.viz.palette`."""
 
-from __future__ import annotations
-
-import numpy as np
-
-#: sRGB 0-255, soft tones like the paper's figures; strip ``s`` takes entry ``s mod len``.
-PALETTE = np.array([
-    [90, 150, 205], [235, 150, 80], [110, 185, 120], [215, 100, 110], [160, 130, 200],
-    [205, 185, 90], [90, 190, 190], [200, 130, 170], [150, 150, 150], [120, 110, 90],
-], dtype=np.uint8)
+from ctubes.viz import palette as _new
+from ctubes.viz.palette import *  # noqa: F401,F403
 
 
-def strip_color(s: int) -> tuple[int, int, int]:
-    """Colour of strip ``s``.
-
-    >>> strip_color(0), strip_color(10) == strip_color(0)
-    ((90, 150, 205), True)
-    """
-    r, g, b = (int(v) for v in PALETTE[int(s) % len(PALETTE)])
-    return r, g, b
+def __getattr__(name):
+    return getattr(_new, name)

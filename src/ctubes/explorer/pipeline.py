@@ -15,7 +15,7 @@ The same kernel builds the two other single-tube kinds, since Algorithm 1 only e
 moves vertices: a line-network generatrix (Fig. 20) is swept on all its graph vertices
 and only its strips (the graph's edges) differ (:class:`ExplorerNetworkTube`); a double
 cone-net (Appendix D) takes its first cross-section and planes from the apices
-(:func:`ctubes.conenets.conical_generatrix`, :func:`ctubes.conenets.conical_plane_normals`).
+(:func:`ctubes.variants.conenets.conical_generatrix`, :func:`ctubes.variants.conenets.conical_plane_normals`).
 """
 
 from __future__ import annotations
@@ -28,15 +28,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _jax  # noqa: F401
-from ..construction import DENOMINATOR_RTOL, construct_jax
-from ..errors import DegenerateConstructionError
-from ..generatrix import place_generatrix_jax
-from ..mtube import bisector_normals_jax, is_closed
-from ..networkgen import NetworkTube
-from ..spline import sampling_matrix
-from ..tube import Tube
-from .design import ExplorerDesign, check_design
+from ctubes import _jax  # noqa: F401
+from ctubes.core.construction import DENOMINATOR_RTOL, construct_jax
+from ctubes.core.generatrix import place_generatrix_jax
+from ctubes.core.mtube import bisector_normals_jax, is_closed
+from ctubes.core.spline import sampling_matrix
+from ctubes.core.tube import Tube
+from ctubes.errors import DegenerateConstructionError
+from ctubes.explorer.design import ExplorerDesign, check_design
+from ctubes.variants.line_network import NetworkTube
 
 #: Directrix samples are padded to a multiple of this; generatrix vertices to the next of N_BUCKETS.
 M_BUCKET = 256
@@ -97,7 +97,7 @@ def warm_up(M: int, N: int) -> None:
 
 @dataclass(frozen=True)
 class ExplorerNetworkTube(NetworkTube):
-    """A :class:`ctubes.networkgen.NetworkTube` with the two flags the page's drawing code reads.
+    """A :class:`ctubes.variants.line_network.NetworkTube` with the two flags the page's drawing code reads.
 
     Its strips are open surfaces (``closed_generatrix`` is False: they are drawn double-sided);
     fabrication, intersections and metrics see an ordinary NetworkTube (they test for ``edges``).
@@ -182,7 +182,7 @@ def build(design: ExplorerDesign) -> BuildResult:
         raise DegenerateConstructionError("directrix edge has (nearly) zero length: two control points coincide "
                                           "or M is too large for the curve", j=j)
     if design.kind == "cone_net":
-        from ..conenets import conical_generatrix, conical_plane_normals
+        from ctubes.variants.conenets import conical_generatrix, conical_plane_normals
 
         P_full = conical_plane_normals(X, design.cone_apices)
         P = P_full

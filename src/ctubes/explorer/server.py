@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import CTubeError
-from ..metrics import closure_report, strip_edges
-from .design import (
+from ctubes.core.metrics import closure_report, strip_edges
+from ctubes.errors import CTubeError
+from ctubes.explorer.design import (
     APEX_MODES,
     NORMAL_MODES,
     SYMMETRIES,
@@ -38,7 +38,7 @@ from .design import (
     with_M,
     with_sides,
 )
-from .files import (
+from ctubes.explorer.files import (
     FeatureUnavailableError,
     design_text,
     export_fabrication,
@@ -48,12 +48,12 @@ from .files import (
     tube_params,
     zip_files,
 )
-from .flat import flat_view_png
-from .live_metrics import live_metrics, metrics_markdown
-from .palette import strip_color
-from .snapshot import snapshot_html
-from .state import Change, ExplorerState
-from .symmetry import images, symmetric_move
+from ctubes.explorer.flat import flat_view_png
+from ctubes.explorer.live_metrics import live_metrics, metrics_markdown
+from ctubes.explorer.state import Change, ExplorerState
+from ctubes.explorer.symmetry import images, symmetric_move
+from ctubes.viz.palette import strip_color
+from ctubes.viz.snapshot import snapshot_html
 
 #: Stages offered when the design file has none: (variables, {term: weight}).
 PRESET_STAGES = {
@@ -700,7 +700,7 @@ class ExplorerServer:
     def make_stage(self):
         """The :class:`ctubes.optimize.Stage` for the page's stage, weights, symmetry and iteration limit."""
         try:
-            from ..optimize import Stage, Symmetry, Term
+            from ctubes.optimize import Stage, Symmetry, Term
         except ImportError as exc:
             raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
         d = self.state.design
@@ -736,7 +736,7 @@ class ExplorerServer:
             self._set_optimize_status("unavailable", OPTIMIZE_UNAVAILABLE[kind])
             return False
         try:
-            from ..optimize import optimize
+            from ctubes.optimize import optimize
             stage = self.make_stage()
             params = tube_params(self.state.design)
             if "plane_normals" in stage.variables and params.plane_normals is None:
@@ -877,7 +877,7 @@ def _feature_note(d: ExplorerDesign) -> str:
 
 
 def _warm_up(M: int, N: int) -> None:
-    from .pipeline import warm_up
+    from ctubes.explorer.pipeline import warm_up
 
     with contextlib.suppress(Exception):  # only a speed-up; a failure here must not reach the user
         warm_up(M, N)
@@ -917,13 +917,13 @@ def resolve_design(source=None):
         return _from_params(source, "design"), None
     if hasattr(source, "doc") and hasattr(source, "stages"):
         return _from_design_file(source), source
-    from ..curves import CURVES
+    from ctubes.core.curves import CURVES
 
     text = str(source)
     if text in CURVES and not Path(text).is_file():
         return example_design(text, K=18, M=199), None
     try:
-        from ..design import load_design
+        from ctubes.design import load_design
     except ImportError as exc:
         raise FeatureUnavailableError(f"design files are not available ({exc}); pass a curve name") from None
     _refuse_tube_network(text)
@@ -934,7 +934,7 @@ def resolve_design(source=None):
 def _refuse_tube_network(source: str) -> None:
     """Raise :class:`TubeNetworkDesignError` for a ``[network]`` design (Fig. 21): the explorer edits one tube."""
     try:
-        from ..network.design import is_network_design
+        from ctubes.design.network import is_network_design
     except ImportError:
         return
     if not is_network_design(source):
@@ -959,7 +959,7 @@ def _from_params(params, name: str) -> ExplorerDesign:
 
 
 def _from_design_file(base) -> ExplorerDesign:
-    from ..design import tube_params as design_tube_params
+    from ctubes.design import tube_params as design_tube_params
 
     params = design_tube_params(base)
     d = _from_params(params, base.name)
@@ -986,7 +986,7 @@ def _from_design_file(base) -> ExplorerDesign:
 
 def _with_network(d: ExplorerDesign, base) -> ExplorerDesign:
     """The graph of a ``kind = "line_network"`` generatrix (Fig. 20); ``profile_points`` already holds its vertices."""
-    from ..design.build import network_generatrix
+    from ctubes.design.build import network_generatrix
 
     g = base.doc["generatrix"]
     _, edges = network_generatrix(base)
@@ -999,11 +999,11 @@ def _with_network(d: ExplorerDesign, base) -> ExplorerDesign:
 
 def _with_cone_net(d: ExplorerDesign, doc: dict) -> ExplorerDesign:
     """A double cone-net (Appendix D): apices and lengths from ``[cone_net]``; its planes come from the apices."""
-    from ..conenets import homogeneous_apices
+    from ctubes.variants.conenets import homogeneous_apices
 
     c = doc["cone_net"]
     lengths = np.asarray(c["lengths"], dtype=float)
-    # The file's planes and profile do not enter the cone-net's construction (as in ctubes.design.features).
+    # The file's planes and profile do not enter the cone-net's construction (as in ctubes.runs.features).
     return d.replace(cone_apices=homogeneous_apices(c["apices"]), cone_lengths=lengths,
                      radius=float(np.abs(lengths).mean()), profile_points=None, sides=len(lengths),
                      profile_closed=bool(doc["generatrix"]["closed"]), normal_mode="bisector", plane_normals=None)

@@ -16,10 +16,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ..errors import CTubeError
-from ..tube import Tube
-from .design import ExplorerDesign
-from .pipeline import build
+from ctubes.core.tube import Tube
+from ctubes.errors import CTubeError
+from ctubes.explorer.design import ExplorerDesign
+from ctubes.explorer.pipeline import build
 
 #: Undo steps kept.
 HISTORY_LIMIT = 200

@@ -1,7 +1,7 @@
 """Fabrication: flat strips for laser, vinyl or paper cutting, and torsion-free supports (Appendix C).
 
 :func:`fabricate` turns a :class:`ctubes.Tube` (or a list of them, e.g. a network),
-or a line-network tube (:class:`ctubes.networkgen.NetworkTube`, Fig. 20: one part per
+or a line-network tube (:class:`ctubes.variants.line_network.NetworkTube`, Fig. 20: one part per
 graph edge, see :mod:`ctubes.fabrication.topology` for how shared gluing curves are
 joined) into files a cutter takes as they are; :class:`FabricationOptions` holds every
 setting as a flat, documented field (``FabricationOptions.FIELDS``).
@@ -40,8 +40,8 @@ Examples
 (3, True, 'strips.svg')
 """
 
-from .layout import fabricate, plan, resolve_scale
-from .options import FabricationOptions
-from .result import FabricationResult
+from ctubes.fabrication.layout import fabricate, plan, resolve_scale
+from ctubes.fabrication.options import FabricationOptions
+from ctubes.fabrication.result import FabricationResult
 
 __all__ = ["FabricationOptions", "FabricationResult", "fabricate", "plan", "resolve_scale"]

@@ -13,8 +13,8 @@ import io
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from ..io.atomic import atomic_write_bytes
-from ..render import PALETTE, rasterize
+from ctubes.io.atomic import atomic_write_bytes
+from ctubes.viz.render import PALETTE, rasterize
 
 
 def quad_parts(tube, segments, tube_index: int = 0) -> np.ndarray:
@@ -22,7 +22,7 @@ def quad_parts(tube, segments, tube_index: int = 0) -> np.ndarray:
 
     Parameters
     ----------
-    tube : ctubes.Tube or ctubes.networkgen.NetworkTube
+    tube : ctubes.Tube or ctubes.variants.line_network.NetworkTube
     segments : list of ctubes.fabrication.segments.Segment
         Parts of every tube (``seg.tube`` says whose); support patches are left out.
     tube_index : int

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..metrics import closure_report
+from ctubes.core.metrics import closure_report
+from ctubes.errors import InvalidInputError
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ def seam_cycles(num_strips: int, shift: int, closed_generatrix: bool = True) -> 
     num_strips : int
         N for a closed generatrix, N - 1 for an open one.
     shift : int
-        The ``k`` of :func:`ctubes.metrics.closure_exact`.
+        The ``k`` of :func:`ctubes.core.metrics.closure_exact`.
     closed_generatrix : bool
         An open generatrix only closes up with ``shift = 0``.
 
@@ -87,7 +87,7 @@ def seam_chains(tube, enabled: bool = True, tolerance: float = 1e-3) -> tuple[li
     enabled : bool
         False keeps every strip on its own.
     tolerance : float
-        Largest :func:`ctubes.metrics.closure_error` (relative) at which the ends count as matching.
+        Largest :func:`ctubes.core.metrics.closure_error` (relative) at which the ends count as matching.
 
     Returns
     -------
@@ -113,7 +113,7 @@ def chain_rulings(strips: np.ndarray, chain: Chain) -> tuple[np.ndarray, np.ndar
     Parameters
     ----------
     strips : (S, M, 2, 3) float array
-        See :func:`ctubes.metrics.strips`.
+        See :func:`ctubes.core.metrics.strips`.
     chain : Chain
 
     Returns

@@ -7,8 +7,8 @@ import io
 import ezdxf
 from ezdxf.enums import TextEntityAlignment
 
-from ..io.atomic import atomic_write_bytes
-from .drawing import LAYERS, hex_to_rgb, upright
+from ctubes.fabrication.drawing import LAYERS, hex_to_rgb, upright
+from ctubes.io.atomic import atomic_write_bytes
 
 #: ``$INSUNITS`` codes.
 INSUNITS = {"mm": 4, "in": 1}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..io.atomic import atomic_write
+from ctubes.io.atomic import atomic_write
 
 
 def write_flat_obj(path, flat_strips, names, precision: int = 12) -> None:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from matplotlib.path import Path
 
-from .geometry import box_corners, box_inside, segments_cross
+from ctubes.fabrication.geometry import box_corners, box_inside, segments_cross
 
 #: Advance of one character over the text height (monospace fonts are about 0.6).
 CHAR_WIDTH = 0.7

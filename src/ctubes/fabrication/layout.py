@@ -8,19 +8,27 @@ from pathlib import Path
 import numpy as np
 from matplotlib.path import Path as MplPath
 
-from ..errors import InvalidInputError
-from .chain import Chain, chain_rulings, seam_chains
-from .drawing import SheetDrawing, Text, transform
-from .geometry import extent, min_area_angle, offset_polygon, points_in_polygon, polygon_area, segments_cross
-from .labels import SHRINK, LabelPlacer, chain_name, directions, side_frame
-from .nest import default_cell, grow_cells, nest
-from .options import FabricationOptions
-from .overlap import first_partner, folded_quads, self_overlaps
-from .pack import pack_rectangles
-from .result import FabricationResult
-from .segments import Segment, SheetTooSmallError, fit_angle, split_chain
-from .supports import support_strips, write_supports_obj
-from .tabs import (
+from ctubes.core.unroll import unroll_quads, unrolled_quads
+from ctubes.errors import InvalidInputError
+from ctubes.fabrication.chain import Chain, chain_rulings, seam_chains
+from ctubes.fabrication.drawing import SheetDrawing, Text, transform
+from ctubes.fabrication.geometry import (
+    extent,
+    min_area_angle,
+    offset_polygon,
+    points_in_polygon,
+    polygon_area,
+    segments_cross,
+)
+from ctubes.fabrication.labels import SHRINK, LabelPlacer, chain_name, directions, side_frame
+from ctubes.fabrication.nest import default_cell, grow_cells, nest
+from ctubes.fabrication.options import FabricationOptions
+from ctubes.fabrication.overlap import first_partner, folded_quads, self_overlaps
+from ctubes.fabrication.pack import pack_rectangles
+from ctubes.fabrication.result import FabricationResult
+from ctubes.fabrication.segments import Segment, SheetTooSmallError, fit_angle, split_chain
+from ctubes.fabrication.supports import support_strips, write_supports_obj
+from ctubes.fabrication.tabs import (
     body_edges,
     hole_positions,
     role_carriers,
@@ -30,8 +38,7 @@ from .tabs import (
     zipper_slit,
     zipper_tab,
 )
-from .topology import curve_degrees, is_network, other_strips, side_curves, tab_first
-from .unroll import unroll_quads, unrolled_quads
+from ctubes.fabrication.topology import curve_degrees, is_line_network, other_strips, side_curves, tab_first
 
 
 @dataclass
@@ -72,7 +79,7 @@ def unroll_chains(tube, options: FabricationOptions, first_chain: int = 0, tube_
 
     ``first_chain`` offsets the chain letters; ``tube_index`` (several tubes) prefixes support ids.
     """
-    if is_network(tube):
+    if is_line_network(tube):
         # each graph edge's strip on its own: a graph has no cyclic order to chain across a seam
         chains, shift, error = [Chain((s,), False) for s in range(tube.num_strips)], None, None
     else:
@@ -573,7 +580,7 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
 
     Parameters
     ----------
-    tube : ctubes.Tube, ctubes.networkgen.NetworkTube or a list of them
+    tube : ctubes.Tube, ctubes.variants.line_network.NetworkTube or a list of them
         Several tubes (a network) share the sheets; each gets its own ``supports_tube<k>.obj``
         and ``tube<k>_`` prefixed groups in ``strips_flat.obj``. A NetworkTube's strips are
         one chain each (never chained across a seam); a glued edge is labelled with every
@@ -607,18 +614,18 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
     colors = {"cut": options.cut_color, "score": options.score_color, "engrave": options.engrave_color}
     fmts = set(options.formats)
     if "svg" in fmts:
-        from .svg import write_svg
+        from ctubes.fabrication.svg import write_svg
 
         res.files["svg"] = out / "strips.svg"
         write_svg(res.files["svg"], sheets, options.units, colors, options.stroke_width, options.mm_per_unit)
     if "dxf" in fmts:
-        from .dxf import write_dxf
+        from ctubes.fabrication.dxf import write_dxf
 
         res.files["dxf"] = out / "strips.dxf"
         write_dxf(res.files["dxf"], sheets, options.units, colors, options.dxf_version)
     if options.per_sheet_files and len(sheets) > 1 and fmts & {"svg", "dxf"}:
-        from .dxf import write_dxf
-        from .svg import write_svg
+        from ctubes.fabrication.dxf import write_dxf
+        from ctubes.fabrication.svg import write_svg
 
         for k, sheet in enumerate(sheets, start=1):
             if "svg" in fmts:
@@ -630,17 +637,17 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
                 write_dxf(res.files[f"dxf_sheet{k}"], [sheet], options.units, colors, options.dxf_version,
                           borders=False)
     if "pdf" in fmts:
-        from .pdf import write_pdf
+        from ctubes.fabrication.pdf import write_pdf
 
         res.files["pdf"] = out / "strips.pdf"
         write_pdf(res.files["pdf"], sheets, colors, options.mm_per_unit)
     if "png" in fmts:
-        from .pdf import write_png
+        from ctubes.fabrication.pdf import write_png
 
         res.files["png"] = out / "strips.png"
         write_png(res.files["png"], sheets, colors, options.mm_per_unit, options.png_dpi)
     if "obj" in fmts:
-        from .flatobj import strip_rulings_from_chain, write_flat_obj
+        from ctubes.fabrication.flatobj import strip_rulings_from_chain, write_flat_obj
 
         flats, names, y = [], [], 0.0
         for fc in flat_chains:
@@ -656,7 +663,7 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
         res.files["obj"] = out / "strips_flat.obj"
         write_flat_obj(res.files["obj"], [F for *_, F in flats], names)
     if "assembly" in fmts:
-        from .assembly import write_assembly_png
+        from ctubes.fabrication.assembly import write_assembly_png
 
         res.files["assembly"] = out / "assembly.png"
         write_assembly_png(res.files["assembly"], tubes, segments)
@@ -683,7 +690,7 @@ def plan(tube, options: FabricationOptions) -> dict:
 
     Parameters
     ----------
-    tube : ctubes.Tube, ctubes.networkgen.NetworkTube or a list of them
+    tube : ctubes.Tube, ctubes.variants.line_network.NetworkTube or a list of them
         Several tubes (a network) share the sheets; their chains are lettered on.
     options : FabricationOptions
 

@@ -17,9 +17,9 @@ from matplotlib.path import Path
 from scipy.fft import irfft2, next_fast_len, rfft2
 from scipy.ndimage import binary_dilation
 
-from ..errors import CTubeError
-from .drawing import transform
-from .geometry import min_area_angle
+from ctubes.errors import CTubeError
+from ctubes.fabrication.drawing import transform
+from ctubes.fabrication.geometry import min_area_angle
 
 
 @dataclass(frozen=True)

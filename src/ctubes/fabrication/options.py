@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..errors import InvalidInputError
+from ctubes.errors import InvalidInputError
 
 MM_PER_UNIT = {"mm": 1.0, "in": 25.4}
 

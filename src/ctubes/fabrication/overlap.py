@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import triangles_overlap
+from ctubes.fabrication.geometry import triangles_overlap
 
 
 def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import CTubeError
+from ctubes.errors import CTubeError
 
 
 @dataclass(frozen=True)

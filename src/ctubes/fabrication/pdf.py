@@ -12,8 +12,8 @@ import io
 import math
 import zlib
 
-from ..io.atomic import atomic_write_bytes
-from .drawing import hex_to_rgb, upright
+from ctubes.fabrication.drawing import hex_to_rgb, upright
+from ctubes.io.atomic import atomic_write_bytes
 
 POINTS_PER_INCH = 72.0
 

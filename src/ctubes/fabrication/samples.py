@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ..curves import sample_curve
-from ..generatrix import regular_polygon
-from ..mtube import defect_angle
-from ..spline import sample_spline
-from ..tube import build_tube
+from ctubes.core.curves import sample_curve
+from ctubes.core.generatrix import regular_polygon
+from ctubes.core.mtube import defect_angle
+from ctubes.core.spline import sample_spline
+from ctubes.core.tube import build_tube
 
 
 def closing_trefoil(M: int = 199, circumradius: float = 0.3, defect_deg: float = 240.0, K: int = 18):
@@ -27,7 +27,7 @@ def closing_trefoil(M: int = 199, circumradius: float = 0.3, defect_deg: float =
 
     Examples
     --------
-    >>> from ctubes.metrics import closure_report
+    >>> from ctubes.core.metrics import closure_report
     >>> tube = closing_trefoil(M=91)
     >>> rep = closure_report(tube.vertices)
     >>> rep["best_shift"], rep["closure_error"] < 1e-6

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import CTubeError
-from .geometry import convex_hull, extents, hull_angles
+from ctubes.errors import CTubeError
+from ctubes.fabrication.geometry import convex_hull, extents, hull_angles
 
 #: Extra orientations tried (besides the hull's edge directions) when rotation is free.
 _FREE_ANGLES = np.radians(np.arange(0.0, 180.0, 7.5))
@@ -54,7 +54,7 @@ class Segment:
         return self.q1 - self.q0
 
     def area(self) -> float:
-        from .geometry import polygon_area
+        from ctubes.fabrication.geometry import polygon_area
 
         return abs(polygon_area(self.outline if self.outline is not None else self.body))
 

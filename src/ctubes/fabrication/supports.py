@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_float_array
-from ..errors import InvalidInputError
-from ..io.atomic import atomic_write
+from ctubes._validate import as_float_array
+from ctubes.errors import InvalidInputError
+from ctubes.io.atomic import atomic_write
 
 
 def node_axes(directrix, vertices) -> np.ndarray:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from ..io.atomic import atomic_write_bytes
-from .drawing import LAYERS, upright
+from ctubes.fabrication.drawing import LAYERS, upright
+from ctubes.io.atomic import atomic_write_bytes
 
 SVG_NS = "http://www.w3.org/2000/svg"
 INKSCAPE_NS = "http://www.inkscape.org/namespaces/inkscape"

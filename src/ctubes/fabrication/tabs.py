@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import points_in_polygon, segments_cross
+from ctubes.fabrication.geometry import points_in_polygon, segments_cross
 
 
 def tab_carriers(quad_strip, quad_j, side: int, num_strips: int, N: int, closed_generatrix: bool,

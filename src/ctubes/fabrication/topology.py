@@ -2,7 +2,7 @@
 
 Side 0 of strip ``s`` lies on gluing curve ``side_curves[s, 0]``, side 1 on
 ``side_curves[s, 1]``. For a :class:`ctubes.Tube` these are ``s`` and ``s + 1``
-(mod N when the generatrix is closed); for a :class:`ctubes.networkgen.NetworkTube`
+(mod N when the generatrix is closed); for a :class:`ctubes.variants.line_network.NetworkTube`
 they are the graph edge's two vertices, and a curve may carry any number of strips.
 
 Joining rule: glue tabs (and zipper tabs) only where exactly two strips meet, so
@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def is_network(tube) -> bool:
+def is_line_network(tube) -> bool:
     """True for a tube with a graph generatrix (has ``edges``)."""
     return hasattr(tube, "edges")
 
@@ -33,7 +33,7 @@ def side_curves(tube) -> np.ndarray:
     >>> side_curves(ctubes.build_tube(X, ctubes.regular_polygon(3, 0.2))).tolist()
     [[0, 1], [1, 2], [2, 0]]
     """
-    if is_network(tube):
+    if is_line_network(tube):
         return np.asarray(tube.edges, dtype=np.int64).reshape(-1, 2)
     s = np.arange(tube.num_strips)
     return np.stack([s, (s + 1) % tube.N], axis=1)

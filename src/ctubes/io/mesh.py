@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..metrics import strip_faces
-from .atomic import atomic_write
+from ctubes.core.metrics import strip_faces
+from ctubes.errors import InvalidInputError
+from ctubes.io.atomic import atomic_write
 
 
 def tube_mesh(tube, closed_generatrix: bool | None = None, caps: bool = False):

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _jax  # noqa: F401  (float64)
-from ..errors import InvalidInputError
+from ctubes import _jax  # noqa: F401  (float64)
+from ctubes.errors import InvalidInputError
 
 
 def _unit(v) -> np.ndarray:

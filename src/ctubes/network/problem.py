@@ -28,15 +28,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _jax  # noqa: F401  (float64)
-from ..construction import construct, construct_jax
-from ..errors import InvalidInputError
-from ..mtube import bisector_normals_jax
-from ..optimize.terms import TERMS, chamfer
-from ..spline import sampling_matrix
-from ..tube import Tube
-from .connectors import place, rotation_matrix, rotation_matrix_jax
-from .design import NetworkSpec, NetworkStage
+from ctubes import _jax  # noqa: F401  (float64)
+from ctubes.core.construction import construct, construct_jax
+from ctubes.core.mtube import bisector_normals_jax
+from ctubes.core.spline import sampling_matrix
+from ctubes.core.tube import Tube
+from ctubes.errors import InvalidInputError
+from ctubes.network.connectors import place, rotation_matrix, rotation_matrix_jax
+from ctubes.network.spec import NetworkSpec, NetworkStage
+from ctubes.optimize.terms import TERMS, chamfer
 
 TERM_NAMES = ("target_fit", "end_match", "gluing_edges", "normal_smoothness", "arm_tangency")
 
@@ -145,7 +145,7 @@ def initial_state(spec: NetworkSpec) -> NetworkState:
 
     Examples
     --------
-    >>> from ctubes.network.design import fig21_spec
+    >>> from ctubes.design.network import fig21_spec
     >>> st = initial_state(fig21_spec())
     >>> st.control_points.shape, st.targets.shape, st.shifts.shape
     ((16, 6, 3), (16, 15, 3), (16,))

@@ -11,9 +11,9 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from ..optimize.driver import minimize_lbfgsb
-from .design import NetworkSpec, NetworkStage
-from .problem import NetworkProblem, NetworkState
+from ctubes.network.problem import NetworkProblem, NetworkState
+from ctubes.network.spec import NetworkSpec, NetworkStage
+from ctubes.optimize.driver import minimize_lbfgsb
 
 
 @dataclass

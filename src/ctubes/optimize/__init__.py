@@ -12,12 +12,12 @@ Fig. 9 (1): fit the trefoil with 3-fold symmetry while closing it up to a cyclic
 ('eq. (6)', ['target_fit', 'closure', 'gluing_edges'])
 """
 
-from .objective import Problem
-from .params import TubeParams
-from .solver import OptimizeResult, optimize, run_stages
-from .stage import VARIABLES, Stage
-from .symmetry import Symmetry
-from .terms import TERMS, ArgInfo, Term, TermInfo, cross_section_diameters
+from ctubes.optimize.objective import Problem
+from ctubes.optimize.params import TubeParams
+from ctubes.optimize.solver import OptimizeResult, optimize, run_stages
+from ctubes.optimize.stage import VARIABLES, Stage
+from ctubes.optimize.symmetry import Symmetry
+from ctubes.optimize.terms import TERMS, ArgInfo, Term, TermInfo, cross_section_diameters
 
 __all__ = [
     "TERMS",

@@ -11,14 +11,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..generatrix import regular_polygon
-from ..metrics import closure_error as _closure_error
-from ..metrics import closure_report, signed_gluing_edge_lengths
-from ..mtube import bisector_normals, defect_angle
-from .params import TubeParams
-from .stage import Stage
-from .symmetry import Symmetry
-from .terms import Term, cross_section_diameters
+from ctubes.core.generatrix import regular_polygon
+from ctubes.core.metrics import closure_error as _closure_error
+from ctubes.core.metrics import closure_report, signed_gluing_edge_lengths
+from ctubes.core.mtube import bisector_normals, defect_angle
+from ctubes.optimize.params import TubeParams
+from ctubes.optimize.stage import Stage
+from ctubes.optimize.symmetry import Symmetry
+from ctubes.optimize.terms import Term, cross_section_diameters
 
 TREFOIL_K, TREFOIL_M = 18, 199  # 3 x 6 control points, 3 x 66 edges
 
@@ -132,7 +132,7 @@ def fig11_designs(max_iterations: int | None = None) -> list[Design]:
     s = fig11_scaling(p.M)
     X = mtube.directrix
     naive = X[:, None, :] + s[:, None, None] * (mtube.vertices - X[:, None, :])
-    from ..metrics import max_quad_nonplanarity
+    from ctubes.core.metrics import max_quad_nonplanarity
 
     d0 = cross_section_diameters(mtube.vertices, X, False)
     terms = [Term("diameter", 100.0, {"target": (s * d0).tolist()}),

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
-from ._blas import single_threaded_blas
+from ctubes._threads import single_threaded_blas
 
 
 @dataclass

@@ -18,14 +18,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..construction import construct_jax
-from ..errors import InvalidInputError
-from ..generatrix import place_generatrix_jax
-from ..mtube import bisector_normals_jax
-from ..spline import sampling_matrix
-from .params import TubeParams
-from .stage import Stage
-from .symmetry import (
+from ctubes.core.construction import construct_jax
+from ctubes.core.generatrix import place_generatrix_jax
+from ctubes.core.mtube import bisector_normals_jax
+from ctubes.core.spline import sampling_matrix
+from ctubes.errors import InvalidInputError
+from ctubes.optimize.params import TubeParams
+from ctubes.optimize.stage import Stage
+from ctubes.optimize.symmetry import (
     APEX_INVERSE,
     APEX_ONE,
     Expansion,
@@ -35,7 +35,7 @@ from .symmetry import (
     orient,
     symmetry_mismatch,
 )
-from .terms import TERMS
+from ctubes.optimize.terms import TERMS
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ class _Context(SimpleNamespace):
     @property
     def G0(self) -> np.ndarray:
         if not hasattr(self, "_G0"):
-            from ..generatrix import place_generatrix
+            from ctubes.core.generatrix import place_generatrix
 
             self._G0 = place_generatrix(self.X0, self.params.profile, self.theta0, self.scale0,
                                         plane_normals=self.P0)
@@ -90,7 +90,7 @@ class _Context(SimpleNamespace):
 
 
 def _bisectors_numpy(X: np.ndarray, closed: bool) -> np.ndarray:
-    """numpy twin of :func:`ctubes.mtube.bisector_normals_jax` (no JAX dispatch while a problem is built)."""
+    """numpy twin of :func:`ctubes.core.mtube.bisector_normals_jax` (no JAX dispatch while a problem is built)."""
     E = np.diff(X, axis=0)
     T = E / np.linalg.norm(E, axis=1, keepdims=True)
     ends = (T[-1] + T[0],) * 2 if closed else (T[0], T[-1])

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_float_array
-from ..curves import CURVES, sample_curve
-from ..errors import InvalidInputError
-from ..spline import sampling_matrix
-from ..tube import Tube, build_tube
+from ctubes._validate import as_float_array
+from ctubes.core.curves import CURVES, sample_curve
+from ctubes.core.spline import sampling_matrix
+from ctubes.core.tube import Tube, build_tube
+from ctubes.errors import InvalidInputError
 
 
 @dataclass

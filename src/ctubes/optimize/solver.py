@@ -12,15 +12,15 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from ..errors import InvalidInputError
-from ..io.atomic import atomic_write_text
-from .driver import (
+from ctubes.errors import InvalidInputError
+from ctubes.io.atomic import atomic_write_text
+from ctubes.optimize.driver import (
     abnormal_status,  # noqa: F401  (public here, as before the driver existed)
     minimize_lbfgsb,
 )
-from .objective import Problem
-from .params import TubeParams
-from .stage import Stage
+from ctubes.optimize.objective import Problem
+from ctubes.optimize.params import TubeParams
+from ctubes.optimize.stage import Stage
 
 CHECKPOINT_VERSION = 1
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..errors import InvalidInputError
-from .symmetry import Symmetry
-from .terms import Term
+from ctubes.errors import InvalidInputError
+from ctubes.optimize.symmetry import Symmetry
+from ctubes.optimize.terms import Term
 
 VARIABLES = ("control_points", "plane_normals", "apex", "theta", "scale")
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from ctubes.errors import InvalidInputError
 
 APEX_IDENTITY, APEX_INVERSE, APEX_ONE = 0, 1, 2
 

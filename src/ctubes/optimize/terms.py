@@ -17,9 +17,9 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..mtube import bisector_normals_jax
-from .geometry import point_triangle_squared_distance, quad_centroids, quad_normals
+from ctubes.core.mtube import bisector_normals_jax
+from ctubes.errors import InvalidInputError
+from ctubes.optimize.geometry import point_triangle_squared_distance, quad_centroids, quad_normals
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,7 @@ def _fit_vertices(ctx, mask) -> np.ndarray:
 def chamfer(A, B):
     """Symmetric squared chamfer distance of section 4.3.2, ``d(A, B) = d_C(A, B) + d_C(B, A)``.
 
-    Same value as :func:`ctubes.metrics.chamfer_squared`; for large sets the distance matrix comes
+    Same value as :func:`ctubes.core.metrics.chamfer_squared`; for large sets the distance matrix comes
     from one matrix product instead of an ``(M, M, 3)`` difference tensor, which halves the gradient's
     cost (Fig. 9 (1): 0.95 to 0.55 ms per value-and-gradient, CPU time, one thread).
     """

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_float_array
-from ..errors import DegenerateConstructionError
+from ctubes._validate import as_float_array
+from ctubes.errors import DegenerateConstructionError
 
 #: Ruling length, relative to the strip's size, below which a quad's frame is undefined.
 RULING_RTOL = 1e-12
@@ -145,5 +145,5 @@ def unroll_strip(strip, origin: complex = 0j, angle: float = 0.0) -> np.ndarray:
 
 
 def unrolled_quads(flat_near, flat_far) -> np.ndarray:
-    """(Q, 4, 2) flat quads ``a, b, c, d`` in the vertex order of :func:`ctubes.metrics.strip_faces`."""
+    """(Q, 4, 2) flat quads ``a, b, c, d`` in the vertex order of :func:`ctubes.core.metrics.strip_faces`."""
     return np.stack([flat_near[:, 0], flat_near[:, 1], flat_far[:, 1], flat_far[:, 0]], axis=1)

@@ -21,13 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.atomic import atomic_write_text
-from ..io.mesh import tube_mesh
-from ..run import _jsonable
-from .connectors import connector_mesh, rotation_matrix
-from .design import NetworkSpec, load_network_design
-from .problem import NetworkState, initial_state, joint_mismatch, network_tubes
-from .solver import optimize_network
+from ctubes.design.network import load_network_design
+from ctubes.io.atomic import atomic_write_text
+from ctubes.io.mesh import tube_mesh
+from ctubes.network.connectors import connector_mesh, rotation_matrix
+from ctubes.network.problem import NetworkState, initial_state, joint_mismatch, network_tubes
+from ctubes.network.solver import optimize_network
+from ctubes.network.spec import NetworkSpec
+from ctubes.runs.outcome import _jsonable
 
 
 def _fmt(p) -> str:
@@ -81,7 +82,7 @@ def network_lock_text(spec: NetworkSpec, state: NetworkState) -> str:
     """``design.lock.toml`` of a network run: the design as read plus ``[network.state]`` (floats exact)."""
     import copy
 
-    from ..design.lock import toml_dumps
+    from ctubes.design.lock import toml_dumps
 
     if spec.doc is None:
         raise ValueError(f"network {spec.name!r} was not read from a design document: no lock file can rebuild it")
@@ -200,7 +201,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     meshes = connector_meshes(spec, state)
     write_connectors_obj(out / "connectors.obj", meshes)
     files["connectors"] = "connectors.obj"
-    from ..render import render_tube
+    from ctubes.viz.render import render_tube
 
     render_tube(tubes, out / "render.png", size=render_size, extra_meshes=meshes)
     files["render"] = "render.png"
@@ -209,7 +210,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     files["render_initial"] = "render_initial.png"
     if records and any(r.get("history") for r in records):
         try:
-            from ..report import write_history_plot
+            from ctubes.runs.report import write_history_plot
 
             write_history_plot(records, out / "history.png")
             files["history"] = "history.png"
@@ -217,7 +218,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
     fab_summary = None
     if fabrication and spec.fabrication is not None:
-        from ..fabrication import FabricationOptions, fabricate
+        from ctubes.fabrication import FabricationOptions, fabricate
 
         opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
         try:
@@ -234,7 +235,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     initial = _joint_summary(spec, state0)
     joints = _joint_summary(spec, state)
     try:
-        from ..intersections import tube_intersections
+        from ctubes.core.intersections import tube_intersections
 
         hits = tube_intersections(tubes)
     except ImportError:
@@ -259,7 +260,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
         "fabrication": fab_summary, "files": files, "notes": notes,
         "state": state.to_dict(),
     }
-    from ..report import view_iframe, write_report
+    from ctubes.runs.report import view_iframe, write_report
 
     files["result"] = "result.json"
     files["report"] = "report.html"
@@ -272,11 +273,11 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
 def export_network(lock, out=None, *, overrides=None, quiet: bool = False, stream=None):
     """Re-export a network run from its ``design.lock.toml`` without optimizing (``ctubes export``).
 
-    Returns a :class:`ctubes.run.RunOutcome`; ``--set network.fabrication.*=...`` style overrides change
+    Returns a :class:`ctubes.runs.pipeline.RunOutcome`; ``--set network.fabrication.*=...`` style overrides change
     the fabrication files.
     """
-    from ..design.schema import DesignError
-    from ..run import EXIT_OK, RunOutcome
+    from ctubes.design.schema import DesignError
+    from ctubes.runs.outcome import EXIT_OK, RunOutcome
 
     lock = Path(lock)
     spec = load_network_design(lock, overrides=overrides)
@@ -302,13 +303,13 @@ def export_network(lock, out=None, *, overrides=None, quiet: bool = False, strea
 
 def run_network_design(source, out=None, *, overrides=None, quiet: bool = False, max_iterations: int | None = None,
                        fabrication: bool = True, render_size=(900, 700), stream=None, resume: bool = False):
-    """CLI entry point: load (with ``--set`` style overrides), run, and return a :class:`ctubes.run.RunOutcome`.
+    """CLI entry point: load (with ``--set`` style overrides), run, return a :class:`ctubes.runs.outcome.RunOutcome`.
 
     ``out`` defaults to ``ctubes-out/<design name>``. Bad input raises
     :class:`ctubes.design.DesignError` before any work; the outcome's exit code is 0 (ok),
     3 (an optimization stage failed) or 130 (interrupted).
     """
-    from ..run import EXIT_INTERRUPTED, EXIT_OK, EXIT_OPTIMIZATION, RunOutcome
+    from ctubes.runs.outcome import EXIT_INTERRUPTED, EXIT_OK, EXIT_OPTIMIZATION, RunOutcome
 
     spec = load_network_design(source, overrides=overrides)
     out_dir = Path(out) if out is not None else Path("ctubes-out") / spec.name

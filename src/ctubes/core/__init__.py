@@ -1,0 +1,1 @@
+"""The geometry core: curves, splines, generatrices, Algorithm 1, M-tubes, metrics, tubes."""

@@ -1,0 +1,178 @@
+"""Built-in parametric curves and polyline loading.
+
+Every curve is a function of ``t`` in ``[0, 1]`` written with ``jax.numpy``
+so its derivatives (for the smooth construction) come from ``jax.jacfwd``.
+Closed curves satisfy ``curve(0) == curve(1)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+from ctubes import _jax  # noqa: F401  (float64)
+from ctubes.errors import InvalidInputError
+
+TAU = 2.0 * np.pi
+
+
+def trefoil(t):
+    """Trefoil knot of section 4.3.1: (cos s + 2 cos 2s, sin s - 2 sin 2s, -sin 3s), s = 2 pi t."""
+    s = TAU * jnp.asarray(t)
+    return jnp.stack([jnp.cos(s) + 2 * jnp.cos(2 * s), jnp.sin(s) - 2 * jnp.sin(2 * s), -jnp.sin(3 * s)], -1)
+
+
+def figure_eight(t):
+    """Figure-eight knot ((2 + cos 2s) cos 3s, (2 + cos 2s) sin 3s, sin 4s), s = 2 pi t."""
+    s = TAU * jnp.asarray(t)
+    r = 2 + jnp.cos(2 * s)
+    return jnp.stack([r * jnp.cos(3 * s), r * jnp.sin(3 * s), jnp.sin(4 * s)], -1)
+
+
+def torus_knot(t, p: int = 2, q: int = 3, major_radius: float = 1.0, minor_radius: float = 0.3):
+    """(p, q) torus knot: p turns about the z axis, q turns about the torus core."""
+    s = TAU * jnp.asarray(t)
+    r = major_radius + minor_radius * jnp.cos(q * s)
+    return jnp.stack([r * jnp.cos(p * s), r * jnp.sin(p * s), minor_radius * jnp.sin(q * s)], -1)
+
+
+def helix(t, radius: float = 1.0, pitch: float = 0.5, turns: float = 2.0):
+    """Helix about z; ``pitch`` is the rise per turn."""
+    s = TAU * turns * jnp.asarray(t)
+    return jnp.stack([radius * jnp.cos(s), radius * jnp.sin(s), pitch * s / TAU], -1)
+
+
+def circle(t, radius: float = 1.0):
+    """Circle of given radius in the xy plane."""
+    s = TAU * jnp.asarray(t)
+    return jnp.stack([radius * jnp.cos(s), radius * jnp.sin(s), 0.0 * s], -1)
+
+
+def ellipse(t, a: float = 1.5, b: float = 1.0):
+    """Ellipse with semi-axes a (x) and b (y) in the xy plane."""
+    s = TAU * jnp.asarray(t)
+    return jnp.stack([a * jnp.cos(s), b * jnp.sin(s), 0.0 * s], -1)
+
+
+@dataclass(frozen=True)
+class CurveSpec:
+    """A built-in curve: its function, whether it is closed, and its parameters' defaults."""
+
+    function: Callable
+    closed: bool
+    defaults: dict
+
+
+CURVES: dict[str, CurveSpec] = {
+    "trefoil": CurveSpec(trefoil, True, {}),
+    "figure_eight": CurveSpec(figure_eight, True, {}),
+    "torus_knot": CurveSpec(torus_knot, True, {"p": 2, "q": 3, "major_radius": 1.0, "minor_radius": 0.3}),
+    "helix": CurveSpec(helix, False, {"radius": 1.0, "pitch": 0.5, "turns": 2.0}),
+    "circle": CurveSpec(circle, True, {"radius": 1.0}),
+    "ellipse": CurveSpec(ellipse, True, {"a": 1.5, "b": 1.0}),
+}
+
+
+def curve_function(name: str, **params) -> tuple[Callable, bool]:
+    """Return ``(f, closed)`` for a built-in curve, ``f(t)`` mapping ``(n,)`` parameters to ``(n, 3)``."""
+    if name not in CURVES:
+        raise InvalidInputError(f"curve: unknown curve {name!r}; expected one of {sorted(CURVES)}")
+    spec = CURVES[name]
+    unknown = set(params) - set(spec.defaults)
+    if unknown:
+        raise InvalidInputError(f"curve {name!r}: unknown parameter(s) {sorted(unknown)}; "
+                                f"expected some of {sorted(spec.defaults) or 'none'}")
+    kwargs = {**spec.defaults, **params}
+    return (lambda t: spec.function(t, **kwargs)), spec.closed
+
+
+def sample_curve(name: str, count: int, **params) -> np.ndarray:
+    """Sample a built-in curve at ``count`` equispaced parameters.
+
+    For a closed curve the samples exclude ``t = 1`` (it repeats ``t = 0``), which
+    is what periodic spline control points want.
+
+    Parameters
+    ----------
+    name : str
+        One of ``CURVES``.
+    count : int
+        Number of samples.
+
+    Returns
+    -------
+    (count, 3) float array
+
+    Examples
+    --------
+    >>> Q = sample_curve("trefoil", 18)
+    >>> Q.shape
+    (18, 3)
+    >>> [round(float(v), 6) + 0.0 for v in Q[0]]
+    [3.0, 0.0, 0.0]
+    """
+    f, closed = curve_function(name, **params)
+    t = np.arange(count) / count if closed else np.linspace(0.0, 1.0, count)
+    return np.asarray(f(jnp.asarray(t)))
+
+
+def load_polyline(path) -> np.ndarray:
+    """Read a polyline from OBJ (``v`` lines, ordered by ``l`` lines if present), CSV or ``.npy``.
+
+    Returns
+    -------
+    (M, 3) float array
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"polyline file {str(path)!r} does not exist or is not a file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            pts = np.load(path, allow_pickle=False)
+        elif suffix in {".csv", ".txt"}:
+            text = path.read_text()
+            rows = [r for r in text.splitlines() if r.strip() and not r.lstrip().startswith("#")]
+            try:
+                float(rows[0].replace(";", ",").split(",")[0])
+            except ValueError:
+                rows = rows[1:]  # header line
+            pts = np.array([[float(v) for v in r.replace(";", ",").split(",")[:3]] for r in rows])
+        elif suffix == ".obj":
+            pts = _read_obj_polyline(path)
+        else:
+            raise InvalidInputError(f"polyline file {str(path)!r}: unsupported extension {suffix!r}; "
+                                    "expected .obj, .csv or .npy")
+    except (OSError, ValueError, IndexError) as exc:
+        if isinstance(exc, InvalidInputError):
+            raise
+        raise InvalidInputError(f"polyline file {str(path)!r} could not be read: {exc}") from None
+    pts = np.asarray(pts, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+        raise InvalidInputError(f"polyline file {str(path)!r}: expected (M, 3) points with M >= 2, "
+                                f"received shape {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise InvalidInputError(f"polyline file {str(path)!r}: contains NaN or inf")
+    return pts
+
+
+def _read_obj_polyline(path: Path) -> np.ndarray:
+    verts, order = [], []
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "v":
+            verts.append([float(v) for v in parts[1:4]])
+        elif parts[0] == "l":
+            idx = [int(p.split("/")[0]) for p in parts[1:]]
+            idx = [k - 1 if k > 0 else len(verts) + k for k in idx]
+            if order and order[-1] == idx[0]:
+                idx = idx[1:]
+            order.extend(idx)
+    verts = np.array(verts, dtype=float)
+    return verts[order] if order else verts

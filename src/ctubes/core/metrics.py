@@ -1,0 +1,216 @@
+"""Measures of a tube: planarity, closure (eqs. (6), (7)), gluing-edge lengths (eq. (8)).
+
+The closure and edge functions are pure ``jax.numpy`` so that the optimizer's
+objective terms reuse them; they accept numpy arrays too.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from ctubes import _jax  # noqa: F401
+from ctubes.errors import InvalidInputError
+
+
+def strip_faces(M: int, N: int, closed_generatrix: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Quad faces of the strips as indices into ``vertices.reshape(-1, 3)``.
+
+    Strip ``i`` lies between gluing curves ``i`` and ``i + 1`` (mod N when the
+    generatrix is closed). Quad ``(j, i)`` is ``G[j, i], G[j, i+1], G[j+1, i+1], G[j+1, i]``:
+    its normal points outward for a counter-clockwise closed generatrix.
+
+    Returns
+    -------
+    faces : (S * (M - 1), 4) int array
+        Grouped by strip, then by ``j``.
+    strip_of_face : (S * (M - 1),) int array
+
+    Examples
+    --------
+    >>> faces, strip = strip_faces(3, 3, True)
+    >>> faces[:2].tolist(), strip.tolist()
+    ([[0, 1, 4, 3], [3, 4, 7, 6]], [0, 0, 1, 1, 2, 2])
+    """
+    S = N if closed_generatrix else N - 1
+    i = np.arange(S)[:, None]
+    i1 = (i + 1) % N
+    j = np.arange(M - 1)[None, :]
+    faces = np.stack([j * N + i, j * N + i1, (j + 1) * N + i1, (j + 1) * N + i], axis=-1).reshape(-1, 4)
+    return faces, np.repeat(np.arange(S), M - 1)
+
+
+def strip_edges(N: int, closed_generatrix: bool = True) -> np.ndarray:
+    """The two gluing curves of every strip around an ``N``-gon generatrix: ``(S, 2)`` int array ``(s, s + 1)``.
+
+    >>> strip_edges(3).tolist(), strip_edges(3, closed_generatrix=False).tolist()
+    ([[0, 1], [1, 2], [2, 0]], [[0, 1], [1, 2]])
+    """
+    s = np.arange(N if closed_generatrix else N - 1)
+    return np.stack([s, (s + 1) % N], axis=1)
+
+
+def strips(vertices, closed_generatrix: bool = True) -> np.ndarray:
+    """The developable strips as pairs of gluing curves.
+
+    Parameters
+    ----------
+    vertices : (M, N, 3) float array
+    closed_generatrix : bool
+
+    Returns
+    -------
+    (S, M, 2, 3) float array, ``S = N`` for a closed generatrix and ``N - 1`` for an
+    open one; ``strips[s, j]`` is the ruling ``(G[j, s], G[j, s + 1])``.
+    """
+    V = _vertices(vertices)
+    N = V.shape[1]
+    S = N if closed_generatrix else N - 1
+    idx = np.arange(S)
+    return np.stack([V[:, idx], V[:, (idx + 1) % N]], axis=2).transpose(1, 0, 2, 3)
+
+
+def quad_nonplanarity(quads) -> np.ndarray:
+    """Non-planarity of quads: distance between the diagonals over their mean length.
+
+    The measure of Pottmann et al. 2008 used in Fig. 11.
+
+    Parameters
+    ----------
+    quads : (F, 4, 3) float array
+
+    Returns
+    -------
+    (F,) float array, 0 for planar quads.
+
+    Examples
+    --------
+    >>> q = np.array([[[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
+    ...               [[0.0, 0, 0], [1, 0, 0], [1, 1, 1], [0, 1, 0]]])
+    >>> np.round(quad_nonplanarity(q), 4).tolist()
+    [0.0, 0.2595]
+    """
+    q = np.asarray(quads, dtype=float)
+    if q.ndim != 3 or q.shape[1:] != (4, 3):
+        raise InvalidInputError(f"quads: expected shape (F, 4, 3), received {q.shape}")
+    d1 = q[:, 2] - q[:, 0]
+    d2 = q[:, 3] - q[:, 1]
+    n = np.cross(d1, d2)
+    nn = np.linalg.norm(n, axis=1)
+    mean = 0.5 * (np.linalg.norm(d1, axis=1) + np.linalg.norm(d2, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dist = np.abs(np.einsum("fk,fk->f", q[:, 1] - q[:, 0], n)) / nn
+    # Parallel diagonals only occur in degenerate quads, which lie in a plane anyway.
+    dist = np.where(nn > 1e-300, dist, 0.0)
+    return dist / np.maximum(mean, 1e-300)
+
+
+def max_quad_nonplanarity(vertices, closed_generatrix: bool = True) -> float:
+    """Largest :func:`quad_nonplanarity` over every quad of every strip.
+
+    Parameters
+    ----------
+    vertices : (M, N, 3) float array
+    closed_generatrix : bool
+
+    Returns
+    -------
+    float
+    """
+    V = _vertices(vertices)
+    M, N, _ = V.shape
+    faces, _ = strip_faces(M, N, closed_generatrix)
+    return float(quad_nonplanarity(V.reshape(-1, 3)[faces]).max())
+
+
+def signed_gluing_edge_lengths(vertices, directrix):
+    """Signed lengths ``l[j, i]`` of eq. (8): negative where a gluing edge runs against the directrix.
+
+    Parameters
+    ----------
+    vertices : (M, N, 3) array
+    directrix : (M, 3) array
+
+    Returns
+    -------
+    (M - 1, N) array (jax if the inputs are jax arrays)
+    """
+    E = vertices[1:] - vertices[:-1]
+    lengths = jnp.linalg.norm(E, axis=-1)
+    T = directrix[1:] - directrix[:-1]
+    sign = jnp.sign(jnp.sum(E * T[:, None, :], axis=-1))
+    return sign * lengths
+
+
+def bounding_box_diagonal(points):
+    """Length of the bounding-box diagonal of ``points (..., 3)``: the B and D of eqs. (5)-(7)."""
+    p = points.reshape(-1, points.shape[-1])
+    return jnp.linalg.norm(jnp.max(p, axis=0) - jnp.min(p, axis=0))
+
+
+def chamfer_squared(A, B):
+    """Symmetric squared chamfer distance ``d(A, B) = d_C(A, B) + d_C(B, A)`` of section 4.3.2."""
+    D2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
+    return jnp.mean(jnp.min(D2, axis=1)) + jnp.mean(jnp.min(D2, axis=0))
+
+
+def closure_chamfer(vertices, D=None):
+    """Closure up to cyclic permutation, eq. (6): ``d(G[0], G[-1]) / (2 D^2)``."""
+    D = bounding_box_diagonal(vertices[0]) if D is None else D
+    return chamfer_squared(vertices[0], vertices[-1]) / (2.0 * D**2)
+
+
+def closure_exact(vertices, shift: int = 0, D=None):
+    """Exact closure, eq. (7), with vertex ``i`` of the last cross-section meeting vertex ``i + shift`` of the first.
+
+    ``shift = 0`` is eq. (7) itself; ``shift = k`` selects the defect angle ``2 pi k / N``
+    for a regular N-gon.
+    """
+    D = bounding_box_diagonal(vertices[0]) if D is None else D
+    first = jnp.roll(vertices[0], -shift, axis=0)
+    N = vertices.shape[1]
+    return jnp.sum((first - vertices[-1]) ** 2) / (2.0 * N * D**2)
+
+
+def closure_report(vertices) -> dict:
+    """Closure of a tube's ends with the best cyclic shift.
+
+    Parameters
+    ----------
+    vertices : (M, N, 3) float array
+
+    Returns
+    -------
+    dict
+        ``chamfer`` (eq. (6)), ``exact`` (eq. (7), shift 0), ``best_shift`` (the ``k`` with
+        the smallest eq. (7) value), ``exact_best`` (eq. (7) at that shift) and
+        ``closure_error``: the largest distance between a vertex of the last
+        cross-section and its partner at the best shift, over the bounding-box
+        diagonal ``D`` of the first.
+    """
+    V = _vertices(vertices)
+    N = V.shape[1]
+    D = float(bounding_box_diagonal(V[0]))
+    values = [float(closure_exact(V, k, D)) for k in range(N)]
+    k = int(np.argmin(values))
+    return {
+        "chamfer": float(closure_chamfer(V, D)),
+        "exact": values[0],
+        "best_shift": k,
+        "exact_best": values[k],
+        "closure_error": closure_error(V, k),
+    }
+
+
+def closure_error(vertices, shift: int = 0) -> float:
+    """Largest distance between ``G[-1, i]`` and ``G[0, i + shift]``, over the first cross-section's diagonal."""
+    V = _vertices(vertices)
+    D = float(bounding_box_diagonal(V[0]))
+    return float(np.linalg.norm(np.roll(V[0], -shift, axis=0) - V[-1], axis=1).max() / D)
+
+
+def _vertices(vertices) -> np.ndarray:
+    V = np.asarray(vertices, dtype=float)
+    if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
+        raise InvalidInputError(f"vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
+    return V

@@ -1,0 +1,1 @@
+"""The run pipeline: optimize a design's stages, write every output, the report."""

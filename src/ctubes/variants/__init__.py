@@ -1,0 +1,1 @@
+"""Variants of the construction: smooth C-tubes, cone-nets, rigid folding, line networks."""

@@ -1,0 +1,540 @@
+"""Smooth C-tubes: gluing curves of a smooth directrix by ODE integration (section 3.3.2, Appendix B).
+
+Each gluing curve is written ``G_i(t) = X(t) + l_i(t) R_i(t)`` with a unit ruling
+``R_i`` in its construction plane ``Pi_i(t)``. Appendix B states the two conditions in
+the Frenet frame of ``X`` (eqs. (17), (18) and (21)), which is undefined where the
+curvature vanishes. This module integrates the same two conditions frame-free, in
+world coordinates, so straight pieces and inflections are no problem:
+
+* the ruling: ``|R| = 1``, ``R . P = 0`` and the developability of the support patch,
+  ``det(T, R, R') = 0`` (eq. (17)), are three linear conditions on ``R'`` whose
+  determinant is ``-(P . T)``, non-zero by the admissibility of the planes. Solving
+  them gives ``R' = (R . P') (det(P, T, R) / (P . T) (P x R) - P)``;
+* the length: ``G'`` must point at the cone apex ``C = X + T / (1 - a)`` (the centre of
+  the scale mapping ``sigma_t`` of section 3.3.2). The normal component of
+  ``G' x (sigma_t(G) - G)`` vanishing (eq. (21)) gives, for any parametrization with
+  speed ``v = |X'|``::
+
+      l' = -v (1 - a) l + l (T . R') ((T . R) - (1 - a) l) / |T x R|^2
+
+  which is eq. (21) with ``T_perp . R = |T x R|`` and ``T_perp . R' = -(T . R)(T . R') / |T x R|``.
+
+Only ``X'``, ``P`` and ``P'`` enter: no curvature, no torsion. The construction fails
+only where the paper's does: a plane containing the tangent (``P . T = 0``) or a ruling
+along the tangent (``T x R = 0``); both stop the solver with a clear error.
+
+:func:`frenet_frame` and :func:`ruling_angle_rate` (eq. (18)) are kept for checks against
+the paper's own formulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
+
+from ctubes import _jax  # noqa: F401  (float64)
+from ctubes._validate import as_float_array
+from ctubes.errors import DegenerateConstructionError, InvalidInputError
+
+#: |P . T| below which a construction plane counts as containing the directrix tangent.
+PLANE_TANGENT_TOL = 1e-6
+#: |T x R| below which a ruling counts as tangent to the directrix.
+RULING_TANGENT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class SmoothCTube:
+    """Solution of the smooth C-tube equations.
+
+    Attributes
+    ----------
+    t : (T,) float array
+        Output parameters.
+    directrix : (T, 3) float array
+        ``X(t)``.
+    vertices : (T, N, 3) float array
+        ``vertices[k, i] = G_i(t[k])``, the semi-discrete tube sampled at ``t``.
+    rulings : (T, N, 3) float array
+        Unit ruling directions ``R_i(t)``.
+    lengths : (T, N) float array
+        ``l_i(t)``, so that ``vertices = directrix + lengths * rulings``.
+    nfev : int
+        Right-hand-side evaluations of the solver.
+    """
+
+    t: np.ndarray
+    directrix: np.ndarray
+    vertices: np.ndarray
+    rulings: np.ndarray
+    lengths: np.ndarray
+    nfev: int
+    dense: Callable = field(repr=False, compare=False)
+
+    def state(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """Rulings ``(len(t), N, 3)`` and lengths ``(len(t), N)`` at any ``t`` in the solved span (dense output)."""
+        y = np.atleast_2d(np.asarray(self.dense(np.atleast_1d(np.asarray(t, dtype=float)))).T)
+        N = self.vertices.shape[1]
+        R = y[:, : 3 * N].reshape(-1, N, 3)
+        R = R / np.linalg.norm(R, axis=-1, keepdims=True)
+        return R, y[:, 3 * N:]
+
+
+class _Degenerate(Exception):
+    def __init__(self, reason: str, t: float, i: int):
+        super().__init__(reason)
+        self.reason, self.t, self.i = reason, float(t), i
+
+
+def _curve_with_derivatives(directrix):
+    """``f(t) -> (X, X', X'')`` for a jax-traceable curve or a tuple of numpy callables."""
+    if callable(directrix):
+        def x1(t):
+            return jax.jvp(directrix, (t,), (jnp.ones_like(t),))
+
+        def x2(t):
+            (x, dx), (_, ddx) = jax.jvp(x1, (t,), (jnp.ones_like(t),))
+            return x, dx, ddx
+
+        jitted = jax.jit(x2)
+        return (lambda t: tuple(np.asarray(v, dtype=float) for v in jitted(jnp.asarray(t, dtype=float)))), True
+    if isinstance(directrix, tuple | list) and len(directrix) in (2, 3) and all(map(callable, directrix)):
+        fns = list(directrix)
+
+        def numeric(t):
+            x, dx = np.asarray(fns[0](t), float), np.asarray(fns[1](t), float)
+            ddx = np.asarray(fns[2](t), float) if len(fns) == 3 else np.full(3, np.nan)
+            return x, dx, ddx
+
+        return numeric, False
+    raise InvalidInputError("directrix: expected a jax-traceable function of t, or a tuple (X, dX[, d2X]) of "
+                            f"callables, received {type(directrix).__name__}")
+
+
+def _normalize(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _rates(dx, P, dP, a, R, l):
+    """Frame-free right-hand side: ``(R', l')`` for rulings ``R (N, 3)``, lengths ``l (N,)``."""
+    v = np.linalg.norm(dx)
+    T = dx / v
+    nP = np.linalg.norm(P, axis=-1, keepdims=True)
+    Pn = P / nP
+    dPn = (dP - Pn * np.sum(Pn * dP, axis=-1, keepdims=True)) / nP
+    # Keep the integrated ruling on the unit circle of its plane; the exact flow does so anyway.
+    R = R - Pn * np.sum(R * Pn, axis=-1, keepdims=True)
+    R = R / np.linalg.norm(R, axis=-1, keepdims=True)
+    PT = Pn @ T
+    beta = -np.sum(R * dPn, axis=-1)
+    det = np.sum(np.cross(Pn, T[None, :]) * R, axis=-1)
+    dR = (-beta * det / PT)[:, None] * np.cross(Pn, R) + beta[:, None] * Pn
+    TR = R @ T
+    s2 = 1.0 - TR**2
+    b = 1.0 - a
+    dl = -v * b * l + l * (dR @ T) * (TR - b * l) / s2
+    return dR, dl, PT, s2
+
+
+def _plane_function(plane_normals, curve, N: int):
+    """``f(t) -> (P (N, 3), P' (N, 3))``."""
+    if plane_normals is None:
+        def normal_planes(t):
+            _, dx, ddx = curve(t)
+            dx, ddx = np.asarray(dx), np.asarray(ddx)
+            if not np.isfinite(ddx).all():
+                raise InvalidInputError("directrix: the default normal planes need X''; pass (X, dX, d2X) "
+                                        "or a jax-traceable curve")
+            return np.broadcast_to(dx, (N, 3)), np.broadcast_to(ddx, (N, 3))
+
+        return normal_planes
+    if callable(plane_normals):
+        def pn(t):
+            return jax.jvp(lambda s: jnp.broadcast_to(plane_normals(s), (N, 3)), (t,), (jnp.ones_like(t),))
+
+        pn = jax.jit(pn)
+        return lambda t: tuple(np.asarray(v) for v in pn(jnp.asarray(t, dtype=float)))
+    if isinstance(plane_normals, tuple | list) and len(plane_normals) == 2 and all(map(callable, plane_normals)):
+        f, df = plane_normals
+        return lambda t: (np.broadcast_to(np.asarray(f(t), float), (N, 3)),
+                          np.broadcast_to(np.asarray(df(t), float), (N, 3)))
+    raise InvalidInputError("plane_normals: expected None (normal planes), a jax-traceable function of t "
+                            "returning (3,) or (N, 3), or a tuple (P, dP) of callables")
+
+
+def _apex_function(apex):
+    if apex is None:
+        return lambda t: 1.0
+    if callable(apex):
+        return lambda t: float(np.asarray(apex(t)))
+    value = float(apex)
+    return lambda t: value
+
+
+def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=None, *, rtol: float = 1e-9,
+                       atol: float = 1e-11, method: str = "DOP853", max_step: float = np.inf) -> SmoothCTube:
+    """Integrate the gluing curves of a smooth C-tube (Appendix B, frame-free).
+
+    Parameters
+    ----------
+    directrix : callable or tuple of callables
+        Either a ``jax.numpy`` function ``X(t) -> (3,)`` (derivatives by ``jax.jvp``;
+        e.g. the first item of :func:`ctubes.core.curves.curve_function`, or
+        :func:`spline_curve`), or a tuple ``(X, dX)`` / ``(X, dX, d2X)`` of numpy
+        callables. Any regular parametrization; it need not be by arc length.
+    generatrix : (N, 3) float array
+        ``G_i(t_eval[0])``; vertex ``i`` must lie in plane ``Pi_i(t_eval[0])`` and off the directrix.
+    t_eval : (T,) float array
+        Increasing output parameters; integration runs from ``t_eval[0]`` to ``t_eval[-1]``.
+    plane_normals : callable or tuple, optional
+        ``P(t) -> (3,)`` or ``(N, 3)`` (jax-traceable) or a tuple ``(P, dP)`` of numpy
+        callables; need not be unit. Defaults to the normal planes ``P = X'``
+        (a smooth M-tube), which needs ``X''``. See :func:`frenet_plane_normals` for the
+        paper's angles ``phi_i``, ``psi_i``.
+    apex : callable or float, optional
+        Apex-locating function ``a(t)``: the cone apex is ``X + T / (1 - a)``. Defaults to 1.
+    rtol, atol : float
+        Solver tolerances (scipy ``solve_ivp``).
+    method : str
+        ``solve_ivp`` method; an explicit high-order one by default.
+    max_step : float
+        Largest solver step in ``t``.
+
+    Returns
+    -------
+    SmoothCTube
+
+    Raises
+    ------
+    InvalidInputError
+        Bad shapes or parameters.
+    DegenerateConstructionError
+        A construction plane contains the directrix tangent or a ruling becomes
+        tangent to the directrix (the parameter value is in the message); a vertex on the directrix.
+
+    Examples
+    --------
+    A smooth M-tube about a circle: the gluing curves are circles too.
+
+    >>> import jax.numpy as jnp
+    >>> circle = lambda t: jnp.stack([jnp.cos(t), jnp.sin(t), 0.0 * t])
+    >>> G0 = [[1.2, 0, 0], [1, 0, 0.2], [0.8, 0, 0]]
+    >>> sol = solve_smooth_ctube(circle, G0, np.linspace(0, np.pi, 5))
+    >>> np.round(np.linalg.norm(sol.vertices[:, :, :2], axis=-1), 9).tolist()[-1]
+    [1.2, 1.0, 0.8]
+    """
+    t = as_float_array("t_eval", t_eval, ("T",), min_sizes={0: 2})
+    if not (np.diff(t) > 0).all():
+        raise InvalidInputError("t_eval: expected strictly increasing parameters")
+    G0 = as_float_array("generatrix", generatrix, ("N", 3), min_sizes={0: 1})
+    N = len(G0)
+    if not (rtol > 0 and atol > 0):
+        raise InvalidInputError(f"rtol, atol: expected positive tolerances, received {rtol}, {atol}")
+    curve, _ = _curve_with_derivatives(directrix)
+    planes = _plane_function(plane_normals, curve, N)
+    apex_at = _apex_function(apex)
+
+    def evaluate(s):
+        x, dx, _ = curve(s)
+        return x, dx
+
+    x0, dx0 = evaluate(t[0])
+    P0, _ = planes(t[0])
+    D = G0 - x0
+    l0 = np.linalg.norm(D, axis=1)
+    scale = max(float(l0.max()), 1e-300)
+    bad = np.flatnonzero(l0 <= 1e-12 * scale)
+    if bad.size:
+        raise DegenerateConstructionError("generatrix vertex lies on the directrix (zero ruling length)",
+                                          j=0, i=int(bad[0]))
+    Pn0 = _normalize(P0)
+    off = np.abs(np.sum(D * Pn0, axis=1)) / l0
+    bad = np.flatnonzero(off > 1e-9)
+    if bad.size:
+        raise DegenerateConstructionError(f"generatrix vertex is off its first construction plane "
+                                          f"(|cos| = {off[bad[0]]:.2e})", j=0, i=int(bad[0]))
+    y0 = np.concatenate([(D / l0[:, None]).ravel(), l0])
+
+    def rhs(s, y):
+        _, dx = evaluate(s)
+        P, dP = planes(s)
+        dR, dl, PT, s2 = _rates(dx, P, dP, apex_at(s), y[: 3 * N].reshape(N, 3), y[3 * N:])
+        if np.abs(PT).min() < PLANE_TANGENT_TOL:
+            raise _Degenerate("construction plane contains the directrix tangent (P . T = 0)", s,
+                              int(np.argmin(np.abs(PT))))
+        if s2.min() < RULING_TANGENT_TOL**2:
+            raise _Degenerate("ruling tangent to the directrix (T x R = 0)", s, int(np.argmin(s2)))
+        return np.concatenate([dR.ravel(), dl])
+
+    try:
+        sol = solve_ivp(rhs, (t[0], t[-1]), y0, method=method, t_eval=t, rtol=rtol, atol=atol, dense_output=True,
+                        max_step=max_step)
+    except _Degenerate as exc:
+        raise DegenerateConstructionError(f"{exc.reason} at t = {exc.t:.6g}", i=exc.i) from None
+    if sol.status != 0:
+        raise DegenerateConstructionError(f"ODE solver failed: {sol.message}")
+    y = sol.y.T
+    R = _normalize(y[:, : 3 * N].reshape(-1, N, 3))
+    lengths = y[:, 3 * N:]
+    X = np.stack([evaluate(s)[0] for s in t])
+    vertices = X[:, None, :] + lengths[..., None] * R
+    return SmoothCTube(t=t, directrix=X, vertices=vertices, rulings=R, lengths=lengths, nfev=int(sol.nfev),
+                       dense=sol.sol)
+
+
+def smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=None, *, rtol: float = 1e-9,
+                 atol: float = 1e-11) -> np.ndarray:
+    """Gluing curves of a smooth C-tube sampled at ``t_eval``: ``(len(t_eval), N, 3)``.
+
+    Same arguments as :func:`solve_smooth_ctube`, which also returns rulings,
+    lengths and dense output.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> line = lambda t: jnp.stack([0.0 * t, 0.0 * t, t])
+    >>> V = smooth_ctube(line, [[1.0, 0, 0], [0, 1, 0], [-1, 0, 0]], [0.0, 1.0])
+    >>> np.round(V[-1], 9).tolist()  # a prism: straight directrix, no curvature needed
+    [[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 0.0, 1.0]]
+    """
+    return solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals, apex, rtol=rtol, atol=atol).vertices
+
+
+def spline_curve(control_points, closed: bool):
+    """Interpolating cubic spline through ``control_points`` as ``(X, dX, d2X)`` callables of ``t`` in [0, 1].
+
+    The same parametrization as :mod:`ctubes.core.spline` (periodic: ``Q_k`` at ``k / K``;
+    natural: ``Q_k`` at ``k / (K - 1)``), so ``spline_curve(Q, c)[0](t_j)`` equals
+    ``sample_spline(Q, M, c)[j]`` at ``t_j = j / (M - 1)``.
+
+    Parameters
+    ----------
+    control_points : (K, 3) float array
+    closed : bool
+
+    Returns
+    -------
+    tuple of three callables ``t -> (3,)``
+    """
+    Q = as_float_array("control_points", control_points, ("K", 3), min_sizes={0: 3 if closed else 2})
+    K = len(Q)
+    if closed:
+        spline = CubicSpline(np.arange(K + 1) / K, np.vstack([Q, Q[:1]]), bc_type="periodic")
+    else:
+        spline = CubicSpline(np.linspace(0, 1, K), Q, bc_type="natural")
+    d1, d2 = spline.derivative(1), spline.derivative(2)
+    return (lambda t: spline(t)), (lambda t: d1(t)), (lambda t: d2(t))
+
+
+def frenet_frame(directrix, t) -> tuple[np.ndarray, ...]:
+    """Frenet frame, curvature and torsion of a jax-traceable curve, per unit arc length.
+
+    Parameters
+    ----------
+    directrix : callable
+        ``X(t) -> (3,)`` written with ``jax.numpy``.
+    t : (T,) float array
+
+    Returns
+    -------
+    T, N, B : (T, 3) float arrays
+    kappa, tau : (T,) float arrays
+
+    Raises
+    ------
+    DegenerateConstructionError
+        Where the curvature vanishes (relative to the speed) the frame is undefined.
+    """
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+
+    def derivatives(s):
+        f = directrix
+        d1 = jax.jacfwd(f)
+        d2 = jax.jacfwd(d1)
+        d3 = jax.jacfwd(d2)
+        return d1(s), d2(s), d3(s)
+
+    d1, d2, d3 = (np.asarray(v) for v in jax.vmap(derivatives)(jnp.asarray(t)))
+    c = np.cross(d1, d2)
+    cn = np.linalg.norm(c, axis=1)
+    v = np.linalg.norm(d1, axis=1)
+    bad = np.flatnonzero(cn <= 1e-9 * v**3)
+    if bad.size:
+        raise DegenerateConstructionError(f"the Frenet frame is undefined where the curvature vanishes "
+                                          f"(t = {t[bad[0]]:.6g}); use the frame-free solve_smooth_ctube")
+    T = d1 / v[:, None]
+    B = c / cn[:, None]
+    N = np.cross(B, T)
+    kappa = cn / v**3
+    tau = np.einsum("tk,tk->t", c, d3) / cn**2
+    return T, N, B, kappa, tau
+
+
+def frenet_plane_normals(directrix, phi, psi):
+    """Plane normals from the paper's angles (Appendix B.2) as a jax-traceable ``P(t) -> (N, 3)``.
+
+    ``P_i = cos phi_i cos psi_i T + cos phi_i sin psi_i N + sin phi_i B`` in the Frenet
+    frame of ``directrix``.
+
+    Parameters
+    ----------
+    directrix : callable
+        Jax-traceable ``X(t) -> (3,)`` with non-vanishing curvature (check with
+        :func:`frenet_frame`; the normals are NaN where it vanishes).
+    phi, psi : callable
+        Jax-traceable ``t -> (N,)`` angle functions.
+
+    Returns
+    -------
+    callable
+    """
+    def frame(t):
+        d1 = jax.jacfwd(directrix)(t)
+        d2 = jax.jacfwd(jax.jacfwd(directrix))(t)
+        T = d1 / jnp.linalg.norm(d1)
+        B = jnp.cross(d1, d2)
+        B = B / jnp.linalg.norm(B)
+        return T, jnp.cross(B, T), B
+
+    def normals(t):
+        T, Nv, B = frame(t)
+        f, s = jnp.atleast_1d(phi(t)), jnp.atleast_1d(psi(t))
+        return ((jnp.cos(f) * jnp.cos(s))[:, None] * T + (jnp.cos(f) * jnp.sin(s))[:, None] * Nv
+                + jnp.sin(f)[:, None] * B)
+
+    return normals
+
+
+def ruling_angle_rate(xi, phi, psi, dphi, dpsi, kappa, tau):
+    """Right-hand side of eq. (18): ``xi'`` per unit arc length, arrays broadcast together.
+
+    ``xi`` is the ruling angle from ``V_i = (B x P_i) / |B x P_i|`` towards ``P_i x V_i``;
+    ``dphi``, ``dpsi`` are derivatives per unit arc length.
+    """
+    sec_f, sec_s = 1 / np.cos(phi), 1 / np.cos(psi)
+    c_tau = (-0.5 * (1 + np.cos(2 * psi) * np.cos(2 * xi)) * sec_f * sec_s
+             - np.cos(phi) * np.cos(psi) * np.sin(xi) ** 2 + np.tan(phi) * np.sin(psi) * np.sin(2 * xi))
+    c_k = -(np.sin(phi) * np.sin(xi) + np.tan(psi) * np.cos(xi)) * np.sin(xi)
+    c_phi = (np.tan(phi) * np.cos(xi) - sec_f * np.tan(psi) * np.sin(xi)) * np.sin(xi)
+    c_psi = -(np.sin(phi) * np.sin(xi) + np.tan(psi) * np.cos(xi)) * np.sin(xi)
+    return c_tau * tau + c_k * kappa + c_phi * dphi + c_psi * dpsi
+
+
+def developability_residual(solution: SmoothCTube, directrix, t, h: float | None = None) -> np.ndarray:
+    """``det(T, R_i, R_i')`` of eq. (17) along a solution, ``R'`` by differences of the dense output.
+
+    The derivative is a fourth-order central difference of step ``h`` (in ``t``), so the
+    residual does not depend on the right-hand side the solver integrated. By default
+    ``h = 1e-3 / max(1, |R'|)``, small against the rulings' rate of turning.
+
+    Returns
+    -------
+    (len(t), N) float array, in units of ``1 / t`` like ``R'``.
+    """
+    t = np.asarray(t, dtype=float)
+    curve, _ = _curve_with_derivatives(directrix)
+    T = _normalize(np.stack([curve(s)[1] for s in t]))
+    R = solution.state(t)[0]
+    if h is None:
+        probe = 1e-4
+        rate = np.linalg.norm(solution.state(t + probe)[0] - R, axis=-1).max() / probe
+        h = 1e-3 / max(1.0, float(rate))
+    dR = sum(w * solution.state(t + k * h)[0] for k, w in ((-2, 1), (-1, -8), (1, 8), (2, -1))) / (12 * h)
+    return np.einsum("tk,tik->ti", T, np.cross(R, dR))
+
+
+def discrete_inputs(directrix, t, plane_normals=None, apex=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete C-tube inputs that match a smooth one, for :func:`ctubes.construct`.
+
+    Samples ``X_j = X(t_j)`` and ``P_j = P(t_j)``, and converts the apex function so the
+    discrete cone apex of step ``j - 1 -> j`` (on the line of edge ``j``, section 3.3.3)
+    sits where the smooth one, ``X + T / (1 - a)``, does at the edge's midpoint: with
+    ``h = |X_j - X_{j-1}|`` and ``b = 1 - a(t_{j-1/2})``, ``1 - a_j = h b / (1 + h b / 2)``.
+    The discrete gluing curves then converge to the smooth ones at second order in ``h``
+    (first order if ``a_j = 1 - h b(t_j)`` is used instead).
+
+    Parameters
+    ----------
+    directrix, plane_normals, apex
+        As for :func:`solve_smooth_ctube` (jax-traceable functions, or tuples of callables).
+    t : (M,) float array
+        Increasing parameters.
+
+    Returns
+    -------
+    X : (M, 3) float array
+    P : (M, N, 3) or (M, 3) float array
+        ``(M, 3)`` for the default normal planes.
+    a : (M,) float array
+    """
+    t = as_float_array("t", t, ("M",), min_sizes={0: 2})
+    curve, _ = _curve_with_derivatives(directrix)
+    X = np.stack([curve(s)[0] for s in t])
+    if plane_normals is None:
+        P = _normalize(np.stack([curve(s)[1] for s in t]))
+    else:
+        N = np.atleast_2d(np.asarray(_plane_sample(plane_normals, t[0]))).shape[0]
+        P = np.stack([np.broadcast_to(_plane_sample(plane_normals, s), (N, 3)) for s in t])
+    apex_at = _apex_function(apex)
+    h = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    b = 1.0 - np.array([apex_at(s) for s in 0.5 * (t[1:] + t[:-1])])
+    a = np.r_[1.0, 1.0 - h * b / (1.0 + 0.5 * h * b)]
+    return X, P, a
+
+
+def _plane_sample(plane_normals, s):
+    if callable(plane_normals):
+        return np.asarray(plane_normals(jnp.asarray(s, dtype=float)), dtype=float)
+    return np.asarray(plane_normals[0](s), dtype=float)
+
+
+def discrete_tube(directrix, generatrix, M: int, plane_normals=None, apex=None, *, t_span=(0.0, 1.0),
+                  rtol: float = 1e-10, atol: float = 1e-12):
+    """The discrete C-tube that approximates a smooth one, and its distance from the smooth gluing curves.
+
+    Algorithm 1 on :func:`discrete_inputs` at ``M`` equispaced parameters: every quad is
+    exactly planar (so it can be fabricated), and the gluing curves are within
+    ``O(h^2)`` of the smooth ones of :func:`solve_smooth_ctube`.
+
+    Parameters
+    ----------
+    directrix, generatrix, plane_normals, apex
+        As for :func:`solve_smooth_ctube`.
+    M : int
+        Directrix vertices, at least 2.
+    t_span : (float, float)
+        Parameter interval.
+    rtol, atol : float
+        Tolerances of the smooth reference solution.
+
+    Returns
+    -------
+    tube : ctubes.Tube
+        ``tube.meta["smooth_deviation"]`` is the largest vertex distance from the smooth
+        gluing curves, ``tube.meta["smooth_nfev"]`` the solver's evaluations.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> circle = lambda t: jnp.stack([jnp.cos(t), jnp.sin(t), 0.0 * t])
+    >>> tube = discrete_tube(circle, [[1.2, 0, 0], [1, 0, 0.2], [0.8, 0, 0]], 40, t_span=(0, 3))
+    >>> tube.metrics()["max_quad_nonplanarity"] < 1e-10, tube.meta["smooth_deviation"] < 1e-3
+    (True, True)
+    """
+    from ctubes.core.construction import construct
+    from ctubes.core.tube import Tube
+
+    if not (isinstance(M, int | np.integer) and M >= 2):
+        raise InvalidInputError(f"M: expected an integer >= 2, received {M!r}")
+    t = np.linspace(float(t_span[0]), float(t_span[1]), int(M))
+    G0 = as_float_array("generatrix", generatrix, ("N", 3), min_sizes={0: 2})
+    sol = solve_smooth_ctube(directrix, G0, t, plane_normals, apex, rtol=rtol, atol=atol)
+    X, P, a = discrete_inputs(directrix, t, plane_normals, apex)
+    V = construct(X, G0, P, a)
+    meta = {"smooth_deviation": float(np.abs(V - sol.vertices).max()), "smooth_nfev": sol.nfev}
+    return Tube(directrix=X, vertices=V, plane_normals=P, apex=a, closed_generatrix=len(G0) >= 3, meta=meta)

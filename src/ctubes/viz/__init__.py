@@ -1,0 +1,1 @@
+"""Pictures: PNG renders without OpenGL, standalone 3D snapshots, the strip palette."""

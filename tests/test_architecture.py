@@ -1,0 +1,142 @@
+"""The package's layers: every import points down (or within its own layer), and there is no import cycle.
+
+The layers, lowest first, are listed in ``LAYERS``; ``docs/architecture.md`` draws them. Imports inside
+function bodies count too: a dependency hidden in a function is still a dependency.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "ctubes"
+
+# Lowest first. A module may import from its own layer and from any layer below it.
+LAYERS = [
+    ("base", ["ctubes.errors", "ctubes.tolerances", "ctubes._jax", "ctubes._validate", "ctubes._threads"]),
+    ("core", ["ctubes.core"]),
+    ("io", ["ctubes.io"]),
+    ("viz", ["ctubes.viz"]),
+    ("variants", ["ctubes.variants"]),
+    ("optimize", ["ctubes.optimize"]),
+    ("network", ["ctubes.network"]),
+    ("fabrication", ["ctubes.fabrication"]),
+    ("design", ["ctubes.design"]),
+    ("runs", ["ctubes.runs"]),
+    ("explorer", ["ctubes.explorer"]),
+    ("app", ["ctubes.cli", "ctubes.__main__", "ctubes"]),
+]
+
+# Old import paths kept for one release: thin re-exports that nothing inside the package may use.
+COMPAT = {
+    "ctubes.curves", "ctubes.spline", "ctubes.generatrix", "ctubes.construction", "ctubes.mtube", "ctubes.metrics",
+    "ctubes.tube", "ctubes.intersections", "ctubes.smooth", "ctubes.conenets", "ctubes.folding",
+    "ctubes.networkgen", "ctubes.render", "ctubes.report", "ctubes.run", "ctubes.explorer.snapshot",
+    "ctubes.explorer.palette",
+}
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def layer_of(module: str) -> int:
+    best, rank = -1, None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > best:
+                best, rank = len(prefix), i
+    assert rank is not None, f"{module} is in no layer: add it to LAYERS"
+    return rank
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for p in SRC.rglob("*.py")}
+
+
+def imports_of(path: Path, known: set[str]) -> set[str]:
+    """The package modules that ``path`` imports, anywhere in the file."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"{path}: relative import (use absolute ctubes.* imports)"
+            base = node.module or ""
+            names = [base] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        for name in names:
+            if name.startswith("ctubes"):
+                while name not in known and "." in name:
+                    name = name.rsplit(".", 1)[0]
+                if name in known:
+                    out.add(name)
+    return out
+
+
+def graph() -> dict[str, set[str]]:
+    mods = modules()
+    known = set(mods)
+    return {m: imports_of(p, known) - {m} for m, p in mods.items() if m not in COMPAT}
+
+
+def test_every_module_has_a_layer():
+    for m in modules():
+        layer_of(m)
+
+
+def test_no_upward_import():
+    bad = []
+    for m, deps in graph().items():
+        if m == "ctubes":
+            continue  # the package root re-exports the public API from every layer
+        for d in deps:
+            if d == "ctubes":
+                continue
+            if layer_of(d) > layer_of(m):
+                bad.append(f"{m} ({LAYERS[layer_of(m)][0]}) -> {d} ({LAYERS[layer_of(d)][0]})")
+    assert not bad, "upward imports:\n" + "\n".join(sorted(bad))
+
+
+def test_nothing_imports_the_old_paths():
+    bad = [f"{m} -> {d}" for m, deps in graph().items() for d in deps if d in COMPAT]
+    assert not bad, "imports of compatibility re-exports:\n" + "\n".join(sorted(bad))
+
+
+def test_no_import_cycle():
+    g = {m: {d for d in deps if d != "ctubes"} for m, deps in graph().items() if m != "ctubes"}
+    # A package's __init__ importing its own submodules is not a cycle of dependencies.
+    for m in g:
+        g[m] = {d for d in g[m] if not d.startswith(m + ".")}
+    state, stack, cycles = {}, [], []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(g.get(m, ())):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(g):
+        if m not in state:
+            visit(m)
+    assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+# Being split; remove an entry when its file is under the limit.
+LONG_FILES_PENDING = {"ctubes.explorer.server", "ctubes.fabrication.layout"}
+
+
+@pytest.mark.parametrize("limit", [600])
+def test_no_file_too_long(limit):
+    long = {m: n for m, p in modules().items()
+            if (n := len(p.read_text().splitlines())) > limit and m not in LONG_FILES_PENDING}
+    assert not long, f"files over {limit} lines: {long}"
