@@ -6,6 +6,11 @@ working for callers that do not care which one it is.
 
 from __future__ import annotations
 
+__all__ = [
+    "CTubeError", "DegenerateConstructionError", "DesignError", "FeatureUnavailableError", "InvalidInputError",
+    "SheetTooSmallError", "TubeNetworkDesignError",
+]
+
 
 class CTubeError(ValueError):
     """Base class of the errors raised by ctubes for bad input."""
@@ -13,6 +18,18 @@ class CTubeError(ValueError):
 
 class InvalidInputError(CTubeError):
     """An array has the wrong shape, or holds NaN or inf."""
+
+
+class TubeNetworkDesignError(InvalidInputError):
+    """The design is a network of tubes (a ``[network]`` table); the explorer edits one tube at a time."""
+
+
+class FeatureUnavailableError(CTubeError):
+    """A package the explorer hands work to (optimize, design, fabrication) is not installed yet."""
+
+
+class SheetTooSmallError(CTubeError):
+    """A single quad of a strip does not fit on the sheet."""
 
 
 class DegenerateConstructionError(CTubeError):

@@ -21,6 +21,7 @@ import numpy as np
 from ctubes import _jax  # noqa: F401  (float64)
 from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
+from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
 #: Relative size below which eq. (3)'s denominator ``V . P`` counts as zero.
 DENOMINATOR_RTOL = 1e-8
@@ -151,7 +152,7 @@ def construct(directrix, generatrix, plane_normals=None, apex=None) -> np.ndarra
 def _check_edges(X: np.ndarray) -> None:
     lengths = np.linalg.norm(np.diff(X, axis=0), axis=1)
     scale = max(float(np.ptp(X, axis=0).max()), np.finfo(float).tiny)
-    bad = np.flatnonzero(lengths <= 1e-12 * scale)
+    bad = np.flatnonzero(lengths <= DEGENERATE_RTOL * scale)
     if bad.size:
         j = int(bad[0])
         raise DegenerateConstructionError(
@@ -161,7 +162,7 @@ def _check_edges(X: np.ndarray) -> None:
 
 def _unit_normals(P: np.ndarray, shared: bool) -> np.ndarray:
     norms = np.linalg.norm(P, axis=-1)
-    bad = np.argwhere(norms <= 1e-300)
+    bad = np.argwhere(norms <= TINY)
     if bad.size:
         j, i = (int(v) for v in bad[0])
         raise DegenerateConstructionError("plane normal is the zero vector", j=j, i=None if shared else i)
@@ -184,9 +185,9 @@ def _check_planes(X, G0, P, shared: bool) -> None:
                 f"{cos[jj, i]:.2e}); section 3.2 requires P . (X[j] - X[j-1]) != 0 and "
                 "P . (X[j+1] - X[j]) != 0", j=j, i=None if shared else i)
     del M
-    size = max(float(np.ptp(G0, axis=0).max()), float(np.linalg.norm(G0 - X[0], axis=1).max()), 1e-300)
+    size = max(float(np.ptp(G0, axis=0).max()), float(np.linalg.norm(G0 - X[0], axis=1).max()), TINY)
     off = np.abs(np.einsum("ik,ik->i", G0 - X[0], P[0])) / size
-    bad = np.flatnonzero(off > 1e-9)
+    bad = np.flatnonzero(off > OFF_PLANE_RTOL)
     if bad.size:
         i = int(bad[0])
         raise DegenerateConstructionError(

@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 
 from ctubes.core.metrics import strip_faces
 from ctubes.errors import InvalidInputError
+from ctubes.tolerances import TINY
 
 #: Largest number of (box, cell) incidences the broad phase creates before it coarsens its grid.
 _MAX_INCIDENCES = 4_000_000
@@ -50,7 +51,7 @@ def _candidate_pairs(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     if F < 2:
         return np.empty((0, 2), dtype=np.int64)
     extent = hi - lo
-    size = max(float(np.percentile(extent.max(axis=1), 75)), 1e-300)
+    size = max(float(np.percentile(extent.max(axis=1), 75)), TINY)
     while True:
         cmin = np.floor(lo / size).astype(np.int64)
         cmax = np.floor(hi / size).astype(np.int64)
@@ -92,10 +93,10 @@ def _separated(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
     """True where all of ``qb`` lies strictly on one side of the plane of ``qa`` (shapes (P, 4, 3))."""
     n = np.cross(qa[:, 2] - qa[:, 0], qa[:, 3] - qa[:, 1])
     nn = np.linalg.norm(n, axis=1)
-    n = n / np.maximum(nn, 1e-300)[:, None]
+    n = n / np.maximum(nn, TINY)[:, None]
     d = np.einsum("pvk,pk->pv", qb - qa[:, :1], n)
     sep = (d > eps[:, None]).all(axis=1) | (d < -eps[:, None]).all(axis=1)
-    return sep & (nn > 1e-300)
+    return sep & (nn > TINY)
 
 
 _TRIANGLES = ((0, 1, 2), (0, 2, 3))
@@ -120,8 +121,8 @@ def _edge_hits(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> tuple[np.ndar
         A, B, C = qb[:, t[0]], qb[:, t[1]], qb[:, t[2]]
         n = np.cross(B - A, C - A)
         area2 = np.linalg.norm(n, axis=1)
-        ok = area2 > 1e-300
-        n = n / np.maximum(area2, 1e-300)[:, None]
+        ok = area2 > TINY
+        n = n / np.maximum(area2, TINY)[:, None]
         tol = eps * np.sqrt(area2)
         dist = np.einsum("pvk,pk->pv", qa - A[:, None, :], n)
         for e0, e1 in _EDGES:
@@ -146,12 +147,12 @@ def _strictly_inside(X: np.ndarray, q: np.ndarray, eps: np.ndarray) -> np.ndarra
         A, B, C = q[:, t[0]], q[:, t[1]], q[:, t[2]]
         n = np.cross(B - A, C - A)
         area2 = np.linalg.norm(n, axis=1)
-        n = n / np.maximum(area2, 1e-300)[:, None]
-        inside |= _inside_triangle(X, A, B, C, n, eps * np.sqrt(area2)) & (area2 > 1e-300)
+        n = n / np.maximum(area2, TINY)[:, None]
+        inside |= _inside_triangle(X, A, B, C, n, eps * np.sqrt(area2)) & (area2 > TINY)
     gap = np.full(len(X), np.inf)
     for e0, e1 in _EDGES:
         P, E = q[:, e0], q[:, e1] - q[:, e0]
-        u = np.clip(np.einsum("pk,pk->p", X - P, E) / np.maximum(np.einsum("pk,pk->p", E, E), 1e-300), 0, 1)
+        u = np.clip(np.einsum("pk,pk->p", X - P, E) / np.maximum(np.einsum("pk,pk->p", E, E), TINY), 0, 1)
         gap = np.minimum(gap, np.linalg.norm(X - P - u[:, None] * E, axis=1))
     return inside & (gap > eps)
 
@@ -171,7 +172,7 @@ def _penetrate(qa: np.ndarray, qb: np.ndarray, eps: np.ndarray) -> np.ndarray:
     pts, valid = np.concatenate([pa, pb], axis=1), np.concatenate([va, vb], axis=1)
     direction = np.cross(np.cross(qa[:, 2] - qa[:, 0], qa[:, 3] - qa[:, 1]),
                          np.cross(qb[:, 2] - qb[:, 0], qb[:, 3] - qb[:, 1]))
-    direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
+    direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), TINY)
     proj = np.einsum("pvk,pk->pv", pts, direction)
     k_hi = np.argmax(np.where(valid, proj, -np.inf), axis=1)
     k_lo = np.argmin(np.where(valid, proj, np.inf), axis=1)

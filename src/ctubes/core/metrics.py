@@ -11,6 +11,7 @@ import numpy as np
 
 from ctubes import _jax  # noqa: F401
 from ctubes.errors import InvalidInputError
+from ctubes.tolerances import TINY
 
 
 def strip_faces(M: int, N: int, closed_generatrix: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -101,8 +102,8 @@ def quad_nonplanarity(quads) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         dist = np.abs(np.einsum("fk,fk->f", q[:, 1] - q[:, 0], n)) / nn
     # Parallel diagonals only occur in degenerate quads, which lie in a plane anyway.
-    dist = np.where(nn > 1e-300, dist, 0.0)
-    return dist / np.maximum(mean, 1e-300)
+    dist = np.where(nn > TINY, dist, 0.0)
+    return dist / np.maximum(mean, TINY)
 
 
 def max_quad_nonplanarity(vertices, closed_generatrix: bool = True) -> float:

@@ -17,6 +17,7 @@ import numpy as np
 from ctubes import _jax  # noqa: F401
 from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
+from ctubes.tolerances import TINY
 
 TAU = 2.0 * np.pi
 
@@ -25,7 +26,7 @@ def is_closed(directrix, rtol: float = 1e-9) -> bool:
     """Whether the polyline's last vertex repeats its first (relative to its bounding box)."""
     X = np.asarray(directrix, dtype=float)
     scale = float(np.ptp(X, axis=0).max()) if len(X) else 0.0
-    return bool(len(X) > 2 and np.linalg.norm(X[-1] - X[0]) <= rtol * max(scale, 1e-300))
+    return bool(len(X) > 2 and np.linalg.norm(X[-1] - X[0]) <= rtol * max(scale, TINY))
 
 
 def bisector_normals_jax(directrix, closed: bool, xp=jnp):

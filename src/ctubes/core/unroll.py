@@ -13,9 +13,10 @@ import numpy as np
 
 from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError
+from ctubes.tolerances import DEGENERATE_RTOL, TINY
 
 #: Ruling length, relative to the strip's size, below which a quad's frame is undefined.
-RULING_RTOL = 1e-12
+RULING_RTOL = DEGENERATE_RTOL
 
 
 def quad_local_steps(near, far):
@@ -41,7 +42,7 @@ def quad_local_steps(near, far):
     d, c = far[:, 0], far[:, 1]
     e1 = b - a
     length = np.linalg.norm(e1, axis=1)
-    size = max(float(np.ptp(np.concatenate([near, far]).reshape(-1, 3), axis=0).max()), 1e-300)
+    size = max(float(np.ptp(np.concatenate([near, far]).reshape(-1, 3), axis=0).max()), TINY)
     bad = np.flatnonzero(length <= RULING_RTOL * size)
     if bad.size:
         raise DegenerateConstructionError(f"ruling of quad {int(bad[0])} has zero length: the strip cannot be "
@@ -52,7 +53,7 @@ def quad_local_steps(near, far):
     fallback = np.cross(e1, d - a)
     weak = np.linalg.norm(n, axis=1) <= 1e-14 * size**2
     n = np.where(weak[:, None], fallback, n)
-    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), TINY)
     e2 = np.cross(n, e1)
     p = d - a
     q = c - d

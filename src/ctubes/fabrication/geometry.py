@@ -6,6 +6,8 @@ import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import ConvexHull, QhullError
 
+from ctubes.tolerances import TINY
+
 
 def polygon_area(poly) -> float:
     """Signed area of a closed polygon ``(n, 2)`` (positive when counter-clockwise).
@@ -192,14 +194,14 @@ def offset_polygon(poly, distance: float, limit: float = 4.0) -> np.ndarray:
     sign = 1.0 if polygon_area(p) > 0 else -1.0
     e_in = p - np.roll(p, 1, axis=0)
     e_out = np.roll(p, -1, axis=0) - p
-    e_in /= np.maximum(np.linalg.norm(e_in, axis=1, keepdims=True), 1e-300)
-    e_out /= np.maximum(np.linalg.norm(e_out, axis=1, keepdims=True), 1e-300)
+    e_in /= np.maximum(np.linalg.norm(e_in, axis=1, keepdims=True), TINY)
+    e_out /= np.maximum(np.linalg.norm(e_out, axis=1, keepdims=True), TINY)
     # Outward normal of a counter-clockwise polygon's edge (x, y) is (y, -x).
     n_in = sign * np.stack([e_in[:, 1], -e_in[:, 0]], axis=1)
     n_out = sign * np.stack([e_out[:, 1], -e_out[:, 0]], axis=1)
     bis = n_in + n_out
     norm = np.linalg.norm(bis, axis=1, keepdims=True)
-    bis = np.where(norm > 1e-12, bis / np.maximum(norm, 1e-300), n_out)
+    bis = np.where(norm > 1e-12, bis / np.maximum(norm, TINY), n_out)
     cos_half = np.clip(np.sum(bis * n_out, axis=1, keepdims=True), 1.0 / limit, 1.0)
     return p + distance * bis / cos_half
 
@@ -213,7 +215,7 @@ def triangles_overlap(A, B, eps: float = 0.0) -> np.ndarray:
         for k in range(3):
             e = T[:, (k + 1) % 3] - T[:, k]
             n = np.stack([-e[:, 1], e[:, 0]], axis=1)
-            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), TINY)
             pa = np.einsum("kvd,kd->kv", A, n)
             pb = np.einsum("kvd,kd->kv", B, n)
             separated |= (pa.max(axis=1) <= pb.min(axis=1) + eps) | (pb.max(axis=1) <= pa.min(axis=1) + eps)

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.path import Path
 
 from ctubes.fabrication.geometry import box_corners, box_inside, segments_cross
+from ctubes.tolerances import TINY
 
 #: Advance of one character over the text height (monospace fonts are about 0.6).
 CHAR_WIDTH = 0.7
@@ -74,7 +75,7 @@ def _clear_of_holes(corners, holes, clearance: float) -> bool:
     u = corners[1] - corners[0]
     v = corners[3] - corners[0]
     hw, hh = 0.5 * np.hypot(*u), 0.5 * np.hypot(*v)
-    u, v = u / max(2 * hw, 1e-300), v / max(2 * hh, 1e-300)
+    u, v = u / max(2 * hw, TINY), v / max(2 * hh, TINY)
     h = np.asarray(holes)
     d = h[:, :2] - c
     du = np.clip(np.abs(d @ u) - hw, 0, None)
@@ -304,4 +305,4 @@ def side_frame(rulings, r: int, side: int):
     q = rulings[r, 1 - side]
     d = q - p
     L = float(np.hypot(*d))
-    return p, d / max(L, 1e-300), L
+    return p, d / max(L, TINY), L

@@ -39,6 +39,7 @@ from ctubes.fabrication.tabs import (
     zipper_tab,
 )
 from ctubes.fabrication.topology import curve_degrees, is_line_network, other_strips, side_curves, tab_first
+from ctubes.tolerances import TINY
 
 
 @dataclass
@@ -335,7 +336,7 @@ def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_
         seg.body = body if polygon_area(body) > 0 else body[::-1].copy()
         inward = {0: B - A, 1: A - B}
         for side in (0, 1):
-            inward[side] = inward[side] / np.maximum(np.linalg.norm(inward[side], axis=1, keepdims=True), 1e-300)
+            inward[side] = inward[side] / np.maximum(np.linalg.norm(inward[side], axis=1, keepdims=True), TINY)
         # Tabs, spliced into each side's polyline; zipper slits in the partner's plain edge.
         tabs = {0: [], 1: []}
         slits = []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ctubes.fabrication.geometry import triangles_overlap
+from ctubes.tolerances import TINY
 
 
 def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
@@ -39,11 +40,11 @@ def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
         return np.zeros((0, 2), dtype=int)
     lo, hi = q.min(axis=1), q.max(axis=1)
     size = float(np.max(hi.max(axis=0) - lo.min(axis=0)))
-    eps = rtol * max(size, 1e-300)
+    eps = rtol * max(size, TINY)
     # Cells of about a quad's area: long thin quads then share cells with few others.
     ext = hi - lo
     cell = max(1.5 * float(np.sqrt(np.median(ext[:, 0] * ext[:, 1]))), float(np.median(ext.max(axis=1))) / 8,
-               size / 4096.0, 1e-300)
+               size / 4096.0, TINY)
     i0 = np.floor((lo - lo.min(axis=0)) / cell).astype(np.int64)
     i1 = np.floor((hi - lo.min(axis=0)) / cell).astype(np.int64)
     span = i1 - i0 + 1
@@ -109,7 +110,7 @@ def convex_overlap(A, B, eps: float = 0.0) -> np.ndarray:
     for T in (A, B):
         e = np.roll(T, -1, axis=1) - T
         n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
-        n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+        n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), TINY)
         pa = np.einsum("kvd,kad->kav", A, n)
         pb = np.einsum("kvd,kad->kav", B, n)
         separated |= np.any((pa.max(axis=2) <= pb.min(axis=2) + eps) | (pb.max(axis=2) <= pa.min(axis=2) + eps),
@@ -146,7 +147,7 @@ def folded_quads(quads) -> np.ndarray:
     t1 = area(q[:, 0], q[:, 1], q[:, 2])
     t2 = area(q[:, 0], q[:, 2], q[:, 3])
     sign = np.sign(np.sum(t1 + t2)) or 1.0
-    scale = np.maximum(np.abs(t1) + np.abs(t2), 1e-300)
+    scale = np.maximum(np.abs(t1) + np.abs(t2), TINY)
     return np.flatnonzero((sign * t1 < -1e-12 * scale) | (sign * t2 < -1e-12 * scale))
 
 

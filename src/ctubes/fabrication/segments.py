@@ -6,15 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctubes.errors import CTubeError
+from ctubes.errors import SheetTooSmallError
 from ctubes.fabrication.geometry import convex_hull, extents, hull_angles
 
 #: Extra orientations tried (besides the hull's edge directions) when rotation is free.
 _FREE_ANGLES = np.radians(np.arange(0.0, 180.0, 7.5))
-
-
-class SheetTooSmallError(CTubeError):
-    """A single quad of a strip does not fit on the sheet."""
 
 
 @dataclass

@@ -15,6 +15,7 @@ import numpy as np
 from ctubes._validate import as_float_array
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
+from ctubes.tolerances import TINY
 
 
 def node_axes(directrix, vertices) -> np.ndarray:
@@ -57,11 +58,11 @@ def axis_coplanarity(directrix, vertices) -> float:
         dist = np.abs(np.sum((p1 - p0) * n, axis=-1)) / nn
     # Parallel axes are coplanar whenever they are not skew, which the planar quad guarantees.
     dist = np.where(nn > 1e-14 * L**2, dist, 0.0)
-    return float(np.max(dist / np.maximum(L, 1e-300)))
+    return float(np.max(dist / np.maximum(L, TINY)))
 
 
 def _unit(v):
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), TINY)
 
 
 def edge_beams(directrix, vertices, width: float, height: float) -> np.ndarray:

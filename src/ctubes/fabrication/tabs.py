@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ctubes.fabrication.geometry import points_in_polygon, segments_cross
+from ctubes.tolerances import TINY
 
 
 def tab_carriers(quad_strip, quad_j, side: int, num_strips: int, N: int, closed_generatrix: bool,
@@ -167,7 +168,7 @@ def body_edges(body) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, fl
     """
     a = np.asarray(body, dtype=float)
     b = np.concatenate([a[1:], a[:1]])
-    return a, b, np.minimum(a, b), np.maximum(a, b), max(float(np.ptp(a, axis=0).max()), 1e-300)
+    return a, b, np.minimum(a, b), np.maximum(a, b), max(float(np.ptp(a, axis=0).max()), TINY)
 
 
 def tab_path_is_clear(base, outer, body, others, body_path=None, edges=None) -> bool:
@@ -260,7 +261,7 @@ def hole_positions(side_points, arc_start: float, arc_step, spacing: float, inse
                 continue
             p = (1 - f) * side_points[k] + f * side_points[k + 1]
             u = (1 - f) * inward[k] + f * inward[k + 1]
-            u = u / max(np.hypot(*u), 1e-300)
+            u = u / max(np.hypot(*u), TINY)
             out.append(p + inset * u)
             index.append(m)
             edges.append(k)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ctubes.tolerances import TINY
+
 
 def unit(v, axis=-1):
     return v / jnp.linalg.norm(v, axis=axis, keepdims=True)
@@ -45,7 +47,7 @@ def point_triangle_squared_distance(p, a, b, c):
 
     def seg(p, u, v):
         e = v - u
-        t = jnp.clip(jnp.sum((p - u) * e, axis=-1) / jnp.maximum(jnp.sum(e * e, axis=-1), 1e-300), 0.0, 1.0)
+        t = jnp.clip(jnp.sum((p - u) * e, axis=-1) / jnp.maximum(jnp.sum(e * e, axis=-1), TINY), 0.0, 1.0)
         q = u + t[..., None] * e
         return jnp.sum((p - q) ** 2, axis=-1)
 

@@ -20,6 +20,7 @@ import numpy as np
 from ctubes.core.mtube import bisector_normals_jax
 from ctubes.errors import InvalidInputError
 from ctubes.optimize.geometry import point_triangle_squared_distance, quad_centroids, quad_normals
+from ctubes.tolerances import TINY
 
 
 @dataclass(frozen=True)
@@ -425,7 +426,7 @@ def _eval_quad_distance(state, data, dyn):
     cb = quad_centroids(V, data["sb"], data["jb"], data["cg"])[0]
     na = quad_normals(V, data["sa"], data["ja"], data["cg"])[0]
     delta = cb - ca
-    dist = jnp.sqrt(jnp.sum(delta**2) + 1e-300)
+    dist = jnp.sqrt(jnp.sum(delta**2) + TINY)
     # negative when quad b lies behind quad a's outward normal: a penetrated state
     signed = jnp.where(jnp.dot(delta, na) >= 0, dist, -dist)
     gap = signed - data["distance"]
@@ -464,7 +465,7 @@ def _eval_repulsion(state, data, dyn):
     """sum over far pairs min(0, |X_j - X_k| / d - 1)^2 / (2 M): self-repulsion of Fig. 16."""
     X = state["X"]
     diff = X[data["i"]] - X[data["j"]]
-    dist = jnp.sqrt(jnp.sum(diff**2, axis=-1) + 1e-300)
+    dist = jnp.sqrt(jnp.sum(diff**2, axis=-1) + TINY)
     return jnp.sum(jnp.minimum(0.0, dist / data["d"] - 1.0) ** 2) / (2.0 * data["n"])
 
 

@@ -29,6 +29,7 @@ from ctubes._validate import as_float_array
 from ctubes.core.construction import construct
 from ctubes.core.mtube import bisector_normals
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
+from ctubes.tolerances import DEGENERATE_RTOL, TINY
 
 
 def homogeneous_apices(apices) -> np.ndarray:
@@ -292,7 +293,7 @@ def second_directrix(vertices, directrix, apex, plane_normals, start, steps=None
     for j in range(1, M):
         W = (X[j] - X[j - 1]) + (1.0 - a[j]) * (X[j - 1] - Y[j - 1])
         w2 = float(W @ W)
-        if w2 <= (1e-12 * size) ** 2:
+        if w2 <= (DEGENERATE_RTOL * size) ** 2:
             raise DegenerateConstructionError("the new directrix vertex coincides with the cone apex of the next "
                                               "step; choose another start", j=j)
         m = float(W @ (X[j] + offset - Y[j - 1]) / w2) if mu is None else float(mu[j])
@@ -300,7 +301,7 @@ def second_directrix(vertices, directrix, apex, plane_normals, start, steps=None
         b[j] = 1.0 - m * (1.0 - a[j])
     R = V - Y[:, None, :]
     lengths = np.linalg.norm(R, axis=-1)
-    bad = np.argwhere(lengths <= 1e-12 * size)
+    bad = np.argwhere(lengths <= DEGENERATE_RTOL * size)
     if bad.size:
         j, i = (int(v) for v in bad[0])
         raise DegenerateConstructionError("the new directrix passes through a gluing-curve vertex", j=j, i=i)
@@ -334,4 +335,4 @@ def torsion_residual(vertices, directrix) -> float:
     e = np.broadcast_to((X[1:] - X[:-1])[:, None, :], u.shape)
     vol = np.abs(np.einsum("jik,jik->ji", np.cross(u, v), e))
     norm = np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1) * np.linalg.norm(e, axis=-1)
-    return float((vol / np.maximum(norm, 1e-300)).max())
+    return float((vol / np.maximum(norm, TINY)).max())

@@ -41,6 +41,7 @@ from scipy.interpolate import CubicSpline
 from ctubes import _jax  # noqa: F401  (float64)
 from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
+from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
 #: |P . T| below which a construction plane counts as containing the directrix tangent.
 PLANE_TANGENT_TOL = 1e-6
@@ -247,14 +248,14 @@ def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=N
     P0, _ = planes(t[0])
     D = G0 - x0
     l0 = np.linalg.norm(D, axis=1)
-    scale = max(float(l0.max()), 1e-300)
-    bad = np.flatnonzero(l0 <= 1e-12 * scale)
+    scale = max(float(l0.max()), TINY)
+    bad = np.flatnonzero(l0 <= DEGENERATE_RTOL * scale)
     if bad.size:
         raise DegenerateConstructionError("generatrix vertex lies on the directrix (zero ruling length)",
                                           j=0, i=int(bad[0]))
     Pn0 = _normalize(P0)
     off = np.abs(np.sum(D * Pn0, axis=1)) / l0
-    bad = np.flatnonzero(off > 1e-9)
+    bad = np.flatnonzero(off > OFF_PLANE_RTOL)
     if bad.size:
         raise DegenerateConstructionError(f"generatrix vertex is off its first construction plane "
                                           f"(|cos| = {off[bad[0]]:.2e})", j=0, i=int(bad[0]))

@@ -12,6 +12,7 @@ import numpy as np
 from PIL import Image
 
 from ctubes.io.atomic import atomic_write_bytes
+from ctubes.tolerances import TINY
 
 #: Strip colours (sRGB 0-255), soft tones in the spirit of the paper's figures.
 PALETTE = np.array([
@@ -87,7 +88,7 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
 
     a, b, c = cam[tris[:, 0]], cam[tris[:, 1]], cam[tris[:, 2]]
     n = np.cross(b - a, c - a)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), TINY)
     key = np.array([-0.35, 0.55, 0.75])
     key /= np.linalg.norm(key)
     fill = np.array([0.6, -0.2, 0.75])
