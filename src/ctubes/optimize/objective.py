@@ -30,10 +30,10 @@ from ctubes.optimize.symmetry import (
     APEX_ONE,
     Expansion,
     apex_expansion,
+    check_symmetric_start,
     control_point_expansion,
     normal_expansion,
-    orient,
-    symmetry_mismatch,
+    resolve,
 )
 from ctubes.optimize.terms import TERMS
 
@@ -155,13 +155,14 @@ class Problem:
         self.stage = stage
         self.M, self.N, self.K = params.M, params.N, params.K
         self.closed = params.closed
-        self.symmetry = orient(stage.symmetry, params.control_points, params.closed)
+        self.symmetry, mismatch = resolve(stage.symmetry, params.control_points, params.closed)
         sym = self.symmetry
         self.S = np.asarray(sampling_matrix(self.K, self.M, self.closed))
         self.profile = _put(params.profile)
         free = set(stage.variables)
+        if sym is not None and "control_points" in free:
+            check_symmetric_start(sym, mismatch)
         if sym is not None and "control_points" not in free:
-            mismatch = symmetry_mismatch(sym, params.control_points, self.closed)
             if mismatch > 1e-9:
                 raise InvalidInputError(
                     f"symmetry: the directrix is not {sym.kind}-symmetric (control points off their images by "

@@ -6,7 +6,10 @@ images under the symmetry. Each full array is ``full[f] = A[f] @ base[src[f]] + 
 values), with static index arrays built here once per stage.
 
 Rotation (n-fold about an axis, closed directrix): control point ``k + p K/n`` is
-the p-th rotation of control point ``k``; since the periodic spline commutes with
+the p-th rotation of control point ``k``, a rotation by ``2 pi p s / n`` for a step ``s``
+coprime to ``n``. The step is a property of the curve, not of the group: a (2, 5) torus
+knot is 5-fold symmetric, but the index shift ``K/5`` goes with a turn of 144 degrees
+(``s = 2``), not 72. :func:`resolve` finds it from the initial control points; since the periodic spline commutes with
 rotations and index shifts, the sampled directrix is n-fold symmetric when
 ``(M - 1) % n == 0``, and plane normal ``j + p (M-1)/n`` is the rotated normal ``j``.
 
@@ -18,6 +21,7 @@ mirrored step is ``1 / a``, which puts the cone apex of the step at the mirror i
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +29,11 @@ import numpy as np
 from ctubes.errors import InvalidInputError
 
 APEX_IDENTITY, APEX_INVERSE, APEX_ONE = 0, 1, 2
+
+#: Largest :func:`symmetry_mismatch` of free initial control points that a run symmetrizes. A start
+#: further off than this (2 % of the bounding-box diagonal) is not the declared curve made
+#: symmetric but another curve, so the design is refused instead.
+START_TOLERANCE = 0.02
 
 
 @dataclass(frozen=True)
@@ -38,6 +47,10 @@ class Symmetry:
         through ``center`` with normal ``plane_normal``).
     order : int
         n, for a rotation.
+    step : int or None
+        For a rotation: the index shift ``K/n`` of the control points goes with a turn of
+        ``2 pi step / n`` (``step`` coprime to ``n``). None: found from the initial control points
+        (:func:`resolve`); 1 for most curves, 2 for a (2, 5) torus knot.
     axis : (3,) float
     center : (3,) float
     plane_normal : (3,) float
@@ -61,6 +74,7 @@ class Symmetry:
     axis: tuple = (0.0, 0.0, 1.0)
     center: tuple = (0.0, 0.0, 0.0)
     plane_normal: tuple = (1.0, 0.0, 0.0)
+    step: int | None = None
 
     def __post_init__(self):
         if self.kind not in ("rotation", "mirror"):
@@ -68,6 +82,12 @@ class Symmetry:
         if int(self.order) != self.order or self.order < 2:
             raise InvalidInputError(f"symmetry.order: expected an integer >= 2, received {self.order!r}")
         object.__setattr__(self, "order", int(self.order))
+        if self.step is not None:
+            if (int(self.step) != self.step or not 1 <= self.step < self.order
+                    or math.gcd(int(self.step), self.order) != 1):
+                raise InvalidInputError(f"symmetry.step: expected an integer from 1 to {self.order - 1} with no "
+                                        f"common factor with the order {self.order}, received {self.step!r}")
+            object.__setattr__(self, "step", int(self.step))
         for name in ("axis", "center", "plane_normal"):
             v = np.asarray(getattr(self, name), dtype=float)
             if v.shape != (3,) or not np.isfinite(v).all():
@@ -77,9 +97,9 @@ class Symmetry:
             object.__setattr__(self, name, tuple(float(x) for x in v))
 
     def rotation_matrix(self, power: int = 1) -> np.ndarray:
-        """(3, 3) rotation by ``2 pi power / order`` about ``axis`` (right-handed)."""
+        """(3, 3) rotation by ``2 pi power step / order`` about ``axis`` (right-handed)."""
         u = np.asarray(self.axis) / np.linalg.norm(self.axis)
-        angle = 2.0 * np.pi * power / self.order
+        angle = 2.0 * np.pi * power * (self.step or 1) / self.order
         Kx = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
         return np.eye(3) + np.sin(angle) * Kx + (1 - np.cos(angle)) * (Kx @ Kx)
 
@@ -96,11 +116,19 @@ class Symmetry:
 
     def flipped(self) -> Symmetry:
         """The same rotation group, turning the other way (axis negated)."""
-        return Symmetry(self.kind, self.order, tuple(-np.asarray(self.axis)), self.center, self.plane_normal)
+        return Symmetry(self.kind, self.order, tuple(-np.asarray(self.axis)), self.center, self.plane_normal,
+                        self.step)
+
+    def with_step(self, step: int) -> Symmetry:
+        """The same rotation group with another step (see ``step``)."""
+        return Symmetry(self.kind, self.order, self.axis, self.center, self.plane_normal, step)
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "order": self.order, "axis": list(self.axis), "center": list(self.center),
-                "plane_normal": list(self.plane_normal)}
+        d = {"kind": self.kind, "order": self.order, "axis": list(self.axis), "center": list(self.center),
+             "plane_normal": list(self.plane_normal)}
+        if self.step is not None:
+            d["step"] = self.step
+        return d
 
     @classmethod
     def from_dict(cls, data: dict) -> Symmetry:
@@ -299,11 +327,73 @@ def symmetry_mismatch(sym: Symmetry, control_points: np.ndarray, closed: bool) -
     return float(np.linalg.norm(Qs - Q, axis=1).max() / max(np.linalg.norm(np.ptp(Q, axis=0)), 1e-300))
 
 
+def resolve(sym: Symmetry | None, control_points, closed: bool) -> tuple[Symmetry | None, float]:
+    """The symmetry that maps the initial control points onto themselves best, and how far off it is.
+
+    For a rotation without a given ``step``, every step ``s <= n/2`` coprime to the order is tried
+    about both senses of the axis (step ``n - s`` about ``axis`` is step ``s`` about ``-axis``); with a
+    given step, both senses of it. The mismatch is
+    :func:`symmetry_mismatch`: 0 for a curve that has the symmetry, about 0.7 for a wrong step.
+
+    Parameters
+    ----------
+    sym : Symmetry or None
+    control_points : (K, 3) float array
+    closed : bool
+
+    Returns
+    -------
+    symmetry : Symmetry or None
+        ``sym`` with its step (and, for a given step, its sense) chosen.
+    mismatch : float
+        Largest distance of a control point from its symmetric image, over the bounding-box diagonal.
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    >>> r = 1 + 0.3 * np.cos(5 * t)                      # a (2, 5) torus knot
+    >>> Q = np.c_[r * np.cos(2 * t), r * np.sin(2 * t), 0.3 * np.sin(5 * t)]
+    >>> sym, off = resolve(Symmetry("rotation", 5), Q, closed=True)
+    >>> sym.step, off < 1e-12
+    (2, True)
+    """
+    if sym is None:
+        return None, 0.0
+    if sym.kind != "rotation":
+        return sym, symmetry_mismatch(sym, control_points, closed)
+    if sym.step is not None:
+        candidates = [sym, sym.flipped()]
+    else:
+        steps = [s for s in range(1, sym.order // 2 + 1) if math.gcd(s, sym.order) == 1]
+        candidates = [c for s in steps for c in (sym.with_step(s), sym.flipped().with_step(s))]
+    scored = [(symmetry_mismatch(c, control_points, closed), i, c) for i, c in enumerate(candidates)]
+    mismatch, _, best = min(scored, key=lambda t: (t[0], t[1]))
+    return best, mismatch
+
+
 def orient(sym: Symmetry | None, control_points, closed: bool) -> Symmetry | None:
-    """Pick the rotation sense that maps the initial control points onto themselves best."""
-    if sym is None or sym.kind != "rotation":
-        return sym
-    other = sym.flipped()
-    if symmetry_mismatch(other, control_points, closed) < symmetry_mismatch(sym, control_points, closed):
-        return other
-    return sym
+    """The symmetry of :func:`resolve`, without its mismatch."""
+    return resolve(sym, control_points, closed)[0]
+
+
+def check_symmetric_start(sym: Symmetry, mismatch: float) -> None:
+    """Refuse a start that the symmetry would replace by another curve (see :data:`START_TOLERANCE`).
+
+    Raises
+    ------
+    ctubes.errors.InvalidInputError
+        Naming the symmetry, the best step found and how far off it is.
+    """
+    if mismatch <= START_TOLERANCE:
+        return
+    if sym.kind == "rotation":
+        what = (f"no {sym.order}-fold rotation about {list(sym.axis)} through {list(sym.center)} maps the "
+                f"directrix onto itself: the best (a turn of {360.0 * (sym.step or 1) / sym.order:g} degrees "
+                f"per {sym.order}th of the control points) is off by")
+    else:
+        what = (f"the mirror through {list(sym.center)} with normal {list(sym.plane_normal)} does not map the "
+                "directrix onto itself reversed: it is off by")
+    raise InvalidInputError(
+        f"symmetry: {what} {mismatch:.3g} of the bounding-box diagonal (at most {START_TOLERANCE:g} is "
+        "symmetrized); symmetrizing would start from another curve. Check symmetry.order, axis, center "
+        "(or plane_normal), or remove [symmetry]")
