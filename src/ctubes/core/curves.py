@@ -1,8 +1,10 @@
-"""Built-in parametric curves and polyline loading.
+"""The one registry of named curves (:data:`CURVES`), their sampling, and polyline loading.
 
-Every curve is a function of ``t`` in ``[0, 1]`` written with ``jax.numpy``
-so its derivatives (for the smooth construction) come from ``jax.jacfwd``.
-Closed curves satisfy ``curve(0) == curve(1)``.
+A design file's ``directrix.curve``, :func:`sample_curve`, ``TubeParams.from_curve`` and the explorer
+all name curves from :data:`CURVES`. Every curve maps ``t`` in ``[0, 1]`` to points ``(n, 3)``; closed
+curves satisfy ``curve(0) == curve(1)``. The knots, helix and conics (:mod:`ctubes.core.parametric`)
+are written with ``jax.numpy`` (``differentiable``: the smooth construction takes their derivatives
+with ``jax.jacfwd``); the gallery's own shapes (:mod:`ctubes.core.gallery_curves`) are plain numpy.
 """
 
 from __future__ import annotations
@@ -15,56 +17,27 @@ import jax.numpy as jnp
 import numpy as np
 
 from ctubes import _jax  # noqa: F401  (float64)
+from ctubes.core.gallery_curves import bridge, enneper_boundary, klein_bottle, zigzag_trefoil
+from ctubes.core.parametric import TAU, circle, ellipse, figure_eight, helix, torus_knot, trefoil
 from ctubes.errors import InvalidInputError
 
-TAU = 2.0 * np.pi
-
-
-def trefoil(t):
-    """Trefoil knot of section 4.3.1: (cos s + 2 cos 2s, sin s - 2 sin 2s, -sin 3s), s = 2 pi t."""
-    s = TAU * jnp.asarray(t)
-    return jnp.stack([jnp.cos(s) + 2 * jnp.cos(2 * s), jnp.sin(s) - 2 * jnp.sin(2 * s), -jnp.sin(3 * s)], -1)
-
-
-def figure_eight(t):
-    """Figure-eight knot ((2 + cos 2s) cos 3s, (2 + cos 2s) sin 3s, sin 4s), s = 2 pi t."""
-    s = TAU * jnp.asarray(t)
-    r = 2 + jnp.cos(2 * s)
-    return jnp.stack([r * jnp.cos(3 * s), r * jnp.sin(3 * s), jnp.sin(4 * s)], -1)
-
-
-def torus_knot(t, p: int = 2, q: int = 3, major_radius: float = 1.0, minor_radius: float = 0.3):
-    """(p, q) torus knot: p turns about the z axis, q turns about the torus core."""
-    s = TAU * jnp.asarray(t)
-    r = major_radius + minor_radius * jnp.cos(q * s)
-    return jnp.stack([r * jnp.cos(p * s), r * jnp.sin(p * s), minor_radius * jnp.sin(q * s)], -1)
-
-
-def helix(t, radius: float = 1.0, pitch: float = 0.5, turns: float = 2.0):
-    """Helix about z; ``pitch`` is the rise per turn."""
-    s = TAU * turns * jnp.asarray(t)
-    return jnp.stack([radius * jnp.cos(s), radius * jnp.sin(s), pitch * s / TAU], -1)
-
-
-def circle(t, radius: float = 1.0):
-    """Circle of given radius in the xy plane."""
-    s = TAU * jnp.asarray(t)
-    return jnp.stack([radius * jnp.cos(s), radius * jnp.sin(s), 0.0 * s], -1)
-
-
-def ellipse(t, a: float = 1.5, b: float = 1.0):
-    """Ellipse with semi-axes a (x) and b (y) in the xy plane."""
-    s = TAU * jnp.asarray(t)
-    return jnp.stack([a * jnp.cos(s), b * jnp.sin(s), 0.0 * s], -1)
+__all__ = [
+    "CURVES", "TAU", "CurveSpec", "circle", "curve_function", "ellipse", "figure_eight", "helix", "load_polyline",
+    "sample_curve", "torus_knot", "trefoil",
+]
 
 
 @dataclass(frozen=True)
 class CurveSpec:
-    """A built-in curve: its function, whether it is closed, and its parameters' defaults."""
+    """A named curve: its function, whether it is closed, and its parameters' defaults.
+
+    ``differentiable`` is True when ``function`` is written in ``jax.numpy`` (``jax.jacfwd`` works on it).
+    """
 
     function: Callable
     closed: bool
     defaults: dict
+    differentiable: bool = True
 
 
 CURVES: dict[str, CurveSpec] = {
@@ -74,11 +47,16 @@ CURVES: dict[str, CurveSpec] = {
     "helix": CurveSpec(helix, False, {"radius": 1.0, "pitch": 0.5, "turns": 2.0}),
     "circle": CurveSpec(circle, True, {"radius": 1.0}),
     "ellipse": CurveSpec(ellipse, True, {"a": 1.5, "b": 1.0}),
+    # The gallery's shapes (numpy, see ctubes.core.gallery_curves).
+    "zigzag_trefoil": CurveSpec(zigzag_trefoil, True, {"amplitude": 0.35, "teeth": 12}, differentiable=False),
+    "enneper_boundary": CurveSpec(enneper_boundary, True, {"radius": 1.2}, differentiable=False),
+    "klein_bottle": CurveSpec(klein_bottle, False, {"trim": 0.04}, differentiable=False),
+    "bridge": CurveSpec(bridge, False, {"span": 0.8, "loop": 1.2, "offset": 0.25}, differentiable=False),
 }
 
 
 def curve_function(name: str, **params) -> tuple[Callable, bool]:
-    """Return ``(f, closed)`` for a built-in curve, ``f(t)`` mapping ``(n,)`` parameters to ``(n, 3)``."""
+    """Return ``(f, closed)`` for a named curve, ``f(t)`` mapping ``(n,)`` parameters to ``(n, 3)``."""
     if name not in CURVES:
         raise InvalidInputError(f"curve: unknown curve {name!r}; expected one of {sorted(CURVES)}")
     spec = CURVES[name]
@@ -91,7 +69,7 @@ def curve_function(name: str, **params) -> tuple[Callable, bool]:
 
 
 def sample_curve(name: str, count: int, **params) -> np.ndarray:
-    """Sample a built-in curve at ``count`` equispaced parameters.
+    """Sample a named curve at ``count`` equispaced parameters.
 
     For a closed curve the samples exclude ``t = 1`` (it repeats ``t = 0``), which
     is what periodic spline control points want.
@@ -117,7 +95,7 @@ def sample_curve(name: str, count: int, **params) -> np.ndarray:
     """
     f, closed = curve_function(name, **params)
     t = np.arange(count) / count if closed else np.linspace(0.0, 1.0, count)
-    return np.asarray(f(jnp.asarray(t)))
+    return np.asarray(f(jnp.asarray(t) if CURVES[name].differentiable else t), dtype=float)
 
 
 def load_polyline(path) -> np.ndarray:

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ctubes.core import gallery_curves
+from ctubes.core.curves import CURVES, sample_curve
 from ctubes.core.generatrix import regular_polygon
 from ctubes.core.mtube import bisector_normals
-from ctubes.design.curves import DESIGN_CURVES, sample_design_curve
 from ctubes.design.schema import UNIT_FIELDS
 from ctubes.errors import InvalidInputError
 
@@ -68,8 +69,8 @@ def control_points(design) -> tuple[np.ndarray, bool]:
     d = design.doc["directrix"]
     K = d["K"]
     if d["curve"]:
-        Q = sample_design_curve(d["curve"], K, **d["params"])
-        closed = DESIGN_CURVES[d["curve"]].closed
+        Q = sample_curve(d["curve"], K, **d["params"])
+        closed = CURVES[d["curve"]].closed
     else:
         if d["points"] is not None:
             pts = np.asarray(d["points"], dtype=float)
@@ -183,8 +184,7 @@ def term_args(design, term: dict) -> dict:
     if term["name"] == "surface" and isinstance(args.get("mesh"), str):
         name, _, param = args["mesh"].partition(":")
         if name in BUILTIN_SURFACES:
-            from ctubes.design import curves
-            V, F = getattr(curves, BUILTIN_SURFACES[name])(*( [float(param)] if param else []))
+            V, F = getattr(gallery_curves, BUILTIN_SURFACES[name])(*( [float(param)] if param else []))
             del args["mesh"]
             args["vertices"], args["faces"] = V.tolist(), F.tolist()
         else:

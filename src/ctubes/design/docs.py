@@ -9,8 +9,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ctubes.core.curves import CURVES
 from ctubes.design import gallery
-from ctubes.design.curves import DESIGN_CURVES
 from ctubes.design.schema import REQUIRED, SCHEMA, walk
 
 DEFAULT_PATH = Path(__file__).resolve().parents[3] / "docs" / "design-files.md"
@@ -151,7 +151,7 @@ def render() -> str:
     lines.append("")
     lines.append("| `directrix.curve` | closed | `directrix.params` (defaults) |")
     lines.append("|---|---|---|")
-    for name, spec in DESIGN_CURVES.items():
+    for name, spec in CURVES.items():
         params = ", ".join(f"`{k} = {v}`" for k, v in spec.defaults.items()) or "none"
         lines.append(f"| `{name}` | {'yes' if spec.closed else 'no'} | {params} |")
     lines.append("")

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ctubes.core.curves import CURVES
 from ctubes.design import gallery
-from ctubes.design.curves import design_curve_names, design_curve_params
 from ctubes.design.schema import UNIT_FIELDS, VARIABLES, DesignError, did_you_mean, validate
 from ctubes.errors import CTubeError
 
@@ -166,12 +166,12 @@ def _check_directrix(doc, base_dir: Path, problems) -> None:
                          + (", ".join(given) if given else "none")))
         return
     if d["curve"]:
-        names = design_curve_names()
+        names = list(CURVES)
         if d["curve"] not in names:
             problems.append(("directrix.curve", f"unknown curve {d['curve']!r}{did_you_mean(d['curve'], names)}; "
                              f"expected one of {', '.join(names)}"))
         else:
-            allowed = design_curve_params(d["curve"])
+            allowed = list(CURVES[d["curve"]].defaults)
             for p, v in d["params"].items():
                 if p not in allowed:
                     problems.append((f"directrix.params.{p}", f"unknown parameter of {d['curve']!r}"
@@ -286,9 +286,8 @@ def _check_symmetry(doc, problems) -> None:
 
 def _directrix_closed(d) -> bool:
     if d["curve"]:
-        from ctubes.design.curves import design_curve_closed
         try:
-            return design_curve_closed(d["curve"])
+            return CURVES[d["curve"]].closed
         except KeyError:
             return False
     return bool(d["closed"])

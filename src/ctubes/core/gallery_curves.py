@@ -1,27 +1,23 @@
-"""Curves a design can name: the core's :data:`ctubes.core.curves.CURVES` plus the gallery's own shapes.
+"""The gallery's own curves and surfaces (Figs. 14, 16, 17, 19), in plain numpy.
 
-Every curve maps parameters ``t`` in ``[0, 1]`` to points ``(n, 3)``; closed
-curves satisfy ``f(0) == f(1)``.
+They are registered in :data:`ctubes.core.curves.CURVES` beside the knots of
+:mod:`ctubes.core.parametric`, so a design file and the API name them the same way. Unlike those,
+they are not differentiable by ``jax`` (the Klein bottle's powers are numpy's, which the gallery
+goldens were computed with): sample them, do not pass them to the smooth construction.
 
->>> Q = sample_design_curve("zigzag_trefoil", 12)
->>> Q.shape, design_curve_closed("zigzag_trefoil")
-((12, 3), True)
+>>> Q = zigzag_trefoil(np.arange(12) / 12)
+>>> Q.shape
+(12, 3)
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-
 import numpy as np
 
-from ctubes.core.curves import CURVES
+from ctubes.core.parametric import TAU, trefoil
 
-TAU = 2.0 * np.pi
-
-
-def _trefoil(s):
-    return np.stack([np.cos(s) + 2 * np.cos(2 * s), np.sin(s) - 2 * np.sin(2 * s), -np.sin(3 * s)], -1)
+__all__ = ["bridge", "enneper_boundary", "enneper_surface", "klein_bottle", "klein_bottle_sections",
+           "zigzag_trefoil"]
 
 
 def zigzag_trefoil(t, amplitude: float = 0.35, teeth: int = 12):
@@ -30,22 +26,24 @@ def zigzag_trefoil(t, amplitude: float = 0.35, teeth: int = 12):
     Sampled at ``teeth`` points it is a zig-zag polyline that keeps the trefoil's
     3-fold symmetry when ``teeth`` is a multiple of 6.
     """
-    s = TAU * np.asarray(t, dtype=float)
-    p = _trefoil(s)
+    p = np.asarray(trefoil(np.asarray(t, dtype=float)))
     radial = p * np.array([1.0, 1.0, 0.0])
     radial /= np.linalg.norm(radial, axis=-1, keepdims=True)
     sign = np.cos(np.pi * teeth * np.asarray(t, dtype=float))  # +1, -1, ... at the samples
     return p + amplitude * sign[..., None] * radial
 
 
-def enneper_boundary(t, radius: float = 1.2):
-    """Boundary of Enneper's minimal surface over the disc of ``radius`` (Fig. 17), see :func:`enneper_surface`."""
-    s = TAU * np.asarray(t, dtype=float)
-    r = radius
+def _enneper(r, s):
+    """Enneper's surface at polar coordinates ``(r, s)`` of its parameter disc."""
     x = r * np.cos(s) - r**3 / 3 * np.cos(3 * s)
     y = -r * np.sin(s) - r**3 / 3 * np.sin(3 * s)
     z = r**2 * np.cos(2 * s)
     return np.stack([x, y, z], -1)
+
+
+def enneper_boundary(t, radius: float = 1.2):
+    """Boundary of Enneper's minimal surface over the disc of ``radius`` (Fig. 17), see :func:`enneper_surface`."""
+    return _enneper(radius, TAU * np.asarray(t, dtype=float))
 
 
 def enneper_surface(radius: float = 1.2, rings: int = 60, sectors: int = 240) -> tuple[np.ndarray, np.ndarray]:
@@ -59,10 +57,7 @@ def enneper_surface(radius: float = 1.2, rings: int = 60, sectors: int = 240) ->
     r = np.linspace(0.0, radius, rings + 1)[1:]
     s = TAU * np.arange(sectors) / sectors
     R, S = np.meshgrid(r, s, indexing="ij")
-    x = R * np.cos(S) - R**3 / 3 * np.cos(3 * S)
-    y = -R * np.sin(S) - R**3 / 3 * np.sin(3 * S)
-    z = R**2 * np.cos(2 * S)
-    verts = np.concatenate([np.zeros((1, 3)), np.stack([x, y, z], -1).reshape(-1, 3)])
+    verts = np.concatenate([np.zeros((1, 3)), _enneper(R, S).reshape(-1, 3)])
     faces = []
     for k in range(sectors):
         faces.append((0, 1 + k, 1 + (k + 1) % sectors))
@@ -116,49 +111,3 @@ def bridge(t, span: float = 0.8, loop: float = 1.2, offset: float = 0.25):
     z = loop * (1 + np.cos(tau))
     y = offset * np.sin(tau)
     return np.stack([x, y, z], -1)
-
-
-@dataclass(frozen=True)
-class DesignCurve:
-    function: Callable
-    closed: bool
-    defaults: dict
-
-
-def _core(name):
-    spec = CURVES[name]
-    return DesignCurve(lambda t, **kw: np.asarray(spec.function(np.asarray(t, dtype=float), **kw)), spec.closed,
-                       dict(spec.defaults))
-
-
-DESIGN_CURVES: dict[str, DesignCurve] = {name: _core(name) for name in CURVES}
-DESIGN_CURVES.update({
-    "zigzag_trefoil": DesignCurve(zigzag_trefoil, True, {"amplitude": 0.35, "teeth": 12}),
-    "enneper_boundary": DesignCurve(enneper_boundary, True, {"radius": 1.2}),
-    "klein_bottle": DesignCurve(klein_bottle, False, {"trim": 0.04}),
-    "bridge": DesignCurve(bridge, False, {"span": 0.8, "loop": 1.2, "offset": 0.25}),
-})
-
-
-def design_curve_names() -> list[str]:
-    return list(DESIGN_CURVES)
-
-
-def design_curve_params(name: str) -> list[str]:
-    return list(DESIGN_CURVES[name].defaults)
-
-
-def design_curve_closed(name: str) -> bool:
-    return DESIGN_CURVES[name].closed
-
-
-def sample_design_curve(name: str, count: int, **params) -> np.ndarray:
-    """``count`` samples of a design curve; a closed curve's exclude ``t = 1``.
-
-    Returns
-    -------
-    (count, 3) float array
-    """
-    spec = DESIGN_CURVES[name]
-    t = np.arange(count) / count if spec.closed else np.linspace(0.0, 1.0, count)
-    return np.asarray(spec.function(t, **{**spec.defaults, **params}), dtype=float)
