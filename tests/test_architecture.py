@@ -132,7 +132,7 @@ def test_no_import_cycle():
 
 
 # Being split; remove an entry when its file is under the limit.
-LONG_FILES_PENDING = {"ctubes.explorer.server", "ctubes.fabrication.layout"}
+LONG_FILES_PENDING = {"ctubes.fabrication.layout"}
 
 
 @pytest.mark.parametrize("limit", [600])

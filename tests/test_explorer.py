@@ -211,7 +211,7 @@ def test_symmetric_move_about_any_axis_and_centre(axis, order, seed):
 
 
 def test_design_file_symmetry_planes_are_kept():
-    from ctubes.explorer.server import resolve_design
+    from ctubes.explorer.resolve import resolve_design
 
     design, base = resolve_design("fig15-rocking-chair")
     assert design.symmetry == "mirror" and design.mirror_normal == (0.0, 1.0, 0.0)
@@ -343,13 +343,13 @@ def test_server_updates_mesh_buffers_in_place(explorer):
 @pytest.mark.parametrize("reverse", [False, True])
 def test_culled_strips_face_away_from_the_directrix(reverse):
     """With back faces culled, every triangle the page draws must face out of the tube, whatever the profile's order."""
-    from ctubes.explorer.server import _faces_point_inward, _strip_buffers, _strip_faces, _strip_side
+    from ctubes.explorer.scene import faces_point_inward, strip_buffers, strip_side, strip_triangles
 
     tube = build(example_design("trefoil", K=18, M=120, radius=0.3)).tube
     V = tube.vertices[:, ::-1] if reverse else tube.vertices
-    assert _strip_side(tube) == "front"
-    faces = _strip_faces(tube.M, _faces_point_inward(V, tube.directrix))
-    for s, buf in enumerate(_strip_buffers(V, True)):
+    assert strip_side(tube) == "front"
+    faces = strip_triangles(tube.M, faces_point_inward(V, tube.directrix))
+    for s, buf in enumerate(strip_buffers(V, True)):
         A, B, C = (buf[faces[:, i]].astype(float) for i in range(3))
         normals = np.cross(B - A, C - A)
         j = faces[:, 0] // 2  # the rung each triangle starts on
@@ -358,18 +358,18 @@ def test_culled_strips_face_away_from_the_directrix(reverse):
 
 
 def test_open_tubes_are_drawn_double_sided():
-    from ctubes.explorer.server import _strip_side
+    from ctubes.explorer.scene import strip_side
 
     open_tube = build(example_design("helix", K=12, M=80, radius=0.2)).tube
-    assert not open_tube.closed_directrix and _strip_side(open_tube) == "double"
+    assert not open_tube.closed_directrix and strip_side(open_tube) == "double"
 
 
 @pytest.mark.parametrize("M, cap", [(2, 256), (199, 256), (257, 256), (258, 256), (2000, 256), (2000, 7)])
 def test_drawn_directrix_keeps_its_ends_and_at_most_the_cap(M, cap):
-    from ctubes.explorer.server import _drawn_polyline
+    from ctubes.explorer.scene import drawn_polyline
 
     P = np.random.default_rng(M).normal(size=(M, 3))
-    Q = _drawn_polyline(P, cap)
+    Q = drawn_polyline(P, cap)
     assert len(Q) - 1 <= cap and np.array_equal(Q[0], P[0].astype(np.float32))
     assert np.array_equal(Q[-1], P[-1].astype(np.float32))
     assert len(Q) == M if M - 1 <= cap else len(Q) > cap // 2
@@ -506,7 +506,7 @@ def test_resolve_design_accepts_params_design_files_and_names():
     from ctubes import regular_polygon
     from ctubes.design import load_design
     from ctubes.design import tube_params as design_tube_params
-    from ctubes.explorer.server import resolve_design
+    from ctubes.explorer.resolve import resolve_design
     from ctubes.optimize import TubeParams
 
     params = TubeParams.from_curve("trefoil", 12, 150, regular_polygon(4, 0.25), theta=0.3)
@@ -529,7 +529,7 @@ def test_irregular_profiles_survive_the_explorer_and_the_design_file(tmp_path):
     from ctubes.design import load_design
     from ctubes.design import tube_params as design_tube_params
     from ctubes.explorer.files import save_design
-    from ctubes.explorer.server import resolve_design
+    from ctubes.explorer.resolve import resolve_design
     from ctubes.optimize import TubeParams
 
     rectangle = np.array([[0.3, 0.1], [-0.3, 0.1], [-0.3, -0.1], [0.3, -0.1]])
@@ -639,7 +639,7 @@ def test_tubes_show_themselves_in_jupyter_as_the_snapshot():
 
 
 def test_delayed_jobs_run_once_the_control_rests():
-    from ctubes.explorer.server import LatestWorker
+    from ctubes.explorer.workers import LatestWorker
 
     worker = LatestWorker("test-worker")
     ran = []
@@ -658,7 +658,7 @@ def test_delayed_jobs_run_once_the_control_rests():
 
 
 def test_spaced_jobs_start_at_most_once_an_interval_and_the_newest_one_follows():
-    from ctubes.explorer.server import LatestWorker
+    from ctubes.explorer.workers import LatestWorker
 
     worker = LatestWorker("test-metrics", min_interval=0.2)
     starts = []

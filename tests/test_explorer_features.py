@@ -12,7 +12,7 @@ from ctubes.design import load_design, tube_params
 from ctubes.explorer.design import TubeNetworkDesignError, with_sides
 from ctubes.explorer.live_metrics import live_metrics
 from ctubes.explorer.pipeline import build
-from ctubes.explorer.server import resolve_design
+from ctubes.explorer.resolve import resolve_design
 from ctubes.runs import features
 
 

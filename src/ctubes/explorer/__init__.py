@@ -17,9 +17,13 @@ no network, no WebGL), for the gallery and the README.
 
 Modules: :mod:`.design` (the page's immutable state and its checks),
 :mod:`.pipeline` (the jitted per-update construction), :mod:`.state` (undo, redo,
-last good tube), :mod:`.server` (the viser page), :mod:`.live_metrics`,
-:mod:`.flat` (unrolled strips), :mod:`.symmetry`, :mod:`.files` (Save, Export),
-:mod:`.snapshot`.
+last good tube), :mod:`.server` (the viser page, wiring the parts below),
+:mod:`.panels` (the controls' layout and messages), :mod:`.scene` (meshes, directrix,
+gizmos, lights), :mod:`.drag`, :mod:`.workers` (edit queue, background workers, the
+optimize thread), :mod:`.stages` (what Optimize runs), :mod:`.outputs` (flat view,
+sheets, Save, Export, downloads), :mod:`.resolve` (what a page starts from),
+:mod:`.live_metrics`, :mod:`.flat` (unrolled strips), :mod:`.symmetry`,
+:mod:`.files` (design and fabrication files), :mod:`.probe` (the page's latency probe).
 
 >>> from ctubes.explorer import ExplorerDesign, example_design
 >>> d = example_design("trefoil", K=18, M=199, radius=0.3)

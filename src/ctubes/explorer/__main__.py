@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
                 write_html(tubes, args.snapshot, title=name, extra_meshes=meshes)
             else:
                 from ctubes.explorer.pipeline import build
-                from ctubes.explorer.server import resolve_design
+                from ctubes.explorer.resolve import resolve_design
 
                 design, _ = resolve_design(args.design)
                 write_html(build(design).tube, args.snapshot, title=design.name)

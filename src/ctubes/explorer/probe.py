@@ -189,7 +189,7 @@ def drag_control_point(page, server, k: int, steps: int = 10, pixels: float = 5.
     """Drag the z arrow of control point ``k``'s handle upwards in ``steps`` moves; the point's displacement."""
     q = server.state.design.control_points[k].copy()
     box = page.locator("canvas").first.bounding_box()
-    x, y = screen_position(server, box, q + [0.0, 0.0, 0.7 * 0.05 * server._size])  # on the z arrow's shaft
+    x, y = screen_position(server, box, q + [0.0, 0.0, 0.7 * 0.05 * server.scene.size])  # on the z arrow's shaft
     page.mouse.move(x, y)
     page.mouse.down()
     for i in range(1, steps + 1):
@@ -197,7 +197,7 @@ def drag_control_point(page, server, k: int, steps: int = 10, pixels: float = 5.
         page.wait_for_timeout(pause_ms)
     page.mouse.up()
     deadline = time.time() + 30
-    while server.state._drag_start is not None or server._dragging is not None:
+    while server.state._drag_start is not None or server.drag.dragging is not None:
         if time.time() > deadline:
             raise TimeoutError("the drag did not end within 30 s")
         time.sleep(0.05)

@@ -1,0 +1,146 @@
+"""The optimize tab's stages: presets, the stages of the design file, and the :class:`ctubes.optimize.Stage` built.
+
+A stage is ``(variables, {term: weight}, {term: args}, max_iterations)``: from the design file's
+``[[stages]]`` when it has them, else from the presets (one set for polygon tubes, one for line networks).
+
+>>> stage_names(None, "tube")
+['closure', 'closure_exact', 'c-tube']
+>>> stage_spec(None, "line_network", "network-fit")[0]
+['control_points', 'plane_normals', 'apex']
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ctubes.core.metrics import closure_report
+from ctubes.explorer.files import FeatureUnavailableError, tube_params
+
+__all__ = ["NETWORK_PRESET_STAGES", "NETWORK_TERMS", "OPTIMIZE_UNAVAILABLE", "PRESET_STAGES", "WEIGHT_TERMS",
+           "check_network_term", "make_stage", "optimize_params", "stage_names", "stage_spec", "stage_weights"]
+
+#: Stages offered when the design file has none: (variables, {term: weight}).
+PRESET_STAGES = {
+    "closure": (["control_points"], {"target_fit": 1.0, "closure": 1.0}),
+    "closure_exact": (["control_points"], {"target_fit": 1.0, "closure_exact": 1.0}),
+    "c-tube": (["control_points", "plane_normals", "apex"],
+               {"target_fit": 1.0, "closure": 1.0, "normal_smoothness": 0.1, "apex_smoothness": 0.1,
+                "unit_normals": 1.0}),
+}
+#: Terms a line-network generatrix can be optimized with: each is a sum over gluing curves (vertices) or over
+#: the directrix, so the graph's strips do not enter. The others measure the polygon's strips or cyclic order.
+NETWORK_TERMS = ("target_fit", "pointwise_fit", "closure_exact", "gluing_edges", "normal_smoothness",
+                 "apex_smoothness", "unit_normals", "diameter")
+#: Stages offered for a line network when the design file has none.
+NETWORK_PRESET_STAGES = {
+    "network-fit": (["control_points", "plane_normals", "apex"],
+                    {"target_fit": 1.0, "gluing_edges": 1.0, "normal_smoothness": 0.1, "apex_smoothness": 0.1,
+                     "unit_normals": 1.0}),
+    "closure_exact": PRESET_STAGES["closure_exact"],
+}
+#: Term names shown with a weight input, in the page's order.
+WEIGHT_TERMS = ("target_fit", "pointwise_fit", "closure", "closure_exact", "gluing_edges", "normal_smoothness",
+                "apex_smoothness", "unit_normals", "diameter", "surface", "orientation", "tangency",
+                "quad_distance", "self_repulsion", "end_match")
+#: Why Optimize is off for the single-tube kinds the explorer's optimizer does not model.
+OPTIMIZE_UNAVAILABLE = {
+    "cone_net": "Optimize is off for double cone-nets: the optimizer changes the usual tube's variables, not the "
+                "cone-net's construction (apices and lengths). `ctubes run` optimizes the usual tube and builds "
+                "the cone-net on its directrix.",
+}
+
+
+def _presets(kind: str) -> dict:
+    return NETWORK_PRESET_STAGES if kind == "line_network" else PRESET_STAGES
+
+
+def _file_stages(base):
+    """``(name, stage table)`` of the design file's stages (unnamed ones are ``stage-<n>``)."""
+    if base is None:
+        return []
+    return [(s.get("name") or f"stage-{n + 1}", s) for n, s in enumerate(base.stages)]
+
+
+def stage_names(base, kind: str) -> list[str]:
+    """The design file's stages, then the presets of ``kind`` not named like one of them."""
+    names = [name for name, _ in _file_stages(base)]
+    return names + [n for n in _presets(kind) if n not in names]
+
+
+def stage_spec(base, kind: str, name: str) -> tuple[list[str], dict[str, float], dict[str, dict], int | None]:
+    """Variables, default weights, term args and max iterations (None for a preset) of stage ``name``."""
+    for stage_name, s in _file_stages(base):
+        if stage_name == name:
+            weights = {t["name"]: float(t["weight"]) for t in s["terms"]}
+            args = {t["name"]: dict(t.get("args") or {}) for t in s["terms"]}
+            return list(s["variables"]), weights, args, int(s.get("max_iterations", 200))
+    variables, weights = _presets(kind)[name]
+    return list(variables), dict(weights), {}, None
+
+
+def stage_weights(base, kind: str, name: str) -> tuple[dict[str, float], int | None]:
+    """A weight for every term of :data:`WEIGHT_TERMS` (0 when the stage lacks it) and the stage's iterations."""
+    _, weights, _, iterations = stage_spec(base, kind, name)
+    return {t: float(weights.get(t, 0.0)) for t in WEIGHT_TERMS}, iterations
+
+
+def check_network_term(name: str, args: dict) -> None:
+    """Refuse a term that would measure a line network's vertices as a polygon's strips (see NETWORK_TERMS)."""
+    if name not in NETWORK_TERMS:
+        raise FeatureUnavailableError(
+            f"optimize: term {name!r} measures the strips of a polygon generatrix, not of this line network; "
+            f"set its weight to 0 (terms for line networks: {', '.join(NETWORK_TERMS)})")
+    if int(args.get("shift", 0)) != 0:
+        raise FeatureUnavailableError(f"optimize: {name}.shift = {args['shift']} matches graph vertex i with "
+                                      f"i + shift, which is no symmetry of the graph; expected 0")
+
+
+def make_stage(design, tube, base, max_iterations: int):
+    """The :class:`ctubes.optimize.Stage` for the page's stage, weights, symmetry and iteration limit.
+
+    Parameters
+    ----------
+    design : ExplorerDesign
+    tube : ctubes.Tube
+        The design's tube (``closure_exact`` without a shift matches its best shift).
+    base : ctubes.design.Design or None
+        The design file, whose stages give variables and term args.
+    max_iterations : int
+    """
+    try:
+        from ctubes.optimize import Stage, Symmetry, Term
+    except ImportError as exc:
+        raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
+    d = design
+    variables, _, args, _ = stage_spec(base, d.kind, d.stage)
+    network = d.kind == "line_network"
+    terms = []
+    for name, w in d.weights.items():
+        if w <= 0:
+            continue
+        a = dict(args.get(name, {}))
+        if network:
+            check_network_term(name, a)
+        elif name == "closure_exact" and "shift" not in a and tube.closed_directrix:
+            a["shift"] = int(closure_report(tube.vertices)["best_shift"])
+        terms.append(Term(name, float(w), a))
+    if not terms:
+        raise FeatureUnavailableError("optimize: every term weight is 0; give at least one term a weight")
+    symmetry = None
+    if d.symmetry == "rotation":
+        symmetry = Symmetry("rotation", order=int(d.symmetry_order), axis=d.symmetry_axis, center=d.symmetry_center)
+    elif d.symmetry == "mirror":
+        symmetry = Symmetry("mirror", plane_normal=d.mirror_normal, center=d.symmetry_center)
+    return Stage(name=d.stage, variables=variables, terms=terms, symmetry=symmetry,
+                 max_iterations=int(max_iterations))
+
+
+def optimize_params(design, tube, stage):
+    """The optimizer's start: the design's parameters, with the tube's plane normals and unit apices filled in
+    when the stage optimizes them and the design leaves them implicit."""
+    params = tube_params(design)
+    if "plane_normals" in stage.variables and params.plane_normals is None:
+        params = params.replace(plane_normals=np.array(tube.plane_normals))
+    if "apex" in stage.variables and params.apex is None:
+        params = params.replace(apex=np.ones(params.M))
+    return params

@@ -1,0 +1,201 @@
+"""The explorer's threads: the one edit queue, newest-job-only workers, the optimize run and the warm-up.
+
+Nothing here knows the page: the server hands these objects plain callables and reads their state back.
+
+>>> flag = EchoGuard()
+>>> with flag:
+...     flag.active
+True
+>>> flag.active
+False
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ctubes.errors import CTubeError
+
+__all__ = ["EchoGuard", "EditQueue", "LatestWorker", "OptimizeRun", "start_warm_up"]
+
+
+class EchoGuard:
+    """Set while the server writes to the page itself (control values, gizmo positions).
+
+    The page's handlers return at once while it is set, so the server's own writes are not taken for edits.
+    """
+
+    def __init__(self):
+        self.active = False
+
+    def __enter__(self):
+        self.active = True
+        return self
+
+    def __exit__(self, *exc):
+        self.active = False
+
+
+class LatestWorker:
+    """A thread that runs the most recently submitted job; older pending jobs are dropped.
+
+    ``submit(job, delay)`` holds the job until ``delay`` seconds have passed with no newer submission,
+    so work that only matters once a control rests (the flat view) is not redone for every value of a
+    dragged slider. ``min_interval`` spaces the starts of consecutive jobs (the newest one runs at the
+    end of the interval): live metrics refresh a few times a second while something moves, and at once
+    after a rest.
+    """
+
+    def __init__(self, name: str, min_interval: float = 0.0):
+        self._cv = threading.Condition()
+        self._job = None
+        self._due = 0.0
+        self._min_interval = float(min_interval)
+        self._last_start = -np.inf
+        self._busy = False
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, job, delay: float = 0.0) -> None:
+        with self._cv:
+            self._job = job
+            self._due = max(time.monotonic() + delay, self._last_start + self._min_interval)
+            self._cv.notify_all()
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._stopped and (self._job is None or time.monotonic() < self._due):
+                    self._cv.wait(None if self._job is None else max(self._due - time.monotonic(), 0.0))
+                if self._stopped:
+                    return
+                job, self._job, self._busy = self._job, None, True
+                self._last_start = time.monotonic()
+            try:
+                job()
+            except Exception as exc:  # noqa: BLE001  (a failing preview must not kill the worker)
+                print(f"ctubes explorer: background job failed: {type(exc).__name__}: {exc}", flush=True)
+            finally:
+                with self._cv:
+                    self._busy = False
+                    self._cv.notify_all()
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        with self._cv:
+            return self._cv.wait_for(lambda: self._job is None and not self._busy, timeout)
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stopped = True
+            self._cv.notify_all()
+        self._thread.join(timeout=10)
+
+
+class EditQueue:
+    """Every edit from the page (controls, drags, undo/redo) runs on this one thread, in arrival order."""
+
+    def __init__(self):
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-explorer-edits")
+
+    def submit(self, fn, *args) -> None:
+        """Queue ``fn(*args)``."""
+        self._pool.submit(fn, *args)
+
+    def submit_guarded(self, fn, value) -> None:
+        """Queue ``fn(value)``; a failure is printed and the queue goes on."""
+        self._pool.submit(_guarded, fn, value)
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _guarded(fn, value) -> None:
+    try:
+        fn(value)
+    except Exception as exc:  # noqa: BLE001  (an unexpected failure in one edit must not stop the edit worker)
+        print(f"ctubes explorer: edit failed: {type(exc).__name__}: {exc}", flush=True)
+
+
+class OptimizeRun:
+    """One optimization at a time on a background thread, with a stop flag and the objective's history.
+
+    Parameters
+    ----------
+    state : ExplorerState
+        Receives a preview every ``every`` iterations and the result, committed as one undo step.
+    set_status : callable ``(status, text)``
+        Shows the run's progress in the page.
+    on_finish : callable
+        Called on the run's thread once it has ended, however it ended.
+    """
+
+    def __init__(self, state, set_status, on_finish):
+        self.state = state
+        self.set_status = set_status
+        self.on_finish = on_finish
+        self.thread: threading.Thread | None = None
+        self.stop_event = threading.Event()
+        self.objective_history: list[float] = []
+
+    @property
+    def running(self) -> bool:
+        return self.thread is not None
+
+    def start(self, optimize, params, stage, every: int, to_design) -> None:
+        """Run ``optimize(params, stage)``; ``to_design(p)`` turns the optimizer's parameters into a design."""
+        self.stop_event.clear()
+        self.objective_history.clear()
+        self.set_status("running", f"stage {stage.name}: compiling ...")
+        self.thread = threading.Thread(target=self._run, args=(optimize, params, stage, max(1, int(every)),
+                                                               to_design),
+                                       name="ctubes-explorer-optimize", daemon=True)
+        self.thread.start()
+
+    def stop(self, timeout: float = 10) -> None:
+        self.stop_event.set()
+        thread = self.thread
+        if thread is not None:
+            thread.join(timeout=timeout)
+
+    def _run(self, optimize, params, stage, every: int, to_design) -> None:
+        def callback(iteration, p, info):
+            objective = float(info.get("objective", np.nan)) if isinstance(info, dict) else np.nan
+            self.objective_history.append(objective)
+            if iteration % every == 0:
+                with contextlib.suppress(CTubeError):
+                    self.state.preview(to_design(p))
+                self.set_status("running", f"iteration {iteration}: objective {objective:.6g}")
+            return self.stop_event.is_set()
+
+        try:
+            result = optimize(params, stage, callback=callback, progress=False)
+            self.state.preview(to_design(result.params))
+            self.state.commit_preview()
+            self.set_status(result.status, f"{result.status} after {result.iterations} iterations: "
+                            f"objective {result.objective:.6g} ({result.time_s:.1f} s)")
+        except Exception as exc:  # noqa: BLE001  (the server must survive a failing optimization)
+            self.state.commit_preview()
+            self.set_status("failed", f"{type(exc).__name__}: {exc}")
+        finally:
+            self.thread = None
+            self.on_finish()
+
+
+def start_warm_up(M: int, N: int) -> threading.Thread:
+    """Compile the construction kernel for neighbouring sizes on a daemon thread (see ``pipeline.warm_up``)."""
+    thread = threading.Thread(target=_warm_up, args=(M, N), name="ctubes-explorer-warm-up", daemon=True)
+    thread.start()
+    return thread
+
+
+def _warm_up(M: int, N: int) -> None:
+    from ctubes.explorer.pipeline import warm_up
+
+    with contextlib.suppress(Exception):  # only a speed-up; a failure here must not reach the user
+        warm_up(M, N)
