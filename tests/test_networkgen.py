@@ -35,6 +35,23 @@ def test_polygon_graph_reproduces_the_ordinary_tube():
     np.testing.assert_array_equal(net.strips(), tube.strips())
 
 
+def test_every_tube_carries_its_generatrix_edges_and_one_face_builder_serves_both(tmp_path):
+    from ctubes.core.faces import edge_faces, strip_edges
+    from ctubes.io.mesh import tube_mesh, write_obj
+
+    tube = ctubes.build_tube(X_TREFOIL[:40], ctubes.regular_polygon(4, 0.3), closed_generatrix=False)
+    np.testing.assert_array_equal(tube.generatrix_edges, [[0, 1], [1, 2], [2, 3]])
+    np.testing.assert_array_equal(tube.faces()[0], edge_faces(40, 4, strip_edges(4, False))[0])
+    profile, edges = hollow_beam_profile(3, 0.3, 0.15)
+    net = build_network_tube(X_TREFOIL[:40], profile, edges)
+    np.testing.assert_array_equal(net.generatrix_edges, edges)
+    points, faces, groups = tube_mesh(net)
+    assert len(groups) == net.num_strips == len(edges) and len(faces) == len(edges) * 39
+    assert faces[39] == tuple(int(v) for v in edge_faces(40, 6, edges)[0][39])
+    write_obj(tmp_path / "net.obj", net)  # the ordinary writer takes a network tube too
+    assert sorted(read_obj_groups(tmp_path / "net.obj")[1]) == sorted(g[0] for g in groups)
+
+
 @pytest.mark.parametrize("supports", ["radial", "zigzag"])
 def test_hollow_beam_strips_are_developable_and_non_manifold(supports):
     profile, edges = hollow_beam_profile(4, 0.3, 0.18, supports)

@@ -10,45 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ctubes import _jax  # noqa: F401
+from ctubes.core.faces import edge_strips, strip_edges, strip_faces
 from ctubes.errors import InvalidInputError
 from ctubes.tolerances import TINY
-
-
-def strip_faces(M: int, N: int, closed_generatrix: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Quad faces of the strips as indices into ``vertices.reshape(-1, 3)``.
-
-    Strip ``i`` lies between gluing curves ``i`` and ``i + 1`` (mod N when the
-    generatrix is closed). Quad ``(j, i)`` is ``G[j, i], G[j, i+1], G[j+1, i+1], G[j+1, i]``:
-    its normal points outward for a counter-clockwise closed generatrix.
-
-    Returns
-    -------
-    faces : (S * (M - 1), 4) int array
-        Grouped by strip, then by ``j``.
-    strip_of_face : (S * (M - 1),) int array
-
-    Examples
-    --------
-    >>> faces, strip = strip_faces(3, 3, True)
-    >>> faces[:2].tolist(), strip.tolist()
-    ([[0, 1, 4, 3], [3, 4, 7, 6]], [0, 0, 1, 1, 2, 2])
-    """
-    S = N if closed_generatrix else N - 1
-    i = np.arange(S)[:, None]
-    i1 = (i + 1) % N
-    j = np.arange(M - 1)[None, :]
-    faces = np.stack([j * N + i, j * N + i1, (j + 1) * N + i1, (j + 1) * N + i], axis=-1).reshape(-1, 4)
-    return faces, np.repeat(np.arange(S), M - 1)
-
-
-def strip_edges(N: int, closed_generatrix: bool = True) -> np.ndarray:
-    """The two gluing curves of every strip around an ``N``-gon generatrix: ``(S, 2)`` int array ``(s, s + 1)``.
-
-    >>> strip_edges(3).tolist(), strip_edges(3, closed_generatrix=False).tolist()
-    ([[0, 1], [1, 2], [2, 0]], [[0, 1], [1, 2]])
-    """
-    s = np.arange(N if closed_generatrix else N - 1)
-    return np.stack([s, (s + 1) % N], axis=1)
 
 
 def strips(vertices, closed_generatrix: bool = True) -> np.ndarray:
@@ -65,10 +29,7 @@ def strips(vertices, closed_generatrix: bool = True) -> np.ndarray:
     open one; ``strips[s, j]`` is the ruling ``(G[j, s], G[j, s + 1])``.
     """
     V = _vertices(vertices)
-    N = V.shape[1]
-    S = N if closed_generatrix else N - 1
-    idx = np.arange(S)
-    return np.stack([V[:, idx], V[:, (idx + 1) % N]], axis=2).transpose(1, 0, 2, 3)
+    return edge_strips(V, strip_edges(V.shape[1], closed_generatrix))
 
 
 def quad_nonplanarity(quads) -> np.ndarray:

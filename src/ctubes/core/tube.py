@@ -7,13 +7,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ctubes.core.construction import construct
+from ctubes.core.faces import edge_faces, edge_strips, strip_edges
 from ctubes.core.generatrix import place_generatrix, signed_area
-from ctubes.core.metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_lengths, strip_faces, strips
+from ctubes.core.metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_lengths
 from ctubes.core.mtube import bisector_normals, defect_angle, is_closed
 
 
 class SweptShape:
-    """Shape accessors shared by every swept tube: anything with ``vertices (M, N, 3)``."""
+    """Shape accessors shared by every swept tube: anything with ``vertices (M, N, 3)``.
+
+    The strips come from :attr:`generatrix_edges` (consecutive vertices of a polygon, or a line
+    network's graph edges), so faces and strips are built once, by :mod:`ctubes.core.faces`.
+    """
 
     @property
     def M(self) -> int:
@@ -27,6 +32,26 @@ class SweptShape:
     def gluing_curves(self) -> np.ndarray:
         """(N, M, 3) float array: gluing curve ``i`` is ``gluing_curves[i]``."""
         return self.vertices.transpose(1, 0, 2)
+
+    @property
+    def generatrix_edges(self) -> np.ndarray:
+        """(E, 2) int array: strip ``e`` lies between gluing curves ``generatrix_edges[e]``.
+
+        Consecutive vertices ``(i, i + 1)`` of a polygon generatrix (mod N when it is closed).
+        """
+        return strip_edges(self.N, self.closed_generatrix)
+
+    @property
+    def num_strips(self) -> int:
+        return len(self.generatrix_edges)
+
+    def strips(self) -> np.ndarray:
+        """(S, M, 2, 3) float array of ruling pairs, see :func:`ctubes.core.faces.edge_strips`."""
+        return edge_strips(self.vertices, self.generatrix_edges)
+
+    def faces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Quad faces and their strip ids, see :func:`ctubes.core.faces.edge_faces`."""
+        return edge_faces(self.M, self.N, self.generatrix_edges)
 
 
 @dataclass(frozen=True)
@@ -54,18 +79,6 @@ class Tube(SweptShape):
     @property
     def closed_directrix(self) -> bool:
         return is_closed(self.directrix)
-
-    @property
-    def num_strips(self) -> int:
-        return self.N if self.closed_generatrix else self.N - 1
-
-    def strips(self) -> np.ndarray:
-        """(S, M, 2, 3) float array, see :func:`ctubes.core.metrics.strips`."""
-        return strips(self.vertices, self.closed_generatrix)
-
-    def faces(self) -> tuple[np.ndarray, np.ndarray]:
-        """Quad faces and their strip ids, see :func:`ctubes.core.metrics.strip_faces`."""
-        return strip_faces(self.M, self.N, self.closed_generatrix)
 
     def metrics(self) -> dict:
         """Planarity, gluing-edge lengths and, for a closed directrix, closure and defect angle."""

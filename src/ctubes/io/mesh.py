@@ -1,12 +1,18 @@
-"""OBJ and PLY export of tubes: quads grouped by strip."""
+"""OBJ and PLY export of tubes: quads grouped by strip.
+
+Any swept tube works: a polygon tube (:class:`ctubes.core.tube.Tube`) or a line-network tube, whose
+strips follow its ``generatrix_edges`` (:mod:`ctubes.core.faces` builds the quads for both).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ctubes.core.metrics import strip_faces
+from ctubes.core.faces import edge_faces, edges_of, strip_edges
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
+
+__all__ = ["obj_lines", "read_obj_groups", "tube_mesh", "write_obj", "write_ply"]
 
 
 def tube_mesh(tube, closed_generatrix: bool | None = None, caps: bool = False):
@@ -14,11 +20,12 @@ def tube_mesh(tube, closed_generatrix: bool | None = None, caps: bool = False):
 
     Parameters
     ----------
-    tube : Tube or (M, N, 3) float array
+    tube : Tube, NetworkTube or (M, N, 3) float array
+        Anything with ``vertices`` and ``generatrix_edges``, or the vertices of a polygon tube.
     closed_generatrix : bool, optional
-        Required when ``tube`` is an array.
+        Required when ``tube`` is an array; for a Tube it overrides ``tube.closed_generatrix``.
     caps : bool
-        Add the first and last cross-sections as polygons (closed generatrix only),
+        Add the first and last cross-sections as polygons (closed polygon generatrix only),
         oriented like the strips.
 
     Returns
@@ -29,9 +36,9 @@ def tube_mesh(tube, closed_generatrix: bool | None = None, caps: bool = False):
     groups : list of (name, start, stop)
         Face ranges, one per strip (``strip_0`` ...) and ``caps``.
     """
-    vertices, closed = _unpack(tube, closed_generatrix)
+    vertices, edges, closed = _unpack(tube, closed_generatrix)
     M, N, _ = vertices.shape
-    quads, strip_of = strip_faces(M, N, closed)
+    quads, strip_of = edge_faces(M, N, edges)
     faces = [tuple(int(v) for v in q) for q in quads]
     groups = []
     for s in range(int(strip_of.max()) + 1):
@@ -64,21 +71,30 @@ def write_obj(path, tube, closed_generatrix: bool | None = None, directrix=None,
     points, faces, groups = tube_mesh(tube, closed_generatrix, caps)
     if directrix is True:
         directrix = tube.directrix
-    fmt = f"%.{precision}g"
     num_strips = sum(g[0].startswith("strip") for g in groups)
-    lines = ["# ctubes C-tube: one group per developable strip", f"# strips {num_strips}"]
+    header = ["# ctubes C-tube: one group per developable strip", f"# strips {num_strips}"]
+    lines = obj_lines(points, faces, groups, header, None if directrix is False else directrix, precision)
+    with atomic_write(path) as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def obj_lines(points, faces, groups, header: list[str], directrix=None, precision: int = 12) -> list[str]:
+    """The lines of an OBJ file: ``header`` comments, vertices, one ``g`` group of faces per range in ``groups``
+    (``(name, start, stop)``, as from :func:`tube_mesh`) and, if given, the ``(M, 3)`` directrix as an ``l``
+    polyline in group ``directrix``."""
+    fmt = f"%.{precision}g"
+    lines = list(header)
     lines += ["v " + " ".join(fmt % c for c in p) for p in points]
     for name, a, b in groups:
         lines.append(f"g {name}")
-        lines += ["f " + " ".join(str(v + 1) for v in faces[k]) for k in range(a, b)]
-    if directrix is not None and directrix is not False:
+        lines += ["f " + " ".join(str(int(v) + 1) for v in faces[k]) for k in range(a, b)]
+    if directrix is not None:
         X = np.asarray(directrix, dtype=float)
         base = len(points)
         lines += ["v " + " ".join(fmt % c for c in p) for p in X]
         lines.append("g directrix")
         lines.append("l " + " ".join(str(base + k + 1) for k in range(len(X))))
-    with atomic_write(path) as f:
-        f.write("\n".join(lines) + "\n")
+    return lines
 
 
 def write_ply(path, tube, closed_generatrix: bool | None = None, caps: bool = False) -> None:
@@ -116,12 +132,16 @@ def read_obj_groups(path) -> tuple[np.ndarray, dict[str, list[tuple[int, ...]]]]
 
 
 def _unpack(tube, closed_generatrix):
+    """``(vertices, generatrix edges, closed polygon?)`` of a tube or of an (M, N, 3) array."""
     if hasattr(tube, "vertices"):
-        closed = tube.closed_generatrix if closed_generatrix is None else closed_generatrix
-        return np.asarray(tube.vertices, dtype=float), bool(closed)
+        V = np.asarray(tube.vertices, dtype=float)
+        if not hasattr(tube, "closed_generatrix"):  # a line network: its graph's edges, never capped
+            return V, edges_of(tube), False
+        closed = bool(tube.closed_generatrix if closed_generatrix is None else closed_generatrix)
+        return V, strip_edges(V.shape[1], closed), closed
     V = np.asarray(tube, dtype=float)
     if V.ndim != 3 or V.shape[2] != 3:
         raise InvalidInputError(f"tube: expected a Tube or an (M, N, 3) array, received shape {V.shape}")
     if closed_generatrix is None:
         raise InvalidInputError("closed_generatrix: required when the tube is given as an array")
-    return V, bool(closed_generatrix)
+    return V, strip_edges(V.shape[1], bool(closed_generatrix)), bool(closed_generatrix)

@@ -7,8 +7,9 @@ its quads are planar for the same reason as a polygon's (consecutive gluing edge
 one step all meet in the step's cone apex). Vertices may be shared by any number of
 strips, so the surface is non-manifold where three or more edges meet.
 
-A polygon is the special case ``edges = [(i, i + 1 mod N)]``: the quads and strips here
-then coincide with :func:`ctubes.core.metrics.strip_faces` and :func:`ctubes.core.metrics.strips`.
+A polygon is the special case ``edges = [(i, i + 1 mod N)]``: a tube's ``generatrix_edges``
+(:class:`ctubes.core.tube.SweptShape`) are the graph's edges here, and the consecutive vertices
+there, so one face builder (:mod:`ctubes.core.faces`) serves both.
 """
 
 from __future__ import annotations
@@ -18,101 +19,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ctubes.core.construction import construct
+from ctubes.core.faces import edge_faces, edge_strips, validate_edges
 from ctubes.core.generatrix import place_generatrix, regular_polygon
 from ctubes.core.metrics import quad_nonplanarity
 from ctubes.core.mtube import bisector_normals
 from ctubes.core.tube import SweptShape
+from ctubes.core.unroll import unroll_strip
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
+from ctubes.io.mesh import obj_lines, tube_mesh
 
-
-def validate_edges(edges, num_vertices: int) -> np.ndarray:
-    """Check a generatrix graph's edge list.
-
-    Parameters
-    ----------
-    edges : (E, 2) int array
-    num_vertices : int
-
-    Returns
-    -------
-    (E, 2) int64 array
-
-    Raises
-    ------
-    InvalidInputError
-        Wrong shape, an index out of range, a loop ``(u, u)`` or a repeated edge.
-    """
-    try:
-        e = np.asarray(edges)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"edges: expected an (E, 2) int array, could not convert ({exc})") from None
-    if e.ndim != 2 or e.shape[1] != 2 or e.shape[0] < 1:
-        raise InvalidInputError(f"edges: expected shape (E, 2) with E >= 1, received {e.shape}")
-    if not np.issubdtype(e.dtype, np.integer):
-        if not (np.issubdtype(e.dtype, np.floating) and np.all(e == np.round(e))):
-            raise InvalidInputError(f"edges: expected integer vertex indices, received dtype {e.dtype}")
-    e = e.astype(np.int64)
-    bad = np.argwhere((e < 0) | (e >= num_vertices))
-    if bad.size:
-        k = int(bad[0, 0])
-        raise InvalidInputError(f"edges: edge {k} = {e[k].tolist()} refers to a vertex outside "
-                                f"[0, {num_vertices})")
-    loops = np.flatnonzero(e[:, 0] == e[:, 1])
-    if loops.size:
-        k = int(loops[0])
-        raise InvalidInputError(f"edges: edge {k} = {e[k].tolist()} joins a vertex to itself")
-    key = np.sort(e, axis=1)
-    _, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
-    if (counts > 1).any():
-        dup = key[first[np.argmax(counts > 1)]]
-        raise InvalidInputError(f"edges: edge {dup.tolist()} is listed more than once")
-    return e
-
-
-def network_faces(M: int, N: int, edges) -> tuple[np.ndarray, np.ndarray]:
-    """Quads swept by the edges of a generatrix graph, as indices into ``vertices.reshape(-1, 3)``.
-
-    Quad ``(e, j)`` is ``G[j, u], G[j, v], G[j+1, v], G[j+1, u]`` for edge ``e = (u, v)``.
-
-    Parameters
-    ----------
-    M : int
-        Directrix vertices.
-    N : int
-        Generatrix vertices.
-    edges : (E, 2) int array
-
-    Returns
-    -------
-    faces : (E * (M - 1), 4) int array
-        Grouped by edge (strip), then by ``j``.
-    strip_of_face : (E * (M - 1),) int array
-
-    Examples
-    --------
-    >>> faces, strip = network_faces(3, 3, [[0, 1], [0, 2]])
-    >>> faces.tolist(), strip.tolist()
-    ([[0, 1, 4, 3], [3, 4, 7, 6], [0, 2, 5, 3], [3, 5, 8, 6]], [0, 0, 1, 1])
-    """
-    e = validate_edges(edges, N)
-    u, v = e[:, :1], e[:, 1:]
-    j = np.arange(M - 1)[None, :]
-    faces = np.stack([j * N + u, j * N + v, (j + 1) * N + v, (j + 1) * N + u], axis=-1).reshape(-1, 4)
-    return faces, np.repeat(np.arange(len(e)), M - 1)
-
-
-def network_strips(vertices, edges) -> np.ndarray:
-    """The strips of a network tube as ruling pairs: ``(E, M, 2, 3)``, ``[e, j] = (G[j, u], G[j, v])``.
-
-    The layout of :func:`ctubes.core.metrics.strips`, so each ``strips[e]`` can be unrolled
-    with :func:`ctubes.core.unroll.unroll_strip`.
-    """
-    V = np.asarray(vertices, dtype=float)
-    if V.ndim != 3 or V.shape[2] != 3:
-        raise InvalidInputError(f"vertices: expected shape (M, N, 3), received {V.shape}")
-    e = validate_edges(edges, V.shape[1])
-    return np.stack([V[:, e[:, 0]], V[:, e[:, 1]]], axis=2).transpose(1, 0, 2, 3)
+# The face builder is the core's (one for every tube); these names are kept for compatibility.
+network_faces = edge_faces
+network_strips = edge_strips
 
 
 def vertex_degrees(edges, num_vertices: int) -> np.ndarray:
@@ -144,16 +63,9 @@ class NetworkTube(SweptShape):
     meta: dict = field(default_factory=dict, compare=False)
 
     @property
-    def num_strips(self) -> int:
-        return len(self.edges)
-
-    def faces(self) -> tuple[np.ndarray, np.ndarray]:
-        """See :func:`network_faces`."""
-        return network_faces(self.M, self.N, self.edges)
-
-    def strips(self) -> np.ndarray:
-        """See :func:`network_strips`."""
-        return network_strips(self.vertices, self.edges)
+    def generatrix_edges(self) -> np.ndarray:
+        """The graph's edges: strip ``e`` lies between gluing curves ``edges[e]``."""
+        return self.edges
 
     def degrees(self) -> np.ndarray:
         """See :func:`vertex_degrees`."""
@@ -254,10 +166,8 @@ def hollow_beam_profile(sides: int = 4, outer: float = 1.0, inner: float = 0.6, 
 
 def network_mesh(tube: NetworkTube) -> tuple[np.ndarray, np.ndarray, list[tuple[str, int, int]]]:
     """Points ``(M N, 3)``, quads and per-strip face ranges ``(name, start, stop)``; see :func:`ctubes.io.tube_mesh`."""
-    faces, strip_of = tube.faces()
-    groups = [(f"strip_{s}", s * (tube.M - 1), (s + 1) * (tube.M - 1)) for s in range(tube.num_strips)]
-    del strip_of
-    return tube.vertices.reshape(-1, 3), faces, groups
+    points, faces, groups = tube_mesh(tube)
+    return points, np.asarray(faces, dtype=np.int64).reshape(-1, 4), groups
 
 
 def write_network_obj(path, tube: NetworkTube, directrix: bool = True, precision: int = 12) -> None:
@@ -266,25 +176,14 @@ def write_network_obj(path, tube: NetworkTube, directrix: bool = True, precision
     Gluing curves shared by several strips are single vertices, so the file keeps the
     graph's non-manifold topology (:func:`ctubes.io.read_obj_groups` reads it back).
     """
-    points, faces, groups = network_mesh(tube)
-    fmt = f"%.{precision}g"
-    lines = ["# ctubes C-tube with a line-network generatrix: one group per developable strip",
-             f"# strips {tube.num_strips}", "# edges " + " ".join(f"{u}-{v}" for u, v in tube.edges)]
-    lines += ["v " + " ".join(fmt % c for c in p) for p in points]
-    for name, a, b in groups:
-        lines.append(f"g {name}")
-        lines += ["f " + " ".join(str(int(v) + 1) for v in faces[k]) for k in range(a, b)]
-    if directrix:
-        base = len(points)
-        lines += ["v " + " ".join(fmt % c for c in p) for p in tube.directrix]
-        lines.append("g directrix")
-        lines.append("l " + " ".join(str(base + k + 1) for k in range(len(tube.directrix))))
+    points, faces, groups = tube_mesh(tube)
+    header = ["# ctubes C-tube with a line-network generatrix: one group per developable strip",
+              f"# strips {tube.num_strips}", "# edges " + " ".join(f"{u}-{v}" for u, v in tube.edges)]
+    lines = obj_lines(points, faces, groups, header, tube.directrix if directrix else None, precision)
     with atomic_write(path) as f:
         f.write("\n".join(lines) + "\n")
 
 
 def unroll_network(tube: NetworkTube) -> list[np.ndarray]:
     """Flat rulings of every strip, ``(M, 2, 2)`` each, by :func:`ctubes.core.unroll.unroll_strip`."""
-    from ctubes.core.unroll import unroll_strip
-
     return [unroll_strip(s) for s in tube.strips()]

@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 
-from ctubes.core.metrics import strip_edges
+from ctubes.core.faces import edge_faces, edges_of
 from ctubes.core.tube import SweptShape
 from ctubes.io.atomic import atomic_write_text
 from ctubes.viz.palette import PALETTE
@@ -114,19 +114,10 @@ html, body {{ margin: 0; height: 100%; font-family: system-ui, sans-serif; backg
 """
 
 
-def _strip_edges(tube) -> np.ndarray:
-    if hasattr(tube, "edges"):  # a line network: one strip per graph edge
-        return np.asarray(tube.edges, dtype=int).reshape(-1, 2)
-    return strip_edges(tube.vertices.shape[1], tube.closed_generatrix)
-
-
 def _tube_quads(M: int, N: int, edges: np.ndarray, offset: int, colour: int) -> np.ndarray:
     """``(S (M - 1), 5)`` rows ``a, b, c, d, colour`` of every strip quad, vertices numbered from ``offset``."""
-    j = np.arange(M - 1)[None, :]
-    i0, i1 = edges[:, :1], edges[:, 1:]
-    strip = colour + np.arange(len(edges))[:, None] + 0 * j
-    quads = np.stack([j * N + i0, j * N + i1, (j + 1) * N + i1, (j + 1) * N + i0], axis=-1) + offset
-    return np.concatenate([quads, strip[..., None]], axis=-1).reshape(-1, 5)
+    faces, strip_of = edge_faces(M, N, edges)
+    return np.concatenate([faces + offset, (colour + strip_of)[:, None]], axis=-1)
 
 
 def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, background: str = "#ffffff",
@@ -149,7 +140,7 @@ def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, backg
             from ctubes.errors import InvalidInputError
 
             raise InvalidInputError(f"tube.vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
-        edges = _strip_edges(t)
+        edges = edges_of(t)
         quads.append(_tube_quads(V.shape[0], V.shape[1], edges, offset, colour))
         points.append(V.reshape(-1, 3))
         offset += V.shape[0] * V.shape[1]
@@ -172,7 +163,7 @@ def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, backg
         "background": background,
     }
     if len(tubes) == 1:  # what one tube is, for readers of the page's data
-        payload.update({"M": int(M), "N": int(N), "edges": _strip_edges(first).tolist(),
+        payload.update({"M": int(M), "N": int(N), "edges": edges_of(first).tolist(),
                         "closed_generatrix": bool(getattr(first, "closed_generatrix", False)),
                         "directrix": [float(f"{v:.{digits}g}")
                                       for v in np.asarray(first.directrix, dtype=float).reshape(-1)]})
