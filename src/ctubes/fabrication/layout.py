@@ -10,6 +10,7 @@ from matplotlib.path import Path as MplPath
 
 from ctubes.core.unroll import unroll_quads, unrolled_quads
 from ctubes.errors import InvalidInputError
+from ctubes.fabrication.cad import CAD_FORMATS, write_cad_files
 from ctubes.fabrication.chain import Chain, chain_rulings, seam_chains
 from ctubes.fabrication.drawing import SheetDrawing, Text, transform
 from ctubes.fabrication.geometry import (
@@ -570,12 +571,13 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
     return sheets
 
 
-def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> FabricationResult:
+def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, directrix_splines=None,
+              name: str = "ctubes", metrics: dict | None = None) -> FabricationResult:
     """Write cutting files for ``tube`` into ``out_dir``.
 
     Writes ``strips.svg``, ``strips.dxf``, ``strips.pdf``, ``strips_flat.obj``,
-    ``supports.obj``, ``strips.png`` and ``assembly.png`` (the tube with each part's id where it
-    goes) as selected by ``options.formats``,
+    ``supports.obj``, ``strips.png``, ``assembly.png`` (the tube with each part's id where it
+    goes), ``tube.3dm`` and ``tube.glb`` (:mod:`ctubes.fabrication.cad`) as selected by ``options.formats``,
     each atomically; with several sheets also ``strips_sheet<k>.svg`` / ``.dxf``
     (``options.per_sheet_files``).
 
@@ -590,6 +592,12 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
     options : FabricationOptions, optional
     out_dir : str or Path
         Created if missing.
+    directrix_splines : list of (control_points (K, 3), closed), optional
+        One per tube: ``tube.3dm`` then holds each directrix as its spline's exact NURBS curve.
+    name : str
+        The design's name, for ``tube.3dm`` and ``tube.glb``.
+    metrics : dict, optional
+        Stored in ``tube.3dm``'s user strings.
 
     Returns
     -------
@@ -674,6 +682,9 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".") -> F
             res.files[name.removesuffix(".obj") if many else "supports"] = out / name
             write_supports_obj(out / name, tb.directrix, tb.vertices, options.beam_width / res.scale,
                                options.beam_height / res.scale)
+    if fmts & set(CAD_FORMATS):
+        res.files.update(write_cad_files(tubes, out, options, res.scale, sheets, directrix_splines=directrix_splines,
+                                         name=name, metrics=metrics))
     del segments
     return res
 

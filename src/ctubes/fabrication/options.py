@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ctubes.errors import InvalidInputError
+from ctubes.fabrication.cad import check_cad_formats
 
 MM_PER_UNIT = {"mm": 1.0, "in": 25.4}
 
@@ -19,8 +20,11 @@ def _f(default, doc: str, unit: str = "", choices: tuple = ()):
     return field(default=default, metadata={"doc": doc, "unit": unit, "choices": choices})
 
 
-#: Every file kind ``fabrication.formats`` can ask for (all of them by default).
-FORMATS = ("svg", "dxf", "pdf", "obj", "png", "supports", "assembly")
+#: Every file kind ``fabrication.formats`` can ask for.
+FORMATS = ("svg", "dxf", "pdf", "obj", "png", "supports", "assembly", "3dm", "glb")
+#: What is written when ``fabrication.formats`` is not given: all but the 3D files (``3dm`` needs the
+#: optional rhino3dm package).
+DEFAULT_FORMATS = ("svg", "dxf", "pdf", "obj", "png", "supports", "assembly")
 
 
 @dataclass(frozen=True)
@@ -103,9 +107,11 @@ class FabricationOptions:
     engrave_color: str = _f("#000000", "stroke colour of the engrave (labels) layer")
     stroke_width: float = _f(0.01, "hairline stroke width in the SVG", "mm")
     png_dpi: float = _f(60.0, "resolution of strips.png", "dots per inch of the drawing")
-    formats: tuple = _f(FORMATS,
+    formats: tuple = _f(DEFAULT_FORMATS,
                         "files to write: svg, dxf, pdf, obj (strips_flat.obj), png, supports (supports.obj), "
-                        "assembly (assembly.png: the tube with every part's id where it goes)")
+                        "assembly (assembly.png: the tube with every part's id where it goes), and on request "
+                        "3dm (tube.3dm for Rhino, mm: NURBS directrix, strip meshes, supports, flat parts; needs "
+                        "`pip install 'ctubes[rhino]'`) and glb (tube.glb, glTF 2.0: strips, directrix, supports)")
 
     FIELDS = None  # set below: {name: {"default", "doc", "unit", "choices", "type"}}
 
@@ -141,6 +147,7 @@ class FabricationOptions:
         if unknown:
             raise InvalidInputError(f"fabrication.formats: unknown format(s) {sorted(unknown)}; expected a subset "
                                     f"of {', '.join(FORMATS)}")
+        check_cad_formats(self.formats)
 
     @property
     def mm_per_unit(self) -> float:
