@@ -34,4 +34,3 @@ def test_collisions_check_the_most_recent_boxes(seed):
     recent = placer._boxes[-RECENT:]
     expected = [any(rectangles_overlap(p, o) for o in recent) for p in probes]
     assert [placer._collides(p) for p in probes] == expected
-    assert placer._collisions(probes).tolist() == expected

@@ -20,13 +20,6 @@ def polygon_area(poly) -> float:
     return float(0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
-def rotate(points, angle: float, center=(0.0, 0.0)) -> np.ndarray:
-    """Rotate ``points (..., 2)`` by ``angle`` radians about ``center``."""
-    c, s = np.cos(angle), np.sin(angle)
-    p = np.asarray(points, dtype=float) - center
-    return np.stack([c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]], axis=-1) + center
-
-
 def points_in_polygon(points, poly) -> np.ndarray:
     """Even-odd containment of ``points (K, 2)`` in the closed polygon ``poly (n, 2)``.
 

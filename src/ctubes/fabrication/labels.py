@@ -218,12 +218,6 @@ class LabelPlacer:
                 return True
         return False
 
-    def _collisions(self, boxes) -> np.ndarray:
-        """Whether each of ``boxes (K, 4, 2)`` meets one of the last ``RECENT`` boxes placed: ``(K,)`` bool."""
-        if not self._boxes:
-            return np.zeros(len(boxes), dtype=bool)
-        return boxes_overlap(boxes, np.asarray(self._boxes[-RECENT:])).any(axis=1)
-
 
 def _sat_overlap(a, b) -> bool:
     """:func:`rectangles_overlap` on corner lists ``[[x, y]] * 4`` in plain floats."""
@@ -235,11 +229,6 @@ def _sat_overlap(a, b) -> bool:
             if max(pa) <= min(pb) or max(pb) <= min(pa):
                 return False
     return True
-
-
-def _boxes_of(labels) -> np.ndarray:
-    """Corners ``(K, 4, 2)`` of the labels' boxes (as :meth:`Label.box`)."""
-    return np.array([lab.box() for lab in labels]).reshape(-1, 4, 2)
 
 
 def boxes_overlap(a, b) -> np.ndarray:

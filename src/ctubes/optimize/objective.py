@@ -203,7 +203,6 @@ class Problem:
             if "plane_normals" in free:
                 add("plane_normals", normal_expansion(sym, self.M, self.closed), "vector", P0)
         a0 = params.apex if params.apex is not None else np.ones(self.M)
-        self._a_fixed = _put(a0)
         if "apex" in free:
             add("apex", apex_expansion(sym, self.M, self.closed), "scalar", a0)
         for name in ("theta", "scale"):
@@ -214,7 +213,6 @@ class Problem:
         if offset == 0:
             raise InvalidInputError(f"stage {stage.name!r}: every entry of the free variables is frozen")
         self.x0 = np.concatenate([b.base0.reshape(-1)[b.free] for b in blocks])
-        self._Q_fixed = _put(params.control_points)
 
         # the terms' static data, from the initial tube
         prof2 = np.asarray(params.profile)[:, :2]
