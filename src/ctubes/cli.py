@@ -55,6 +55,11 @@ def _parser() -> argparse.ArgumentParser:
     explore = sub.add_parser("explore", help="open the interactive design explorer in the browser (local server)")
     explorer_arguments(explore)
 
+    from ctubes.runs.sweep_cli import add_arguments as sweep_arguments
+
+    sweep_arguments(sub.add_parser("sweep", help="run many variants of a design (grid, random, bisection) on a "
+                                                 "local process pool or a Dask cluster"))
+
     ex = sub.add_parser("examples", help="list the built-in designs, or write one out to start from")
     ex.add_argument("name", nargs="?", default=None)
     ex.add_argument("--write", metavar="FILE", default=None, help="copy the design file to FILE")
@@ -215,6 +220,11 @@ def _explore(args) -> int:
     return run(args)
 
 
+def _sweep(args) -> int:
+    from ctubes.runs.sweep_cli import main as sweep_main
+    return sweep_main(args)
+
+
 def _examples(args) -> int:
     from ctubes.design import gallery
     from ctubes.design.schema import DesignError, did_you_mean
@@ -250,7 +260,8 @@ def main(argv=None) -> int:
         parser.print_help()
         return EXIT_OK
     from ctubes.errors import CTubeError
-    handlers = {"run": _run, "check": _check, "export": _export, "examples": _examples, "explore": _explore}
+    handlers = {"run": _run, "check": _check, "export": _export, "examples": _examples, "explore": _explore,
+                "sweep": _sweep}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:
