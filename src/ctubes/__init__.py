@@ -35,6 +35,16 @@ install_notebook_display()  # tubes show themselves in 3D in Jupyter
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str):
+    # ``ctubes.sweep`` is imported on first use: ``import ctubes`` stays free of the sweep machinery (and Dask).
+    if name == "sweep":
+        from ctubes.runs.sweep import sweep
+
+        return sweep
+    raise AttributeError(f"module 'ctubes' has no attribute {name!r}")
+
+
 __all__ = [
     "CURVES",
     "CTubeError",
@@ -60,6 +70,7 @@ __all__ = [
     "sampling_matrix",
     "strip_faces",
     "strips",
+    "sweep",
     "transport",
     "__version__",
 ]
