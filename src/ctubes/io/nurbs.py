@@ -43,8 +43,11 @@ def _form(num_control_points: int, closed: bool) -> tuple[np.ndarray, np.ndarray
     else:
         spline = make_interp_spline(np.linspace(0.0, 1.0, K), eye, k=DEGREE, bc_type="natural")
     knots, C = np.array(spline.t, dtype=float), np.array(spline.c, dtype=float)
+    # exact rather than to rounding: the periodic wrap, and clamped ends that interpolate Q_0 and Q_{K-1}
     if closed:
-        C[-DEGREE:] = C[:DEGREE]  # periodic wrap, exact rather than to rounding
+        C[-DEGREE:] = C[:DEGREE]
+    else:
+        C[[0, -1]] = eye[[0, -1]]
     knots.setflags(write=False)
     C.setflags(write=False)
     return knots, C
