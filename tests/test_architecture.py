@@ -9,11 +9,14 @@ from pathlib import Path
 
 import pytest
 
+from ctubes._compat import OLD_PATHS
+
 SRC = Path(__file__).resolve().parents[1] / "src" / "ctubes"
 
 # Lowest first. A module may import from its own layer and from any layer below it.
 LAYERS = [
-    ("base", ["ctubes.errors", "ctubes.tolerances", "ctubes._jax", "ctubes._validate", "ctubes._threads"]),
+    ("base", ["ctubes.errors", "ctubes.tolerances", "ctubes._jax", "ctubes._validate", "ctubes._threads",
+              "ctubes._compat"]),
     ("core", ["ctubes.core"]),
     ("io", ["ctubes.io"]),
     ("viz", ["ctubes.viz"]),
@@ -27,13 +30,8 @@ LAYERS = [
     ("app", ["ctubes.cli", "ctubes.__main__", "ctubes"]),
 ]
 
-# Old import paths kept for one release: thin re-exports that nothing inside the package may use.
-COMPAT = {
-    "ctubes.curves", "ctubes.spline", "ctubes.generatrix", "ctubes.construction", "ctubes.mtube", "ctubes.metrics",
-    "ctubes.tube", "ctubes.intersections", "ctubes.smooth", "ctubes.conenets", "ctubes.folding",
-    "ctubes.networkgen", "ctubes.render", "ctubes.report", "ctubes.run", "ctubes.explorer.snapshot",
-    "ctubes.explorer.palette",
-}
+# Old import paths kept for one release (ctubes._compat maps them onto the new modules).
+COMPAT = set(OLD_PATHS)
 
 
 def module_name(path: Path) -> str:
@@ -140,3 +138,18 @@ def test_no_file_too_long(limit):
     long = {m: n for m, p in modules().items()
             if (n := len(p.read_text().splitlines())) > limit and m not in LONG_FILES_PENDING}
     assert not long, f"files over {limit} lines: {long}"
+
+
+def test_old_import_paths_still_work():
+    import importlib
+    import warnings
+
+    for old, new in OLD_PATHS.items():
+        with warnings.catch_warnings(record=True):
+            warnings.simplefilter("always")
+            assert importlib.import_module(old) is importlib.import_module(new)
+    from ctubes.run import run_design  # noqa: F401  (the README's module names of the last release)
+
+    from ctubes.runs.pipeline import run_design as new
+
+    assert run_design is new

@@ -12,7 +12,7 @@ gluing curves (Algorithm 1), and every quad of every strip is planar.
 True
 """
 
-from ctubes import _jax  # noqa: F401  (float64, compilation cache: must come first)
+from ctubes import _compat, _jax  # noqa: F401  (_jax: float64, compilation cache: must come first)
 from ctubes.core.construction import construct, construct_jax
 from ctubes.core.curves import CURVES, load_polyline, sample_curve
 from ctubes.core.generatrix import place_generatrix, regular_polygon
@@ -32,6 +32,7 @@ from ctubes.errors import CTubeError, DegenerateConstructionError, InvalidInputE
 from ctubes.viz.snapshot import install_notebook_display
 
 install_notebook_display()  # tubes show themselves in 3D in Jupyter
+_compat.install()  # old import paths (ctubes.construction, ctubes.run, ...) for one release
 
 __version__ = "0.1.0"
 
