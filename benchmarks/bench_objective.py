@@ -30,10 +30,11 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
+    from ctubes.design import tube_params
     from ctubes.optimize import Problem
-    from ctubes.optimize.designs import fig9_designs, fig12_designs
+    from table1 import ROWS, benchmark_stages, make_row
 
-    designs = fig9_designs() + fig12_designs((0.205,))
+    designs = [make_row(name, None).design for name, _ in ROWS if name.startswith("fig9") or name == "fig12-r0.205"]
     if args.only:
         designs = [d for d in designs if any(d.name.startswith(p) for p in args.only)]
 
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
         return 1e3 * float(np.median(walls)), 1e3 * (time.process_time() - c0) / n
 
     def bench(d):
-        prob = Problem(d.params, d.stages[0])
+        prob = Problem(tube_params(d), benchmark_stages(d)[0])
         compile_s = prob.compile()
         x = jnp.asarray(prob.x0)
         forward = jax.jit(lambda x, c: prob.state(x, c)["V"])

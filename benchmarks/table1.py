@@ -1,5 +1,9 @@
 """Reproduce the designs of Table 1 that need no outside data, and print a table shaped like it.
 
+The designs are TOML files in ``benchmarks/table1/``, read through :func:`ctubes.design.load_design` like any
+other design (they differ from the gallery's Fig. 9-12 examples in their weights and, for Fig. 10-12, their
+curves: they are the rows this benchmark has always measured).
+
     python benchmarks/table1.py [--json FILE] [--only fig9] [--max-iterations N]
 
 Each row: design, iterations, evaluations, K, M, N, variables, terms (equation
@@ -12,24 +16,99 @@ are inflated; re-run to compare. Run twice to see warm-cache times.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from ctubes.core.metrics import closure_report, max_quad_nonplanarity
+from ctubes.core.generatrix import regular_polygon
+from ctubes.core.metrics import closure_error as _closure_error
+from ctubes.core.metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_lengths
 from ctubes.core.mtube import defect_angle
+from ctubes.core.torus_knot import closing_minor_radius, torus_knot_directrix
+from ctubes.core.tube import build_tube
+from ctubes.design import load_design, stages, symmetry, tube_params
 from ctubes.io.atomic import atomic_write_text
 from ctubes.optimize import TERMS, Symmetry, run_stages
-from ctubes.optimize.designs import (
-    all_designs,
-    closing_minor_radius,
-    closure_error,
-    cross_section_diameters,
-    fig11_scaling,
-    gluing_ratio,
-)
+from ctubes.optimize.terms import cross_section_diameters
+
+#: The benchmark's designs, in the order of Table 1: design files in benchmarks/table1/, and the row whose final
+#: variables start each (Fig. 9 (4) starts from (3)). Weights are ours (the paper does not list them).
+DESIGNS_DIR = Path(__file__).resolve().parent / "table1"
+ROWS = (("fig9-1", None), ("fig9-2", None), ("fig9-3", None), ("fig9-4", "fig9-3"), ("fig10-planar", None),
+        ("fig10-nonplanar", None), ("fig11", None), ("fig12-r0.2", None), ("fig12-r0.205", None),
+        ("fig12-r0.25", None))
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of the benchmark: the loaded design, what it starts from, and the facts its checks need."""
+
+    design: object
+    start_from: str | None
+    shift: int | None
+    notes: dict
+
+    @property
+    def name(self) -> str:
+        return self.design.name
+
+
+def gluing_ratio(tube) -> np.ndarray:
+    """Signed gluing-edge lengths of eq. (8) over the directrix edge lengths, ``(M - 1, N)``."""
+    lengths = np.asarray(signed_gluing_edge_lengths(tube.vertices, tube.directrix))
+    edges = np.linalg.norm(np.diff(tube.directrix, axis=0), axis=1)
+    return lengths / edges[:, None]
+
+
+def fig11_scaling(M: int) -> np.ndarray:
+    """Fig. 11's cross-section scale along the tube: 1 at the ends, 1.6 in the middle."""
+    t = np.linspace(0.0, 1.0, M)
+    return 1.0 + 0.6 * np.sin(np.pi * t) ** 2
+
+
+def closure_error(tube, shift: int | None) -> float:
+    """Largest end-to-start vertex distance over the generatrix diagonal, prescribed or best shift."""
+    if shift is None:
+        return closure_report(tube.vertices)["closure_error"]
+    return _closure_error(tube.vertices, shift)
+
+
+def _term_args(design, name: str) -> dict | None:
+    return next((dict(t.args) for s in design.stages for t in s.terms if t.name == name), None)
+
+
+def make_row(name: str, start_from: str | None, max_iterations: int | None = None) -> Row:
+    """Load ``benchmarks/table1/<name>.toml`` and derive the closure shift and the notes of its checks.
+
+    The closure shift is the one the design prescribes: ``closure_exact``'s ``shift``, or for a lobe
+    matched by ``end_match`` under an n-fold rotation, n times the lobe's shift.
+    """
+    design = load_design(DESIGNS_DIR / f"{name}.toml", max_iterations=max_iterations)
+    mtube = tube_params(design).tube()
+    exact, lobe = _term_args(design, "closure_exact"), _term_args(design, "end_match")
+    shift, notes = (exact or {}).get("shift"), {}
+    if name.startswith("fig10"):
+        notes["mtube_negative_gluing_edges"] = int((gluing_ratio(mtube) < 0).sum())
+    elif name == "fig11":
+        X = mtube.directrix
+        naive = X[:, None, :] + fig11_scaling(mtube.M)[:, None, None] * (mtube.vertices - X[:, None, :])
+        notes["naive_max_quad_nonplanarity"] = max_quad_nonplanarity(naive, True)
+    elif name.startswith("fig12"):
+        notes["lobe_shift"] = int(lobe["shift"])
+        notes["mtube_closure_error"] = closure_report(mtube.vertices)["closure_error"]
+        shift = (symmetry(design).order * notes["lobe_shift"]) % mtube.N
+    return Row(design, start_from, shift, notes)
+
+
+def all_rows(max_iterations: int | None = None) -> list[Row]:
+    """Every row of the benchmark, in the order of Table 1."""
+    return [make_row(name, start, max_iterations) for name, start in ROWS]
+
 
 SHORT = {"control_points": "Q", "plane_normals": "P", "apex": "a", "theta": "theta", "scale": "scale"}
 
@@ -45,19 +124,37 @@ def _defect_deg(directrix, reference_deg: float) -> float:
     return float(phi + 360.0 * np.round((reference_deg - phi) / 360.0))
 
 
-def run_design(design, results: dict) -> dict:
-    params = results[design.start_from].params if design.start_from else design.params
-    initial_tube = design.params.tube()
+def benchmark_stages(design) -> list:
+    """The design's stages, but a ``target_fit`` the file gives no target fits the stage's own start.
+
+    That is the optimizer's default (the start directrix, its closing vertex counted once), which Table 1's
+    rows have always used; the loader's default target is the file's initial directrix with the closing vertex
+    counted twice (``ctubes.design.build.term_args``), which moves Fig. 9 (1)-(2) by about 1e-3.
+    """
+    out = []
+    for spec, stage in zip(design.stages, stages(design), strict=True):
+        given = [("target" in t.args) or t.name != "target_fit" for t in spec.terms]
+        terms = [t if keep else dataclasses.replace(t, args={k: v for k, v in t.args.items() if k != "target"})
+                 for t, keep in zip(stage.terms, given, strict=True)]
+        out.append(dataclasses.replace(stage, terms=terms))
+    return out
+
+
+def run_design(row: Row, results: dict) -> dict:
+    initial = tube_params(row.design)
+    params = results[row.start_from].params if row.start_from else initial
+    initial_tube = initial.tube()
+    design_stages = benchmark_stages(row.design)
     t0 = time.perf_counter()
-    stage_results = run_stages(params, design.stages, progress=False)
+    stage_results = run_stages(params, design_stages, progress=False)
     wall = time.perf_counter() - t0
     final = stage_results[-1]
-    results[design.name] = final
+    results[row.name] = final
     tube = final.params.tube()
-    stage = design.stages[-1]
-    names = sorted({t.name for s in design.stages for t in s.all_terms()} - {"gluing_edges", "unit_normals"})
-    row = {
-        "design": design.name,
+    stage = design_stages[-1]
+    names = sorted({t.name for s in design_stages for t in s.all_terms()} - {"gluing_edges", "unit_normals"})
+    out = {
+        "design": row.name,
         "iterations": sum(r.iterations for r in stage_results),
         "evaluations": sum(r.evaluations for r in stage_results),
         "K": final.params.K, "M": final.params.M, "N": final.params.N,
@@ -75,57 +172,62 @@ def run_design(design, results: dict) -> dict:
         "final_terms": final.terms,
     }
     if final.params.closed:
-        row["closure_error"] = closure_error(tube, design.shift)
+        out["closure_error"] = closure_error(tube, row.shift)
         ref = np.degrees(defect_angle(initial_tube.directrix))
-        row["defect_angle_deg"] = _defect_deg(tube.directrix, ref)
-        row["initial_defect_angle_deg"] = float(ref)
+        out["defect_angle_deg"] = _defect_deg(tube.directrix, ref)
+        out["initial_defect_angle_deg"] = float(ref)
+    out["checks"] = _checks(row, out, tube, initial_tube, final)
+    return out
+
+
+def _checks(row: Row, out: dict, tube, initial_tube, final) -> dict:
+    """The acceptance checks of issue 3 for one row; adds the measured quantities they compare to ``out``."""
     checks = {}
-    name = design.name
+    name = row.name
     if name == "fig9-1":
-        checks["defect 240 +-0.1"] = abs(row["defect_angle_deg"] - 240.0) <= 0.1
-        checks["closure_error <= 1e-4"] = row["closure_error"] <= 1e-4
+        checks["defect 240 +-0.1"] = abs(out["defect_angle_deg"] - 240.0) <= 0.1
+        checks["closure_error <= 1e-4"] = out["closure_error"] <= 1e-4
     elif name == "fig9-2":
-        checks["defect 360 +-0.1"] = abs(row["defect_angle_deg"] - 360.0) <= 0.1
-        checks["closure_error <= 1e-5"] = row["closure_error"] <= 1e-5
+        checks["defect 360 +-0.1"] = abs(out["defect_angle_deg"] - 360.0) <= 0.1
+        checks["closure_error <= 1e-5"] = out["closure_error"] <= 1e-5
     elif name == "fig9-3":
         checks["directrix unchanged"] = bool(np.array_equal(tube.directrix, initial_tube.directrix))
-        checks["closure_error <= 1e-4"] = row["closure_error"] <= 1e-4
+        checks["closure_error <= 1e-4"] = out["closure_error"] <= 1e-4
     elif name == "fig9-4":
         d = cross_section_diameters(tube.vertices, tube.directrix, True)
         target = cross_section_diameters(initial_tube.vertices, initial_tube.directrix, True)[0]
-        row["max_diameter_deviation"] = float(np.abs(d / target - 1).max())
-        checks["diameters within 2%"] = row["max_diameter_deviation"] <= 0.02
-        checks["closure_error <= 1e-3"] = row["closure_error"] <= 1e-3
+        out["max_diameter_deviation"] = float(np.abs(d / target - 1).max())
+        checks["diameters within 2%"] = out["max_diameter_deviation"] <= 0.02
+        checks["closure_error <= 1e-3"] = out["closure_error"] <= 1e-3
     elif name.startswith("fig10"):
         ratio = gluing_ratio(tube)
-        row["initial_negative_gluing_edges"] = design.notes["mtube_negative_gluing_edges"]
-        row["min_gluing_ratio"] = float(ratio.min())
-        row["R"] = final.terms["gluing_edges"]
-        checks["M-tube folds over"] = design.notes["mtube_negative_gluing_edges"] > 0
+        out["initial_negative_gluing_edges"] = row.notes["mtube_negative_gluing_edges"]
+        out["min_gluing_ratio"] = float(ratio.min())
+        out["R"] = final.terms["gluing_edges"]
+        checks["M-tube folds over"] = row.notes["mtube_negative_gluing_edges"] > 0
         checks["R = 0"] = final.terms["gluing_edges"] == 0.0
     elif name == "fig11":
         s = fig11_scaling(tube.M)
         d = cross_section_diameters(tube.vertices, tube.directrix, False)
         d0 = cross_section_diameters(initial_tube.vertices, initial_tube.directrix, False)
-        row["naive_max_quad_nonplanarity"] = design.notes["naive_max_quad_nonplanarity"]
-        row["max_diameter_deviation"] = float(np.abs(d / (s * d0) - 1).max())
-        checks["naive scaling non-planar (> 1e-4)"] = design.notes["naive_max_quad_nonplanarity"] > 1e-4
-        checks["planarity <= 1e-10"] = row["max_quad_nonplanarity"] <= 1e-10
-        checks["scaled diameters within 2%"] = row["max_diameter_deviation"] <= 0.02
+        out["naive_max_quad_nonplanarity"] = row.notes["naive_max_quad_nonplanarity"]
+        out["max_diameter_deviation"] = float(np.abs(d / (s * d0) - 1).max())
+        checks["naive scaling non-planar (> 1e-4)"] = row.notes["naive_max_quad_nonplanarity"] > 1e-4
+        checks["planarity <= 1e-10"] = out["max_quad_nonplanarity"] <= 1e-10
+        checks["scaled diameters within 2%"] = out["max_diameter_deviation"] <= 0.02
     elif name.startswith("fig12"):
         sym = Symmetry("rotation", 7)
-        Mp, k = (tube.M - 1) // 7, design.notes["lobe_shift"]
+        Mp, k = (tube.M - 1) // 7, row.notes["lobe_shift"]
         V = tube.vertices
         err = max(np.linalg.norm(np.roll(sym.transform_points(V[j]), -k, axis=0) - V[j + Mp], axis=1).max()
                   for j in range(tube.M - Mp))
         D = np.linalg.norm(np.ptp(V[0], axis=0))
-        row["lobe_congruence_error"] = float(err / D)
-        row["mtube_closure_error"] = design.notes["mtube_closure_error"]
-        row["lobe_turn_deg"] = 90.0 * k
-        checks["closure_error <= 1e-4"] = row["closure_error"] <= 1e-4
-        checks["lobes congruent <= 1e-4"] = row["lobe_congruence_error"] <= 1e-4
-    row["checks"] = checks
-    return row
+        out["lobe_congruence_error"] = float(err / D)
+        out["mtube_closure_error"] = row.notes["mtube_closure_error"]
+        out["lobe_turn_deg"] = 90.0 * k
+        checks["closure_error <= 1e-4"] = out["closure_error"] <= 1e-4
+        checks["lobes congruent <= 1e-4"] = out["lobe_congruence_error"] <= 1e-4
+    return checks
 
 
 def warm_up_jax() -> float:
@@ -149,9 +251,7 @@ def bisection_row() -> dict:
     t0 = time.perf_counter()
     r, steps = closing_minor_radius()
     elapsed = time.perf_counter() - t0
-    from ctubes.optimize.designs import torus_knot_params
-
-    report = closure_report(torus_knot_params(r).tube().vertices)
+    report = closure_report(build_tube(torus_knot_directrix(r), regular_polygon(4, 0.06)).vertices)
     return {"design": "fig12-mtube-bisection", "minor_radius": r, "bisection_steps": steps, "time_s": elapsed,
             "mtube_closure_error": report["closure_error"]}
 
@@ -187,7 +287,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if not args.no_warmup:
         print(f"JAX start-up (not in the timings): {warm_up_jax():.2f} s", file=sys.stderr)
-    designs = all_designs(args.max_iterations)
+    designs = all_rows(args.max_iterations)
     wanted = set()
     if args.only:
         for d in designs:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 
 import numpy as np
@@ -344,3 +345,53 @@ def test_any_line_network_design_sweeps_planar_strips(n, data):
     assert net.num_strips == len(edges)
     assert net.metrics()["max_quad_nonplanarity"] < 1e-10
     assert net.degrees().sum() == 2 * len(edges)
+
+
+# -- the typed model -------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", [n for n in gallery.names() if n != "fig21-network"])
+def test_gallery_design_round_trips_through_to_toml(name, tmp_path):
+    """load -> to_toml -> load gives an equal Design (every section, stage, term argument and [state])."""
+    d = load_design(name)
+    again = load_design(write(tmp_path, d.to_toml(), f"{name}.toml"))
+    assert again == d
+    assert again.to_toml() == d.to_toml()
+
+
+def test_design_model_sections_have_the_schema_keys():
+    from ctubes.design import model
+    from ctubes.design.schema import SCHEMA
+
+    tables = {k.name: k for k in SCHEMA.children}
+    for key, cls in {**model.SECTIONS, **model.OPTIONAL}.items():
+        if cls is model.Fabrication:
+            continue
+        assert {f.name for f in dataclasses.fields(cls)} == {c.name for c in tables[key].children}, key
+    stage_keys = {c.name for c in tables["stages"].children}
+    assert {f.name for f in dataclasses.fields(model.StageSpec)} == stage_keys
+    term_keys = {c.name for c in next(c for c in tables["stages"].children if c.name == "terms").children}
+    assert {f.name for f in dataclasses.fields(model.TermSpec)} == term_keys
+    assert set(tables) == {*model.SECTIONS, *model.OPTIONAL, "stages", "state"}
+
+
+def test_design_is_immutable_and_edits_make_copies():
+    d = load_design("fig12-ctube")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.directrix = None
+    with pytest.raises(TypeError):
+        d.stages[0].terms[0].args["index"] = 1
+    e = d.replace_stage(0, max_iterations=77)
+    assert e.stages[0].max_iterations == 77 and d.stages[0].max_iterations == 1000 and e != d
+    assert e.doc["stages"][0]["max_iterations"] == 77
+    assert d.replace(name="other").info.name == "other"
+
+
+def test_lock_file_of_an_edited_design_keeps_every_edit(tmp_path):
+    d = load_design("trefoil-lamp")
+    term = dataclasses.replace(d.stages[0].terms[0], weight=2.5)
+    edited = d.replace_stage(0, terms=(term, *d.stages[0].terms[1:]), max_iterations=33)
+    p = tube_params(edited)
+    back = load_design(write(tmp_path, lock_text(edited, p), "x.lock.toml"))
+    assert back.stages == edited.stages and back.stages[0].terms[0].weight == 2.5
+    assert back.replace(state=None) == edited
+    np.testing.assert_array_equal(tube_params(back).control_points, p.control_points)

@@ -14,11 +14,27 @@ import ctubes
 from ctubes import regular_polygon
 from ctubes.core.metrics import closure_report
 from ctubes.core.spline import sampling_matrix
+from ctubes.core.torus_knot import closing_minor_radius
 from ctubes.optimize import Problem, Stage, Symmetry, Term, TubeParams, optimize, run_stages
-from ctubes.optimize.designs import closing_minor_radius, fig9_designs
 from ctubes.optimize.symmetry import apex_expansion, control_point_expansion, normal_expansion
 
 GOLDEN = Path(__file__).parent / "golden" / "optimize"
+TABLE1 = Path(__file__).resolve().parent.parent / "benchmarks" / "table1.py"
+
+
+def table1_problem(name: str):
+    """Initial params and first stage of a Table 1 row, read from ``benchmarks/table1/<name>.toml`` as the benchmark
+    reads it."""
+    import importlib.util
+    import sys
+
+    from ctubes.design import tube_params
+
+    spec = importlib.util.spec_from_file_location("ctubes_bench_table1", TABLE1)
+    table1 = sys.modules.setdefault(spec.name, importlib.util.module_from_spec(spec))
+    spec.loader.exec_module(table1)
+    design = table1.make_row(name, None).design
+    return tube_params(design), table1.benchmark_stages(design)[0]
 
 
 def trefoil(**kw) -> TubeParams:
@@ -140,8 +156,8 @@ def test_stage_round_trip_and_validation():
 # -- solver -----------------------------------------------------------------------------------------------------
 
 def test_fig9_design_1_closes_at_240_degrees():
-    design = fig9_designs()[0]
-    r = optimize(design.params, design.stages[0], progress=False)
+    params, stage = table1_problem("fig9-1")
+    r = optimize(params, stage, progress=False)
     golden = json.loads((GOLDEN / "fig9-1.json").read_text())
     tube = r.params.tube()
     report = closure_report(tube.vertices)

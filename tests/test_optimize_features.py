@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import ctubes
 from ctubes import regular_polygon
+from ctubes.design import load_design, stages, tube_params
 from ctubes.optimize import Stage, Symmetry, Term, TubeParams, optimize
-from ctubes.optimize.designs import fig11_designs
+
+TABLE1 = Path(__file__).resolve().parent.parent / "benchmarks" / "table1"
 
 
 def arch(K=8, M=41) -> TubeParams:
@@ -66,8 +70,8 @@ def test_keyboard_interrupt_keeps_the_best_state():
 
 @pytest.mark.slow
 def test_fig11_scaling_full():
-    d = fig11_designs()[0]
-    r = optimize(d.params, d.stages[0], progress=False)
+    d = load_design(TABLE1 / "fig11.toml")
+    r = optimize(tube_params(d), stages(d)[0], progress=False)
     assert ctubes.max_quad_nonplanarity(r.params.tube().vertices) < 1e-10
     assert r.terms["diameter"] < 1e-5
 

@@ -18,6 +18,7 @@ from ctubes.core import gallery_curves
 from ctubes.core.curves import CURVES, sample_curve
 from ctubes.core.generatrix import regular_polygon
 from ctubes.core.mtube import bisector_normals
+from ctubes.design.model import Design, thaw
 from ctubes.design.schema import UNIT_FIELDS
 from ctubes.errors import InvalidInputError
 
@@ -66,72 +67,83 @@ def control_points(design) -> tuple[np.ndarray, bool]:
     Q : (K, 3) float array
     closed : bool
     """
-    d = design.doc["directrix"]
-    K = d["K"]
-    if d["curve"]:
-        Q = sample_curve(d["curve"], K, **d["params"])
-        closed = CURVES[d["curve"]].closed
+    d = design.directrix
+    K = d.K
+    if d.curve:
+        Q = sample_curve(d.curve, K, **d.params)
+        closed = CURVES[d.curve].closed
     else:
-        if d["points"] is not None:
-            pts = np.asarray(d["points"], dtype=float)
+        if d.points is not None:
+            pts = np.asarray(d.points, dtype=float)
         else:
             from ctubes.core.curves import load_polyline
-            pts = load_polyline(d["file"])
-        closed = bool(d["closed"])
+            pts = load_polyline(d.file)
+        closed = bool(d.closed)
         Q = pts if (len(pts) == K and not (closed and np.allclose(pts[0], pts[-1]))) else \
             resample_polyline(pts, K, closed)
-    Q = Q * d["scale"] + np.asarray(d["offset"], dtype=float)
+    Q = Q * d.scale + np.asarray(d.offset, dtype=float)
     return Q, closed
 
 
 def profile(design) -> tuple[np.ndarray, bool]:
     """The generatrix profile ``(N, 2)`` or ``(N, 3)`` and whether it is closed."""
-    g = design.doc["generatrix"]
-    if g["kind"] == "regular":
-        return regular_polygon(g["sides"], g["circumradius"], np.radians(g["phase"])), g["closed"]
-    if g["kind"] == "line_network":
+    g = design.generatrix
+    if g.kind == "regular":
+        return regular_polygon(g.sides, g.circumradius, np.radians(g.phase)), g.closed
+    if g.kind == "line_network":
         # optimization sees the graph's vertices as an open polyline: per-vertex terms are unaffected
         return network_generatrix(design)[0], False
-    return np.asarray(g["points"], dtype=float), g["closed"]
+    return np.asarray(g.points, dtype=float), g.closed
 
 
 def network_generatrix(design) -> tuple[np.ndarray, np.ndarray]:
     """Graph vertices ``(N, 2)`` and edges ``(E, 2)`` of a ``kind = "line_network"`` generatrix."""
     from ctubes.variants.line_network import hollow_beam_profile
 
-    g = design.doc["generatrix"]
-    if g["preset"] == "hollow_beam":
-        phase = None if g["phase"] == 0.0 else float(np.radians(g["phase"]))
-        return hollow_beam_profile(g["sides"], g["outer"], g["inner"], g["supports"], phase)
-    return np.asarray(g["points"], dtype=float), np.asarray(g["edges"], dtype=int)
+    g = design.generatrix
+    if g.preset == "hollow_beam":
+        phase = None if g.phase == 0.0 else float(np.radians(g.phase))
+        return hollow_beam_profile(g.sides, g.outer, g.inner, g.supports, phase)
+    return np.asarray(g.points, dtype=float), np.asarray(g.edges, dtype=int)
 
 
 def target_directrix(design) -> np.ndarray:
     """The directrix of the design's initial control points, the fitting target ``X_target`` of eq. (5)."""
     from ctubes.core.spline import sampling_matrix
     Q, closed = control_points(design)
-    return sampling_matrix(len(Q), design.doc["directrix"]["M"], closed) @ Q
+    return sampling_matrix(len(Q), design.directrix.M, closed) @ Q
 
 
 def tube_params(design, initial: bool = False):
-    """The design's :class:`ctubes.optimize.TubeParams`: from ``[state]`` if present (unless ``initial``)."""
+    """The design's :class:`ctubes.optimize.TubeParams` (the solver's variables): from ``[state]`` if present.
+
+    This is the one conversion from a :class:`ctubes.design.model.Design` to the optimizer's state; the CLI,
+    the explorer and the benchmarks all use it.
+
+    Parameters
+    ----------
+    design : ctubes.design.model.Design
+    initial : bool
+        Ignore ``[state]``: the tube the design file describes before any run.
+    """
     from ctubes.optimize.params import TubeParams
 
     Q, closed = control_points(design)
     prof, closed_g = profile(design)
-    d, g, t = design.doc["directrix"], design.doc["generatrix"], design.doc["tube"]
-    M = d["M"]
+    g, t = design.generatrix, design.tube
+    M = design.directrix.M
     normals = None
-    if t["plane_normals"] == "bisector_per_vertex":
+    if t.plane_normals == "bisector_per_vertex":
         X = TubeParams(control_points=Q, closed=closed, M=M, profile=prof).directrix()
         normals = np.repeat(bisector_normals(X)[:, None, :], len(prof), axis=1)
-    apex = None if t["apex"] == 1.0 else np.full(M, float(t["apex"]))
+    apex = None if t.apex == 1.0 else np.full(M, float(t.apex))
     params = TubeParams(control_points=Q, closed=closed, M=M, profile=prof, closed_generatrix=closed_g,
-                        plane_normals=normals, apex=apex, theta=float(np.radians(g["theta"])),
-                        scale=float(g["scale"]))
-    state = design.doc.get("state")
+                        plane_normals=normals, apex=apex, theta=float(np.radians(g.theta)),
+                        scale=float(g.scale))
+    state = design.state
     if state and not initial:
-        changes = {k: (np.asarray(v, dtype=float) if isinstance(v, list) else float(v)) for k, v in state.items()}
+        changes = {k: (np.asarray(v, dtype=float) if isinstance(v, tuple | list) else float(v))
+                   for k, v in state.items()}
         params = params.replace(**changes)
         params.__post_init__()  # re-validate the shapes of the restored arrays
     return params
@@ -139,13 +151,12 @@ def tube_params(design, initial: bool = False):
 
 def symmetry(design):
     """The design's :class:`ctubes.optimize.Symmetry`, or None."""
-    s = design.doc["symmetry"]
+    s = design.symmetry
     if s is None:
         return None
     from ctubes.optimize.symmetry import Symmetry
-    order = s["order"] if s["kind"] == "rotation" else 2
-    return Symmetry(s["kind"], order=order, axis=tuple(s["axis"]), center=tuple(s["center"]),
-                    plane_normal=tuple(s["plane_normal"]))
+    order = s.order if s.kind == "rotation" else 2
+    return Symmetry(s.kind, order=order, axis=tuple(s.axis), center=tuple(s.center), plane_normal=tuple(s.plane_normal))
 
 
 def _resample_values(values, M: int, closed: bool) -> list[float]:
@@ -174,13 +185,12 @@ def term_args(design, term: dict) -> dict:
     - ``surface.mesh`` may name a generated surface (``"enneper"`` or ``"enneper:1.2"``, the
       disc radius) instead of a file; a file path is relative to the design file.
     """
-    args = dict(term["args"])
-    d = design.doc["directrix"]
+    args = thaw(term["args"])
     _, closed = control_points(design)
     if term["name"] in ("target_fit", "pointwise_fit") and "target" not in args:
         args["target"] = target_directrix(design).tolist()
     if term["name"] == "diameter" and isinstance(args.get("target"), list):
-        args["target"] = _resample_values(args["target"], d["M"], closed)
+        args["target"] = _resample_values(args["target"], design.directrix.M, closed)
     if term["name"] == "surface" and isinstance(args.get("mesh"), str):
         name, _, param = args["mesh"].partition(":")
         if name in BUILTIN_SURFACES:
@@ -199,35 +209,25 @@ def stages(design) -> list:
     sym = symmetry(design)
     out = []
     for n, s in enumerate(design.stages):
-        terms = [Term(t["name"], float(t["weight"]), term_args(design, t)) for t in s["terms"]]
-        out.append(Stage(name=s["name"] or f"stage-{n + 1}", variables=list(s["variables"]),
-                         freeze={k: list(v) for k, v in s["freeze"].items()}, terms=terms,
-                         symmetry=sym if s["symmetry"] else None, max_iterations=int(s["max_iterations"]),
-                         gtol=float(s["gtol"]), ftol=float(s["ftol"])))
+        terms = [Term(t.name, float(t.weight), term_args(design, t)) for t in s.terms]
+        out.append(Stage(name=s.name or f"stage-{n + 1}", variables=list(s.variables),
+                         freeze={k: list(v) for k, v in s.freeze.items()}, terms=terms,
+                         symmetry=sym if s.symmetry else None, max_iterations=int(s.max_iterations),
+                         gtol=float(s.gtol), ftol=float(s.ftol)))
     return out
 
 
-def fabrication_options(doc: dict, **changes):
-    """The :class:`ctubes.fabrication.FabricationOptions` of a validated design document.
+def fabrication_options(doc, **changes):
+    """The :class:`ctubes.fabrication.FabricationOptions` of a Design (or of its validated document).
 
     ``changes`` override single fields (e.g. ``max_segment_length``).
     """
     from ctubes.fabrication.options import FabricationOptions
 
+    if isinstance(doc, Design):
+        doc = {"fabrication": doc.fabrication.to_table(), "units": doc.units.to_table()}
     fab = {k: v for k, v in doc["fabrication"].items() if k != "enabled"}
     for key, field in UNIT_FIELDS.items():
         fab[field] = doc["units"][key]
     fab.update(changes)
     return FabricationOptions.from_dict(fab)
-
-
-def strip_lengths(tube) -> np.ndarray:
-    """Length of each strip's mid-line (mean of its two gluing curves), in design units.
-
-    Returns
-    -------
-    (S,) float array
-    """
-    S = tube.strips()  # (S, M, 2, 3)
-    mid = S.mean(axis=2)
-    return np.linalg.norm(np.diff(mid, axis=1), axis=-1).sum(axis=1)

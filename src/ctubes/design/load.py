@@ -1,7 +1,7 @@
-"""Reading a design: TOML text -> validated :class:`Design`, with every cross-key rule checked.
+"""Reading a design: TOML text -> validated, typed :class:`ctubes.design.model.Design`, every cross-key rule checked.
 
 >>> d = load_design("trefoil-lamp")
->>> d.name, d.doc["directrix"]["K"], d.doc["directrix"]["M"]
+>>> d.name, d.directrix.K, d.directrix.M
 ('trefoil-lamp', 18, 199)
 """
 
@@ -9,45 +9,15 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ctubes.core.curves import CURVES
 from ctubes.design import gallery
+from ctubes.design.model import Design
 from ctubes.design.schema import UNIT_FIELDS, VARIABLES, DesignError, did_you_mean, validate
 from ctubes.errors import CTubeError
-
-
-@dataclass(frozen=True)
-class Design:
-    """A validated design.
-
-    Attributes
-    ----------
-    name : str
-        ``[design] name`` or the file's stem.
-    source : str
-        The path or example name it was read from (used in messages).
-    base_dir : Path
-        Folder that relative paths in the design are resolved against.
-    doc : dict
-        The design with every default filled in.
-    text : str
-        The TOML text as read.
-    """
-
-    name: str
-    source: str
-    base_dir: Path
-    doc: dict
-    text: str
-    raw: dict = None
-
-    @property
-    def stages(self) -> list[dict]:
-        return self.doc["stages"]
 
 
 def read_source(source) -> tuple[str, str, Path, str]:
@@ -136,7 +106,30 @@ def load_design(source, overrides=None, max_iterations: int | None = None) -> De
     """
     text, label, base_dir, stem = read_source(source)
     raw = apply_overrides(parse_toml(text, label), overrides, label)
-    doc = validate(raw, label)
+    return design_from_dict(raw, label, base_dir, stem, text=text, max_iterations=max_iterations)
+
+
+def design_from_dict(raw: dict, label: str, base_dir: Path = Path("."), stem: str = "design", text: str = "",
+                     max_iterations: int | None = None) -> Design:
+    """Validate a parsed design document and build its :class:`Design` (what :func:`load_design` does after parsing).
+
+    Parameters
+    ----------
+    raw : dict
+        The parsed TOML (not modified).
+    label : str
+        Names the source in messages.
+    base_dir : Path
+        Folder that relative paths resolve against.
+    stem : str
+        The name when ``[design] name`` is empty.
+
+    Raises
+    ------
+    DesignError
+        Listing each key path and what was expected.
+    """
+    doc = validate(copy.deepcopy(raw), label)
     if max_iterations is not None:
         for stage in doc["stages"]:
             stage["max_iterations"] = min(stage["max_iterations"], int(max_iterations))
@@ -151,11 +144,8 @@ def load_design(source, overrides=None, max_iterations: int | None = None) -> De
     _check_features(doc, problems)
     if problems:
         raise DesignError(label, problems)
-    name = doc["design"]["name"] or stem
-    doc["design"]["name"] = name
-    if doc["directrix"]["file"]:
-        raw["directrix"]["file"] = doc["directrix"]["file"]  # absolute: the lock file lives elsewhere
-    return Design(name=name, source=label, base_dir=base_dir, doc=doc, text=text, raw=raw)
+    doc["design"]["name"] = doc["design"]["name"] or stem
+    return Design.from_doc(doc, source=label, base_dir=base_dir, text=text)
 
 
 def _check_directrix(doc, base_dir: Path, problems) -> None:

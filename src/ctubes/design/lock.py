@@ -1,4 +1,4 @@
-"""``design.lock.toml``: the design as read plus a ``[state]`` table with the final variables.
+"""``design.lock.toml``: the design as loaded plus a ``[state]`` table with the final variables.
 
 Floats are written with ``repr``, which round-trips exactly, so loading the lock file
 rebuilds the optimized tube bit for bit.
@@ -74,30 +74,25 @@ def toml_dumps(doc: dict, prefix: str = "") -> str:
     return "\n".join(line for line in lines if line is not None).strip("\n") + "\n"
 
 
-def lock_text(design, params) -> str:
-    """The lock file of ``design`` with the final ``params`` (a :class:`ctubes.optimize.TubeParams`).
-
-    The ``[state]`` table holds the variables; everything else is the design as read
-    (with command-line overrides applied and a curve file's path made absolute).
-    """
-    doc = {k: v for k, v in (design.raw or design.doc).items() if k != "state"}
-    doc = _strip_none(doc)
-    doc.setdefault("design", {})["name"] = design.name
+def state_of(params) -> dict:
+    """The ``[state]`` table of a :class:`ctubes.optimize.TubeParams`: every variable, as nested lists."""
     state = {"control_points": np.asarray(params.control_points).tolist(), "theta": float(params.theta),
              "scale": float(params.scale)}
     if params.plane_normals is not None:
         state["plane_normals"] = np.asarray(params.plane_normals).tolist()
     if params.apex is not None:
         state["apex"] = np.asarray(params.apex).tolist()
-    doc["state"] = state
-    head = (f"# Locked design {design.name!r}: the design as run, with the final variables in [state].\n"
-            f"# `ctubes run` on this file starts from [state]; `ctubes export` rebuilds the tube from it.\n\n")
-    return head + toml_dumps(doc)
+    return state
 
 
-def _strip_none(v):
-    if isinstance(v, dict):
-        return {k: _strip_none(x) for k, x in v.items() if x is not None}
-    if isinstance(v, list):
-        return [_strip_none(x) for x in v]
-    return v
+def lock_text(design, params, header: str | None = None) -> str:
+    """The lock file of ``design`` (a :class:`ctubes.design.model.Design`) with the final ``params``.
+
+    The ``[state]`` table holds the variables of ``params`` (a :class:`ctubes.optimize.TubeParams`);
+    everything else is the design as loaded (overrides applied, a curve file's path made absolute),
+    written by :meth:`ctubes.design.model.Design.to_toml`.
+    """
+    if header is None:
+        header = (f"# Locked design {design.name!r}: the design as run, with the final variables in [state].\n"
+                  f"# `ctubes run` on this file starts from [state]; `ctubes export` rebuilds the tube from it.\n\n")
+    return design.replace(state=state_of(params)).to_toml(header)
