@@ -51,7 +51,7 @@ def main(argv=None) -> int:
         res = optimize_network(spec, stage, state, progress=False)
         state = res.state
         mismatch = max(j["mismatch_mm"] for j in joint_mismatch(spec, state))
-        w = stage.resolved_weights()
+        w = stage.weights()
         terms = ", ".join(EQ[n] for n in EQ if w.get(n, 0) > 0 and n != "gluing_edges")
         star = "*" if res.iterations >= stage.max_iterations else ""
         label, p_iter, p_time = PAPER.get(k, (stage.name, "", ""))

@@ -21,9 +21,9 @@ from ctubes.design.network import fig21_spec, is_network_design, load_network_de
 from ctubes.io.mesh import read_obj_groups
 from ctubes.network import (
     NetworkProblem,
-    NetworkStage,
     initial_state,
     joint_mismatch,
+    network_stage,
     network_tubes,
     optimize_network,
 )
@@ -89,8 +89,8 @@ def test_gradient_matches_central_differences(small):
     rng = np.random.default_rng(3)
     spec = replace(small, l_min=1.0)  # eq. (8) active on the inner side of the bends
     state = _random_state(spec, rng)
-    stage = NetworkStage("all", ["control_points", "plane_normals", "positions", "rotations"],
-                         {"gluing_edges": 1.0, "normal_smoothness": 0.1, "arm_tangency": 1.0})
+    stage = network_stage("all", ["control_points", "plane_normals", "positions", "rotations"],
+                          {"gluing_edges": 1.0, "normal_smoothness": 0.1, "arm_tangency": 1.0})
     pb = NetworkProblem(spec, stage, state)
     x = pb.x0
     f, g, values = pb.value_and_grad(x)
@@ -323,7 +323,7 @@ def test_an_interrupted_network_run_resumes_at_the_interrupted_stage(tmp_path, m
 
     def interrupt_second_stage(spec, stage, state, **kw):
         if stage.name == "ctube":
-            kw["callback"] = lambda k, info: k >= 2  # as Ctrl-C does: stop, keep the best state
+            kw["callback"] = lambda k, state, info: k >= 2  # as Ctrl-C does: stop, keep the best state
         return real(spec, stage, state, **kw)
 
     out = tmp_path / "run"

@@ -171,17 +171,26 @@ def render() -> str:
 
 
 def _network_section() -> list[str]:
-    """The ``[network]`` format (Fig. 21), from the network loader's own docstring."""
+    """The ``[network]`` format (Fig. 21): the example of the network loader's docstring, then every key of
+    :data:`ctubes.design.schema.NETWORK_SCHEMA`."""
     from ctubes.design import network as network_design
+    from ctubes.design.schema import NETWORK_SCHEMA
 
     doc = network_design.__doc__
-    body = doc[doc.index("    [network]"):doc.index("Unknown keys")].rstrip()
-    return ["## Tube networks: `[network]`", "",
-            "A design with a top-level `[network]` table (instead of `[directrix]`) is a network of C-tubes "
-            "between rigid, identical connectors (Fig. 21). `ctubes run`, `check`, `export` and `--resume` take it "
-            "like any design; the run folder also holds `connectors.obj` and the mismatch at every joint in "
-            "`result.json`. `--resume` continues at the stage that was interrupted, from its best state.", "",
-            "```toml", *[line[4:] for line in body.splitlines()], "```", ""]
+    body = doc[doc.index("    [network]"):doc.index("Every key is described")].rstrip()
+    lines = ["## Tube networks: `[network]`", "",
+             "A design with a top-level `[network]` table (instead of `[directrix]`) is a network of C-tubes "
+             "between rigid, identical connectors (Fig. 21). `ctubes run`, `check`, `export` and `--resume` take it "
+             "like any design; the run folder also holds `connectors.obj` and the mismatch at every joint in "
+             "`result.json`. `--resume` continues the stage that was interrupted from its checkpoint.", "",
+             "```toml", *[line[4:] for line in body.splitlines()], "```", "",
+             "| key | type | default | meaning |", "|---|---|---|---|"]
+    for path, key in walk(NETWORK_SCHEMA):
+        if path == "design" or path.startswith("design."):
+            continue  # as in every design file, above
+        lines.append(f"| `{path}` | {_cell(key.type_text())} | {_cell(_default_text(key))} | {_cell(key.doc)} |")
+    lines.append("")
+    return lines
 
 
 def main(argv=None) -> int:

@@ -95,13 +95,16 @@ UNIT_FIELDS = {"length": "units", "scale": "scale", "target_length": "target_len
                "tube_radius": "tube_radius"}
 
 
-def _fabrication_keys() -> list[Key]:
-    """Schema keys of the ``[fabrication]`` table, one per :class:`FabricationOptions` field."""
+def _fabrication_keys(units: bool = False) -> list[Key]:
+    """Schema keys of the ``[fabrication]`` table, one per :class:`FabricationOptions` field.
+
+    ``units``: also the size fields (``units``, ``scale``, ...), which a single-tube design sets in ``[units]``.
+    """
     from ctubes.fabrication.options import FabricationOptions
 
     keys = []
     for name, info in FabricationOptions.FIELDS.items():
-        if name in UNIT_FIELDS.values():
+        if name in UNIT_FIELDS.values() and not units:
             continue
         default = info["default"]
         doc = info["doc"][:1].upper() + info["doc"][1:] + (f" ({info['unit']})." if info["unit"] else ".")
@@ -122,14 +125,15 @@ def _fabrication_keys() -> list[Key]:
 
 VARIABLES = ("control_points", "plane_normals", "apex", "theta", "scale")
 
+DESIGN_KEYS = (
+    _k("name", "string", "Short name; the run folder is `ctubes-out/<name>/`. Defaults to the file's stem.", ""),
+    _k("title", "string", "One-line title shown by `ctubes examples` and in the report.", ""),
+    _k("figure", "string", "Paper figure the design reproduces, if any.", ""),
+    _k("description", "string", "Longer free text for the report.", ""),
+)
+
 SCHEMA = _k("design file", "table", "", children=[
-    _k("design", "table", "What the design is.", {}, children=[
-        _k("name", "string", "Short name; the run folder is `ctubes-out/<name>/`. Defaults to the file's stem.",
-           ""),
-        _k("title", "string", "One-line title shown by `ctubes examples` and in the report.", ""),
-        _k("figure", "string", "Paper figure the design reproduces, if any.", ""),
-        _k("description", "string", "Longer free text for the report.", ""),
-    ]),
+    _k("design", "table", "What the design is.", {}, children=DESIGN_KEYS),
     _k("directrix", "table", "The curve the tube follows: exactly one of `curve`, `points` or `file`.", REQUIRED,
        children=[
            _k("curve", "string", "Built-in curve: trefoil, figure_eight, torus_knot, helix, circle, ellipse, "
@@ -251,6 +255,90 @@ SCHEMA = _k("design file", "table", "", children=[
 
 
 
+# -- tube networks (Fig. 21): a design with a top-level [network] table instead of [directrix] -------------------
+
+NETWORK_VARIABLES = ("control_points", "plane_normals", "positions", "rotations")
+#: Network terms and the weight each takes when a stage does not set it.
+NETWORK_WEIGHTS = (
+    ("target_fit", "Eq. (5): every tube's directrix to its initial curve.", 1.0),
+    ("end_match", "End cross-section to the far arm's polygon (reversed traversal).", 100.0),
+    ("gluing_edges", "Eq. (8): gluing edges no shorter than `l_min` (always on).", 1.0),
+    ("normal_smoothness", "Eq. (10) on the plane normals; only counts when `plane_normals` is free.", 0.01),
+    ("arm_tangency", "1 - cos of the angle between each tube's end edges and its arms.", 0.0),
+)
+
+NETWORK_STAGE_KEYS = (
+    _k("name", "string", "Stage name, used in progress lines, checkpoints and the report (default `stage<k>`).",
+       ""),
+    _k("variables", "strings", "Variables the stage frees: any of control_points (interior spline points of every "
+       "tube), plane_normals (interior plane normals; the end planes are the arms'), positions (connector "
+       "centres), rotations (connector rotation vectors).", REQUIRED),
+    _k("weights", "table", "Weight of each network term (each the mean over the tubes).", {},
+       children=[_k(n, "float", doc, w, minimum=0.0) for n, doc, w in NETWORK_WEIGHTS]),
+    _k("max_iterations", "integer", "L-BFGS iteration limit.", 1000, minimum=0),
+    _k("gtol", "float", "Gradient tolerance (Table 1: 1e-5).", 1e-5, minimum=0.0, exclusive_minimum=True),
+    _k("ftol", "float", "Relative objective-reduction tolerance (Table 1: 1e-10).", 1e-10, minimum=0.0,
+       exclusive_minimum=True),
+)
+
+#: Arrays of a saved ``[network.state]`` and their shapes ("T" tubes, "C" connectors).
+NETWORK_STATE = {"control_points": ("T", "K", 3), "plane_normals": ("T", "M", 3), "positions": ("C", 3),
+                 "rotation_vectors": ("C", 3), "targets": ("T", "M", 3), "shifts": ("T",)}
+
+NETWORK_SCHEMA = _k("network design file", "table", "", children=[
+    _k("design", "table", "What the design is.", {}, children=DESIGN_KEYS),
+    _k("network", "table", "A network of open C-tubes between rigid, identical connectors (Fig. 21).", REQUIRED,
+       children=[
+           _k("graph", "choice", "`square_antiprism`: 8 connectors on the antiprism's vertices, one tube per edge; "
+              "`explicit`: the connectors and tubes of `[network.explicit]`.", "square_antiprism",
+              choices=("square_antiprism", "explicit")),
+           _k("radius", "float", "Antiprism: circumradius of its two squares, model units.", 1.0, minimum=0.0,
+              exclusive_minimum=True),
+           _k("unit_mm", "float", "Millimetres per model unit: the physical size of the design.", 250.0,
+              minimum=0.0, exclusive_minimum=True),
+           _k("K", "integer", "Spline control points per tube (the two end ones follow the arms).", 6, minimum=3),
+           _k("M", "integer", "Directrix vertices per tube.", 15, minimum=3),
+           _k("handle", "float", "Initial curves: Hermite tangent length / chord length.", 1.0, minimum=0.0,
+              exclusive_minimum=True),
+           _k("l_min", "float", "Eq. (8): shortest gluing edge.", 0.1, minimum=0.0),
+           _k("connector", "table", "The one connector shape every node shares.", {}, children=[
+               _k("sides", "integer", "Sides of the regular polygon at every arm end.", 4, minimum=3),
+               _k("circumradius", "float", "Circumradius of that polygon.", 0.06, minimum=0.0,
+                  exclusive_minimum=True),
+               _k("phase_deg", "float", "Rotation of the polygon in the arm's (u, w) plane, degrees.", 45.0),
+               _k("arm_length", "float", "Connector centre to arm end polygon.", 0.15, minimum=0.0,
+                  exclusive_minimum=True),
+               _k("arm_tilt_deg", "float", "Antiprism: arms tilted outward from the edge direction (curved "
+                  "tubes), degrees.", 20.0),
+               _k("arm_twist_deg", "float", "Antiprism: extra rotation of every end polygon about its arm, "
+                  "degrees.", 10.0),
+               _k("hub_fraction", "float", "Where along the arm (fraction of `arm_length`, in (0, 1)) the arm "
+                  "meets the hub, for the mesh.", 0.45, minimum=0.0, exclusive_minimum=True),
+           ]),
+           _k("explicit", "table", "The graph when `graph = \"explicit\"` (required then, not allowed otherwise).",
+              None, children=[
+                  _k("positions", "array", "(C, 3) connector centres.", REQUIRED),
+                  _k("rotations", "array", "(C, 3) rotation vectors of the connectors (default zeros).", None),
+                  _k("arms", "array", "(A, 3) arm directions in the connector frame.", REQUIRED),
+                  _k("ups", "array", "(A, 3) u axis of each arm polygon (default: a fixed frame).", None),
+                  _k("tubes", "array", "(T, 4) rows [c0, a0, c1, a1]: a tube from arm a0 of connector c0 to arm "
+                     "a1 of connector c1.", REQUIRED),
+              ]),
+           _k("stages", "tables", "Optimization stages, run in order, each from the previous result. Omit for "
+              "the paper's two: `mtube` (control_points, positions) and `ctube` (plane_normals too).", None,
+              children=NETWORK_STAGE_KEYS),
+           _k("fabrication", "table", "Flat strips for cutting: any `ctubes.fabrication.FabricationOptions` field "
+              "(`scale` defaults to `unit_mm`), plus `enabled`. Only the keys given are passed on.",
+              {"enabled": True}, children=[_k("enabled", "boolean", "Write the fabrication files at all.", True),
+                                           *_fabrication_keys(units=True)]),
+           _k("state", "table", "Written by a run into `design.lock.toml`: the variables it reached. When present "
+              "the stages start from it.", None,
+              children=[_k(n, "array", "Shape (" + ", ".join(map(str, d)) + ("," if len(d) == 1 else "")
+                           + "): T tubes, C connectors.", None) for n, d in NETWORK_STATE.items()]),
+       ]),
+])
+
+
 def did_you_mean(word: str, options) -> str:
     """`` (did you mean 'x'?)`` for a close match among ``options``, else ``''``."""
     match = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
@@ -362,8 +450,8 @@ def _copy(v):
     return v
 
 
-def validate(doc: dict, source: str = "<design>") -> dict:
-    """Check a parsed design against :data:`SCHEMA`; return it with every default filled in.
+def validate(doc: dict, source: str = "<design>", schema: Key = SCHEMA) -> dict:
+    """Check a parsed design against :data:`SCHEMA` (or ``schema``, e.g. :data:`NETWORK_SCHEMA`); fill defaults.
 
     Only structure, types and ranges are checked here; cross-key rules (one of
     ``curve``/``points``/``file``, term arguments) are in :mod:`ctubes.design.load`.
@@ -376,7 +464,7 @@ def validate(doc: dict, source: str = "<design>") -> dict:
     problems: list[tuple[str, str]] = []
     if not isinstance(doc, dict):
         raise DesignError(source, [("", "expected a TOML table at the top level")])
-    out = _check_table(SCHEMA.children, doc, "", problems)
+    out = _check_table(schema.children, doc, "", problems)
     if problems:
         raise DesignError(source, problems)
     return out

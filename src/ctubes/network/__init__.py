@@ -24,19 +24,18 @@ from ctubes.network.problem import (
     network_tubes,
     world_polygons,
 )
-from ctubes.network.solver import NetworkResult, optimize_network
-from ctubes.network.spec import NetworkSpec, NetworkStage, square_antiprism
+from ctubes.network.solver import optimize_network
+from ctubes.network.spec import NetworkSpec, network_stage, square_antiprism
 
 __all__ = [
     "Connector",
     "NetworkProblem",
-    "NetworkResult",
     "NetworkSpec",
-    "NetworkStage",
     "NetworkState",
     "connector_mesh",
     "initial_state",
     "joint_mismatch",
+    "network_stage",
     "network_tubes",
     "optimize_network",
     "rotation_matrix",

@@ -35,10 +35,11 @@ from ctubes.core.spline import sampling_matrix
 from ctubes.core.tube import Tube
 from ctubes.errors import InvalidInputError
 from ctubes.network.connectors import place, rotation_matrix, rotation_matrix_jax
-from ctubes.network.spec import NetworkSpec, NetworkStage
+from ctubes.network.spec import NetworkSpec
+from ctubes.optimize.stage import NETWORK_TERMS, Stage
 from ctubes.optimize.terms import TERMS, chamfer
 
-TERM_NAMES = ("target_fit", "end_match", "gluing_edges", "normal_smoothness", "arm_tangency")
+TERM_NAMES = NETWORK_TERMS
 
 
 @dataclass
@@ -176,7 +177,8 @@ class NetworkProblem:
     Parameters
     ----------
     spec : NetworkSpec
-    stage : NetworkStage
+    stage : Stage
+        A ``kind = "network"`` stage; a term it does not list has weight 0 (``gluing_edges`` 1).
     state : NetworkState
         Values of everything (free variables start here, the others stay fixed).
 
@@ -187,9 +189,13 @@ class NetworkProblem:
     weights : (5,) float array
     """
 
-    def __init__(self, spec: NetworkSpec, stage: NetworkStage, state: NetworkState):
+    start_name = "state"  # what x0 is called in the driver's messages
+
+    def __init__(self, spec: NetworkSpec, stage: Stage, state: NetworkState):
         if not isinstance(spec, NetworkSpec):
             raise InvalidInputError(f"spec: expected NetworkSpec, received {type(spec).__name__}")
+        if not isinstance(stage, Stage) or stage.kind != "network":
+            raise InvalidInputError(f"stage: expected a Stage of kind 'network', received {stage!r}")
         self.spec, self.stage, self.state = spec, stage, state
         T, K, M, C, N = spec.num_tubes, spec.K, spec.M, spec.num_connectors, spec.connector.N
         self.T, self.K, self.M, self.C, self.N = T, K, M, C, N
@@ -216,9 +222,9 @@ class NetworkProblem:
         init = {"control_points": Q[:, 1:-1], "plane_normals": P0[:, 1:-1], "positions": state.positions,
                 "rotations": state.rotation_vectors}
         self.x0 = np.concatenate([np.asarray(init[n], dtype=float).reshape(-1) for n, _, _ in blocks])
-        w = stage.resolved_weights()
+        w = stage.weights()
         self.term_names = TERM_NAMES
-        self.weights = np.array([w[n] for n in TERM_NAMES])
+        self.weights = np.array([w.get(n, 0.0) for n in TERM_NAMES])
         prof = spec.connector.polygons[0]
         con = spec.connector
         # D: bounding-box diagonal of the polygon in its own plane (eqs. 6, 7)
@@ -340,6 +346,8 @@ class NetworkProblem:
         P_out = None if self.p_mode == "bisector" else g["P"]
         return replace(self.state, control_points=g["Q"], plane_normals=P_out, positions=g["Y"],
                        rotation_vectors=g["W"])
+
+    params_from = state_from  # the name the stage solver uses for every kind of problem
 
 
 def network_tubes(spec: NetworkSpec, state: NetworkState) -> list[Tube]:

@@ -1,4 +1,4 @@
-"""Tube networks (Fig. 21): :class:`NetworkSpec` (connectors, tubes, stages) and the graph builders.
+"""Tube networks (Fig. 21): :class:`NetworkSpec` (connectors, tubes, stages), network stages and the graph builders.
 
 ``ctubes.design.network`` reads a network design file into a :class:`NetworkSpec`.
 """
@@ -11,51 +11,56 @@ import numpy as np
 
 from ctubes.errors import DesignError
 from ctubes.network.connectors import Connector
+from ctubes.optimize.stage import NETWORK_TERMS, NETWORK_VARIABLES, NetworkTerm, Stage
 
-__all__ = ["VARIABLES", "WEIGHTS", "NetworkSpec", "NetworkStage", "square_antiprism", "transitive_network"]
+__all__ = ["DEFAULT_WEIGHTS", "VARIABLES", "WEIGHTS", "NetworkSpec", "network_stage", "square_antiprism",
+           "transitive_network"]
 
-VARIABLES = ("control_points", "plane_normals", "positions", "rotations")
-WEIGHTS = ("target_fit", "end_match", "gluing_edges", "normal_smoothness", "arm_tangency")
+VARIABLES = NETWORK_VARIABLES
+WEIGHTS = NETWORK_TERMS
+#: Weight of every network term a stage does not set (``normal_smoothness`` only counts with free plane normals).
+DEFAULT_WEIGHTS = {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "normal_smoothness": 0.01,
+                   "arm_tangency": 0.0}
 
 
-@dataclass
-class NetworkStage:
-    """One optimization stage of a network.
+def network_stage(name: str, variables, weights=None, max_iterations: int = 1000, gtol: float = 1e-5,
+                  ftol: float = 1e-10) -> Stage:
+    """A network :class:`ctubes.optimize.Stage` from the weights of a design file's ``[[network.stages]]``.
 
-    Attributes
+    Parameters
     ----------
     name : str
     variables : list of str
         Subset of ``control_points`` (interior spline points of every tube), ``plane_normals``
         (interior plane normals; the end planes are the arms'), ``positions`` (connector
         centres ``Y``) and ``rotations`` (connector rotation vectors).
-    weights : dict
+    weights : dict, optional
         ``target_fit`` (eq. 5), ``end_match`` (end cross-section to arm polygon),
-        ``gluing_edges`` (eq. 8, always on) and ``normal_smoothness`` (eq. 10, used when
-        plane normals are free) and ``arm_tangency`` (end edges along the arms, default 0).
+        ``gluing_edges`` (eq. 8, always on), ``normal_smoothness`` (eq. 10, used when
+        plane normals are free) and ``arm_tangency`` (end edges along the arms); the others
+        take :data:`DEFAULT_WEIGHTS`.
     max_iterations : int
     gtol, ftol : float
         L-BFGS-B stopping rules, as in Table 1.
+
+    Returns
+    -------
+    Stage
+        ``kind = "network"``, with one term per positive weight (and ``gluing_edges`` always).
+
+    Examples
+    --------
+    >>> s = network_stage("mtube", ["control_points", "positions"], {"arm_tangency": 10.0})
+    >>> [(t.name, t.weight) for t in s.terms]
+    [('target_fit', 1.0), ('end_match', 100.0), ('gluing_edges', 1.0), ('arm_tangency', 10.0)]
     """
-
-    name: str
-    variables: list
-    weights: dict = field(default_factory=dict)
-    max_iterations: int = 1000
-    gtol: float = 1e-5
-    ftol: float = 1e-10
-
-    def resolved_weights(self) -> dict:
-        w = {"target_fit": 1.0, "end_match": 100.0, "gluing_edges": 1.0, "normal_smoothness": 0.01,
-             "arm_tangency": 0.0}
-        w.update({k: float(v) for k, v in self.weights.items()})
-        if "plane_normals" not in self.variables:
-            w["normal_smoothness"] = 0.0
-        return w
-
-    def to_dict(self) -> dict:
-        return {"name": self.name, "variables": list(self.variables), "weights": dict(self.weights),
-                "max_iterations": int(self.max_iterations), "gtol": self.gtol, "ftol": self.ftol}
+    w = dict(DEFAULT_WEIGHTS)
+    w.update({k: float(v) for k, v in (weights or {}).items()})
+    if "plane_normals" not in variables:
+        w["normal_smoothness"] = 0.0
+    terms = [NetworkTerm(n, w[n]) for n in NETWORK_TERMS if w[n] > 0 or n == "gluing_edges"]
+    return Stage(name, list(variables), terms=terms, max_iterations=max_iterations, gtol=gtol, ftol=ftol,
+                 kind="network")
 
 
 @dataclass
@@ -81,7 +86,8 @@ class NetworkSpec:
         Initial Hermite tangent length relative to the chord.
     l_min : float
         Eq. (8).
-    stages : list of NetworkStage
+    stages : list of Stage
+        ``kind = "network"`` stages (:func:`network_stage`).
     fabrication : dict or None
         FabricationOptions fields (``scale`` defaults to ``unit_mm``); None: no fabrication files.
     state : dict or None
@@ -138,14 +144,8 @@ class NetworkSpec:
         if not self.unit_mm > 0:
             problems.append(("network.unit_mm", f"expected a positive number, received {self.unit_mm!r}"))
         for k, st in enumerate(self.stages):
-            bad = [v for v in st.variables if v not in VARIABLES]
-            if bad or not st.variables:
-                problems.append((f"network.stages[{k}].variables", f"expected a non-empty subset of "
-                                 f"{list(VARIABLES)}, received {st.variables!r}"))
-            badw = [w for w in st.weights if w not in WEIGHTS]
-            if badw:
-                problems.append((f"network.stages[{k}].weights", f"unknown term(s) {badw}; expected some of "
-                                 f"{list(WEIGHTS)}"))
+            if not (isinstance(st, Stage) and st.kind == "network"):
+                problems.append((f"network.stages[{k}]", f"expected a Stage of kind 'network', received {st!r}"))
         if problems:
             raise DesignError(self.name or "network", problems)
 

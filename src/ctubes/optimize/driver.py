@@ -1,18 +1,87 @@
 """The one L-BFGS-B driving loop shared by :func:`ctubes.optimize.optimize` and :func:`ctubes.network.optimize_network`.
 
-Private: the solvers wrap it with their own problems, results, progress lines and checkpoints.
+The driver sees a :class:`DriverProblem` (a start, a value-and-gradient, term names and weights)
+and a :class:`SolveOptions` (stopping rules and hooks); the solvers wrap it with their own
+problems, progress lines and checkpoints.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from scipy.optimize import minimize
 
 from ctubes._threads import single_threaded_blas
+
+__all__ = ["DriverProblem", "DriverResult", "SolveOptions", "abnormal_status", "minimize_lbfgsb"]
+
+
+class DriverProblem(Protocol):
+    """What :func:`minimize_lbfgsb` minimizes.
+
+    Attributes
+    ----------
+    x0 : (n,) float array
+        Start.
+    term_names : sequence of str
+    weights : (T,) float array
+        The objective is ``weights @ term values``.
+    """
+
+    x0: np.ndarray
+    term_names: Sequence[str]
+    weights: np.ndarray
+
+    def value_and_grad(self, x) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(f, g (n,), term values (T,))`` at ``x``."""
+
+    def name_values(self, values) -> dict:
+        """Term values by name (the ones a history row keeps)."""
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Stopping rules and hooks of one :func:`minimize_lbfgsb` call.
+
+    Attributes
+    ----------
+    max_iterations : int
+        Iterations allowed in this call (``maxfun`` is ``max(15000, 20 * max_iterations)``).
+    gtol, ftol : float
+        L-BFGS-B stopping rules (the stage's).
+    on_iteration : callable, optional
+        ``on_iteration(k, x, f, values, evaluations)`` after the history row and the progress call
+        (checkpoints); ``evaluations`` counts this call's evaluations so far, the initial one included.
+    should_stop : callable, optional
+        ``should_stop(k, x, info) -> bool | None`` with ``info`` = ``objective, grad_norm, terms``;
+        True ends the run as ``"interrupted"``.
+    progress : callable, optional
+        ``progress(k, f, gnorm, values, terms)`` every iteration (it throttles itself).
+    first_iteration : int
+        Iterations already done (a resumed run): numbering continues from there.
+    history : list, optional
+        Rows of earlier iterations; new rows are appended to it.
+    t_start : float, optional
+        ``time.perf_counter()`` origin of the history's ``time_s`` (default: now).
+    backoff_gradient : {"last", "best"}
+        Gradient returned with the back-off value at a non-finite evaluation: the last finite one
+        or the best state's.
+    """
+
+    max_iterations: int
+    gtol: float = 1e-5
+    ftol: float = 1e-10
+    on_iteration: Callable | None = None
+    should_stop: Callable | None = None
+    progress: Callable | None = None
+    first_iteration: int = 0
+    history: list | None = None
+    t_start: float | None = None
+    backoff_gradient: str = "last"
 
 
 @dataclass
@@ -123,48 +192,17 @@ def abnormal_status(objective: float, gradient, gtol: float) -> tuple[str, str]:
                        f"as a usable but unverified minimum")
 
 
-def minimize_lbfgsb(value_and_grad: Callable, x0, *, max_iterations: int, gtol: float, ftol: float,
-                    describe: Callable = lambda values: {}, on_iteration: Callable | None = None,
-                    should_stop: Callable | None = None, progress: Callable | None = None,
-                    first_iteration: int = 0, history: list | None = None, t_start: float | None = None,
-                    backoff_gradient: str = "last", start_name: str = "parameters",
-                    no_iterations_message: str = "no iterations left", minimizer: Callable = minimize
+def minimize_lbfgsb(problem: DriverProblem, options: SolveOptions, x0=None, *, minimizer: Callable = minimize
                     ) -> DriverResult:
-    """Minimize with scipy's L-BFGS-B, keeping the best state and one history row per iteration.
+    """Minimize ``problem`` with scipy's L-BFGS-B, keeping the best state and one history row per iteration.
 
     Parameters
     ----------
-    value_and_grad : callable
-        ``value_and_grad(x) -> (f, g, values)`` with ``x``, ``g`` of shape (n,).
-    x0 : (n,) float array
-        Start.
-    max_iterations : int
-        Iterations allowed in this call (``maxfun`` is ``max(15000, 20 * max_iterations)``).
-    gtol, ftol : float
-        L-BFGS-B stopping rules (the stage's).
-    describe : callable
-        ``describe(values) -> dict`` of named term values, stored in the history.
-    on_iteration : callable, optional
-        ``on_iteration(k, x, f, values, evaluations)`` after the history row and the progress call;
-        ``evaluations`` counts this call's evaluations so far, the initial one included.
-    should_stop : callable, optional
-        ``should_stop(k, x, info) -> bool | None`` with ``info`` = ``objective, grad_norm, terms``;
-        True ends the run as ``"interrupted"``.
-    progress : callable, optional
-        ``progress(k, f, gnorm, values, terms)`` every iteration (it throttles itself).
-    first_iteration : int
-        Iterations already done (a resumed run): numbering continues from there.
-    history : list, optional
-        Rows of earlier iterations; new rows are appended to it.
-    t_start : float, optional
-        ``time.perf_counter()`` origin of the history's ``time_s`` (default: now).
-    backoff_gradient : {"last", "best"}
-        Gradient returned with the back-off value at a non-finite evaluation: the last finite one
-        or the best state's.
-    start_name : str
-        What ``x0`` is called in the message when the objective is not finite there.
-    no_iterations_message : str
-        Message when ``max_iterations`` is 0.
+    problem : DriverProblem
+        ``start_name`` (optional attribute, default ``"parameters"``) names its variables in messages.
+    options : SolveOptions
+    x0 : (n,) float array, optional
+        Start (default ``problem.x0``; a resumed run passes its checkpoint's).
     minimizer : callable
         ``scipy.optimize.minimize`` or a stand-in with its signature (tests make it end abnormally).
 
@@ -174,88 +212,107 @@ def minimize_lbfgsb(value_and_grad: Callable, x0, *, max_iterations: int, gtol: 
 
     Examples
     --------
-    >>> r = minimize_lbfgsb(lambda x: (float(x @ x), 2 * x, None), np.array([1.0, -2.0]),
-    ...                     max_iterations=50, gtol=1e-8, ftol=1e-12)
+    >>> class Bowl:
+    ...     x0, term_names, weights = np.array([1.0, -2.0]), ("d2",), np.ones(1)
+    ...     def value_and_grad(self, x):
+    ...         return float(x @ x), 2 * x, np.array([x @ x])
+    ...     def name_values(self, values):
+    ...         return {"d2": float(values[0])}
+    >>> r = minimize_lbfgsb(Bowl(), SolveOptions(max_iterations=50, gtol=1e-8, ftol=1e-12))
     >>> r.status, bool(r.f_best < 1e-12)
     ('converged', True)
     """
-    t_start = time.perf_counter() if t_start is None else t_start
-    history = [] if history is None else history
-    x0 = np.asarray(x0, dtype=float)
-    f0, g0, v0 = value_and_grad(x0)
-    best = {"f": f0, "x": x0.copy(), "v": v0, "g": g0}
-    stats = {"evals": 1, "eval_time": 0.0, "nonfinite": 0, "k": first_iteration, "stopped": None,
-             "last_g": np.zeros_like(x0)}
-    cache: dict = {}
-
-    def fun(x):
-        t0 = time.perf_counter()
-        f, g, values = value_and_grad(x)
-        stats["eval_time"] += time.perf_counter() - t0
-        stats["evals"] += 1
-        if not (np.isfinite(f) and np.isfinite(g).all()):
-            # back off: a huge value makes the line search shrink the step; keep a sane gradient
-            stats["nonfinite"] += 1
-            big = abs(best["f"]) * 1e6 + 1e10 if np.isfinite(best["f"]) else 1e30
-            return big, (stats["last_g"] if backoff_gradient == "last" else best["g"])
-        stats["last_g"] = g
-        # the iteration callback asks for the accepted point, almost always among the last few evaluated
-        cache[x.tobytes()] = (f, g, values)
-        while len(cache) > 4:
-            del cache[next(iter(cache))]
-        if f < best["f"]:
-            best.update(f=f, x=x.copy(), v=values, g=g)
-        return f, g
-
-    def callback(intermediate_result):
-        x = np.asarray(intermediate_result.x)
-        hit = cache.get(x.tobytes())
-        f, g, values = hit if hit is not None else value_and_grad(x)
-        stats["k"] += 1
-        k = stats["k"]
-        gnorm = float(np.linalg.norm(g))
-        terms = describe(values)
-        history.append({"iteration": k, "objective": float(f), "grad_norm": gnorm, "terms": terms,
-                        "time_s": time.perf_counter() - t_start})
-        if progress is not None:
-            progress(k, f, gnorm, values, terms)
-        if on_iteration is not None:
-            on_iteration(k, x, f, values, stats["evals"])
-        if should_stop is not None and should_stop(k, x, {"objective": float(f), "grad_norm": gnorm,
-                                                          "terms": terms}):
-            stats["stopped"] = "stopped by the callback"
-            raise StopIteration
-
+    run = _Run(problem, options, problem.x0 if x0 is None else x0)
     status, message, solve_s = "failed", "", 0.0
-    if not np.isfinite(f0):
-        message = f"the objective is not finite at the initial {start_name}"
-    elif max_iterations <= 0:
-        status, message = "max_iterations", no_iterations_message
+    if not np.isfinite(run.f0):
+        message = f"the objective is not finite at the initial {getattr(problem, 'start_name', 'parameters')}"
+    elif options.max_iterations <= 0:
+        status, message = "max_iterations", "no iterations left"
     else:
         t_solve = time.perf_counter()
+        status, message = run.solve(minimizer)
+        solve_s = time.perf_counter() - t_solve
+    if run.nonfinite:
+        message += f"; {run.nonfinite} non-finite evaluation(s) backed off"
+    best = run.best
+    return DriverResult(x_best=best["x"], f_best=float(best["f"]), g_best=best["g"], values_best=best["v"],
+                        status=status, message=message, iterations=run.k, evaluations=run.evals,
+                        eval_time_s=run.eval_time, nonfinite=run.nonfinite, history=run.history,
+                        f0=float(run.f0), values0=run.v0, last_g=run.last_g, solve_s=solve_s)
+
+
+class _Run:
+    """The state of one L-BFGS-B call: best point, counters, the last few evaluations, the history."""
+
+    def __init__(self, problem: DriverProblem, options: SolveOptions, x0):
+        self.problem, self.options = problem, options
+        self.t_start = time.perf_counter() if options.t_start is None else options.t_start
+        self.history = [] if options.history is None else options.history
+        self.x0 = np.asarray(x0, dtype=float)
+        self.f0, g0, self.v0 = problem.value_and_grad(self.x0)
+        self.best = {"f": self.f0, "x": self.x0.copy(), "v": self.v0, "g": g0}
+        self.evals, self.eval_time, self.nonfinite = 1, 0.0, 0
+        self.k, self.stopped = options.first_iteration, None
+        self.last_g = np.zeros_like(self.x0)
+        self.cache: dict = {}
+
+    def fun(self, x):
+        t0 = time.perf_counter()
+        f, g, values = self.problem.value_and_grad(x)
+        self.eval_time += time.perf_counter() - t0
+        self.evals += 1
+        if not (np.isfinite(f) and np.isfinite(g).all()):
+            # back off: a huge value makes the line search shrink the step; keep a sane gradient
+            self.nonfinite += 1
+            big = abs(self.best["f"]) * 1e6 + 1e10 if np.isfinite(self.best["f"]) else 1e30
+            return big, (self.last_g if self.options.backoff_gradient == "last" else self.best["g"])
+        self.last_g = g
+        # the iteration callback asks for the accepted point, almost always among the last few evaluated
+        self.cache[x.tobytes()] = (f, g, values)
+        while len(self.cache) > 4:
+            del self.cache[next(iter(self.cache))]
+        if f < self.best["f"]:
+            self.best.update(f=f, x=x.copy(), v=values, g=g)
+        return f, g
+
+    def callback(self, intermediate_result):
+        opts = self.options
+        x = np.asarray(intermediate_result.x)
+        hit = self.cache.get(x.tobytes())
+        f, g, values = hit if hit is not None else self.problem.value_and_grad(x)
+        self.k += 1
+        k = self.k
+        gnorm = float(np.linalg.norm(g))
+        terms = self.problem.name_values(values)
+        self.history.append({"iteration": k, "objective": float(f), "grad_norm": gnorm, "terms": terms,
+                             "time_s": time.perf_counter() - self.t_start})
+        if opts.progress is not None:
+            opts.progress(k, f, gnorm, values, terms)
+        if opts.on_iteration is not None:
+            opts.on_iteration(k, x, f, values, self.evals)
+        if opts.should_stop is not None and opts.should_stop(k, x, {"objective": float(f), "grad_norm": gnorm,
+                                                                    "terms": terms}):
+            self.stopped = "stopped by the callback"
+            raise StopIteration
+
+    def solve(self, minimizer) -> tuple[str, str]:
+        opts = self.options
         try:
             with single_threaded_blas():
-                res = minimizer(fun, x0, jac=True, method="L-BFGS-B", callback=callback,
-                               options={"maxiter": max_iterations, "maxfun": max(15000, 20 * max_iterations),
-                                        "gtol": gtol, "ftol": ftol, "maxcor": 10})
-            message = str(res.message)
-            if stats["stopped"]:
-                status, message = "interrupted", stats["stopped"]
-            elif res.status == 0:
-                status = "converged"
-            elif res.status == 1:
-                status = "max_iterations"
-            elif "ABNORMAL" in message.upper():
-                # the line search found no lower point: judge the best state by its gradient
-                status, message = abnormal_status(float(best["f"]), best["g"], gtol)
-            else:
-                status = "failed"
+                res = minimizer(self.fun, self.x0, jac=True, method="L-BFGS-B", callback=self.callback,
+                                options={"maxiter": opts.max_iterations,
+                                         "maxfun": max(15000, 20 * opts.max_iterations),
+                                         "gtol": opts.gtol, "ftol": opts.ftol, "maxcor": 10})
         except KeyboardInterrupt:
-            status, message = "interrupted", "interrupted (Ctrl-C); keeping the best state"
-        solve_s = time.perf_counter() - t_solve
-    if stats["nonfinite"]:
-        message += f"; {stats['nonfinite']} non-finite evaluation(s) backed off"
-    return DriverResult(x_best=best["x"], f_best=float(best["f"]), g_best=best["g"], values_best=best["v"],
-                        status=status, message=message, iterations=stats["k"], evaluations=stats["evals"],
-                        eval_time_s=stats["eval_time"], nonfinite=stats["nonfinite"], history=history,
-                        f0=float(f0), values0=v0, last_g=stats["last_g"], solve_s=solve_s)
+            return "interrupted", "interrupted (Ctrl-C); keeping the best state"
+        message = str(res.message)
+        if self.stopped:
+            return "interrupted", self.stopped
+        if res.status == 0:
+            return "converged", message
+        if res.status == 1:
+            return "max_iterations", message
+        if "ABNORMAL" in message.upper():
+            # the line search found no lower point: judge the best state by its gradient
+            return abnormal_status(float(self.best["f"]), self.best["g"], opts.gtol)
+        return "failed", message

@@ -1,4 +1,8 @@
-"""Algorithm 2: the shared L-BFGS-B driver on the compiled value-and-gradient, with progress and checkpoints."""
+"""Algorithm 2: one stage on the shared L-BFGS-B driver, with progress lines and checkpoints.
+
+:func:`solve_stage` serves every kind of problem (a tube's :class:`ctubes.optimize.Problem`, a network's
+:class:`ctubes.network.NetworkProblem`); :func:`optimize` is its single-tube entry point.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -15,6 +20,7 @@ from scipy.optimize import minimize
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.optimize.driver import (
+    SolveOptions,
     abnormal_status,  # noqa: F401  (public here, as before the driver existed)
     minimize_lbfgsb,
 )
@@ -27,12 +33,12 @@ CHECKPOINT_VERSION = 1
 
 @dataclass
 class OptimizeResult:
-    """Outcome of :func:`optimize`.
+    """Outcome of one stage: :func:`optimize` (a tube) or :func:`ctubes.network.optimize_network` (a network).
 
     Attributes
     ----------
-    params : TubeParams
-        Final (best) parameters.
+    params : TubeParams or ctubes.network.NetworkState
+        Final (best) values of every variable: the state the problem was built from, at the best point.
     status : str
         ``"converged"``, ``"max_iterations"``, ``"stalled"`` (the line search could not lower the objective
         any further at a usable point, see :func:`abnormal_status`), ``"interrupted"`` (Ctrl-C or the
@@ -58,9 +64,11 @@ class OptimizeResult:
     initial_objective : float
     initial_terms : dict
         Term values at the starting point (``history`` starts after the first iteration).
+    num_variables : int
+        Free values of the stage.
     """
 
-    params: TubeParams
+    params: Any
     status: str
     message: str
     iterations: int
@@ -76,23 +84,30 @@ class OptimizeResult:
     solve_s: float = 0.0
     initial_objective: float = float("nan")
     initial_terms: dict = field(default_factory=dict)
+    num_variables: int = 0
+
+    @property
+    def state(self):
+        """``params`` under the name a network uses for its variables."""
+        return self.params
 
     def summary(self) -> dict:
         """JSON-able summary without the history."""
         return {"stage": self.stage, "status": self.status, "message": self.message, "iterations": self.iterations,
                 "evaluations": self.evaluations, "compile_s": self.compile_s, "time_s": self.time_s,
-                "objective": self.objective, "terms": dict(self.terms), "eval_ms": self.eval_ms,
-                "nonfinite_evaluations": self.nonfinite_evaluations, "solve_s": self.solve_s,
-                "initial_objective": self.initial_objective,
+                "eval_ms": self.eval_ms, "num_variables": self.num_variables, "objective": self.objective,
+                "terms": dict(self.terms), "nonfinite_evaluations": self.nonfinite_evaluations,
+                "solve_s": self.solve_s, "initial_objective": self.initial_objective,
                 "initial_terms": dict(self.initial_terms)}
 
     def to_dict(self) -> dict:
         return {**self.summary(), "params": self.params.to_dict(), "history": list(self.history)}
 
     @classmethod
-    def from_dict(cls, data: dict) -> OptimizeResult:
+    def from_dict(cls, data: dict, state_type=TubeParams) -> OptimizeResult:
+        """Inverse of :meth:`to_dict`; ``state_type`` reads ``params`` (``TubeParams`` or ``NetworkState``)."""
         data = dict(data)
-        data["params"] = TubeParams.from_dict(data["params"])
+        data["params"] = state_type.from_dict(data["params"])
         return cls(**data)
 
 
@@ -127,8 +142,7 @@ class _Progress:
         self.stream.flush()
 
 
-def _checkpoint(path: Path, problem: Problem, initial: TubeParams, x, iteration, evaluations, objective, history,
-                done=None):
+def _checkpoint(path: Path, problem, initial, x, iteration, evaluations, objective, history, done=None):
     data = {"version": CHECKPOINT_VERSION, "stage": problem.stage.to_dict(), "initial_params": initial.to_dict(),
             "x": np.asarray(x, dtype=float).tolist(), "iteration": int(iteration), "evaluations": int(evaluations),
             "objective": float(objective), "history": history, "params": problem.params_from(x).to_dict()}
@@ -138,7 +152,7 @@ def _checkpoint(path: Path, problem: Problem, initial: TubeParams, x, iteration,
 
 
 def load_checkpoint(path) -> dict:
-    """Read a checkpoint written by :func:`optimize`."""
+    """Read a checkpoint written by :func:`optimize` (or :func:`ctubes.network.optimize_network`)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -147,6 +161,102 @@ def load_checkpoint(path) -> dict:
     if not isinstance(data, dict) or data.get("version") != CHECKPOINT_VERSION:
         raise InvalidInputError(f"checkpoint {str(path)!r}: not a ctubes checkpoint of version {CHECKPOINT_VERSION}")
     return data
+
+
+@dataclass
+class _Resumed:
+    """Where a stage starts: from its initial state, or from a checkpoint of an earlier call."""
+
+    initial: Any
+    x: np.ndarray | None = None
+    iterations: int = 0
+    evaluations: int = 0
+    history: list = field(default_factory=list)
+    finished: OptimizeResult | None = None
+
+
+def _resume(path: Path | None, resume: bool, initial, stage) -> _Resumed:
+    if not (resume and path is not None and path.exists()):
+        return _Resumed(initial)
+    data = load_checkpoint(path)
+    if data["stage"] != stage.to_dict():
+        raise InvalidInputError(f"checkpoint {str(path)!r} belongs to a different stage "
+                                f"({data['stage'].get('name')!r}); remove it or resume=False")
+    if data["initial_params"] != initial.to_dict():
+        raise InvalidInputError(f"checkpoint {str(path)!r} starts from other parameters than the ones "
+                                "given; remove it or resume=False")
+    state_type = type(initial)
+    if "result" in data:
+        done = OptimizeResult.from_dict({**data["result"], "params": data["params"], "history": data["history"]},
+                                        state_type)
+        return _Resumed(initial, finished=done)
+    return _Resumed(state_type.from_dict(data["initial_params"]), np.asarray(data["x"], dtype=float),
+                    int(data["iteration"]), int(data["evaluations"]), list(data["history"]))
+
+
+def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | None = None, progress: bool = True,
+                checkpoint_path=None, resume: bool = False, checkpoint_every: float = 5.0, stream=None,
+                backoff_gradient: str = "last", minimizer: Callable = minimize) -> OptimizeResult:
+    """Minimize one stage of any problem (Algorithm 2): compile, drive L-BFGS-B, checkpoint, report.
+
+    Parameters
+    ----------
+    make_problem : callable
+        ``make_problem(initial) -> problem``: a :class:`ctubes.optimize.driver.DriverProblem` that also has
+        ``stage``, ``compile() -> seconds`` and ``params_from(x)`` (the state at ``x``, with ``to_dict``).
+    initial : TubeParams or NetworkState
+        The state the stage starts from (``type(initial).from_dict`` reads a checkpoint's).
+    stage : Stage
+    callback, progress, checkpoint_path, resume, checkpoint_every
+        As in :func:`optimize`.
+    stream : file, optional
+        Where progress lines go (stderr).
+    backoff_gradient : {"last", "best"}
+        See :class:`ctubes.optimize.driver.SolveOptions`.
+
+    Returns
+    -------
+    OptimizeResult
+    """
+    t_start = time.perf_counter()
+    ckpt_path = None if checkpoint_path is None else Path(checkpoint_path)
+    start = _resume(ckpt_path, resume, initial, stage)
+    if start.finished is not None:
+        return start.finished
+    problem = make_problem(start.initial)
+    compile_s = problem.compile()
+    x0 = problem.x0 if start.x is None else start.x
+    if x0.shape != problem.x0.shape:
+        raise InvalidInputError(f"checkpoint: {x0.size} free values, the stage has {problem.x0.size}")
+    bar = _Progress(progress, stage.name, problem.term_names, problem.weights, stream)
+    last_ckpt = [time.perf_counter()]
+
+    def save_checkpoint(k, x, f, values, evaluations):
+        if ckpt_path is not None and time.perf_counter() - last_ckpt[0] >= checkpoint_every:
+            # counts the evaluations L-BFGS-B asked for, as checkpoints always have
+            _checkpoint(ckpt_path, problem, start.initial, x, k, start.evaluations + evaluations - 1, f,
+                        start.history)
+            last_ckpt[0] = time.perf_counter()
+
+    options = SolveOptions(
+        max_iterations=max(stage.max_iterations - start.iterations, 0), gtol=stage.gtol, ftol=stage.ftol,
+        on_iteration=save_checkpoint, progress=lambda k, f, gnorm, values, terms: bar.update(k, f, gnorm, values),
+        should_stop=lambda k, x, info: callback is not None and callback(k, problem.params_from(x), info),
+        first_iteration=start.iterations, history=start.history, t_start=t_start, backoff_gradient=backoff_gradient)
+    run = minimize_lbfgsb(problem, options, x0, minimizer=minimizer)
+    bar.update(run.iterations, run.f_best, float(np.linalg.norm(run.last_g)), run.values_best, force=True)
+    result = OptimizeResult(
+        params=problem.params_from(run.x_best), status=run.status, message=run.message, iterations=run.iterations,
+        evaluations=start.evaluations + run.evaluations, compile_s=compile_s, time_s=time.perf_counter() - t_start,
+        objective=run.f_best, terms=problem.name_values(run.values_best), history=start.history,
+        eval_ms=run.eval_ms, nonfinite_evaluations=run.nonfinite, stage=stage.name, solve_s=run.solve_s,
+        initial_objective=run.f0, initial_terms=problem.name_values(run.values0), num_variables=int(x0.size))
+    if ckpt_path is not None:
+        # an interrupted run stays resumable; a finished one is returned as it is on resume
+        done = None if run.status == "interrupted" else result.summary()
+        _checkpoint(ckpt_path, problem, start.initial, run.x_best, run.iterations, result.evaluations,
+                    run.f_best, start.history, done=done)
+    return result
 
 
 def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = None, progress: bool = True,
@@ -174,66 +284,11 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
     -------
     OptimizeResult
     """
-    t_start = time.perf_counter()
     if not isinstance(stage, Stage):
         raise InvalidInputError(f"stage: expected Stage, received {type(stage).__name__}")
-    initial = params
-    x_start = None
-    done_iterations, done_evaluations, history = 0, 0, []
-    ckpt_path = None if checkpoint_path is None else Path(checkpoint_path)
-    if resume and ckpt_path is not None and ckpt_path.exists():
-        data = load_checkpoint(ckpt_path)
-        if data["stage"] != stage.to_dict():
-            raise InvalidInputError(f"checkpoint {str(ckpt_path)!r} belongs to a different stage "
-                                    f"({data['stage'].get('name')!r}); remove it or resume=False")
-        if data["initial_params"] != params.to_dict():
-            raise InvalidInputError(f"checkpoint {str(ckpt_path)!r} starts from other parameters than the ones "
-                                    "given; remove it or resume=False")
-        if "result" in data:
-            return OptimizeResult.from_dict({**data["result"], "params": data["params"], "history": data["history"]})
-        initial = TubeParams.from_dict(data["initial_params"])
-        x_start = np.asarray(data["x"], dtype=float)
-        done_iterations, done_evaluations = int(data["iteration"]), int(data["evaluations"])
-        history = list(data["history"])
-
-    problem = Problem(initial, stage)
-    compile_s = problem.compile()
-    x0 = problem.x0 if x_start is None else x_start
-    if x0.shape != problem.x0.shape:
-        raise InvalidInputError(f"checkpoint: {x0.size} free values, the stage has {problem.x0.size}")
-    bar = _Progress(progress, stage.name, problem.term_names, problem.weights)
-
-    last_ckpt = [time.perf_counter()]
-
-    def save_checkpoint(k, x, f, values, evaluations):
-        if ckpt_path is not None and time.perf_counter() - last_ckpt[0] >= checkpoint_every:
-            # counts the evaluations L-BFGS-B asked for, as checkpoints always have
-            _checkpoint(ckpt_path, problem, initial, x, k, done_evaluations + evaluations - 1, f, history)
-            last_ckpt[0] = time.perf_counter()
-
-    def should_stop(k, x, info):
-        return callback is not None and callback(k, problem.params_from(x), info)
-
-    run = minimize_lbfgsb(problem.value_and_grad, x0, max_iterations=max(stage.max_iterations - done_iterations, 0),
-                          gtol=stage.gtol, ftol=stage.ftol, describe=problem.name_values,
-                          on_iteration=save_checkpoint, should_stop=should_stop,
-                          progress=lambda k, f, gnorm, values, terms: bar.update(k, f, gnorm, values),
-                          first_iteration=done_iterations, history=history, t_start=t_start,
-                          minimizer=minimize)  # looked up here so tests can patch solver.minimize
-    status, f_best, values = run.status, run.f_best, run.values_best
-    bar.update(run.iterations, f_best, float(np.linalg.norm(run.last_g)), values, force=True)
-    result = OptimizeResult(
-        params=problem.params_from(run.x_best), status=status, message=run.message, iterations=run.iterations,
-        evaluations=done_evaluations + run.evaluations, compile_s=compile_s, time_s=time.perf_counter() - t_start,
-        objective=f_best, terms=problem.name_values(values), history=history, eval_ms=run.eval_ms,
-        nonfinite_evaluations=run.nonfinite, stage=stage.name, solve_s=run.solve_s, initial_objective=run.f0,
-        initial_terms=problem.name_values(run.values0))
-    if ckpt_path is not None:
-        # an interrupted run stays resumable; a finished one is returned as it is on resume
-        done = None if status == "interrupted" else result.summary()
-        _checkpoint(ckpt_path, problem, initial, run.x_best, run.iterations, result.evaluations, f_best, history,
-                    done=done)
-    return result
+    return solve_stage(lambda initial: Problem(initial, stage), params, stage, callback=callback, progress=progress,
+                       checkpoint_path=checkpoint_path, resume=resume, checkpoint_every=checkpoint_every,
+                       minimizer=minimize)  # looked up here so tests can patch solver.minimize
 
 
 def _stage_checkpoint(path, index: int):

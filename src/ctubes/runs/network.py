@@ -1,5 +1,8 @@
 """Run a network design: the paper's two stages, then every output, written atomically into a folder.
 
+:class:`NetworkRun` is the tube-network kind of :mod:`ctubes.runs.runner`'s one run loop (stages,
+``progress.json``, checkpoints, ``--resume``, the outcome and its exit code are shared with single tubes).
+
 Run folder::
 
     tube.obj          all tubes, one group per strip per tube (tube03_strip_1) and tube03_directrix
@@ -10,12 +13,12 @@ Run folder::
     strips.svg ...    fabrication files (ctubes.fabrication, every tube on shared sheets)
     design.lock.toml  the design with the variables reached, [network.state] (ctubes export re-exports it)
     progress.json     the stages done and the state after them (ctubes run --resume continues from it)
+    checkpoint/       stage-<n>.json while a stage runs (--resume continues it); removed when the run is done
 """
 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -28,7 +31,11 @@ from ctubes.network.connectors import connector_mesh, rotation_matrix
 from ctubes.network.problem import NetworkState, initial_state, joint_mismatch, network_tubes
 from ctubes.network.solver import optimize_network
 from ctubes.network.spec import NetworkSpec
-from ctubes.runs.outcome import _jsonable
+from ctubes.runs.outcome import RunOutcome, _jsonable
+from ctubes.runs.runner import export_kind, run_kind, stage_line
+
+__all__ = ["NetworkRun", "connector_meshes", "export_network", "network_lock_text", "run_network",
+           "run_network_design", "write_connectors_obj", "write_network_obj", "write_network_outputs"]
 
 
 def _fmt(p) -> str:
@@ -94,12 +101,82 @@ def network_lock_text(spec: NetworkSpec, state: NetworkState) -> str:
     return header + toml_dumps(doc)
 
 
-def _save_progress(spec, out: Path, state, records) -> None:
-    """After each stage: ``progress.json`` (for ``--resume``) and the lock file with the state so far."""
-    progress = {"design": spec.name, "stages_total": len(spec.stages), "stages": records, "state": state.to_dict()}
-    atomic_write_text(out / "progress.json", json.dumps(_jsonable(progress)))
-    if spec.doc is not None:
-        atomic_write_text(out / "design.lock.toml", network_lock_text(spec, state))
+class NetworkRun:
+    """A tube network (Fig. 21) as a :class:`ctubes.runs.runner.RunKind`.
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+    source : str
+        Where the design was read from (for the ``--resume`` hint).
+    stream : file, optional
+        Progress lines of the solver (stderr).
+    """
+
+    state_key = "state"
+    # as before the shared runner: an interrupted network run still writes its outputs, a done one keeps progress.json
+    writes_outputs_when_interrupted = True
+    keeps_progress_when_done = True
+
+    def __init__(self, spec: NetworkSpec, source: str = "", stream=None):
+        self.spec, self.name, self.source, self.stream = spec, spec.name, source or spec.name, stream
+        self.stages = list(spec.stages)
+        self._initial = None
+
+    @classmethod
+    def load(cls, source, overrides=None, max_iterations: int | None = None, stream=None) -> NetworkRun:
+        """Read a network design (``load_network_design``) with its stages capped at ``max_iterations``."""
+        spec = load_network_design(source, overrides=overrides)
+        return cls(spec.with_max_iterations(max_iterations), source if isinstance(source, str | Path) else "",
+                   stream)
+
+    def initial_curves(self) -> NetworkState:
+        """The initial M-tubes (``render_initial.png`` and the initial mismatch), whatever state the design saved."""
+        if self._initial is None:
+            self._initial = initial_state(self.spec)
+        return self._initial
+
+    def initial(self) -> NetworkState:
+        return NetworkState.from_dict(self.spec.state) if self.spec.state is not None else self.initial_curves()
+
+    def state_from_dict(self, data: dict) -> NetworkState:
+        return NetworkState.from_dict(data)
+
+    def lock_text(self, state) -> str | None:
+        return None if self.spec.doc is None else network_lock_text(self.spec, state)
+
+    def check_export(self, lock: Path) -> None:
+        if self.spec.state is None:
+            from ctubes.errors import DesignError
+
+            raise DesignError(str(lock), [("network.state", "missing: not a run's lock file (nothing to export)")])
+
+    def optimize(self, stage, state, checkpoint: Path, *, resume: bool, quiet: bool):
+        return optimize_network(self.spec, stage, state, progress=not quiet, stream=self.stream,
+                                checkpoint_path=checkpoint, resume=resume)
+
+    def record(self, n: int, stage, result) -> dict:
+        rec = {"name": stage.name, "variables": list(stage.variables), **result.summary()}
+        rec["history"] = result.history
+        rec["max_mismatch_mm"] = _joint_summary(self.spec, result.params)["max_mismatch_mm"]
+        return rec
+
+    def stage_line(self, n: int, stage) -> str:
+        spec = self.spec
+        first = (f"{spec.name}: {spec.num_tubes} tubes, {spec.num_connectors} connectors, K={spec.K}, M={spec.M}\n"
+                 if n == 0 else "")
+        return first + stage_line(n, len(self.stages), stage)
+
+    def done_line(self, n: int, stage, result) -> str:
+        mismatch = _joint_summary(self.spec, result.params)["max_mismatch_mm"]
+        return (f"[{stage.name}] {result.status}: {result.iterations} iterations, {result.time_s:.1f} s, "
+                f"max joint mismatch {mismatch:.3g} mm")
+
+    def write_outputs(self, state, records, out_dir: Path, *, log, status, message, started, optimization_s,
+                      render_size, fabrication, exporting) -> dict:
+        return write_network_outputs(self.spec, state, self.initial_curves(), records, Path(out_dir), status=status,
+                                     fabrication=fabrication, render_size=render_size, log=log,
+                                     optimization_time_s=optimization_s, t_start=started)
 
 
 def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | None = None,
@@ -122,8 +199,7 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
     render_size : (width, height)
     resume : bool
         Continue a run in ``out_dir`` that was interrupted (or failed): the stages recorded in its
-        ``progress.json`` are skipped and the next one starts from the state saved there (the best
-        state of an interrupted stage; the L-BFGS memory is not kept).
+        ``progress.json`` are skipped and the interrupted one continues from its checkpoint.
 
     Returns
     -------
@@ -134,54 +210,51 @@ def run_network(spec, out_dir, *, quiet: bool = False, max_iterations: int | Non
         ``self_intersections`` (intersecting quad pairs within and between tubes), ``state``
         (the final variables).
     """
-    t_start = time.perf_counter()
-    if not isinstance(spec, NetworkSpec):
-        spec = load_network_design(spec)
-    spec = spec.with_max_iterations(max_iterations)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stream = stream or sys.stderr
+    return _run(spec, out_dir, quiet=quiet, max_iterations=max_iterations, fabrication=fabrication,
+                render_size=render_size, stream=stream, resume=resume).result
 
-    def log(text):
-        if not quiet:
-            stream.write(text + "\n")
-            stream.flush()
 
-    state0 = initial_state(spec)
-    state = NetworkState.from_dict(spec.state) if spec.state is not None else state0
-    records, status, done = [], "ok", 0
-    progress = out / "progress.json"
-    if resume and progress.is_file():
-        saved = json.loads(progress.read_text())
-        if saved.get("design") == spec.name and saved.get("stages_total") == len(spec.stages):
-            records, done = list(saved["stages"]), len(saved["stages"])
-            state = NetworkState.from_dict(saved["state"])
-            log(f"resuming {spec.name}: {done} of {len(spec.stages)} stage(s) already done")
-        else:
-            log(f"{progress} belongs to another design or stage list: running from the start")
-    log(f"{spec.name}: {spec.num_tubes} tubes, {spec.num_connectors} connectors, K={spec.K}, M={spec.M}")
-    for stage in spec.stages[done:]:
-        res = optimize_network(spec, stage, state, progress=not quiet, stream=stream)
-        rec = {"name": stage.name, "variables": list(stage.variables), **res.summary()}
-        rec["history"] = res.history
-        rec["max_mismatch_mm"] = _joint_summary(spec, res.state)["max_mismatch_mm"]
-        log(f"[{stage.name}] {res.status}: {res.iterations} iterations, {res.time_s:.1f} s, "
-            f"max joint mismatch {rec['max_mismatch_mm']:.3g} mm")
-        state = res.state  # the best state reached, also when interrupted or failed
-        if res.status in ("interrupted", "failed"):
-            _save_progress(spec, out, state, records)  # the stage is redone on --resume, from its best state
-            records.append(rec)
-            status = res.status
-            break
-        records.append(rec)
-        _save_progress(spec, out, state, records)
-    t_opt = time.perf_counter()
-    result = write_network_outputs(spec, state, state0, records, out, status=status, fabrication=fabrication,
-                                   render_size=render_size, log=log, optimization_time_s=t_opt - t_start,
-                                   t_start=t_start)
-    if status != "ok":
-        log(f"state saved in {out / 'design.lock.toml'}; continue with `ctubes run <design> --out {out} --resume`")
-    return result
+def _run(spec, out_dir, *, quiet, max_iterations, fabrication, render_size, stream, resume,
+         overrides=None) -> RunOutcome:
+    kind = (NetworkRun(spec.with_max_iterations(max_iterations), stream=stream) if isinstance(spec, NetworkSpec)
+            else NetworkRun.load(spec, overrides=overrides, max_iterations=max_iterations, stream=stream))
+    return run_kind(kind, out_dir, resume=resume, quiet=quiet, stream=stream, render_size=render_size,
+                    fabrication=fabrication)
+
+
+def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, render_size, files, notes) -> None:
+    """``render.png``, ``render_initial.png`` and ``history.png``."""
+    from ctubes.viz.render import render_tube
+
+    render_tube(tubes, out / "render.png", size=render_size, extra_meshes=meshes)
+    files["render"] = "render.png"
+    render_tube(network_tubes(spec, state0), out / "render_initial.png", size=render_size,
+                extra_meshes=connector_meshes(spec, state0))
+    files["render_initial"] = "render_initial.png"
+    if records and any(r.get("history") for r in records):
+        try:
+            from ctubes.runs.report import write_history_plot
+
+            write_history_plot(records, out / "history.png")
+            files["history"] = "history.png"
+        except Exception as exc:  # noqa: BLE001  (the plot is optional; keep every other output)
+            notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
+
+
+def _network_fabrication(spec, tubes, out: Path, files, notes) -> dict | None:
+    """The fabrication files of every tube on shared sheets; their summary (None when the design has none)."""
+    from ctubes.fabrication import FabricationOptions, fabricate
+
+    opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
+    try:
+        fres = fabricate(tubes, opts, out)
+    except ValueError as exc:
+        notes.append(f"fabrication failed: {exc}")
+        return None
+    files.update({f"fabrication_{k}": Path(v).name for k, v in fres.files.items()})
+    notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
+    return {"strips": fres.strips, "sheets": fres.sheets, "segments": fres.segments,
+            "files": {k: Path(v).name for k, v in fres.files.items()}}
 
 
 def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: NetworkState, records: list, out: Path,
@@ -201,65 +274,16 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     meshes = connector_meshes(spec, state)
     write_connectors_obj(out / "connectors.obj", meshes)
     files["connectors"] = "connectors.obj"
-    from ctubes.viz.render import render_tube
-
-    render_tube(tubes, out / "render.png", size=render_size, extra_meshes=meshes)
-    files["render"] = "render.png"
-    render_tube(network_tubes(spec, state0), out / "render_initial.png", size=render_size,
-                extra_meshes=connector_meshes(spec, state0))
-    files["render_initial"] = "render_initial.png"
-    if records and any(r.get("history") for r in records):
-        try:
-            from ctubes.runs.report import write_history_plot
-
-            write_history_plot(records, out / "history.png")
-            files["history"] = "history.png"
-        except Exception as exc:  # the plot is optional; keep every other output
-            notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
-    fab_summary = None
-    if fabrication and spec.fabrication is not None:
-        from ctubes.fabrication import FabricationOptions, fabricate
-
-        opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
-        try:
-            fres = fabricate(tubes, opts, out)
-            fab_summary = {"strips": fres.strips, "sheets": fres.sheets, "segments": fres.segments,
-                           "files": {k: Path(v).name for k, v in fres.files.items()}}
-            files.update({f"fabrication_{k}": Path(v).name for k, v in fres.files.items()})
-            notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
-        except ValueError as exc:
-            notes.append(f"fabrication failed: {exc}")
+    _network_pictures(spec, state, state0, tubes, meshes, records, out, render_size, files, notes)
+    fab_summary = _network_fabrication(spec, tubes, out, files, notes) if (
+        fabrication and spec.fabrication is not None) else None
     if spec.doc is not None:  # a spec built in Python (fig21_spec()) has no document to lock
         atomic_write_text(out / "design.lock.toml", network_lock_text(spec, state))
         files["lock"] = "design.lock.toml"
-    initial = _joint_summary(spec, state0)
     joints = _joint_summary(spec, state)
-    try:
-        from ctubes.core.intersections import tube_intersections
-
-        hits = tube_intersections(tubes)
-    except ImportError:
-        hits = None
-    result = {
-        "design": spec.name, "figure": spec.figure, "status": status, "kind": "network",
-        "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,
-        "N": spec.connector.N, "unit_mm": spec.unit_mm, "strips": sum(t.num_strips for t in tubes),
-        "objective": records[-1]["objective"] if records else None,
-        "segments": None if fab_summary is None else fab_summary["segments"],
-        "sheets": None if fab_summary is None else fab_summary["sheets"],
-        "stages": records,  # with their per-iteration history, as ctubes run writes it
-        "initial_max_mismatch_mm": initial["max_mismatch_mm"],
-        **joints,
-        "max_quad_nonplanarity": max(t.metrics()["max_quad_nonplanarity"] for t in tubes),
-        "min_gluing_edge_length": min(t.metrics()["min_gluing_edge_length"] for t in tubes),
-        "self_intersections": None if hits is None else len(hits),
-        "intersecting_quads": None if hits is None else [list(map(list, h)) for h in hits[:20]],
-        "connector_displacement_mm": float(np.max(np.linalg.norm(state.positions - spec.positions, axis=1))
-                                           * spec.unit_mm),
-        "optimization_time_s": optimization_time_s, "total_time_s": time.perf_counter() - t0,
-        "fabrication": fab_summary, "files": files, "notes": notes,
-        "state": state.to_dict(),
-    }
+    result = _network_result(spec, state, state0, tubes, records, status, fab_summary, joints)
+    result.update({"optimization_time_s": optimization_time_s, "total_time_s": time.perf_counter() - t0,
+                   "fabrication": fab_summary, "files": files, "notes": notes, "state": state.to_dict()})
     from ctubes.runs.report import view_iframe, write_report
 
     files["result"] = "result.json"
@@ -270,53 +294,50 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     return _jsonable(result)
 
 
-def export_network(lock, out=None, *, overrides=None, quiet: bool = False, stream=None):
+def _network_result(spec, state, state0, tubes, records, status, fab_summary, joints) -> dict:
+    """The metrics of ``result.json`` (files, notes and times are added by the caller)."""
+    try:
+        from ctubes.core.intersections import tube_intersections
+
+        hits = tube_intersections(tubes)
+    except ImportError:
+        hits = None
+    return {
+        "design": spec.name, "figure": spec.figure, "status": status, "kind": "network",
+        "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,
+        "N": spec.connector.N, "unit_mm": spec.unit_mm, "strips": sum(t.num_strips for t in tubes),
+        "objective": records[-1]["objective"] if records else None,
+        "segments": None if fab_summary is None else fab_summary["segments"],
+        "sheets": None if fab_summary is None else fab_summary["sheets"],
+        "stages": records,  # with their per-iteration history, as ctubes run writes it
+        "initial_max_mismatch_mm": _joint_summary(spec, state0)["max_mismatch_mm"],
+        **joints,
+        "max_quad_nonplanarity": max(t.metrics()["max_quad_nonplanarity"] for t in tubes),
+        "min_gluing_edge_length": min(t.metrics()["min_gluing_edge_length"] for t in tubes),
+        "self_intersections": None if hits is None else len(hits),
+        "intersecting_quads": None if hits is None else [list(map(list, h)) for h in hits[:20]],
+        "connector_displacement_mm": float(np.max(np.linalg.norm(state.positions - spec.positions, axis=1))
+                                           * spec.unit_mm),
+    }
+
+
+def export_network(lock, out=None, *, overrides=None, quiet: bool = False, stream=None) -> RunOutcome:
     """Re-export a network run from its ``design.lock.toml`` without optimizing (``ctubes export``).
 
-    Returns a :class:`ctubes.runs.pipeline.RunOutcome`; ``--set network.fabrication.*=...`` style overrides change
+    Returns a :class:`ctubes.runs.outcome.RunOutcome`; ``--set network.fabrication.*=...`` style overrides change
     the fabrication files.
     """
-    from ctubes.design.schema import DesignError
-    from ctubes.runs.outcome import EXIT_OK, RunOutcome
-
     lock = Path(lock)
-    spec = load_network_design(lock, overrides=overrides)
-    if spec.state is None:
-        raise DesignError(str(lock), [("network.state", "missing: not a run's lock file (nothing to export)")])
-    out_dir = Path(out) if out is not None else lock.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
-    old = {}
-    if (lock.parent / "result.json").is_file():
-        old = json.loads((lock.parent / "result.json").read_text())
-    records = old.get("stages", []) if old.get("design") == spec.name else []
-    stream = stream or sys.stderr
-
-    def log(text):
-        if not quiet:
-            stream.write(text + "\n")
-            stream.flush()
-
-    result = write_network_outputs(spec, NetworkState.from_dict(spec.state), initial_state(spec), records, out_dir,
-                                   log=log)
-    return RunOutcome("ok", EXIT_OK, out_dir, result, "re-exported")
+    return export_kind(NetworkRun.load(lock, overrides=overrides), lock, out, quiet=quiet, stream=stream)
 
 
 def run_network_design(source, out=None, *, overrides=None, quiet: bool = False, max_iterations: int | None = None,
                        fabrication: bool = True, render_size=(900, 700), stream=None, resume: bool = False):
-    """CLI entry point: load (with ``--set`` style overrides), run, return a :class:`ctubes.runs.outcome.RunOutcome`.
+    """Load (with ``--set`` style overrides), run, return a :class:`ctubes.runs.outcome.RunOutcome`.
 
     ``out`` defaults to ``ctubes-out/<design name>``. Bad input raises
     :class:`ctubes.design.DesignError` before any work; the outcome's exit code is 0 (ok),
     3 (an optimization stage failed) or 130 (interrupted).
     """
-    from ctubes.runs.outcome import EXIT_INTERRUPTED, EXIT_OK, EXIT_OPTIMIZATION, RunOutcome
-
-    spec = load_network_design(source, overrides=overrides)
-    out_dir = Path(out) if out is not None else Path("ctubes-out") / spec.name
-    result = run_network(spec, out_dir, quiet=quiet, max_iterations=max_iterations, fabrication=fabrication,
-                         render_size=render_size, stream=stream, resume=resume)
-    status = result["status"]
-    code = {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_OPTIMIZATION)
-    failed = [s for s in result["stages"] if s["status"] in ("failed", "interrupted")]
-    message = "" if not failed else f"stage {failed[0]['name']!r}: {failed[0]['message']}"
-    return RunOutcome(status, code, out_dir, result, message)
+    return _run(source, out, quiet=quiet, max_iterations=max_iterations, fabrication=fabrication,
+                render_size=render_size, stream=stream, resume=resume, overrides=overrides)

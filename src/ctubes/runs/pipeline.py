@@ -5,6 +5,10 @@ turns its status into an exit code. Every file is written atomically. After each
 the state reached so far is saved (``progress.json`` and ``design.lock.toml``), so a
 failure or an interruption never loses what was computed.
 
+Every kind of design goes through the one loop of :mod:`ctubes.runs.runner`: :class:`TubeRun` here
+(a single C-tube, also with a line-network generatrix or as a cone-net), :class:`ctubes.runs.network.NetworkRun`
+for a tube network. :func:`load_run` picks the kind of a design file.
+
 Run folder::
 
     tube.obj  render.png  render_initial.png  history.png  result.json  design.lock.toml
@@ -15,32 +19,25 @@ Run folder::
 
 from __future__ import annotations
 
-import json
-import shutil
 import time
 from pathlib import Path
-
-import numpy as np
 
 from ctubes.design import build
 from ctubes.design.features import is_line_network
 from ctubes.design.lock import lock_text
-from ctubes.errors import CTubeError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import write_obj
 from ctubes.runs.outcome import (
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_OPTIMIZATION,
     RunOutcome,
     _jsonable,
-    _Log,
-    default_out_dir,
     write_json,
 )
+from ctubes.runs.runner import export_kind, optimize_stages, run_kind, stage_line
+
+__all__ = ["TubeRun", "export_result", "load_run", "optimize_stages", "run_design", "tube_metrics", "write_outputs"]
 
 
-def _stage_record(stage_spec: dict, res) -> dict:
+def _stage_record(stage_spec, res) -> dict:
     return {
         "name": stage_spec["name"],
         "variables": list(stage_spec["variables"]),
@@ -57,94 +54,60 @@ def _stage_record(stage_spec: dict, res) -> dict:
     }
 
 
-def _optimizer():
-    try:
-        from ctubes.optimize import optimize
-    except ImportError:
-        return None
-    return optimize
+class TubeRun:
+    """A single-tube design as a :class:`ctubes.runs.runner.RunKind` (line-network generatrices and cone-nets too).
 
-
-def optimize_stages(design, out_dir: Path, *, resume: bool = False, quiet: bool = False, log=None):
-    """Run the design's stages in order, saving the state after each one.
-
-    Returns
-    -------
-    params : TubeParams
-        The last good state.
-    records : list of dict
-        One per stage that ran (or was restored from ``progress.json``).
-    status : str
-        ``ok``, ``failed`` or ``interrupted``.
-    message : str
+    Parameters
+    ----------
+    design : ctubes.design.Design
     """
-    log = log or _Log(quiet)
-    params = build.tube_params(design)
-    records: list[dict] = []
-    progress_path = out_dir / "progress.json"
-    done = 0
-    if resume and progress_path.is_file():
+
+    state_key = "params"
+    writes_outputs_when_interrupted = False  # Ctrl-C returns at once: progress, lock file and checkpoint are kept
+    keeps_progress_when_done = False
+
+    def __init__(self, design):
+        self.design = design
+        self.name, self.source = design.name, design.source
+        self.stages = build.stages(design) if design.stages else []
+
+    def initial(self):
+        params = build.tube_params(self.design)
+        params.tube()  # a degenerate initial construction is bad input
+        return params
+
+    def state_from_dict(self, data: dict):
         from ctubes.optimize.params import TubeParams
-        saved = json.loads(progress_path.read_text())
-        if saved.get("design") == design.name and saved.get("stages_total") == len(design.stages):
-            records = saved["stages"]
-            done = len(records)
-            params = TubeParams.from_dict(saved["params"])
-            log(f"resuming {design.name}: {done} of {len(design.stages)} stage(s) already done")
-    if not design.stages:
-        return params, records, "ok", "no optimization stages: the initial tube is the result"
-    optimize = _optimizer()
-    if optimize is None:
-        return params, records, "ok", "ctubes.optimize is not available: the initial tube is the result"
-    stage_objs = build.stages(design)
-    for n in range(done, len(stage_objs)):
-        spec, stage = design.stages[n], stage_objs[n]
-        ckpt = out_dir / "checkpoint" / f"stage-{n + 1}.json"
-        ckpt.parent.mkdir(parents=True, exist_ok=True)
-        log(f"stage {n + 1}/{len(stage_objs)} {stage.name!r}: variables {', '.join(stage.variables)}; terms "
-            f"{', '.join(t.name for t in stage.terms)}; at most {stage.max_iterations} iterations")
-        try:
-            res = optimize(params, stage, progress=not quiet, checkpoint_path=ckpt,
-                           resume=resume and ckpt.is_file())
-        except KeyboardInterrupt:
-            _save_progress(design, out_dir, params, records)
-            return params, records, "interrupted", _interrupted(design, out_dir, n, ckpt)
-        except CTubeError as exc:
-            _save_progress(design, out_dir, params, records)
-            return params, records, "failed", f"stage {n + 1} ({stage.name}) failed: {exc}; last good state " \
-                                              f"saved in {out_dir / 'design.lock.toml'}"
-        record = _stage_record(spec, res)
-        records.append(record)
-        if res.status == "interrupted":
-            # progress.json keeps the stage's start (the checkpoint is tied to it); the lock file its best state
-            _save_progress(design, out_dir, params, records[:-1], lock_params=res.params)
-            return res.params, records, "interrupted", _interrupted(design, out_dir, n, ckpt)
-        if res.status == "failed" or not np.isfinite(res.objective):
-            if np.isfinite(res.objective) and res.params is not None:
-                params = res.params  # the optimizer keeps its best finite state: that is the last good one
-            _save_progress(design, out_dir, params, records[:-1])
-            return params, records, "failed", (f"stage {n + 1} ({stage.name}) failed: {res.message}; last good "
-                                               f"state saved in {out_dir / 'design.lock.toml'}")
-        params = res.params
-        _save_progress(design, out_dir, params, records)
-        if res.status == "stalled":  # a usable minimum the line search could not improve: keep going, but say so
-            log(f"warning: stage {n + 1} ({stage.name}) stalled: {res.message}")
-        log(f"stage {n + 1} {res.status} after {res.iterations} iterations, objective {res.objective:.6g} "
-            f"({res.time_s:.1f} s)")
-    return params, records, "ok", ""
 
+        return TubeParams.from_dict(data)
 
-def _interrupted(design, out_dir: Path, n: int, ckpt: Path) -> str:
-    return (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; continue with "
-            f"`ctubes run {design.source} --out {out_dir} --resume`")
+    def lock_text(self, state) -> str:
+        return lock_text(self.design, state)
 
+    def optimize(self, stage, state, checkpoint: Path, *, resume: bool, quiet: bool):
+        from ctubes.optimize import optimize
 
-def _save_progress(design, out_dir: Path, params, records, lock_params=None) -> None:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "progress.json", {"design": design.name, "stages_total": len(design.stages),
-                                           "stages": records, "params": params.to_dict()})
-    atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params if lock_params is None
-                                                              else lock_params))
+        return optimize(state, stage, progress=not quiet, checkpoint_path=checkpoint, resume=resume)
+
+    def check_export(self, lock: Path) -> None:
+        """Any lock file re-exports: its ``[state]`` (or the initial tube)."""
+
+    def record(self, n: int, stage, result) -> dict:
+        return _stage_record(self.design.stages[n], result)
+
+    def stage_line(self, n: int, stage) -> str:
+        return stage_line(n, len(self.stages), stage)
+
+    def done_line(self, n: int, stage, result) -> str:
+        return (f"stage {n + 1} {result.status} after {result.iterations} iterations, objective "
+                f"{result.objective:.6g} ({result.time_s:.1f} s)")
+
+    def write_outputs(self, state, records, out_dir: Path, *, log, status, message, started, optimization_s,
+                      render_size, fabrication, exporting) -> dict:
+        initial = None if exporting else build.tube_params(self.design, initial=True)
+        return write_outputs(self.design, state, records, out_dir, log=log, status=status, message=message,
+                             fabrication=fabrication, initial_params=initial, started=started,
+                             render_size=render_size)
 
 
 def tube_metrics(tube) -> dict:
@@ -191,21 +154,7 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
     files["lock"] = "design.lock.toml"
 
-    try:
-        from ctubes.viz.render import render_tube
-    except ImportError:
-        render_tube = None
-        notes.append("render.png skipped: ctubes.viz.render is not available")
-    if render_tube is not None:
-        try:
-            render_tube(tube, out_dir / "render.png", size=render_size)
-            files["render"] = "render.png"
-            if initial_params is not None and records:
-                render_tube(features.main_tube(design, initial_params), out_dir / "render_initial.png",
-                            size=render_size)
-                files["render_initial"] = "render_initial.png"
-        except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
-            notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
+    _render(tube, design, initial_params if records else None, out_dir, render_size, files, notes)
 
     metrics = features.network_metrics(tube) if network else tube_metrics(tube)
     fab_summary = {"segments": None, "sheets": None}
@@ -254,6 +203,25 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     return result
 
 
+def _render(tube, design, initial_params, out_dir: Path, render_size, files: dict, notes: list) -> None:
+    """``render.png`` and, given the initial parameters, ``render_initial.png``; a failure becomes a note."""
+    from ctubes.runs import features
+
+    try:
+        from ctubes.viz.render import render_tube
+    except ImportError:
+        notes.append("render.png skipped: ctubes.viz.render is not available")
+        return
+    try:
+        render_tube(tube, out_dir / "render.png", size=render_size)
+        files["render"] = "render.png"
+        if initial_params is not None:
+            render_tube(features.main_tube(design, initial_params), out_dir / "render_initial.png", size=render_size)
+            files["render_initial"] = "render_initial.png"
+    except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
+        notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
+
+
 def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
     try:
         from ctubes.fabrication import fabricate
@@ -277,6 +245,19 @@ def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
     for w in res.warnings:
         notes.append(f"fabrication: {w}")
     return summary
+
+
+def load_run(source, overrides=None, max_iterations: int | None = None):
+    """The :class:`ctubes.runs.runner.RunKind` of a design file or example name: a tube or a tube network."""
+    from ctubes.design.network import is_network_design
+
+    if is_network_design(source):
+        from ctubes.runs.network import NetworkRun
+
+        return NetworkRun.load(source, overrides=overrides, max_iterations=max_iterations)
+    from ctubes.design import load_design
+
+    return TubeRun(load_design(source, overrides=overrides, max_iterations=max_iterations))
 
 
 def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None,
@@ -306,29 +287,8 @@ def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, s
     CTubeError
         Bad input found before any optimization (including a degenerate initial construction).
     """
-    started = time.perf_counter()
-    log = _Log(quiet, stream)
-    out_dir = default_out_dir(design, out)
-    initial = build.tube_params(design)
-    initial.tube()  # a degenerate initial construction is bad input: fail before any work
-    out_dir.mkdir(parents=True, exist_ok=True)
-    params, records, status, message = optimize_stages(design, out_dir, resume=resume, quiet=quiet, log=log)
-    if status == "interrupted":
-        return RunOutcome("interrupted", EXIT_INTERRUPTED, out_dir, {}, message)
-    if message and status == "ok":
-        log(message)
-    try:
-        result = write_outputs(design, params, records, out_dir, log=log, status=status, message=message,
-                               initial_params=build.tube_params(design, initial=True), started=started,
-                               render_size=render_size, fabrication=fabrication)
-    except CTubeError as exc:
-        msg = f"the optimized tube could not be built: {exc}; last state saved in {out_dir / 'design.lock.toml'}"
-        return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, {}, msg)
-    if status == "failed":
-        return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, result, message)
-    (out_dir / "progress.json").unlink(missing_ok=True)
-    shutil.rmtree(out_dir / "checkpoint", ignore_errors=True)  # finished: nothing to resume
-    return RunOutcome("ok", EXIT_OK, out_dir, result, message)
+    return run_kind(TubeRun(design), out, resume=resume, quiet=quiet, stream=stream, render_size=render_size,
+                    fabrication=fabrication)
 
 
 def export_result(result_path, out=None, overrides=None, quiet: bool = False) -> RunOutcome:
@@ -341,9 +301,8 @@ def export_result(result_path, out=None, overrides=None, quiet: bool = False) ->
     out : str or Path, optional
         Where to write; default the run folder itself.
     overrides : list of str
-        ``KEY.PATH=VALUE`` edits, typically ``fabrication.*`` and ``units.*``.
+        ``KEY.PATH=VALUE`` edits, typically ``fabrication.*`` and ``units.*`` (``network.fabrication.*``).
     """
-    from ctubes.design import load_design
     from ctubes.design.schema import DesignError
 
     p = Path(result_path)
@@ -352,19 +311,4 @@ def export_result(result_path, out=None, overrides=None, quiet: bool = False) ->
     if not lock.is_file():
         raise DesignError(str(result_path), [("", "no design.lock.toml found: expected a run folder, its "
                                                   "result.json or a lock file")])
-    from ctubes.design.network import is_network_design
-
-    if is_network_design(lock):
-        from ctubes.runs.network import export_network
-
-        return export_network(lock, out, overrides=overrides, quiet=quiet)
-    design = load_design(lock, overrides=overrides)
-    out_dir = Path(out) if out is not None else lock.parent
-    old = {}
-    if (lock.parent / "result.json").is_file():
-        old = json.loads((lock.parent / "result.json").read_text())
-    params = build.tube_params(design)
-    records = old.get("stages", []) if old.get("design") == design.name else []
-    result = write_outputs(design, params, records, out_dir, log=_Log(quiet), status="ok",
-                           message="re-exported without optimizing", initial_params=None)
-    return RunOutcome("ok", EXIT_OK, out_dir, result, "re-exported")
+    return export_kind(load_run(lock, overrides=overrides), lock, out, quiet=quiet)
