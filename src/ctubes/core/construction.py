@@ -23,6 +23,8 @@ from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
+__all__ = ["construct", "construct_jax", "DENOMINATOR_RTOL", "EDGE_IN_PLANE_RTOL"]
+
 #: Relative size below which eq. (3)'s denominator ``V . P`` counts as zero.
 DENOMINATOR_RTOL = 1e-8
 #: |cos| between a plane normal and an incident directrix edge below which the plane contains the edge.

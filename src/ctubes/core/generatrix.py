@@ -17,6 +17,8 @@ from ctubes import _jax  # noqa: F401
 from ctubes._validate import as_float_array
 from ctubes.errors import InvalidInputError
 
+__all__ = ["place_generatrix", "place_generatrix_jax", "regular_polygon", "signed_area", "start_frame_jax"]
+
 
 def regular_polygon(sides: int, circumradius: float = 1.0, phase: float = 0.0) -> np.ndarray:
     """Counter-clockwise regular polygon.

@@ -28,6 +28,8 @@ from ctubes.core.metrics import strip_faces
 from ctubes.errors import InvalidInputError
 from ctubes.tolerances import TINY
 
+__all__ = ["quad_location", "quad_mesh_intersections", "self_intersections", "tube_intersections"]
+
 #: Largest number of (box, cell) incidences the broad phase creates before it coarsens its grid.
 _MAX_INCIDENCES = 4_000_000
 

@@ -14,6 +14,11 @@ from ctubes.core.faces import edge_strips, strip_edges, strip_faces
 from ctubes.errors import InvalidInputError
 from ctubes.tolerances import TINY
 
+__all__ = [
+    "bounding_box_diagonal", "chamfer_squared", "closure_chamfer", "closure_error", "closure_exact", "closure_report",
+    "max_quad_nonplanarity", "quad_nonplanarity", "signed_gluing_edge_lengths", "strip_edges", "strip_faces", "strips",
+]
+
 
 def strips(vertices, closed_generatrix: bool = True) -> np.ndarray:
     """The developable strips as pairs of gluing curves.

@@ -19,6 +19,8 @@ from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import TINY
 
+__all__ = ["bisector_normals", "bisector_normals_jax", "defect_angle", "is_closed", "reflect", "TAU", "transport"]
+
 TAU = 2.0 * np.pi
 
 

@@ -15,6 +15,8 @@ from scipy.interpolate import CubicSpline
 
 from ctubes.errors import InvalidInputError
 
+__all__ = ["sample_spline", "sampling_matrix"]
+
 
 @lru_cache(maxsize=64)
 def _matrix(num_control_points: int, num_samples: int, closed: bool) -> np.ndarray:

@@ -12,6 +12,8 @@ from ctubes.core.generatrix import place_generatrix, signed_area
 from ctubes.core.metrics import closure_report, max_quad_nonplanarity, signed_gluing_edge_lengths
 from ctubes.core.mtube import bisector_normals, defect_angle, is_closed
 
+__all__ = ["build_tube", "SweptShape", "Tube"]
+
 
 class SweptShape:
     """Shape accessors shared by every swept tube: anything with ``vertices (M, N, 3)``.

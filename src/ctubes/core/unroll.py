@@ -15,6 +15,8 @@ from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError
 from ctubes.tolerances import DEGENERATE_RTOL, TINY
 
+__all__ = ["quad_local_steps", "RULING_RTOL", "unroll_quads", "unroll_strip", "unrolled_quads"]
+
 #: Ruling length, relative to the strip's size, below which a quad's frame is undefined.
 RULING_RTOL = DEGENERATE_RTOL
 

@@ -16,6 +16,8 @@ from PIL import Image, ImageDraw, ImageFont
 from ctubes.io.atomic import atomic_write_bytes
 from ctubes.viz.render import PALETTE, rasterize
 
+__all__ = ["assembly_image", "quad_parts", "write_assembly_png"]
+
 
 def quad_parts(tube, segments, tube_index: int = 0) -> np.ndarray:
     """The part (index into ``segments``) each quad of ``tube`` was cut into: ``(S, M - 1)`` int, -1 where none.

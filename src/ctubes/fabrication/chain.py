@@ -16,6 +16,8 @@ import numpy as np
 from ctubes.core.metrics import closure_report
 from ctubes.errors import InvalidInputError
 
+__all__ = ["Chain", "chain_rulings", "seam_chains", "seam_cycles"]
+
 
 @dataclass(frozen=True)
 class Chain:

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+__all__ = ["hex_to_rgb", "LAYERS", "SheetDrawing", "Text", "transform", "upright"]
+
 LAYERS = ("cut", "score", "engrave")
 
 

@@ -10,6 +10,8 @@ from ezdxf.enums import TextEntityAlignment
 from ctubes.fabrication.drawing import LAYERS, hex_to_rgb, upright
 from ctubes.io.atomic import atomic_write_bytes
 
+__all__ = ["CAP_HEIGHT", "dxf_document", "INSUNITS", "nearest_aci", "WIDTH_FACTOR", "write_dxf"]
+
 #: ``$INSUNITS`` codes.
 INSUNITS = {"mm": 4, "in": 1}
 #: DXF text height is the capital height; this ratio keeps the glyphs inside the em box the labels were fitted to.

@@ -6,6 +6,8 @@ import numpy as np
 
 from ctubes.io.atomic import atomic_write
 
+__all__ = ["strip_rulings_from_chain", "write_flat_obj"]
+
 
 def write_flat_obj(path, flat_strips, names, precision: int = 12) -> None:
     """Write flat strips as quads at ``z = 0``.

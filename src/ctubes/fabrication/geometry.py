@@ -8,6 +8,11 @@ from scipy.spatial import ConvexHull, QhullError
 
 from ctubes.tolerances import TINY
 
+__all__ = [
+    "box_corners", "box_inside", "convex_hull", "extent", "extents", "hull_angles", "min_area_angle", "offset_polygon",
+    "points_in_polygon", "polygon_area", "polygon_edges", "segments_cross", "triangles_overlap",
+]
+
 
 def polygon_area(poly) -> float:
     """Signed area of a closed polygon ``(n, 2)`` (positive when counter-clockwise).

@@ -17,6 +17,11 @@ from matplotlib.path import Path
 from ctubes.fabrication.geometry import box_corners, box_inside, segments_cross
 from ctubes.tolerances import TINY
 
+__all__ = [
+    "boxes_overlap", "chain_name", "CHAR_WIDTH", "direction", "directions", "Label", "LabelPlacer", "RECENT",
+    "rectangles_overlap", "SHRINK", "side_frame",
+]
+
 #: Advance of one character over the text height (monospace fonts are about 0.6).
 CHAR_WIDTH = 0.7
 #: Labels are kept apart from this many of the most recently placed ones (neighbours along the part).

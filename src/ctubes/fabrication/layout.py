@@ -42,6 +42,11 @@ from ctubes.fabrication.tabs import (
 from ctubes.fabrication.topology import curve_degrees, is_line_network, other_strips, side_curves, tab_first
 from ctubes.tolerances import TINY
 
+__all__ = [
+    "build_parts", "draw_sheets", "fabricate", "FlatChain", "pack_segments", "plan", "resolve_scale", "runs_by_key",
+    "runs_by_rows", "segment_chains", "unroll_chains",
+]
+
 
 @dataclass
 class FlatChain:

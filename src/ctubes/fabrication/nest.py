@@ -21,6 +21,8 @@ from ctubes.errors import CTubeError
 from ctubes.fabrication.drawing import transform
 from ctubes.fabrication.geometry import min_area_angle
 
+__all__ = ["default_cell", "grow_cells", "nest", "part_mask", "Placed"]
+
 
 @dataclass(frozen=True)
 class Placed:

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from ctubes.errors import InvalidInputError
 from ctubes.fabrication.cad import check_cad_formats
 
+__all__ = ["DEFAULT_FORMATS", "FabricationOptions", "FORMATS", "MM_PER_UNIT"]
+
 MM_PER_UNIT = {"mm": 1.0, "in": 25.4}
 
 

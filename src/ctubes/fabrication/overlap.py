@@ -7,6 +7,8 @@ import numpy as np
 from ctubes.fabrication.geometry import triangles_overlap
 from ctubes.tolerances import TINY
 
+__all__ = ["convex_overlap", "first_partner", "folded_quads", "self_overlaps"]
+
 
 def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
     """Pairs of quads of one flat strip that overlap, neighbours excluded.

@@ -8,6 +8,8 @@ import numpy as np
 
 from ctubes.errors import CTubeError
 
+__all__ = ["pack_rectangles", "Placement"]
+
 
 @dataclass(frozen=True)
 class Placement:

@@ -15,6 +15,8 @@ import zlib
 from ctubes.fabrication.drawing import hex_to_rgb, upright
 from ctubes.io.atomic import atomic_write_bytes
 
+__all__ = ["pdf_bytes", "png_bytes", "POINTS_PER_INCH", "write_pdf", "write_png"]
+
 POINTS_PER_INCH = 72.0
 
 

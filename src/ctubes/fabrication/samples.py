@@ -11,6 +11,8 @@ from ctubes.core.mtube import defect_angle
 from ctubes.core.spline import sample_spline
 from ctubes.core.tube import build_tube
 
+__all__ = ["closing_trefoil"]
+
 
 def closing_trefoil(M: int = 199, circumradius: float = 0.3, defect_deg: float = 240.0, K: int = 18):
     """An M-tube on a trefoil whose ends match with a cyclic shift: one strip for the whole knot.

@@ -9,6 +9,8 @@ import numpy as np
 from ctubes.errors import SheetTooSmallError
 from ctubes.fabrication.geometry import convex_hull, extents, hull_angles
 
+__all__ = ["fit_angle", "ruling_arclength", "Segment", "SheetTooSmallError", "split_chain"]
+
 #: Extra orientations tried (besides the hull's edge directions) when rotation is free.
 _FREE_ANGLES = np.radians(np.arange(0.0, 180.0, 7.5))
 

@@ -17,6 +17,8 @@ from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
 from ctubes.tolerances import TINY
 
+__all__ = ["axis_beams", "axis_coplanarity", "edge_beams", "node_axes", "support_strips", "write_supports_obj"]
+
 
 def node_axes(directrix, vertices) -> np.ndarray:
     """Node axes as segments ``(M, N, 2, 3)``: ``[j, i] = (X[j], G[j, i])``.

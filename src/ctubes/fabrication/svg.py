@@ -7,6 +7,8 @@ import xml.etree.ElementTree as ET
 from ctubes.fabrication.drawing import LAYERS, upright
 from ctubes.io.atomic import atomic_write_bytes
 
+__all__ = ["INKSCAPE_NS", "svg_document", "SVG_NS", "TEXT_ADVANCE", "write_svg"]
+
 SVG_NS = "http://www.w3.org/2000/svg"
 INKSCAPE_NS = "http://www.inkscape.org/namespaces/inkscape"
 #: Rendered advance per character over the font size, forced with ``textLength`` so the text stays inside the

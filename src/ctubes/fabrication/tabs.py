@@ -7,6 +7,11 @@ import numpy as np
 from ctubes.fabrication.geometry import points_in_polygon, segments_cross
 from ctubes.tolerances import TINY
 
+__all__ = [
+    "body_edges", "hole_positions", "role_carriers", "runs", "tab_carriers", "tab_is_clear", "tab_path_is_clear",
+    "tab_polygon", "zipper_slit", "zipper_tab",
+]
+
 
 def tab_carriers(quad_strip, quad_j, side: int, num_strips: int, N: int, closed_generatrix: bool,
                  tab_quads: int, tab_side: str) -> np.ndarray:

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["curve_degrees", "is_line_network", "other_strips", "side_curves", "tab_first"]
+
 
 def is_line_network(tube) -> bool:
     """True for a tube with a graph generatrix (has ``edges``)."""

@@ -6,6 +6,8 @@ import jax.numpy as jnp
 
 from ctubes.tolerances import TINY
 
+__all__ = ["point_triangle_squared_distance", "quad_centroids", "quad_corners", "quad_normals", "unit"]
+
 
 def unit(v, axis=-1):
     return v / jnp.linalg.norm(v, axis=axis, keepdims=True)

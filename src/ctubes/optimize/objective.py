@@ -37,6 +37,8 @@ from ctubes.optimize.symmetry import (
 )
 from ctubes.optimize.terms import TERMS
 
+__all__ = ["Problem", "SCAN_UNROLL"]
+
 
 @dataclass(frozen=True)
 class _Block:

@@ -28,6 +28,12 @@ import numpy as np
 
 from ctubes.errors import InvalidInputError
 
+__all__ = [
+    "apex_expansion", "APEX_IDENTITY", "APEX_INVERSE", "APEX_ONE", "check_symmetric_start", "control_point_expansion",
+    "Expansion", "identity_expansion", "normal_expansion", "orient", "resolve", "START_TOLERANCE", "Symmetry",
+    "symmetry_mismatch", "tied_last_expansion",
+]
+
 APEX_IDENTITY, APEX_INVERSE, APEX_ONE = 0, 1, 2
 
 #: Largest :func:`symmetry_mismatch` of free initial control points that a run symmetrizes. A start

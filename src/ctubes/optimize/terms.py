@@ -22,6 +22,8 @@ from ctubes.errors import InvalidInputError
 from ctubes.optimize.geometry import point_triangle_squared_distance, quad_centroids, quad_normals
 from ctubes.tolerances import TINY
 
+__all__ = ["ArgInfo", "chamfer", "cross_section_diameters", "Term", "TermInfo", "TERMS"]
+
 
 @dataclass(frozen=True)
 class ArgInfo:

@@ -31,6 +31,11 @@ from ctubes.core.mtube import bisector_normals
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import DEGENERATE_RTOL, TINY
 
+__all__ = [
+    "conical_generatrix", "conical_plane_normals", "double_cone_net", "homogeneous_apices", "node_axes",
+    "ruling_concurrency", "second_directrix", "support_apex_residual", "torsion_residual",
+]
+
 
 def homogeneous_apices(apices) -> np.ndarray:
     """Apices as unit-scaled homogeneous points ``(N, 4)``: ``(N, 3)`` points get ``w = 1``.

@@ -30,6 +30,12 @@ from ctubes.core.metrics import quad_nonplanarity, strip_faces
 from ctubes.core.mtube import transport
 from ctubes.errors import InvalidInputError
 
+__all__ = [
+    "flatness", "fold_lobes", "folding_motion", "folding_summary", "FoldingMotion", "max_face_nonplanarity",
+    "motion_self_intersections", "quad_bars", "render_folding", "rhombic_profile", "rigidity_error", "split_lobes",
+    "zigzag_directrix",
+]
+
 
 def rhombic_profile(side: float = 1.0, angle: float = np.pi / 2) -> np.ndarray:
     """Rhombus with given side and interior angle at vertex 0, diagonals on the axes, CCW: ``(4, 2)``.

@@ -29,6 +29,11 @@ from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
 from ctubes.io.mesh import obj_lines, tube_mesh
 
+__all__ = [
+    "build_network_tube", "hollow_beam_profile", "network_faces", "network_mesh", "network_strips", "NetworkTube",
+    "unroll_network", "validate_edges", "vertex_degrees", "write_network_obj",
+]
+
 # The face builder is the core's (one for every tube); these names are kept for compatibility.
 network_faces = edge_faces
 network_strips = edge_strips

@@ -43,6 +43,12 @@ from ctubes._validate import as_float_array
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
+__all__ = [
+    "developability_residual", "discrete_inputs", "discrete_tube", "frenet_frame", "frenet_plane_normals",
+    "PLANE_TANGENT_TOL", "ruling_angle_rate", "RULING_TANGENT_TOL", "smooth_ctube", "SmoothCTube",
+    "solve_smooth_ctube", "spline_curve",
+]
+
 #: |P . T| below which a construction plane counts as containing the directrix tangent.
 PLANE_TANGENT_TOL = 1e-6
 #: |T x R| below which a ruling counts as tangent to the directrix.

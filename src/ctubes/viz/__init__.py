@@ -1,1 +1,3 @@
 """Pictures: PNG renders without OpenGL, standalone 3D snapshots, the strip palette."""
+
+__all__ = []

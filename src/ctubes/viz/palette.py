@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["PALETTE", "strip_color"]
+
 #: sRGB 0-255, soft tones like the paper's figures; strip ``s`` takes entry ``s mod len``.
 PALETTE = np.array([
     [90, 150, 205], [235, 150, 80], [110, 185, 120], [215, 100, 110], [160, 130, 200],

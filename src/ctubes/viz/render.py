@@ -14,6 +14,8 @@ from PIL import Image
 from ctubes.io.atomic import atomic_write_bytes
 from ctubes.tolerances import TINY
 
+__all__ = ["PALETTE", "Projection", "projection", "rasterize", "render_tube", "tube_triangles", "view_rotation"]
+
 #: Strip colours (sRGB 0-255), soft tones in the spirit of the paper's figures.
 PALETTE = np.array([
     [90, 150, 205], [235, 150, 80], [110, 185, 120], [215, 100, 110], [160, 130, 200],

@@ -18,6 +18,8 @@ from ctubes.core.tube import SweptShape
 from ctubes.io.atomic import atomic_write_text
 from ctubes.viz.palette import PALETTE
 
+__all__ = ["install_notebook_display", "snapshot_html", "snapshot_iframe", "write_html"]
+
 _VIEWER_JS = r"""
 (function () {
   const data = JSON.parse(document.getElementById('ctubes-data').textContent);
