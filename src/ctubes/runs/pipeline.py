@@ -164,7 +164,7 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
                        "(ctubes.core.intersections): check the design before cutting")
             notes.append(f"fabrication: {warning}")
             log(f"warning: {warning}")
-        fab_summary = _fabricate(design, tube, out_dir, files, notes, log)
+        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics)
 
     from ctubes.runs.report import view_iframe, write_history_plot, write_report
     if records:
@@ -222,14 +222,16 @@ def _render(tube, design, initial_params, out_dir: Path, render_size, files: dic
         notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
 
 
-def _fabricate(design, tube, out_dir, files, notes, log) -> dict:
+def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:
     try:
         from ctubes.fabrication import fabricate
     except ImportError:
         notes.append("fabrication files skipped: ctubes.fabrication is not available")
         return {"segments": None, "sheets": None}
     try:
-        res = fabricate(tube, build.fabrication_options(design.doc), out_dir)
+        # the spline, name and metrics go into tube.3dm when fabrication.formats asks for it
+        res = fabricate(tube, build.fabrication_options(design.doc), out_dir,
+                        directrix_splines=[(params.control_points, params.closed)], name=design.name, metrics=metrics)
     except NotImplementedError as exc:
         notes.append(f"fabrication files skipped: {exc}")
         return {"segments": None, "sheets": None}
