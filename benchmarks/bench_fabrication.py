@@ -55,7 +55,7 @@ def network():
 
 
 def run_phases(tube, opts):
-    from ctubes.fabrication import layout
+    from ctubes.fabrication import layout, parts
 
     tubes = layout._as_tubes(tube)
     times = {}
@@ -77,7 +77,7 @@ def run_phases(tube, opts):
     t2b = time.perf_counter()
     if opts.labels:
         for seg in segments:
-            layout._label_segment(seg, opts, segments, None)
+            parts._label_segment(seg, opts, segments, None)
     t3 = time.perf_counter()
     sheets = layout.pack_segments(segments, opts)
     t4 = time.perf_counter()

@@ -6,41 +6,27 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.path import Path as MplPath
 
 from ctubes.core.unroll import unroll_quads, unrolled_quads
 from ctubes.errors import InvalidInputError
+from ctubes.fabrication.assembly import write_assembly_png
 from ctubes.fabrication.cad import CAD_FORMATS, write_cad_files
 from ctubes.fabrication.chain import Chain, chain_rulings, seam_chains
 from ctubes.fabrication.drawing import SheetDrawing, Text, transform
-from ctubes.fabrication.geometry import (
-    extent,
-    min_area_angle,
-    offset_polygon,
-    points_in_polygon,
-    polygon_area,
-    segments_cross,
-)
-from ctubes.fabrication.labels import SHRINK, LabelPlacer, chain_name, directions, side_frame
+from ctubes.fabrication.flatobj import strip_rulings_from_chain, write_flat_obj
+from ctubes.fabrication.geometry import extent, min_area_angle, polygon_area
+from ctubes.fabrication.labels import chain_name
 from ctubes.fabrication.nest import default_cell, grow_cells, nest
 from ctubes.fabrication.options import FabricationOptions
 from ctubes.fabrication.overlap import first_partner, folded_quads, self_overlaps
 from ctubes.fabrication.pack import pack_rectangles
+from ctubes.fabrication.parts import build_parts, runs_by_key, runs_by_rows
+from ctubes.fabrication.pdf import write_pdf, write_png
 from ctubes.fabrication.result import FabricationResult
 from ctubes.fabrication.segments import Segment, SheetTooSmallError, fit_angle, split_chain
 from ctubes.fabrication.supports import support_strips, write_supports_obj
-from ctubes.fabrication.tabs import (
-    body_edges,
-    hole_positions,
-    role_carriers,
-    runs,
-    tab_path_is_clear,
-    tab_polygon,
-    zipper_slit,
-    zipper_tab,
-)
-from ctubes.fabrication.topology import curve_degrees, is_line_network, other_strips, side_curves, tab_first
-from ctubes.tolerances import TINY
+from ctubes.fabrication.svg import write_svg
+from ctubes.fabrication.topology import is_line_network
 
 __all__ = [
     "build_parts", "draw_sheets", "fabricate", "FlatChain", "pack_segments", "plan", "resolve_scale", "runs_by_key",
@@ -293,244 +279,6 @@ def _overlap_regions(pairs) -> list[tuple[int, int]]:
     return out
 
 
-def _ruling_j(seg: Segment) -> np.ndarray:
-    return np.concatenate([seg.quad_j, seg.quad_j[-1:] + 1])
-
-
-def _segment_lookup(segments, num_strips: int, M: int, tube: int = 0) -> np.ndarray:
-    """``(S, M - 1)`` index (into ``segments``) of the strip segment of tube ``tube`` holding each 3D quad."""
-    table = np.full((num_strips, M - 1), -1, dtype=int)
-    for k, seg in enumerate(segments):
-        if seg.kind == "strip" and seg.tube == tube:
-            table[seg.quad_strip, seg.quad_j] = k
-    return table
-
-
-def build_parts(segments, tube, options: FabricationOptions, scale: float, tube_index: int = 0) -> tuple[int, int]:
-    """Outlines, tabs, holes, fold lines and labels of the segments of tube ``tube_index``.
-
-    Returns
-    -------
-    (labels placed, labels skipped)
-    """
-    N, S, M = tube.N, tube.num_strips, tube.M
-    sides = side_curves(tube)
-    degree = curve_degrees(sides, N)[sides]  # (S, 2) strips on each side's curve
-    others = other_strips(sides, N)
-    first = tab_first(sides, N)
-    lookup = _segment_lookup(segments, S, M, tube_index)
-    arc = np.concatenate([np.zeros((1, N)), np.cumsum(np.linalg.norm(np.diff(tube.vertices, axis=0), axis=-1),
-                                                      axis=0)]) * scale  # (M, N)
-    placed = skipped = 0
-    for seg in segments:
-        if seg.tube != tube_index:
-            continue
-        R = seg.rulings
-        n = seg.num_quads
-        A, B = R[:, 0], R[:, 1]
-        is_strip = seg.kind == "strip"
-        glued = {}
-        if is_strip:
-            s = seg.quad_strip
-            for side in (0, 1):
-                glued[side] = degree[s, side] >= 2
-                nb = others[s, side]  # (n, D)
-                ids = np.where(nb >= 0, lookup[np.clip(nb, 0, S - 1), seg.quad_j[:, None]], -1)
-                seg.neighbour_sets[side] = ids
-                seg.neighbours[side] = ids[:, 0]
-        body = np.concatenate([B, A[::-1]])
-        seg.body = body if polygon_area(body) > 0 else body[::-1].copy()
-        inward = {0: B - A, 1: A - B}
-        for side in (0, 1):
-            inward[side] = inward[side] / np.maximum(np.linalg.norm(inward[side], axis=1, keepdims=True), TINY)
-        # Tabs, spliced into each side's polyline; zipper slits in the partner's plain edge.
-        tabs = {0: [], 1: []}
-        slits = []
-        if is_strip and options.joining in ("tabs", "zipper"):
-            zipper = options.joining == "zipper"
-            tab_polys = []
-            body_path = MplPath(seg.body)
-            body_info = body_edges(seg.body)
-            for side in (0, 1):
-                tabbed = degree[seg.quad_strip, side] == 2  # tabs only where exactly two strips meet
-                carry = role_carriers(seg.quad_j, tabbed, first[seg.quad_strip, side], options.tab_quads,
-                                      "alternate" if zipper else options.tab_side)
-                key = seg.quad_strip * (M + 1) + seg.quad_j // options.tab_quads
-                for a, b in runs(carry):
-                    for a2, b2 in runs_by_key(key[a:b]):
-                        k0, k1 = a + a2, a + b2
-                        if zipper and not _whole_group(seg.quad_j, k0, k1, options.tab_quads):
-                            continue  # its slit would be cut off on the partner
-                        base = R[k0:k1 + 1, side]
-                        into = inward[side][k0:k1 + 1].mean(axis=0)
-                        w = options.tab_width
-                        for _ in range(1 if zipper else 3):
-                            if zipper:
-                                outer = zipper_tab(base, into, w)
-                            else:
-                                corners = tab_polygon(base, into, w, options.tab_angle)
-                                outer = None if corners is None else np.array(corners)
-                            if outer is not None and tab_path_is_clear(base, outer, seg.body, tab_polys, body_path,
-                                                                       body_info):
-                                tabs[side].append((k0, k1, outer))
-                                tab_polys.append(np.concatenate([base, outer[::-1]]))
-                                seg.folds.append(base.copy())
-                                break
-                            w *= 0.5
-                if zipper:
-                    for a, b in runs(tabbed & ~carry):
-                        for a2, b2 in runs_by_key(key[a:b]):
-                            k0, k1 = a + a2, a + b2
-                            if not _whole_group(seg.quad_j, k0, k1, options.tab_quads):
-                                continue
-                            slit = zipper_slit(R[k0:k1 + 1, side], inward[side][k0:k1 + 1].mean(axis=0),
-                                               options.tab_width)
-                            if slit is not None and points_in_polygon(slit, seg.body).all():
-                                slits.append(slit)
-        seg.slits = slits
-        paths = {}
-        for side in (0, 1):
-            P, k, starts = [R[0, side]], 0, {t[0]: t for t in tabs[side]}
-            while k < n:
-                if k in starts:
-                    k0, k1, outer = starts[k]
-                    P += [*outer, R[k1, side]]
-                    k = k1
-                else:
-                    P.append(R[k + 1, side])
-                    k += 1
-            paths[side] = np.array(P)
-        outline = np.concatenate([paths[1], paths[0][::-1]])
-        if polygon_area(outline) < 0:
-            outline = outline[::-1].copy()
-        grow = options.outline_offset + (0.5 * options.kerf if options.kerf_compensation else 0.0)
-        seg.outline = offset_polygon(outline, grow) if grow else outline
-        # Stitching holes at matching gluing-curve arc lengths on both parts.
-        stitched = {}
-        if is_strip:
-            for side in (0, 1):
-                multi = degree[seg.quad_strip, side] >= 3  # no tab can join three parts: holes (topology.py)
-                stitched[side] = glued[side] if options.joining == "holes" else (
-                    multi if options.joining in ("tabs", "zipper") else np.zeros(n, bool))
-        if is_strip and any(stitched[side].any() for side in (0, 1)):
-            r_hole = 0.5 * options.hole_diameter - (0.5 * options.kerf if options.kerf_compensation else 0.0)
-            for side in (0, 1):
-                g = sides[seg.quad_strip, side]
-                step = np.linalg.norm(np.diff(R[:, side], axis=0), axis=1)
-                start = arc[seg.quad_j, g]
-                for run_a, run_b in runs(stitched[side]):
-                    pts, index, edge = hole_positions(
-                        R[run_a:run_b + 1, side], start[run_a:run_b], step[run_a:run_b], options.hole_spacing,
-                        options.hole_inset, inward[side][run_a:run_b + 1], options.hole_inset + options.hole_diameter)
-                    seg.holes += [(float(x), float(y), max(r_hole, 1e-3)) for x, y in pts]
-                    # Which gluing-curve hole each is: (tube, curve, m) is the same on both glued parts.
-                    seg.hole_keys += [(tube_index, int(g[run_a + e]), int(m)) for m, e in zip(index, edge, strict=True)]
-        if options.fold_lines:
-            seg.folds += [R[r].copy() for r in range(1, n)]
-        if options.labels:
-            p, s_ = _label_segment(seg, options, segments, inward)
-            placed += p
-            skipped += s_
-    return placed, skipped
-
-
-def _whole_group(quad_j, k0: int, k1: int, size: int) -> bool:
-    """Quads ``k0 .. k1 - 1`` are a whole tab group (not cut by a segment end), the same on both glued parts."""
-    return quad_j[k0] % size == 0 and (quad_j[k1 - 1] + 1) % size == 0 and k1 - k0 == size
-
-
-def runs_by_key(key) -> list[tuple[int, int]]:
-    """Runs of equal consecutive values ``[a, b)``."""
-    key = np.asarray(key)
-    if not len(key):
-        return []
-    cut = np.flatnonzero(np.diff(key) != 0) + 1
-    edges = [0, *cut.tolist(), len(key)]
-    return list(zip(edges[:-1], edges[1:], strict=True))
-
-
-def runs_by_rows(key) -> list[tuple[int, int]]:
-    """Runs of equal consecutive rows ``[a, b)`` of a 2-D array.
-
-    >>> runs_by_rows(np.array([[1, 2], [1, 2], [3, -1]]))
-    [(0, 2), (2, 3)]
-    """
-    key = np.asarray(key)
-    if not len(key):
-        return []
-    cut = np.flatnonzero((np.diff(key, axis=0) != 0).any(axis=1)) + 1
-    edges = [0, *cut.tolist(), len(key)]
-    return list(zip(edges[:-1], edges[1:], strict=True))
-
-
-def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) -> tuple[int, int]:
-    R = seg.rulings
-    n = seg.num_quads
-    placer = LabelPlacer(R, seg.holes, options.label_height, options.min_label_height, cuts=seg.slits)
-    mid = n // 2
-    step = max(n // 8, 1)
-    tries = [0] + [d for k in range(1, 5) for d in (k * step, -k * step)]
-    heading = directions(R)
-    placer.place(seg.id, mid, lambda r, h: 0.5 * (R[r, 0] + R[r, 1]), lambda r: heading[r], "id", tries=tries)
-    seg.labels = placer.placed  # the same list: later placements land in it too
-    if seg.kind != "strip":
-        return len(placer.placed), placer.skipped
-    jr = _ruling_j(seg)
-    gap = 0.25 * options.label_height
-    hole_band = {"holes": options.hole_inset + options.hole_diameter,
-                 "zipper": 0.5 * options.tab_width + 0.25 * options.label_height}.get(options.joining, 0.0)
-    small = 0.6 * options.label_height
-    for side in (0, 1):
-        nbrs = seg.neighbours[side]
-        nset = seg.neighbour_sets.get(side, nbrs[:, None])
-        # Index ticks every few quads, at the same directrix index on both parts of a glued edge.
-        ticks = [r for r in range(1, n)
-                 if options.tick_every and jr[r] % options.tick_every == 0 and nbrs[min(r, n - 1)] >= 0]
-        batch, retry = [], []
-        for r in ticks:
-            p, u, L = side_frame(R, r, side)
-            t0 = 0.05 * L
-            tl = min(options.tick_length, 0.3 * L)
-            line = np.array([p + t0 * u, p + (t0 + tl) * u])
-            if seg.holes and np.min(np.hypot(*(np.array(seg.holes)[:, :2] - line[1]).T)) < 2 * options.hole_diameter:
-                continue
-            if seg.slits and segments_cross(line[:1], line[1:], *np.array(seg.slits).transpose(1, 0, 2)).any():
-                continue
-            seg.engrave.append(line)
-            along = np.array([np.cos(heading[r]), np.sin(heading[r])])
-            text = str(int(jr[r]))
-
-            def where(rr, h, p=p, u=u, along=along, text=text, t0=t0, tl=tl):
-                return p + u * (t0 + max(0.5 * tl, 0.5 * h + 0.1 * h)) + along * (0.5 * 0.7 * h * len(text) + 0.4 * h)
-
-            x, y = where(r, small)
-            batch.append((text, x, y, heading[r]))
-            retry.append((text, r, where))
-        # Index numbers in one vectorized pass; those that do not fit retry smaller, one by one.
-        for ok, (text, r, where) in zip(placer.place_batch(batch, small, "index"), retry, strict=True):
-            if not ok:
-                placer.place(text, r, where, heading[r], "index", max_height=small * SHRINK)
-        # The neighbour's id along each run of quads glued to the same segment.
-        # a gluing curve shared by three or more strips names every other part on it
-        for a, b in runs_by_rows(nset):
-            if nbrs[a] < 0:
-                continue
-            r = (a + b) // 2
-            if options.tick_every:
-                # Between two ticks so the texts do not collide.
-                r = min(max(a, r - (jr[r] % options.tick_every) + options.tick_every // 2), b)
-            text = "to " + ",".join(segments[k].id for k in nset[a] if k >= 0)
-
-            def where(rr, h, side=side):
-                p, u, L = side_frame(R, rr, side)
-                return p + u * (max(options.tick_length, hole_band) + gap + 0.5 * h)
-
-            span = max((b - a) // 4, 1)
-            placer.place(text, r, where, lambda rr: heading[rr], "neighbour",
-                         tries=[0, span, -span, 2 * span, -2 * span])
-    return len(placer.placed), placer.skipped
-
-
 def pack_segments(segments, options: FabricationOptions) -> int:
     """Orient and place every segment on a sheet (:func:`ctubes.fabrication.nest.nest`); returns the sheet count."""
     W, H, reserve = _usable(options)
@@ -625,73 +373,71 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
     segments, sheets, flat_chains = result.pop("segments"), result.pop("drawings"), result.pop("flat_chains")
     many = len(tubes) > 1
     res: FabricationResult = result.pop("result")
-    colors = {"cut": options.cut_color, "score": options.score_color, "engrave": options.engrave_color}
     fmts = set(options.formats)
-    if "svg" in fmts:
-        from ctubes.fabrication.svg import write_svg
-
-        res.files["svg"] = out / "strips.svg"
-        write_svg(res.files["svg"], sheets, options.units, colors, options.stroke_width, options.mm_per_unit)
-    if "dxf" in fmts:
-        from ctubes.fabrication.dxf import write_dxf
-
-        res.files["dxf"] = out / "strips.dxf"
-        write_dxf(res.files["dxf"], sheets, options.units, colors, options.dxf_version)
-    if options.per_sheet_files and len(sheets) > 1 and fmts & {"svg", "dxf"}:
-        from ctubes.fabrication.dxf import write_dxf
-        from ctubes.fabrication.svg import write_svg
-
-        for k, sheet in enumerate(sheets, start=1):
-            if "svg" in fmts:
-                res.files[f"svg_sheet{k}"] = out / f"strips_sheet{k}.svg"
-                write_svg(res.files[f"svg_sheet{k}"], [sheet], options.units, colors, options.stroke_width,
-                          options.mm_per_unit, borders=False)
-            if "dxf" in fmts:
-                res.files[f"dxf_sheet{k}"] = out / f"strips_sheet{k}.dxf"
-                write_dxf(res.files[f"dxf_sheet{k}"], [sheet], options.units, colors, options.dxf_version,
-                          borders=False)
-    if "pdf" in fmts:
-        from ctubes.fabrication.pdf import write_pdf
-
-        res.files["pdf"] = out / "strips.pdf"
-        write_pdf(res.files["pdf"], sheets, colors, options.mm_per_unit)
-    if "png" in fmts:
-        from ctubes.fabrication.pdf import write_png
-
-        res.files["png"] = out / "strips.png"
-        write_png(res.files["png"], sheets, colors, options.mm_per_unit, options.png_dpi)
+    res.files.update(_write_sheets(sheets, options, out))
     if "obj" in fmts:
-        from ctubes.fabrication.flatobj import strip_rulings_from_chain, write_flat_obj
-
-        flats, names, y = [], [], 0.0
-        for fc in flat_chains:
-            R = fc.rulings()
-            shift = np.array([-R[..., 0].min(), y - R[..., 1].min()])
-            y += float(np.ptp(R[..., 1])) * 1.05 + 1e-9
-            for s in sorted(set(fc.chain.strips)):
-                F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s, fc.quad_j) + shift
-                flats.append((fc.tube, fc.kind, s, F))
-        flats.sort(key=lambda t: (t[0], t[1] != "strip", t[2]))
-        names = [(f"tube{t}_" if many else "") + (f"strip_{s}" if kind == "strip" else f"support_{s}")
-                 for t, kind, s, _ in flats]
         res.files["obj"] = out / "strips_flat.obj"
-        write_flat_obj(res.files["obj"], [F for *_, F in flats], names)
+        _write_flat_chains(res.files["obj"], flat_chains, many)
     if "assembly" in fmts:
-        from ctubes.fabrication.assembly import write_assembly_png
-
         res.files["assembly"] = out / "assembly.png"
         write_assembly_png(res.files["assembly"], tubes, segments)
     if "supports" in fmts:
         for t, tb in enumerate(tubes):
-            name = f"supports_tube{t}.obj" if many else "supports.obj"
-            res.files[name.removesuffix(".obj") if many else "supports"] = out / name
-            write_supports_obj(out / name, tb.directrix, tb.vertices, options.beam_width / res.scale,
+            file_name = f"supports_tube{t}.obj" if many else "supports.obj"
+            res.files[file_name.removesuffix(".obj") if many else "supports"] = out / file_name
+            write_supports_obj(out / file_name, tb.directrix, tb.vertices, options.beam_width / res.scale,
                                options.beam_height / res.scale)
     if fmts & set(CAD_FORMATS):
         res.files.update(write_cad_files(tubes, out, options, res.scale, sheets, directrix_splines=directrix_splines,
                                          name=name, metrics=metrics))
-    del segments
     return res
+
+
+def _write_sheets(sheets, options: FabricationOptions, out: Path) -> dict:
+    """The sheet drawings as SVG, DXF (also one file per sheet), PDF and PNG, as ``options.formats`` says."""
+    colors = {"cut": options.cut_color, "score": options.score_color, "engrave": options.engrave_color}
+    fmts, files = set(options.formats), {}
+    if "dxf" in fmts:
+        from ctubes.fabrication.dxf import write_dxf  # ezdxf takes a quarter of a second to import: only if asked
+    if "svg" in fmts:
+        files["svg"] = out / "strips.svg"
+        write_svg(files["svg"], sheets, options.units, colors, options.stroke_width, options.mm_per_unit)
+    if "dxf" in fmts:
+        files["dxf"] = out / "strips.dxf"
+        write_dxf(files["dxf"], sheets, options.units, colors, options.dxf_version)
+    if options.per_sheet_files and len(sheets) > 1 and fmts & {"svg", "dxf"}:
+        for k, sheet in enumerate(sheets, start=1):
+            if "svg" in fmts:
+                files[f"svg_sheet{k}"] = out / f"strips_sheet{k}.svg"
+                write_svg(files[f"svg_sheet{k}"], [sheet], options.units, colors, options.stroke_width,
+                          options.mm_per_unit, borders=False)
+            if "dxf" in fmts:
+                files[f"dxf_sheet{k}"] = out / f"strips_sheet{k}.dxf"
+                write_dxf(files[f"dxf_sheet{k}"], [sheet], options.units, colors, options.dxf_version,
+                          borders=False)
+    if "pdf" in fmts:
+        files["pdf"] = out / "strips.pdf"
+        write_pdf(files["pdf"], sheets, colors, options.mm_per_unit)
+    if "png" in fmts:
+        files["png"] = out / "strips.png"
+        write_png(files["png"], sheets, colors, options.mm_per_unit, options.png_dpi)
+    return files
+
+
+def _write_flat_chains(path: Path, flat_chains, many: bool) -> None:
+    """Every flat strip and support as an OBJ group, the chains stacked along y."""
+    flats, y = [], 0.0
+    for fc in flat_chains:
+        R = fc.rulings()
+        shift = np.array([-R[..., 0].min(), y - R[..., 1].min()])
+        y += float(np.ptp(R[..., 1])) * 1.05 + 1e-9
+        for s in sorted(set(fc.chain.strips)):
+            F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s, fc.quad_j) + shift
+            flats.append((fc.tube, fc.kind, s, F))
+    flats.sort(key=lambda t: (t[0], t[1] != "strip", t[2]))
+    names = [(f"tube{t}_" if many else "") + (f"strip_{s}" if kind == "strip" else f"support_{s}")
+             for t, kind, s, _ in flats]
+    write_flat_obj(path, [F for *_, F in flats], names)
 
 
 def _as_tubes(tube) -> list:
