@@ -10,6 +10,35 @@ from ctubes.tolerances import TINY
 __all__ = ["convex_overlap", "first_partner", "folded_quads", "self_overlaps"]
 
 
+def _grid_pairs(lo, hi, size: float) -> list:
+    """Candidate pairs ``(a, b)`` of boxes ``[lo, hi]`` that share a grid cell, as a list of ``(k, 2)`` arrays."""
+    # Cells of about a quad's area: long thin quads then share cells with few others.
+    ext = hi - lo
+    cell = max(1.5 * float(np.sqrt(np.median(ext[:, 0] * ext[:, 1]))), float(np.median(ext.max(axis=1))) / 8,
+               size / 4096.0, TINY)
+    i0 = np.floor((lo - lo.min(axis=0)) / cell).astype(np.int64)
+    i1 = np.floor((hi - lo.min(axis=0)) / cell).astype(np.int64)
+    span = i1 - i0 + 1
+    keys, owners = [], []
+    ny_total = int(i1[:, 1].max()) + 2
+    for dx in range(int(span[:, 0].max())):
+        for dy in range(int(span[:, 1].max())):
+            ok = (dx < span[:, 0]) & (dy < span[:, 1])
+            keys.append((i0[ok, 0] + dx) * ny_total + (i0[ok, 1] + dy))
+            owners.append(np.flatnonzero(ok))
+    keys = np.concatenate(keys)
+    owners = np.concatenate(owners)
+    order = np.lexsort((owners, keys))
+    keys, owners = keys[order], owners[order]
+    pairs = []
+    for off in range(1, len(keys)):
+        same = keys[off:] == keys[:-off]
+        if not same.any():
+            break
+        pairs.append(np.stack([owners[:-off][same], owners[off:][same]], axis=1))
+    return pairs
+
+
 def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
     """Pairs of quads of one flat strip that overlap, neighbours excluded.
 
@@ -44,29 +73,7 @@ def self_overlaps(quads, loop: bool = False, rtol: float = 1e-9) -> np.ndarray:
     size = float(np.max(hi.max(axis=0) - lo.min(axis=0)))
     eps = rtol * max(size, TINY)
     # Cells of about a quad's area: long thin quads then share cells with few others.
-    ext = hi - lo
-    cell = max(1.5 * float(np.sqrt(np.median(ext[:, 0] * ext[:, 1]))), float(np.median(ext.max(axis=1))) / 8,
-               size / 4096.0, TINY)
-    i0 = np.floor((lo - lo.min(axis=0)) / cell).astype(np.int64)
-    i1 = np.floor((hi - lo.min(axis=0)) / cell).astype(np.int64)
-    span = i1 - i0 + 1
-    keys, owners = [], []
-    ny_total = int(i1[:, 1].max()) + 2
-    for dx in range(int(span[:, 0].max())):
-        for dy in range(int(span[:, 1].max())):
-            ok = (dx < span[:, 0]) & (dy < span[:, 1])
-            keys.append((i0[ok, 0] + dx) * ny_total + (i0[ok, 1] + dy))
-            owners.append(np.flatnonzero(ok))
-    keys = np.concatenate(keys)
-    owners = np.concatenate(owners)
-    order = np.lexsort((owners, keys))
-    keys, owners = keys[order], owners[order]
-    pairs = []
-    for off in range(1, len(keys)):
-        same = keys[off:] == keys[:-off]
-        if not same.any():
-            break
-        pairs.append(np.stack([owners[:-off][same], owners[off:][same]], axis=1))
+    pairs = _grid_pairs(lo, hi, size)
     if not pairs:
         return np.zeros((0, 2), dtype=int)
     P = np.sort(np.concatenate(pairs), axis=1)

@@ -84,19 +84,10 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
     cols = np.asarray(face_colors, dtype=float)
     W, H = int(size[0]) * supersample, int(size[1]) * supersample
     project = projection(pts, (W, H), azimuth, elevation, margin)
-    R, center, s = project.rotation, project.center, project.scale
-    cam = pts @ R.T
+    cam = pts @ project.rotation.T
     px, py, depth = project(pts)  # depth: larger is nearer the camera
 
-    a, b, c = cam[tris[:, 0]], cam[tris[:, 1]], cam[tris[:, 2]]
-    n = np.cross(b - a, c - a)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), TINY)
-    key = np.array([-0.35, 0.55, 0.75])
-    key /= np.linalg.norm(key)
-    fill = np.array([0.6, -0.2, 0.75])
-    fill /= np.linalg.norm(fill)
-    light = 0.38 + 0.5 * np.abs(n @ key) + 0.17 * np.abs(n @ fill)
-    shaded = np.clip(cols * light[:, None], 0, 255)
+    shaded = _shade(cam, tris, cols)
 
     zbuf = np.full((H, W), -np.inf)
     image = np.empty((H, W, 3))
@@ -120,6 +111,33 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
         win = inside & (z > sub)
         sub[win] = z[win]
         image[y0[t]:y1[t] + 1, x0[t]:x1[t] + 1][win] = shaded[t]
+    _draw_lines(image, zbuf, lines, project, depth, supersample, line_color)
+    if depth_out is not None:
+        depth_out.update(zbuf=zbuf, projection=project)
+    img = Image.fromarray(np.round(image).astype(np.uint8), "RGB")
+    if supersample > 1:
+        img = img.resize((int(size[0]), int(size[1])), Image.Resampling.LANCZOS)
+    return img
+
+
+def _shade(cam, tris, cols) -> np.ndarray:
+    """Flat two-sided Lambert shading of each triangle by a key and a fill light: ``(T, 3)`` sRGB."""
+    a, b, c = cam[tris[:, 0]], cam[tris[:, 1]], cam[tris[:, 2]]
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), TINY)
+    key = np.array([-0.35, 0.55, 0.75])
+    key /= np.linalg.norm(key)
+    fill = np.array([0.6, -0.2, 0.75])
+    fill /= np.linalg.norm(fill)
+    light = 0.38 + 0.5 * np.abs(n @ key) + 0.17 * np.abs(n @ fill)
+    return np.clip(cols * light[:, None], 0, 255)
+
+
+
+def _draw_lines(image, zbuf, lines, project, depth, supersample: int, line_color) -> None:
+    """Draw polylines ``(k, 3)`` into ``image`` where they are not hidden by the z-buffer."""
+    H, W = zbuf.shape
+    R, center, s = project.rotation, project.center, project.scale
     span = float(np.ptp(depth)) if len(depth) else 1.0
     for line in lines:
         q = np.asarray(line, dtype=float) @ R.T
@@ -138,12 +156,6 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
             jx = np.clip(ix + dx - supersample // 2, 0, W - 1)
             visible = sz >= zbuf[iy, jx] - 2e-3 * span
             image[iy[visible], jx[visible]] = line_color
-    if depth_out is not None:
-        depth_out.update(zbuf=zbuf, projection=project)
-    img = Image.fromarray(np.round(image).astype(np.uint8), "RGB")
-    if supersample > 1:
-        img = img.resize((int(size[0]), int(size[1])), Image.Resampling.LANCZOS)
-    return img
 
 
 def tube_triangles(tube, color_offset: int = 0):
