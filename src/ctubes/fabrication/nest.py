@@ -116,55 +116,66 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     out: list[Placed | None] = [None] * len(outlines)
     for k in order:
         P = np.asarray(outlines[k], dtype=float)
-        if rotation == "grain":
-            a0 = 0.0 if chord_angles is None else float(chord_angles[k])
-            candidates = [-a0, -a0 + np.pi]
-        else:
-            a0 = min_area_angle(P)
-            # Long side along the sheet's x first; quarter turns and the known fit only when needed.
-            candidates = [-a0, -a0 + np.pi]
-            fallback = [-a0 + np.pi / 2, -a0 - np.pi / 2]
-            if fit_angles is not None and fit_angles[k] is not None:
-                fallback += [-fit_angles[k], -fit_angles[k] + np.pi]
+        candidates, fallback = _orientations(P, k, rotation, chord_angles, fit_angles)
         masks = _masks(P, candidates, c, grow, gx, gy, shape)
         if not masks and rotation != "grain":
             masks = _masks(P, fallback, c, grow, gx, gy, shape)
         if not masks:
             raise CTubeError(f"nest: part {k} does not fit a {width:.4g} x {height:.4g} area in any allowed "
                              "orientation")
-        placed = None
-        first = max(len(sheets) - lookback, 0)
-        for s in range(first, len(sheets) + 1):
-            if s == len(sheets):
-                sheets.append(np.zeros((gx, gy), dtype=np.float64))
-                spectra.append(None)
-            G = sheets[s]
-            free = G.size - float(G.sum())
-            best = None
-            for ang, m, lo, F, area in masks:
-                if area > free:
-                    continue
-                if spectra[s] is None:
-                    hits = np.zeros((gx - m.shape[0] + 1, gy - m.shape[1] + 1))
-                else:
-                    full = irfft2(spectra[s] * F, shape)
-                    hits = full[m.shape[0] - 1:gx, m.shape[1] - 1:gy]
-                ok = np.argwhere(hits < 0.5)
-                if not len(ok):
-                    continue
-                # Bottom-left: lowest top edge first, then leftmost.
-                score = (ok[:, 1] + m.shape[1]) * (gx + 1) + ok[:, 0]
-                i = int(np.argmin(score))
-                if best is None or score[i] < best[0]:
-                    best = (score[i], ok[i], ang, m, lo)
-            if best is not None:
-                _, (ix, iy), ang, m, lo = best
-                G[ix:ix + m.shape[0], iy:iy + m.shape[1]] += m
-                spectra[s] = rfft2(G, shape)
-                placed = Placed(s, float(ang), (float(ix * c - lo[0]), float(iy * c - lo[1])))
-                break
-        out[k] = placed
+        out[k] = _place(masks, sheets, spectra, lookback, gx, gy, shape, c)
     return out  # type: ignore[return-value]
+
+
+def _orientations(P, k: int, rotation: str, chord_angles, fit_angles) -> tuple[list, list]:
+    """Angles to try for part ``k`` first, and the fallback ones if none of those fits (free rotation only)."""
+    fallback = []
+    if rotation == "grain":
+        a0 = 0.0 if chord_angles is None else float(chord_angles[k])
+        candidates = [-a0, -a0 + np.pi]
+    else:
+        a0 = min_area_angle(P)
+        # Long side along the sheet's x first; quarter turns and the known fit only when needed.
+        candidates = [-a0, -a0 + np.pi]
+        fallback = [-a0 + np.pi / 2, -a0 - np.pi / 2]
+        if fit_angles is not None and fit_angles[k] is not None:
+            fallback += [-fit_angles[k], -fit_angles[k] + np.pi]
+    return candidates, fallback
+
+
+def _place(masks, sheets: list, spectra: list, lookback: int, gx: int, gy: int, shape, c: float) -> Placed | None:
+    """Put one part (its rasterized orientations ``masks``) bottom-left on the first of the last ``lookback``
+    sheets where it fits, opening a new sheet if none has room; updates ``sheets`` and their ``spectra``."""
+    first = max(len(sheets) - lookback, 0)
+    for s in range(first, len(sheets) + 1):
+        if s == len(sheets):
+            sheets.append(np.zeros((gx, gy), dtype=np.float64))
+            spectra.append(None)
+        G = sheets[s]
+        free = G.size - float(G.sum())
+        best = None
+        for ang, m, lo, F, area in masks:
+            if area > free:
+                continue
+            if spectra[s] is None:
+                hits = np.zeros((gx - m.shape[0] + 1, gy - m.shape[1] + 1))
+            else:
+                full = irfft2(spectra[s] * F, shape)
+                hits = full[m.shape[0] - 1:gx, m.shape[1] - 1:gy]
+            ok = np.argwhere(hits < 0.5)
+            if not len(ok):
+                continue
+            # Bottom-left: lowest top edge first, then leftmost.
+            score = (ok[:, 1] + m.shape[1]) * (gx + 1) + ok[:, 0]
+            i = int(np.argmin(score))
+            if best is None or score[i] < best[0]:
+                best = (score[i], ok[i], ang, m, lo)
+        if best is not None:
+            _, (ix, iy), ang, m, lo = best
+            G[ix:ix + m.shape[0], iy:iy + m.shape[1]] += m
+            spectra[s] = rfft2(G, shape)
+            return Placed(s, float(ang), (float(ix * c - lo[0]), float(iy * c - lo[1])))
+    return None  # not reached: an empty sheet holds any mask that fits the area
 
 
 def _masks(P, angles, c, grow, gx, gy, shape):
