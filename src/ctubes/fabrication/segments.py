@@ -110,6 +110,57 @@ def ruling_arclength(rulings) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(m, axis=0), axis=1))])
 
 
+class _Cutter:
+    """Where a flat chain may be cut: which quad ranges fit the sheet (:func:`split_chain`)."""
+
+    def __init__(self, R, W: float, H: float, rotation: str, max_length: float, first_partner, area: str):
+        self.R, self.W, self.H, self.rotation, self.max_length, self.area = R, W, H, rotation, max_length, area
+        self.Q = Q = len(R) - 1
+        self.s = ruling_arclength(R)
+        self.partner = np.full(Q, Q + 1) if first_partner is None else np.asarray(first_partner)
+        self.m = R.mean(axis=1)
+
+    def ok(self, q0: int, q1: int, max_length: float) -> bool:
+        """Quads ``q0 .. q1 - 1`` fit as one segment (no longer than ``max_length`` if positive)."""
+        s, R, m = self.s, self.R, self.m
+        if max_length > 0 and s[q1] - s[q0] > max_length * (1 + 1e-12) and q1 - q0 > 1:
+            return False
+        if q1 - q0 > 1 and self.partner[q0:q1].min() < q1:
+            return False
+        pts = R[q0:q1 + 1].reshape(-1, 2)
+        d = m[q1] - m[q0]
+        return fit_angle(pts, self.W, self.H, self.rotation, float(np.arctan2(d[1], d[0]))) is not None
+
+    def greedy(self, limit: float) -> list[int]:
+        """Fewest cuts: each segment as long as fits (bisection), segments at most ``limit`` long."""
+        Q, cuts = self.Q, [0]
+        while cuts[-1] < Q:
+            q0 = cuts[-1]
+            if not self.ok(q0, q0 + 1, limit):
+                raise SheetTooSmallError(f"sheet: quad {q0} of the strip does not fit on a {self.area}; "
+                                         "enlarge the sheet or reduce the scale")
+            lo, hi = q0 + 1, Q
+            if self.ok(q0, hi, limit):
+                lo = hi
+            while lo < hi:
+                mid = (lo + hi + 1) // 2
+                if self.ok(q0, mid, limit):
+                    lo = mid
+                else:
+                    hi = mid - 1
+            cuts.append(lo)
+        return cuts
+
+    def even(self, n: int) -> list[int] | None:
+        """Cuts into ``n`` segments of equal length, or None if one of them does not fit."""
+        s, Q = self.s, self.Q
+        c = np.unique(np.clip(np.searchsorted(s, s[-1] * np.arange(n + 1) / n), 0, Q))
+        c[0], c[-1] = 0, Q
+        if len(c) == n + 1 and all(self.ok(a, b, self.max_length) for a, b in zip(c[:-1], c[1:], strict=True)):
+            return [int(v) for v in c]
+        return None
+
+
 def split_chain(rulings, width: float, height: float, *, rotation: str = "free", max_length: float = 0.0,
                 first_partner=None, pad: float = 0.0, balance: bool = True, count: int = 0
                 ) -> list[tuple[int, int]]:
@@ -153,55 +204,13 @@ def split_chain(rulings, width: float, height: float, *, rotation: str = "free",
     W, H = width - 2 * pad, height - 2 * pad
     if W <= 0 or H <= 0:
         raise SheetTooSmallError(f"sheet: usable area {width} x {height} leaves nothing after a pad of {pad}")
-    s = ruling_arclength(R)
-    partner = np.full(Q, Q + 1) if first_partner is None else np.asarray(first_partner)
-    m = R.mean(axis=1)
-
-    def ok(q0, q1):
-        if max_length > 0 and s[q1] - s[q0] > max_length * (1 + 1e-12) and q1 - q0 > 1:
-            return False
-        if q1 - q0 > 1 and partner[q0:q1].min() < q1:
-            return False
-        pts = R[q0:q1 + 1].reshape(-1, 2)
-        d = m[q1] - m[q0]
-        return fit_angle(pts, W, H, rotation, float(np.arctan2(d[1], d[0]))) is not None
-
-    def greedy(limit):
-        nonlocal max_length
-        saved, max_length = max_length, limit
-        cuts = [0]
-        try:
-            while cuts[-1] < Q:
-                q0 = cuts[-1]
-                if not ok(q0, q0 + 1):
-                    raise SheetTooSmallError(f"sheet: quad {q0} of the strip does not fit on a {width} x {height} "
-                                             f"area (pad {pad}); enlarge the sheet or reduce the scale")
-                lo, hi = q0 + 1, Q
-                if ok(q0, hi):
-                    lo = hi
-                while lo < hi:
-                    mid = (lo + hi + 1) // 2
-                    if ok(q0, mid):
-                        lo = mid
-                    else:
-                        hi = mid - 1
-                cuts.append(lo)
-        finally:
-            max_length = saved
-        return cuts
-
-    def even(n):
-        c = np.unique(np.clip(np.searchsorted(s, s[-1] * np.arange(n + 1) / n), 0, Q))
-        c[0], c[-1] = 0, Q
-        if len(c) == n + 1 and all(ok(a, b) for a, b in zip(c[:-1], c[1:], strict=True)):
-            return [int(v) for v in c]
-        return None
-
-    cuts = greedy(max_length)
+    cutter = _Cutter(R, W, H, rotation, max_length, first_partner, f"{width} x {height} area (pad {pad})")
+    s = cutter.s
+    cuts = cutter.greedy(max_length)
     n = len(cuts) - 1
     if count > n and Q >= count:
-        cuts = even(count) or greedy(min(max_length, s[-1] / count) if max_length > 0 else s[-1] / count)
+        cuts = cutter.even(count) or cutter.greedy(min(max_length, s[-1] / count) if max_length > 0 else s[-1] / count)
         n = len(cuts) - 1
     if balance and n > 1:
-        cuts = even(n) or cuts
+        cuts = cutter.even(n) or cuts
     return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
