@@ -180,19 +180,13 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
-    from ctubes.design import gallery, load_design
-    from ctubes.runs.pipeline import run_design
-    source = args.design or gallery.DEFAULT
-    if _network(source) is not None:
-        from ctubes.runs.network import run_network_design
-        outcome = run_network_design(source, args.out, overrides=args.overrides, quiet=args.quiet,
-                                     max_iterations=args.max_iterations, resume=args.resume)
-        return _report(outcome, args)
-    design = load_design(source, overrides=args.overrides, max_iterations=args.max_iterations)
+    from ctubes.design import gallery
+    from ctubes.runs.pipeline import load_run
+    from ctubes.runs.runner import run_kind
+    kind = load_run(args.design or gallery.DEFAULT, overrides=args.overrides, max_iterations=args.max_iterations)
     if not args.quiet:
-        print(f"ctubes {__version__}: running {design.name!r} from {design.source}", file=sys.stderr)
-    outcome = run_design(design, args.out, resume=args.resume, quiet=args.quiet)
-    return _report(outcome, args)
+        print(f"ctubes {__version__}: running {kind.name!r} from {kind.source}", file=sys.stderr)
+    return _report(run_kind(kind, args.out, resume=args.resume, quiet=args.quiet), args)
 
 
 def _report(outcome, args) -> int:

@@ -54,6 +54,13 @@ def _stage_record(stage_spec, res) -> dict:
     }
 
 
+def _optimizer():
+    """:func:`ctubes.optimize.optimize`, looked up at run time (tests stand in for it)."""
+    from ctubes.optimize import optimize
+
+    return optimize
+
+
 class TubeRun:
     """A single-tube design as a :class:`ctubes.runs.runner.RunKind` (line-network generatrices and cone-nets too).
 
@@ -85,9 +92,7 @@ class TubeRun:
         return lock_text(self.design, state)
 
     def optimize(self, stage, state, checkpoint: Path, *, resume: bool, quiet: bool):
-        from ctubes.optimize import optimize
-
-        return optimize(state, stage, progress=not quiet, checkpoint_path=checkpoint, resume=resume)
+        return _optimizer()(state, stage, progress=not quiet, checkpoint_path=checkpoint, resume=resume)
 
     def check_export(self, lock: Path) -> None:
         """Any lock file re-exports: its ``[state]`` (or the initial tube)."""
