@@ -692,3 +692,33 @@ def test_a_snapshot_of_several_tubes_and_grey_meshes():
     assert f"2 tubes, {a.num_strips + b.num_strips} developable strips" in text
     with pytest.raises(InvalidInputError, match="non-empty list"):
         snapshot_html([])
+
+
+def test_save_writes_every_control_the_page_shows(tmp_path):
+    """Issue 13 bug B: weights of terms outside the stage, max iterations and every geometry control round-trip
+    through Save -> load_design -> the explorer."""
+    from ctubes.design import load_design
+    from ctubes.design import tube_params as design_tube_params
+    from ctubes.explorer.files import design_of, page_params, save_design
+    from ctubes.explorer.resolve import resolve_design
+    from ctubes.explorer.stages import WEIGHT_TERMS, stage_weights
+
+    lamp = load_design("trefoil-lamp")
+    page, base = resolve_design(lamp)
+    full, _ = stage_weights(base, page.kind, page.stage)
+    weights = {**full, "pointwise_fit": 2.5, "gluing_edges": 0.5}
+    page = page.replace(weights=weights, max_iterations=77, sides=5, radius=0.21, theta=12.5, M=151,
+                        apex_mode="constant", apex_value=1.02, symmetry="rotation", symmetry_order=3)
+    saved = load_design(str(save_design(page, tmp_path / "page.toml", base)))
+    stage = next(s for s in saved.stages if s.name == page.stage)
+    assert stage.max_iterations == 77
+    assert stage.weights() == {k: v for k, v in weights.items() if v > 0}
+    assert saved == design_of(page, base)
+    assert (saved.generatrix.sides, saved.generatrix.circumradius, saved.generatrix.theta) == (5, 0.21, 12.5)
+    assert (saved.directrix.M, saved.tube.apex, saved.symmetry.order) == (151, 1.02, 3)
+    # the file rebuilds the page's variables exactly (the one Design -> TubeParams conversion)
+    assert design_tube_params(saved) == page_params(page)
+    again, _ = resolve_design(saved)
+    assert again.max_iterations == 77 and again.stage == page.stage
+    assert {t: w for t, w in stage_weights(saved, again.kind, again.stage)[0].items() if w} == \
+        {t: w for t, w in weights.items() if w and t in WEIGHT_TERMS}

@@ -18,7 +18,7 @@ import numpy as np
 
 from ctubes.core.curves import CURVES, sample_curve
 from ctubes.core.spline import sampling_matrix
-from ctubes.errors import InvalidInputError
+from ctubes.errors import FeatureUnavailableError, InvalidInputError
 
 KINDS = ("tube", "line_network", "cone_net")
 
@@ -33,6 +33,7 @@ LIMITS = {
     "radius": (1e-6, 1e6),
     "apex_value": (-10.0, 10.0),
     "symmetry_order": (2, 24),
+    "max_iterations": (0, 1_000_000),
 }
 
 
@@ -78,6 +79,8 @@ class ExplorerDesign:
         Objective-term weights by term name.
     stage : str
         Name of the optimization stage to run.
+    max_iterations : int
+        The stage's L-BFGS iteration limit (the page's "max iterations" box).
     profile_points : (N, 2) or (N, 3) float array, optional
         A profile that is not a regular polygon (from a design file), scaled so that its mean
         circumradius is ``radius``; None for the regular polygon of ``sides``.
@@ -115,6 +118,7 @@ class ExplorerDesign:
     mirror_normal: tuple = (1.0, 0.0, 0.0)
     weights: dict = field(default_factory=dict)
     stage: str = "closure"
+    max_iterations: int = 200
     name: str = "design"
     profile_points: np.ndarray | None = None
     profile_closed: bool = True
@@ -236,7 +240,7 @@ def check_design(d: ExplorerDesign) -> None:
     lo_k = 3 if d.closed else 2
     if not lo_k <= d.K <= LIMITS["K"][1]:
         raise InvalidInputError(f"K: expected {lo_k} <= K <= {LIMITS['K'][1]} control points, received {d.K}")
-    for name in ("M", "sides", "symmetry_order"):
+    for name in ("M", "sides", "symmetry_order", "max_iterations"):
         value = getattr(d, name)
         lo, hi = LIMITS[name]
         if isinstance(value, bool) or int(value) != value or not lo <= value <= hi:
@@ -415,3 +419,42 @@ def example_design(name: str = "trefoil", K: int = 12, M: int = 200, sides: int 
     if radius is None:
         radius = 0.04 * float(np.linalg.norm(np.ptp(Q, axis=0)))
     return ExplorerDesign(control_points=Q, closed=closed, M=M, sides=sides, radius=radius, name=name)
+
+
+def page_params(design: ExplorerDesign):
+    """The :class:`ctubes.optimize.TubeParams` of the page's state ``design`` (what Optimize starts from).
+
+    A saved page goes through the one design conversion, :func:`ctubes.design.tube_params`, and gives
+    the same variables (its ``[state]`` holds these).
+
+    Raises
+    ------
+    FeatureUnavailableError
+        ``ctubes.optimize`` is missing.
+    """
+    try:
+        from ctubes.optimize.params import TubeParams
+    except ImportError as exc:
+        raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
+    normals = np.asarray(design.plane_normals) if design.normal_mode == "custom" else None
+    apex = None if design.apex_mode == "ones" else design.apex_values()
+    return TubeParams(control_points=np.array(design.control_points), closed=bool(design.closed), M=int(design.M),
+                      profile=design.profile(), closed_generatrix=design.closed_generatrix, plane_normals=normals,
+                      apex=None if apex is None else np.array(apex), theta=float(np.radians(design.theta)),
+                      scale=1.0)
+
+
+def from_tube_params(params, like: ExplorerDesign) -> ExplorerDesign:
+    """The explorer design of optimized ``params``, keeping ``like``'s page settings.
+
+    ``scale`` is folded into the generatrix radius; custom normals and apex switch
+    their modes to ``"custom"``.
+    """
+    changes = {"control_points": np.asarray(params.control_points, dtype=float), "closed": bool(params.closed),
+               "M": int(params.M), "theta": float(np.degrees(params.theta)),
+               "radius": float(like.radius * params.scale)}
+    if params.plane_normals is not None:
+        changes.update(normal_mode="custom", plane_normals=np.asarray(params.plane_normals, dtype=float))
+    if params.apex is not None:
+        changes.update(apex_mode="custom", apex=np.asarray(params.apex, dtype=float))
+    return like.replace(**changes)

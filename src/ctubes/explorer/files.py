@@ -16,49 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ctubes.errors import CTubeError
-from ctubes.explorer.design import ExplorerDesign, profile_radius
+from ctubes.errors import CTubeError, FeatureUnavailableError
+from ctubes.explorer.design import ExplorerDesign, from_tube_params, page_params, profile_radius
+from ctubes.explorer.stages import stage_spec
 from ctubes.io.atomic import atomic_write_text
 
-
-class FeatureUnavailableError(CTubeError):
-    """A package the explorer hands work to (optimize, design, fabrication) is not installed yet."""
-
-
-def tube_params(design: ExplorerDesign):
-    """The :class:`ctubes.optimize.TubeParams` of ``design``.
-
-    Raises
-    ------
-    FeatureUnavailableError
-        ``ctubes.optimize`` is missing.
-    """
-    try:
-        from ctubes.optimize.params import TubeParams
-    except ImportError as exc:
-        raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
-    normals = np.asarray(design.plane_normals) if design.normal_mode == "custom" else None
-    apex = None if design.apex_mode == "ones" else design.apex_values()
-    return TubeParams(control_points=np.array(design.control_points), closed=bool(design.closed), M=int(design.M),
-                      profile=design.profile(), closed_generatrix=design.closed_generatrix, plane_normals=normals,
-                      apex=None if apex is None else np.array(apex), theta=float(np.radians(design.theta)),
-                      scale=1.0)
-
-
-def from_tube_params(params, like: ExplorerDesign) -> ExplorerDesign:
-    """The explorer design of optimized ``params``, keeping ``like``'s page settings.
-
-    ``scale`` is folded into the generatrix radius; custom normals and apex switch
-    their modes to ``"custom"``.
-    """
-    changes = {"control_points": np.asarray(params.control_points, dtype=float), "closed": bool(params.closed),
-               "M": int(params.M), "theta": float(np.degrees(params.theta)),
-               "radius": float(like.radius * params.scale)}
-    if params.plane_normals is not None:
-        changes.update(normal_mode="custom", plane_normals=np.asarray(params.plane_normals, dtype=float))
-    if params.apex is not None:
-        changes.update(apex_mode="custom", apex=np.asarray(params.apex, dtype=float))
-    return like.replace(**changes)
+__all__ = ["FeatureUnavailableError", "design_document", "design_of", "design_text", "export_fabrication",
+           "from_tube_params", "page_params", "save_design", "sheets_png", "zip_files"]
 
 
 def _symmetry_table(d: ExplorerDesign) -> dict | None:
@@ -108,16 +72,33 @@ def design_document(d: ExplorerDesign, base=None) -> dict:
         doc.pop("symmetry", None)
     else:
         doc["symmetry"] = sym
-    stages = doc.get("stages") or []
-    if not stages and d.kind == "tube":  # the page cannot optimize the other kinds, so it adds no stage to them
-        stages = [{"name": d.stage, "variables": ["control_points"], "max_iterations": 200,
-                   "terms": [{"name": "target_fit", "weight": 1.0}, {"name": "closure", "weight": 1.0}]}]
-    for stage in stages:
-        for term in stage.get("terms", []):
-            if term.get("name") in d.weights:
-                term["weight"] = float(d.weights[term["name"]])
-    doc["stages"] = stages
+    doc["stages"] = _stages_table(d, base, doc.get("stages") or [])
     return doc
+
+
+def _stages_table(d: ExplorerDesign, base, stages: list) -> list:
+    """The file's stages with the page's stage as the page shows it: every term of weight > 0 (the terms the
+    page's Optimize runs, with the file's arguments) and the page's iteration limit.
+
+    A preset stage the file does not have is added after the file's stages; the page adds no stage to the
+    kinds it cannot optimize (cone-nets) nor one whose weights are all 0.
+    """
+    stages = [dict(s) for s in stages]
+    if d.kind == "cone_net":
+        return stages
+    variables, _, args, _ = stage_spec(base, d.kind, d.stage)
+    terms = [{"name": name, "weight": float(w), **({"args": dict(args[name])} if args.get(name) else {})}
+             for name, w in d.weights.items() if w > 0]
+    names = [s.get("name") or f"stage-{n + 1}" for n, s in enumerate(stages)]
+    if not terms:
+        return stages
+    if d.stage in names:
+        stage = stages[names.index(d.stage)]
+        stage.update(terms=terms, max_iterations=int(d.max_iterations))
+    else:
+        stages.append({"name": d.stage, "variables": list(variables), "max_iterations": int(d.max_iterations),
+                       "terms": terms})
+    return stages
 
 
 def _network_table(d: ExplorerDesign) -> dict:
@@ -132,23 +113,29 @@ def _network_table(d: ExplorerDesign) -> dict:
             "theta": float(d.theta)}
 
 
-def design_text(d: ExplorerDesign, base=None) -> str:
-    """TOML text of the design file for ``d``, with the exact variables in ``[state]``.
+def design_of(d: ExplorerDesign, base=None):
+    """The typed :class:`ctubes.design.model.Design` of the page (validated as the loader validates a file),
+    with the page's exact variables in ``state``.
 
     Raises
     ------
-    FeatureUnavailableError
-        ``ctubes.design`` is missing.
+    DesignError
+        The page's values do not make a valid design file (e.g. M < K).
     """
-    try:
-        from ctubes.design.load import Design
-        from ctubes.design.lock import _strip_none, lock_text
-    except ImportError as exc:
-        raise FeatureUnavailableError(f"design files are not available: {exc}") from None
-    doc = _strip_none(design_document(d, base))
-    shell = Design(name=d.name, source="explorer", base_dir=Path("."), doc=doc, text="")
-    text = lock_text(shell, tube_params(d))
-    return text.replace("# Locked design", "# Saved from the ctubes explorer: design", 1)
+    from ctubes.design.load import design_from_dict
+    from ctubes.design.lock import state_of
+
+    doc = {k: v for k, v in design_document(d, base).items() if v is not None}
+    doc["state"] = state_of(page_params(d))
+    base_dir = base.base_dir if base is not None else Path(".")
+    return design_from_dict(doc, "explorer", base_dir, d.name)
+
+
+def design_text(d: ExplorerDesign, base=None) -> str:
+    """TOML text of the design file for ``d`` (:meth:`ctubes.design.model.Design.to_toml` of :func:`design_of`)."""
+    head = (f"# Saved from the ctubes explorer: design {d.name!r}, with the exact variables in [state].\n"
+            f"# `ctubes run` on this file starts from [state]; `ctubes export` rebuilds the tube from it.\n\n")
+    return design_of(d, base).to_toml(head)
 
 
 def save_design(d: ExplorerDesign, path, base=None) -> Path:

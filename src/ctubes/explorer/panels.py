@@ -158,6 +158,7 @@ class Panels:
             self.stage.value = d.stage
         for name, handle in self.weights.items():
             handle.value = float(d.weights.get(name, 0.0))
+        self.max_iterations.value = int(d.max_iterations)
         self.undo_button.disabled = not can_undo
         self.redo_button.disabled = not can_redo
 

@@ -106,7 +106,7 @@ def _from_design_file(base) -> ExplorerDesign:
     if float(t.get("apex", 1.0)) != 1.0 and d.apex_mode == "custom" and np.allclose(d.apex, d.apex[0]):
         d = d.replace(apex_mode="constant", apex_value=float(d.apex[0]), apex=None)
     if base.stages:
-        d = d.replace(stage=base.stages[0].get("name") or "stage-1")
+        d = d.replace(stage=base.stages[0].name or "stage-1", max_iterations=int(base.stages[0].max_iterations))
     return d
 
 

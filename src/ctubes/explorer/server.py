@@ -194,6 +194,7 @@ class ExplorerServer:
         on(p.symmetry, lambda v: state.apply(symmetry=v))
         on(p.symmetry_order, lambda v: state.apply(symmetry_order=int(v)))
         on(p.stage, lambda v: self._apply_stage_weights(v))
+        on(p.max_iterations, lambda v: state.apply(max_iterations=int(v)))
         on(p.show_handles, lambda v: self.scene.set_handles_visible(bool(v)))
         on(p.lighting, lambda v: self.scene.set_lighting(v))
         for name, handle in p.weights.items():
@@ -216,12 +217,13 @@ class ExplorerServer:
 
     def _apply_stage_weights(self, name: str, record: bool = True) -> None:
         full, iterations = stage_weights(self.base, self.state.design.kind, name)
-        if iterations:
-            self.panels.max_iterations.value = iterations
+        iterations = int(iterations or self.state.design.max_iterations)
+        changes = {"weights": full, "stage": name, "max_iterations": iterations}
+        self.panels.max_iterations.value = iterations
         if record:
-            self.state.apply(weights=full, stage=name)
+            self.state.apply(**changes)
         else:
-            self.state.design = self.state.design.replace(weights=full, stage=name)
+            self.state.design = self.state.design.replace(**changes)
             self._sync_gui(self.state.design)
 
     def _sync_gui(self, d: ExplorerDesign) -> None:
@@ -270,7 +272,7 @@ class ExplorerServer:
     # -- optimize ----------------------------------------------------------------------------------
     def make_stage(self):
         """The :class:`ctubes.optimize.Stage` for the page's stage, weights, symmetry and iteration limit."""
-        return make_stage(self.state.design, self.state.tube, self.base, int(self.panels.max_iterations.value))
+        return make_stage(self.state.design, self.state.tube, self.base, int(self.state.design.max_iterations))
 
     def start_optimize(self) -> bool:
         """Run the current stage in the background; False (and a message in the page) if it cannot start."""

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from ctubes.core.metrics import closure_report
-from ctubes.explorer.files import FeatureUnavailableError, tube_params
+from ctubes.errors import FeatureUnavailableError
+from ctubes.explorer.design import page_params
 
 __all__ = ["NETWORK_PRESET_STAGES", "NETWORK_TERMS", "OPTIMIZE_UNAVAILABLE", "PRESET_STAGES", "WEIGHT_TERMS",
            "check_network_term", "make_stage", "optimize_params", "stage_names", "stage_spec", "stage_weights"]
@@ -138,7 +139,7 @@ def make_stage(design, tube, base, max_iterations: int):
 def optimize_params(design, tube, stage):
     """The optimizer's start: the design's parameters, with the tube's plane normals and unit apices filled in
     when the stage optimizes them and the design leaves them implicit."""
-    params = tube_params(design)
+    params = page_params(design)
     if "plane_normals" in stage.variables and params.plane_normals is None:
         params = params.replace(plane_normals=np.array(tube.plane_normals))
     if "apex" in stage.variables and params.apex is None:
