@@ -22,10 +22,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ctubes.errors import CTubeError, InvalidInputError
+import numpy as np
+
+from ctubes.errors import CTubeError, DesignError, InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.runs.outcome import jsonable
-from ctubes.runs.sweep_exec import METRICS, DaskBackend, LocalPool
+from ctubes.runs.sweep_exec import METRICS, DaskBackend, InProcess, LocalPool
 from ctubes.runs.sweep_spec import Bisection, SweepSpec, override_strings, point_id, points, spec_from_table
 
 __all__ = ["SweepResult", "bisect", "load_sweep_design", "run_sweep", "sweep"]
@@ -89,6 +91,16 @@ def load_sweep_design(source, overrides=(), max_iterations=None):
     return _load_without_sweep(doc, label, base_dir, stem, overrides, max_iterations), spec
 
 
+def design_name(source) -> str:
+    """``[design] name`` of a design file or example (its stem when unnamed), without validating it."""
+    from ctubes.design.load import parse_toml, read_source
+
+    text, label, _, stem = read_source(source)
+    design = parse_toml(text, label).get("design")
+    name = design.get("name") if isinstance(design, dict) else None
+    return name if isinstance(name, str) and name else stem
+
+
 def _load_without_sweep(doc, label, base_dir: Path, stem: str, overrides, max_iterations):
     """The design of a file minus its ``[sweep]`` table (which the design schema does not know)."""
     from ctubes.design import load_design
@@ -102,8 +114,8 @@ def _load_without_sweep(doc, label, base_dir: Path, stem: str, overrides, max_it
         path.write_text(toml_dumps(doc), encoding="utf-8")
         try:
             design = load_design(path, overrides=list(overrides), max_iterations=max_iterations)
-        except CTubeError as exc:
-            raise type(exc)(str(exc).replace(str(path), label)) from None
+        except DesignError as exc:  # name the user's file, not the copy
+            raise DesignError(label, exc.problems) from None
     return dataclasses.replace(design, source=label, base_dir=base_dir)
 
 
@@ -115,6 +127,8 @@ def _design_for(source, point: dict, overrides, max_iterations):
 def _backend(workers, client, scheduler, dask):
     if client is not None or scheduler or dask:
         return DaskBackend(client=client, scheduler=scheduler, workers=workers)
+    if workers == 0:
+        return InProcess()
     return LocalPool(workers or 1)
 
 
@@ -153,7 +167,8 @@ def run_sweep(source, spec: SweepSpec, out=None, *, overrides=(), workers=None, 
     overrides : list of str
         ``--set`` edits applied to every design before the swept values.
     workers : int, optional
-        Processes of the local pool (default 1), or of a new ``LocalCluster`` when ``dask``.
+        Processes of the local pool (default 1; 0 runs the designs in this process), or of a new
+        ``LocalCluster`` when ``dask``.
     client, scheduler, dask
         A ``distributed.Client``, a scheduler address, or True for a new LocalCluster: run on Dask.
     resume : bool
@@ -168,8 +183,7 @@ def run_sweep(source, spec: SweepSpec, out=None, *, overrides=(), workers=None, 
     -------
     SweepResult
     """
-    base, _ = load_sweep_design(source, overrides, max_iterations)
-    out_dir = Path(out) if out is not None else Path("ctubes-sweep") / base.name
+    out_dir = Path(out) if out is not None else Path("ctubes-sweep") / design_name(source)
     out_dir.mkdir(parents=True, exist_ok=True)
     opts = {"fabrication": True if fabrication is None else bool(fabrication), "render_size": render_size}
     backend = _backend(workers, client, scheduler, dask)
@@ -328,6 +342,8 @@ def _run_bisection(source, b: Bisection, out_dir, backend, overrides, max_iterat
 def _illinois(evaluate, b: Bisection, info: dict) -> None:
     a, c = b.lo, b.hi
     fa, fc = evaluate(a), evaluate(c)
+    true_f = {a: fa, c: fc}  # the residuals as measured (Illinois scales the kept end's copy)
+    fa0, fc0 = fa, fc
     if fa is None or fc is None:
         info["message"] = f"{b.metric} is not available at {a if fa is None else c}: see the row's error"
         return
@@ -343,7 +359,7 @@ def _illinois(evaluate, b: Bisection, info: dict) -> None:
         if abs(c - a) <= b.tol:
             break
         x = _next_x(a, fa, c, fc, b.tol)
-        fx = evaluate(x)
+        fx = true_f[x] = evaluate(x)
         if fx is None:
             info["message"] = f"{b.metric} is not available at {x!r}: see the row's error"
             return
@@ -360,7 +376,11 @@ def _illinois(evaluate, b: Bisection, info: dict) -> None:
             side = 1
     lo, hi = sorted((a, c))
     info.update(bracket=[lo, hi], converged=hi - lo <= b.tol)
-    info["found"] = 0.5 * (lo + hi)
+    flo, fhi = true_f[lo], true_f[hi]
+    info["found"] = lo if lo == hi else float(np.clip(lo - flo * (hi - lo) / (fhi - flo), lo, hi))
+    if info["converged"] and abs(fhi - flo) > 0.5 * abs(fc0 - fa0):
+        info.update(converged=False, message=f"{b.metric} jumps at {info['found']!r} (e.g. an angle wrapping "
+                                             "round): a discontinuity, not a crossing")
     if not info["converged"]:
         info["message"] = f"stopped after {b.max_runs} runs with the bracket [{lo!r}, {hi!r}]"
 

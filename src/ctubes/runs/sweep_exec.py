@@ -25,7 +25,7 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 
-__all__ = ["WORKER_ENV", "DaskBackend", "LocalPool", "metrics_row", "run_point"]
+__all__ = ["WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "run_point"]
 
 # One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process.
 WORKER_ENV = {
@@ -42,11 +42,17 @@ METRICS = ("objective", "closure_error", "defect_angle_deg", "max_quad_nonplanar
 
 
 def worker_env(base=None) -> dict:
-    """``WORKER_ENV`` merged into ``base`` (default ``os.environ``); XLA flags already set are kept."""
+    """The variables a worker needs: ``WORKER_ENV``, keeping the XLA flags of ``base`` (default ``os.environ``).
+
+    >>> worker_env({"XLA_FLAGS": "--xla_dump_to=/tmp/x"})["XLA_FLAGS"].split()[0]
+    '--xla_dump_to=/tmp/x'
+    """
     base = dict(os.environ if base is None else base)
     env = dict(WORKER_ENV)
-    if base.get("XLA_FLAGS"):
-        env["XLA_FLAGS"] = f"{base['XLA_FLAGS']} {env['XLA_FLAGS']}"
+    given = base.get("XLA_FLAGS", "").split()
+    names = {f.lstrip("-").split("=")[0] for f in given}
+    extra = [f for f in WORKER_ENV["XLA_FLAGS"].split() if f.lstrip("-").split("=")[0] not in names]
+    env["XLA_FLAGS"] = " ".join(given + extra)
     return env
 
 
@@ -146,6 +152,22 @@ def _environment(env: dict):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+class InProcess:
+    """Run the designs one after the other in this process (``workers=0``): debugging, quick bisections."""
+
+    name = "in-process"
+
+    def run(self, tasks):
+        for task in tasks:
+            row = run_point(task)
+            yield task, row
+            if row["status"] == "interrupted":  # Ctrl-C reached the design: the sweep stops too
+                raise KeyboardInterrupt
+
+    def close(self, cancel: bool = False) -> None:
+        pass
 
 
 class LocalPool:
