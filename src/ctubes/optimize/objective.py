@@ -131,6 +131,25 @@ def _expand(e: Expansion, base, kind: str):
     return out
 
 
+def _block(name: str, expansion, kind: str, full0, freeze: dict, offset: int) -> _Block:
+    """The free values of one variable: its fundamental piece (``expansion``) minus the frozen entries."""
+    if expansion is None:
+        base0 = np.asarray([full0], dtype=float)
+        mask = np.full(1, not freeze.get(name))
+    else:
+        base0 = np.asarray(full0, dtype=float)[expansion.rep].copy()
+        mask = np.ones(base0.shape, dtype=bool)
+        for item in freeze.get(name, []):
+            # a full-array row freezes its fundamental-piece source; [row, ...] one entry of it
+            row, rest = (item, ()) if isinstance(item, int) else (item[0], tuple(item[1:]))
+            try:
+                mask[(expansion.base_row(row),) + rest] = False
+            except IndexError:
+                raise InvalidInputError(f"freeze.{name}: entry {item!r} is out of range for shape "
+                                        f"{np.shape(full0)}") from None
+    return _Block(name, expansion, kind, base0, np.flatnonzero(mask.reshape(-1)), offset)
+
+
 class Problem:
     """A compiled optimization problem for one stage.
 
@@ -170,29 +189,28 @@ class Problem:
                     f"symmetry: the directrix is not {sym.kind}-symmetric (control points off their images by "
                     f"{mismatch:.2e} of the bounding-box diagonal) and the stage keeps it fixed; free the "
                     "control points or remove the symmetry")
-        X0 = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ params.control_points)
+        blocks, a0 = self._variables(params, stage, free)
+        self.blocks = blocks
+        self.size = sum(b.size for b in blocks)
+        if self.size == 0:
+            raise InvalidInputError(f"stage {stage.name!r}: every entry of the free variables is frozen")
+        self.x0 = np.concatenate([b.base0.reshape(-1)[b.free] for b in blocks])
+        self._prepare_terms(params, stage, a0)
+        self._compiled = None
+        self._forward = None
+        self.compile_s = 0.0
 
-        blocks, offset = [], 0
+    def _variables(self, params: TubeParams, stage: Stage, free: set) -> tuple[list, np.ndarray]:
+        """The blocks of free values (one per free variable, in x order) and the initial apex ``(M,)``.
+
+        Also fixes how plane normals are made (``_P_mode``: bisecting planes, fixed or free).
+        """
+        sym = self.symmetry
+        X0 = np.asarray(sampling_matrix(self.K, self.M, self.closed) @ params.control_points)
+        blocks = []
 
         def add(name, expansion, kind, full0):
-            nonlocal offset
-            if expansion is None:
-                base0 = np.asarray([full0], dtype=float)
-                mask = np.full(1, not stage.freeze.get(name))
-            else:
-                base0 = np.asarray(full0, dtype=float)[expansion.rep].copy()
-                mask = np.ones(base0.shape, dtype=bool)
-                for item in stage.freeze.get(name, []):
-                    # a full-array row freezes its fundamental-piece source; [row, ...] one entry of it
-                    row, rest = (item, ()) if isinstance(item, int) else (item[0], tuple(item[1:]))
-                    try:
-                        mask[(expansion.base_row(row),) + rest] = False
-                    except IndexError:
-                        raise InvalidInputError(f"freeze.{name}: entry {item!r} is out of range for shape "
-                                                f"{np.shape(full0)}") from None
-            block = _Block(name, expansion, kind, base0, np.flatnonzero(mask.reshape(-1)), offset)
-            offset += block.size
-            blocks.append(block)
+            blocks.append(_block(name, expansion, kind, full0, stage.freeze, sum(b.size for b in blocks)))
 
         self._P_mode = "bisector"
         if "control_points" in free:
@@ -210,13 +228,11 @@ class Problem:
         for name in ("theta", "scale"):
             if name in free:
                 add(name, None, "angle", getattr(params, name))
-        self.blocks = blocks
-        self.size = offset
-        if offset == 0:
-            raise InvalidInputError(f"stage {stage.name!r}: every entry of the free variables is frozen")
-        self.x0 = np.concatenate([b.base0.reshape(-1)[b.free] for b in blocks])
+        return blocks, a0
 
-        # the terms' static data, from the initial tube
+    def _prepare_terms(self, params: TubeParams, stage: Stage, a0) -> None:
+        """The terms' static data, from the initial tube, and the constants the compiled objective closes over."""
+        sym = self.symmetry
         prof2 = np.asarray(params.profile)[:, :2]
         self.D = float(np.linalg.norm(prof2.max(axis=0) - prof2.min(axis=0)) * abs(params.scale))
         Q0, P0, _, theta0, scale0 = self._full_numpy()
@@ -226,8 +242,8 @@ class Problem:
         P0 = P0 / np.linalg.norm(P0, axis=-1, keepdims=True)
         self.piece_edges = (self.M - 1) // sym.order if sym is not None and sym.kind == "rotation" else None
         ctx = _Context(params=params, X0=X0s, P0=P0, theta0=theta0, scale0=scale0, D=self.D,
-                              symmetry=sym, piece_edges=self.piece_edges, M=self.M, N=self.N, closed=self.closed,
-                              closed_generatrix=params.closed_generatrix)
+                       symmetry=sym, piece_edges=self.piece_edges, M=self.M, N=self.N, closed=self.closed,
+                       closed_generatrix=params.closed_generatrix)
         self.terms = stage.all_terms()
         self.term_names = [t.name for t in self.terms]
         self.weights = np.array([t.weight for t in self.terms])
@@ -235,7 +251,7 @@ class Problem:
         split = [_split(d) for d in self._data]
         self._static = [a for a, _ in split]
         self.consts = {
-            "base0": [_put(b.base0) for b in blocks],
+            "base0": [_put(b.base0) for b in self.blocks],
             "Q": _put(params.control_points),
             "P": self._P_fixed if self._P_mode == "fixed" else jnp.zeros(()),
             "a": _put(a0),
@@ -246,9 +262,6 @@ class Problem:
             "terms": [b for _, b in split],
         }
         self._host = [(k, TERMS[t.name].host) for k, t in enumerate(self.terms) if TERMS[t.name].host is not None]
-        self._compiled = None
-        self._forward = None
-        self.compile_s = 0.0
 
     # -- the map from x to the tube -----------------------------------------------------------------------------
     def _full_numpy(self, x=None):

@@ -183,6 +183,52 @@ def _apex_function(apex):
     return lambda t: value
 
 
+def _initial_state(G0, x0, P0) -> np.ndarray:
+    """The ODE's start ``(unit rulings (3N,), ruling lengths (N,))``, checking the generatrix against its planes."""
+    D = G0 - x0
+    l0 = np.linalg.norm(D, axis=1)
+    scale = max(float(l0.max()), TINY)
+    bad = np.flatnonzero(l0 <= DEGENERATE_RTOL * scale)
+    if bad.size:
+        raise DegenerateConstructionError("generatrix vertex lies on the directrix (zero ruling length)",
+                                          j=0, i=int(bad[0]))
+    Pn0 = _normalize(P0)
+    off = np.abs(np.sum(D * Pn0, axis=1)) / l0
+    bad = np.flatnonzero(off > OFF_PLANE_RTOL)
+    if bad.size:
+        raise DegenerateConstructionError(f"generatrix vertex is off its first construction plane "
+                                          f"(|cos| = {off[bad[0]]:.2e})", j=0, i=int(bad[0]))
+    return np.concatenate([(D / l0[:, None]).ravel(), l0])
+
+
+def _rates_function(evaluate, planes, apex_at, N: int):
+    """The ODE's right-hand side ``rhs(s, y)``; raises :class:`_Degenerate` where the construction breaks down."""
+
+    def rhs(s, y):
+        _, dx = evaluate(s)
+        P, dP = planes(s)
+        dR, dl, PT, s2 = _rates(dx, P, dP, apex_at(s), y[: 3 * N].reshape(N, 3), y[3 * N:])
+        if np.abs(PT).min() < PLANE_TANGENT_TOL:
+            raise _Degenerate("construction plane contains the directrix tangent (P . T = 0)", s,
+                              int(np.argmin(np.abs(PT))))
+        if s2.min() < RULING_TANGENT_TOL**2:
+            raise _Degenerate("ruling tangent to the directrix (T x R = 0)", s, int(np.argmin(s2)))
+        return np.concatenate([dR.ravel(), dl])
+
+    return rhs
+
+
+def _solution(sol, t, N: int, evaluate) -> SmoothCTube:
+    """The :class:`SmoothCTube` of a finished ``solve_ivp`` run at the output parameters ``t``."""
+    y = sol.y.T
+    R = _normalize(y[:, : 3 * N].reshape(-1, N, 3))
+    lengths = y[:, 3 * N:]
+    X = np.stack([evaluate(s)[0] for s in t])
+    vertices = X[:, None, :] + lengths[..., None] * R
+    return SmoothCTube(t=t, directrix=X, vertices=vertices, rulings=R, lengths=lengths, nfev=int(sol.nfev),
+                       dense=sol.sol)
+
+
 def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=None, *, rtol: float = 1e-9,
                        atol: float = 1e-11, method: str = "DOP853", max_step: float = np.inf) -> SmoothCTube:
     """Integrate the gluing curves of a smooth C-tube (Appendix B, frame-free).
@@ -250,34 +296,9 @@ def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=N
         x, dx, _ = curve(s)
         return x, dx
 
-    x0, dx0 = evaluate(t[0])
-    P0, _ = planes(t[0])
-    D = G0 - x0
-    l0 = np.linalg.norm(D, axis=1)
-    scale = max(float(l0.max()), TINY)
-    bad = np.flatnonzero(l0 <= DEGENERATE_RTOL * scale)
-    if bad.size:
-        raise DegenerateConstructionError("generatrix vertex lies on the directrix (zero ruling length)",
-                                          j=0, i=int(bad[0]))
-    Pn0 = _normalize(P0)
-    off = np.abs(np.sum(D * Pn0, axis=1)) / l0
-    bad = np.flatnonzero(off > OFF_PLANE_RTOL)
-    if bad.size:
-        raise DegenerateConstructionError(f"generatrix vertex is off its first construction plane "
-                                          f"(|cos| = {off[bad[0]]:.2e})", j=0, i=int(bad[0]))
-    y0 = np.concatenate([(D / l0[:, None]).ravel(), l0])
+    y0 = _initial_state(G0, evaluate(t[0])[0], planes(t[0])[0])
 
-    def rhs(s, y):
-        _, dx = evaluate(s)
-        P, dP = planes(s)
-        dR, dl, PT, s2 = _rates(dx, P, dP, apex_at(s), y[: 3 * N].reshape(N, 3), y[3 * N:])
-        if np.abs(PT).min() < PLANE_TANGENT_TOL:
-            raise _Degenerate("construction plane contains the directrix tangent (P . T = 0)", s,
-                              int(np.argmin(np.abs(PT))))
-        if s2.min() < RULING_TANGENT_TOL**2:
-            raise _Degenerate("ruling tangent to the directrix (T x R = 0)", s, int(np.argmin(s2)))
-        return np.concatenate([dR.ravel(), dl])
-
+    rhs = _rates_function(evaluate, planes, apex_at, N)
     try:
         sol = solve_ivp(rhs, (t[0], t[-1]), y0, method=method, t_eval=t, rtol=rtol, atol=atol, dense_output=True,
                         max_step=max_step)
@@ -285,13 +306,7 @@ def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=N
         raise DegenerateConstructionError(f"{exc.reason} at t = {exc.t:.6g}", i=exc.i) from None
     if sol.status != 0:
         raise DegenerateConstructionError(f"ODE solver failed: {sol.message}")
-    y = sol.y.T
-    R = _normalize(y[:, : 3 * N].reshape(-1, N, 3))
-    lengths = y[:, 3 * N:]
-    X = np.stack([evaluate(s)[0] for s in t])
-    vertices = X[:, None, :] + lengths[..., None] * R
-    return SmoothCTube(t=t, directrix=X, vertices=vertices, rulings=R, lengths=lengths, nfev=int(sol.nfev),
-                       dense=sol.sol)
+    return _solution(sol, t, N, evaluate)
 
 
 def smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=None, *, rtol: float = 1e-9,
