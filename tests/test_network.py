@@ -332,10 +332,31 @@ def test_an_interrupted_network_run_resumes_at_the_interrupted_stage(tmp_path, m
     assert first.exit_code == 130 and first.status == "interrupted"
     progress = json.loads((out / "progress.json").read_text())
     assert [s["name"] for s in progress["stages"]] == ["mtube"] and (out / "design.lock.toml").is_file()
+    ckpt = json.loads((out / "checkpoint" / "stage-2.json").read_text())  # networks checkpoint like single tubes
+    assert ckpt["iteration"] == 2 and "result" not in ckpt and ckpt["stage"]["kind"] == "network"
     monkeypatch.setattr(network_run, "optimize_network", real)
     second = run_network_design(SMALL, out, quiet=True, render_size=(120, 90), overrides=overrides, resume=True)
     assert second.exit_code == 0 and [s["name"] for s in second.result["stages"]] == ["mtube", "ctube"]
     assert second.result["stages"][0] == first.result["stages"][0]  # not run again
-    assert second.result["stages"][1]["iterations"] <= 6
+    assert second.result["stages"][1]["iterations"] == 6  # the checkpoint's 2 iterations, then 4 more
+    assert not (out / "checkpoint").exists()
     fresh = run_network_design(SMALL, tmp_path / "fresh", quiet=True, render_size=(120, 90), overrides=overrides)
     assert second.result["max_mismatch_mm"] <= fresh.result["stages"][0]["max_mismatch_mm"]
+
+
+def test_network_stages_are_optimize_stages_of_the_network_kind():
+    from ctubes.errors import InvalidInputError
+    from ctubes.optimize import Stage
+    from ctubes.optimize.solver import OptimizeResult
+
+    stage = network_stage("s", ["positions", "plane_normals"], {"end_match": 5.0})
+    assert isinstance(stage, Stage) and stage.kind == "network"
+    assert stage.weights() == {"target_fit": 1.0, "end_match": 5.0, "gluing_edges": 1.0, "normal_smoothness": 0.01}
+    assert Stage.from_dict(stage.to_dict()) == stage
+    with pytest.raises(InvalidInputError, match="unknown variable"):
+        network_stage("s", ["theta"])
+    with pytest.raises(InvalidInputError, match="unknown network term"):
+        Stage("s", ["positions"], terms=[{"name": "closure"}], kind="network")
+    with pytest.raises(InvalidInputError, match="unknown term"):
+        Stage("s", ["control_points"], terms=[{"name": "arm_tangency"}])  # a tube stage knows no network term
+    assert OptimizeResult.__name__ == "OptimizeResult"  # one result type: optimize_network returns it too
