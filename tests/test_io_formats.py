@@ -181,6 +181,7 @@ def test_fabricate_writes_both_only_when_asked(tmp_path, trefoil):
                     directrix_splines=[(params.control_points, params.closed)], name="x")
     assert sorted(res.files) == ["3dm", "glb"] and all(p.is_file() for p in res.files.values())
     model = rhino3dm.File3dm.Read(str(res.files["3dm"]))
+    assert model.Strings["ctubes.name"] == "x"
     curve = _by_layer(model)["directrix"][0].Geometry
     mm = res.scale  # units = mm: the tube at its built size
     assert np.abs(_points(curve, np.linspace(0, 1, tube.M)) - mm * tube.directrix).max() < 1e-9 * mm
@@ -201,3 +202,25 @@ def test_unknown_or_unavailable_format_is_named(monkeypatch):
     with pytest.raises(InvalidInputError, match=r"rhino3dm.*ctubes\[rhino\]"):
         FabricationOptions(formats=("svg", "3dm"))
     FabricationOptions(formats=("svg", "glb"))  # glb needs no extra
+
+
+def test_ctubes_run_and_export_write_both(tmp_path):
+    """The acceptance of issue 14: `ctubes run trefoil-lamp --set 'fabrication.formats=[...,"3dm","glb"]'`."""
+    from ctubes.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "trefoil-lamp", "--out", str(out), "--quiet", "--set",
+                 'fabrication.formats=["svg","3dm","glb"]']) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["files"]["3dm"] == "tube.3dm" and result["files"]["glb"] == "tube.glb"
+    model = rhino3dm.File3dm.Read(str(out / "tube.3dm"))
+    assert model.Strings["ctubes.name"] == "trefoil-lamp"
+    assert float(model.Strings["ctubes.metric.closure_error"]) == result["closure_error"]
+    params = TubeParams.from_dict(result["params"])
+    curve = _by_layer(model)["directrix"][0].Geometry
+    scale = result["fabrication"]["scale"]
+    assert np.abs(_points(curve, np.linspace(0, 1, params.M)) - scale * params.directrix()).max() < 1e-9 * scale
+    assert len(trimesh.load(str(out / "tube.glb"), force="scene").geometry) >= result["strips"] + 1
+    again = tmp_path / "export"
+    assert main(["export", str(out), "--out", str(again), "--quiet", "--set", 'fabrication.formats=["glb"]']) == 0
+    assert (again / "tube.glb").is_file() and not (again / "tube.3dm").exists()
