@@ -343,7 +343,8 @@ def test_server_updates_mesh_buffers_in_place(explorer):
 @pytest.mark.parametrize("reverse", [False, True])
 def test_culled_strips_face_away_from_the_directrix(reverse):
     """With back faces culled, every triangle the page draws must face out of the tube, whatever the profile's order."""
-    from ctubes.explorer.scene import faces_point_inward, strip_buffers, strip_side, strip_triangles
+    from ctubes.core.faces import strip_triangles
+    from ctubes.explorer.scene import faces_point_inward, strip_buffers, strip_side
 
     tube = build(example_design("trefoil", K=18, M=120, radius=0.3)).tube
     V = tube.vertices[:, ::-1] if reverse else tube.vertices

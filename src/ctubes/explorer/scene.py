@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ctubes.core.metrics import strip_edges
+from ctubes.core.faces import edge_strips, strip_edges, strip_triangles
 from ctubes.viz.palette import strip_color
 
 __all__ = ["DIRECTRIX_DRAW_SEGMENTS", "LIGHTING", "TubeScene", "drawn_polyline", "faces_point_inward",
-           "strip_buffers", "strip_side", "strip_triangles"]
+           "strip_buffers", "strip_side"]
 
 #: The page's lighting presets (see :meth:`TubeScene.set_lighting`).
 LIGHTING = ("fast", "studio")
@@ -24,37 +24,22 @@ DIRECTRIX_DRAW_SEGMENTS = 256
 def strip_buffers(vertices: np.ndarray, closed_generatrix: bool, edges=None) -> list[np.ndarray]:
     """Per-strip vertex buffers ``(2M, 3)`` float32: rung ``j`` is rows ``2j`` (curve u) and ``2j + 1`` (curve v).
 
-    Strip ``s`` lies between gluing curves ``(u, v) = edges[s]`` (a line network's graph edges), or
-    ``(s, s + 1)`` around the generatrix when ``edges`` is None.
+    Strip ``s`` lies between gluing curves ``(u, v) = edges[s]`` (a tube's ``generatrix_edges``), or
+    ``(s, s + 1)`` around the generatrix when ``edges`` is None; :func:`ctubes.core.faces.strip_triangles`
+    triangulates each buffer.
 
     >>> V = np.zeros((4, 3, 3))
     >>> [b.shape for b in strip_buffers(V, True)]
     [(8, 3), (8, 3), (8, 3)]
     """
-    V = np.asarray(vertices, dtype=np.float32)
-    N = V.shape[1]
     if edges is None:
-        edges = strip_edges(N, closed_generatrix)
-    return [np.stack([V[:, u], V[:, v]], axis=1).reshape(-1, 3) for u, v in np.asarray(edges).reshape(-1, 2)]
-
-
-def strip_triangles(M: int, flip: bool = False) -> np.ndarray:
-    """Triangles ``(2 (M - 1), 3)`` uint32 of one strip's buffer from :func:`strip_buffers`.
-
-    The page's one face builder: ``flip`` reverses every triangle's orientation.
-
-    >>> strip_triangles(3).tolist()
-    [[0, 1, 3], [2, 3, 5], [0, 3, 2], [2, 5, 4]]
-    """
-    j = np.arange(M - 1, dtype=np.uint32)[:, None]
-    a, b, c, d = 2 * j, 2 * j + 1, 2 * j + 3, 2 * j + 2
-    if flip:
-        b, d = d, b
-    return np.concatenate([np.hstack([a, b, c]), np.hstack([a, c, d])], axis=0)
+        edges = strip_edges(np.shape(vertices)[1], closed_generatrix)
+    strips = edge_strips(vertices, edges)
+    return list(strips.reshape(len(strips), -1, 3).astype(np.float32))
 
 
 def faces_point_inward(vertices: np.ndarray, directrix: np.ndarray) -> bool:
-    """Whether :func:`strip_triangles`' triangles face the directrix (their normals point into the tube)."""
+    """Whether the triangles of :func:`ctubes.core.faces.strip_triangles` face the directrix (normals inward)."""
     V = np.asarray(vertices, dtype=float)
     A, B, C = V[:-1], V[:-1, np.r_[1:V.shape[1], 0]], V[1:, np.r_[1:V.shape[1], 0]]  # a, b, c of each quad
     normal = np.cross(B - A, C - A)
@@ -144,7 +129,7 @@ class TubeScene:
         self.update_directrix(tube, control_points, dragging)
 
     def update_meshes(self, tube) -> None:
-        buffers = strip_buffers(tube.vertices, tube.closed_generatrix, getattr(tube, "edges", None))
+        buffers = strip_buffers(tube.vertices, tube.closed_generatrix, tube.generatrix_edges)
         side = strip_side(tube)
         flip = side == "front" and faces_point_inward(tube.vertices, tube.directrix)
         topology = (tube.M, len(buffers), side, flip)
