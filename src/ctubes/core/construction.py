@@ -20,6 +20,7 @@ import numpy as np
 
 from ctubes import _jax  # noqa: F401  (float64)
 from ctubes._validate import as_float_array
+from ctubes.core.mtube import bisector_normals
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
@@ -131,8 +132,6 @@ def construct(directrix, generatrix, plane_normals=None, apex=None) -> np.ndarra
     M, N = X.shape[0], G0.shape[0]
     _check_edges(X)
     if plane_normals is None:
-        from ctubes.core.mtube import bisector_normals
-
         P = bisector_normals(X)
     else:
         P = np.asarray(plane_normals, dtype=float)

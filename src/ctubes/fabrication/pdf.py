@@ -107,7 +107,7 @@ def pdf_bytes(sheets, colors: dict, mm_per_unit: float) -> bytes:
 
 def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: float = 20.0) -> bytes:
     """Overview picture of every sheet side by side (segment ids only; small labels would not be legible)."""
-    import matplotlib
+    import matplotlib  # pyplot takes most of a second to import: only when a PNG is asked for
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ctubes.errors import SheetTooSmallError
-from ctubes.fabrication.geometry import convex_hull, extents, hull_angles
+from ctubes.fabrication.geometry import convex_hull, extents, hull_angles, polygon_area
 
 __all__ = ["fit_angle", "ruling_arclength", "Segment", "SheetTooSmallError", "split_chain"]
 
@@ -52,8 +52,6 @@ class Segment:
         return self.q1 - self.q0
 
     def area(self) -> float:
-        from ctubes.fabrication.geometry import polygon_area
-
         return abs(polygon_area(self.outline if self.outline is not None else self.body))
 
     def chord_angle(self) -> float:

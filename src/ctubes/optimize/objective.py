@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ctubes.core.construction import construct_jax
-from ctubes.core.generatrix import place_generatrix_jax
+from ctubes.core.generatrix import place_generatrix, place_generatrix_jax
 from ctubes.core.mtube import bisector_normals_jax
 from ctubes.core.spline import sampling_matrix
 from ctubes.errors import InvalidInputError
@@ -84,8 +84,6 @@ class _Context(SimpleNamespace):
     @property
     def G0(self) -> np.ndarray:
         if not hasattr(self, "_G0"):
-            from ctubes.core.generatrix import place_generatrix
-
             self._G0 = place_generatrix(self.X0, self.params.profile, self.theta0, self.scale0,
                                         plane_normals=self.P0)
         return self._G0

@@ -335,7 +335,7 @@ def _eval_diameter(state, data, dyn):
 
 def _prep_surface(ctx, args):
     if args["mesh"] is not None:
-        import gpytoolbox
+        import gpytoolbox  # a second to import: only for designs with a surface term
 
         try:
             Vm, Fm = gpytoolbox.read_mesh(str(args["mesh"]))
@@ -358,7 +358,7 @@ def _prep_surface(ctx, args):
 
 
 def _host_surface(V, data):
-    import gpytoolbox
+    import gpytoolbox  # a second to import: only for designs with a surface term
 
     pts = np.ascontiguousarray(np.asarray(V)[:, data["curves"]].reshape(-1, 3))
     _, idx, _ = gpytoolbox.squared_distance(pts, data["V_mesh"], data["F_mesh"], use_cpp=True)

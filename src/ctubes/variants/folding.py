@@ -21,14 +21,22 @@ the turning angle), which the tests use as an independent check.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.linalg
+from PIL import Image
 
+from ctubes._threads import single_threaded_blas
+from ctubes.core.intersections import self_intersections
 from ctubes.core.metrics import quad_nonplanarity, strip_faces
 from ctubes.core.mtube import transport
+from ctubes.core.tube import Tube
 from ctubes.errors import InvalidInputError
+from ctubes.io.atomic import atomic_write_bytes
+from ctubes.viz.render import render_tube
 
 __all__ = [
     "flatness", "fold_lobes", "folding_motion", "folding_summary", "FoldingMotion", "max_face_nonplanarity",
@@ -364,8 +372,6 @@ def folding_motion(tube, fold_parameters=None, *, closed_generatrix: bool | None
     x0 = (V.reshape(-1) - np.tile(V.reshape(-1, 3).mean(axis=0), M * N)) / scale
     system = _System(x0, M, N, closed, cross_section, diagonal)
     # Small dense least squares: a multi-threaded OpenBLAS is ~100x slower here on a loaded machine.
-    from ctubes._threads import single_threaded_blas
-
     with single_threaded_blas():
         states, iterations, complete, message = _continue(x0, system, s, tol, max_iterations, initial_step,
                                                           max_step, max_steps)
@@ -385,8 +391,6 @@ def max_face_nonplanarity(motion: FoldingMotion) -> float:
 
 def motion_self_intersections(motion: FoldingMotion) -> list[int]:
     """Intersecting non-adjacent quad pairs in each frame, see :func:`ctubes.core.intersections.self_intersections`."""
-    from ctubes.core.intersections import self_intersections
-
     return [len(self_intersections(fr, motion.closed_generatrix, seam_tol=0.0)) for fr in motion.frames]
 
 
@@ -423,13 +427,6 @@ def render_folding(motion: FoldingMotion, frame_dir=None, gif_path=None, size=(4
     -------
     list of PIL.Image.Image
     """
-    import io
-    from pathlib import Path
-
-    from ctubes.core.tube import Tube
-    from ctubes.io.atomic import atomic_write_bytes
-    from ctubes.viz.render import render_tube
-
     images = []
     for k, fr in enumerate(motion.frames):
         centre = fr.mean(axis=1)
@@ -443,8 +440,6 @@ def render_folding(motion: FoldingMotion, frame_dir=None, gif_path=None, size=(4
             img.save(buf, format="PNG", optimize=True)
             atomic_write_bytes(Path(frame_dir) / f"frame_{k:03d}.png", buf.getvalue())
     if gif_path is not None:
-        from PIL import Image
-
         seq = [im.convert("P", palette=Image.Palette.ADAPTIVE, colors=255) for im in images + images[-2:0:-1]]
         buf = io.BytesIO()
         seq[0].save(buf, format="GIF", save_all=True, append_images=seq[1:], duration=duration_ms, loop=0)

@@ -40,6 +40,8 @@ from scipy.interpolate import CubicSpline
 
 from ctubes import _jax  # noqa: F401  (float64)
 from ctubes._validate import as_float_array
+from ctubes.core.construction import construct
+from ctubes.core.tube import Tube
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
@@ -548,9 +550,6 @@ def discrete_tube(directrix, generatrix, M: int, plane_normals=None, apex=None, 
     >>> tube.metrics()["max_quad_nonplanarity"] < 1e-10, tube.meta["smooth_deviation"] < 1e-3
     (True, True)
     """
-    from ctubes.core.construction import construct
-    from ctubes.core.tube import Tube
-
     if not (isinstance(M, int | np.integer) and M >= 2):
         raise InvalidInputError(f"M: expected an integer >= 2, received {M!r}")
     t = np.linspace(float(t_span[0]), float(t_span[1]), int(M))

@@ -15,6 +15,7 @@ import numpy as np
 
 from ctubes.core.faces import edge_faces, edges_of
 from ctubes.core.tube import SweptShape
+from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.viz.palette import PALETTE
 
@@ -132,15 +133,11 @@ def snapshot_html(tube, title: str = "C-tube", caption: str | None = None, backg
     """
     tubes = list(tube) if isinstance(tube, list | tuple) else [tube]
     if not tubes:
-        from ctubes.errors import InvalidInputError
-
         raise InvalidInputError("tube: expected a tube or a non-empty list of tubes, received an empty list")
     points, quads, offset, colour, strips = [], [], 0, 0, 0
     for t in tubes:
         V = np.asarray(t.vertices, dtype=float)
         if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
-            from ctubes.errors import InvalidInputError
-
             raise InvalidInputError(f"tube.vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
         edges = edges_of(t)
         quads.append(_tube_quads(V.shape[0], V.shape[1], edges, offset, colour))
