@@ -18,7 +18,13 @@ import numpy as np
 
 from ctubes.core.curves import CURVES, sample_curve
 from ctubes.core.spline import sampling_matrix
-from ctubes.errors import FeatureUnavailableError, InvalidInputError
+from ctubes.errors import FeatureUnavailableError, InvalidInputError, TubeNetworkDesignError
+
+__all__ = [
+    "APEX_MODES", "check_design", "example_design", "ExplorerDesign", "from_tube_params", "KINDS", "LIMITS",
+    "NORMAL_MODES", "page_params", "profile_radius", "resample_along", "resample_control_points", "SYMMETRIES",
+    "TubeNetworkDesignError", "with_K", "with_M", "with_sides",
+]
 
 KINDS = ("tube", "line_network", "cone_net")
 
@@ -43,10 +49,6 @@ def _frozen(a, dtype=float) -> np.ndarray | None:
     arr = np.array(a, dtype=dtype)
     arr.setflags(write=False)
     return arr
-
-
-class TubeNetworkDesignError(InvalidInputError):
-    """The design is a network of tubes (a ``[network]`` table); the explorer edits one tube at a time."""
 
 
 @dataclass(frozen=True)
@@ -331,7 +333,7 @@ def with_sides(d: ExplorerDesign, sides: int) -> ExplorerDesign:
     >>> hexagon.N, len(hexagon.edges), hexagon.kind
     (12, 18, 'line_network')
     """
-    sides = int(sides)
+    sides = check_limit("sides", sides)
     if d.network_preset is not None:
         from ctubes.variants.line_network import hollow_beam_profile
 
@@ -388,17 +390,35 @@ def resample_along(values, M: int) -> np.ndarray | None:
     return out.reshape((M,) + v.shape[1:])
 
 
+def check_limit(name: str, value, lo: int | None = None) -> int:
+    """``value`` as an integer within ``LIMITS[name]`` (``lo`` overrides the lower end), checked before anything
+    of that size is allocated: a typed 1000000000 must be refused, not resampled (issue 13 bug A).
+
+    >>> check_limit("K", 12.0)
+    12
+    >>> check_limit("K", 1e9)
+    Traceback (most recent call last):
+    ...
+    ctubes.errors.InvalidInputError: K: expected an integer in [3, 200], received 1000000000.0
+    """
+    lo_default, hi = LIMITS[name]
+    lo = lo_default if lo is None else lo
+    ok = not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating) and \
+        math.isfinite(value) and int(value) == value and lo <= value <= hi
+    if not ok:
+        raise InvalidInputError(f"{name}: expected an integer in [{lo}, {hi}], received {value!r}")
+    return int(value)
+
+
 def with_K(d: ExplorerDesign, K: int) -> ExplorerDesign:
-    """Change the number of control points, keeping the curve's shape."""
-    return d.replace(control_points=resample_control_points(d.control_points, d.closed, int(K)))
+    """Change the number of control points, keeping the curve's shape (K is range-checked first)."""
+    K = check_limit("K", K, 3 if d.closed else 2)
+    return d.replace(control_points=resample_control_points(d.control_points, d.closed, K))
 
 
 def with_M(d: ExplorerDesign, M: int) -> ExplorerDesign:
     """Change the number of samples, resampling custom apex and normals."""
-    M = int(M)
-    lo, hi = LIMITS["M"]
-    if not lo <= M <= hi:
-        raise InvalidInputError(f"M: expected an integer in [{lo}, {hi}], received {M!r}")
+    M = check_limit("M", M)
     return d.replace(M=M, apex=resample_along(d.apex, M), plane_normals=resample_along(d.plane_normals, M))
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ctubes.core.faces import edge_strips, strip_edges, strip_triangles
+from ctubes.errors import InvalidInputError
 from ctubes.viz.palette import strip_color
 
 __all__ = ["DIRECTRIX_DRAW_SEGMENTS", "LIGHTING", "TubeScene", "drawn_polyline", "faces_point_inward",
@@ -106,7 +107,7 @@ class TubeScene:
         The HDRI costs about 40 % of each frame when the browser renders WebGL in software (no GPU).
         """
         if name not in LIGHTING:
-            raise ValueError(f"lighting: expected one of {sorted(LIGHTING)}, received {name!r}")
+            raise InvalidInputError(f"lighting: expected one of {sorted(LIGHTING)}, received {name!r}")
         if name == "studio":
             self.scene.configure_environment_map("warehouse")
             if self.hemisphere is not None:

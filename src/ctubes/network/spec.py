@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ctubes.errors import DesignError
+from ctubes.errors import DesignError, InvalidInputError
 from ctubes.network.connectors import Connector
 from ctubes.optimize.stage import NETWORK_TERMS, NETWORK_VARIABLES, NetworkTerm, Stage
 
@@ -251,7 +251,7 @@ def transitive_network(positions, edges, rotations, *, profile, arm_length: floa
         for a, n in enumerate(nbrs):
             if np.allclose(R[u] @ P[n], P[v], atol=1e-9 * max(1.0, np.abs(P).max())):
                 return a
-        raise ValueError(f"rotations[{u}] does not map the neighbours of vertex 0 onto those of vertex {u}")
+        raise InvalidInputError(f"rotations[{u}] does not map the neighbours of vertex 0 onto those of vertex {u}")
 
     tubes = [(int(u), arm_to(u, v), int(v), arm_to(v, u)) for u, v in E]
     return connector, np.asarray(tubes, dtype=int)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ctubes.design.network import load_network_design
+from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import tube_mesh
 from ctubes.network.connectors import connector_mesh, rotation_matrix
@@ -92,7 +93,8 @@ def network_lock_text(spec: NetworkSpec, state: NetworkState) -> str:
     from ctubes.design.lock import toml_dumps
 
     if spec.doc is None:
-        raise ValueError(f"network {spec.name!r} was not read from a design document: no lock file can rebuild it")
+        raise InvalidInputError(f"network {spec.name!r} was not read from a design document: "
+                                "no lock file can rebuild it")
     doc = copy.deepcopy(spec.doc)
     doc.setdefault("design", {}).setdefault("name", spec.name)
     doc["network"]["state"] = state.to_dict()
