@@ -12,25 +12,24 @@ the others go on. See ``docs/sweeps.md``.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 import math
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ctubes.errors import CTubeError, DesignError, InvalidInputError
+from ctubes.errors import CTubeError, InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.runs.outcome import jsonable
 from ctubes.runs.sweep_exec import METRICS, DaskBackend, InProcess, LocalPool
-from ctubes.runs.sweep_spec import Bisection, SweepSpec, override_strings, point_id, points, spec_from_table
+from ctubes.runs.sweep_load import design_name, load_recipe, load_sweep_design, recipe
+from ctubes.runs.sweep_spec import Bisection, SweepSpec, override_strings, point_id, points
 
-__all__ = ["SweepResult", "bisect", "load_sweep_design", "run_sweep", "sweep"]
+__all__ = ["SweepResult", "bisect", "design_name", "load_sweep_design", "run_sweep", "sweep"]
 
 COLUMNS = ("id", "status", "error", "iterations", "evaluations", "time_s", "compile_s", *METRICS, "material_use",
            "run")
@@ -66,62 +65,6 @@ class SweepResult:
     @property
     def failed(self) -> list:
         return [r for r in self.rows if r["status"] != "ok"]
-
-
-def load_sweep_design(source, overrides=(), max_iterations=None):
-    """Load ``source`` with ``overrides``; a ``[sweep]`` table is taken out first and returned as a spec.
-
-    Returns
-    -------
-    design : ctubes.design.Design
-    spec : SweepSpec or None
-        From the file's ``[sweep]`` table, if it has one.
-    """
-    from ctubes.design import load_design
-    from ctubes.design.load import parse_toml, read_source
-
-    text, label, base_dir, stem = read_source(source)
-    doc = parse_toml(text, label)
-    table = doc.pop("sweep", None)
-    if table is None:
-        return load_design(source, overrides=list(overrides), max_iterations=max_iterations), None
-    if not isinstance(table, dict):
-        raise InvalidInputError(f"{label}: [sweep]: expected a table, got {table!r}")
-    spec = spec_from_table(table, where=f"{label}: sweep")
-    return _load_without_sweep(doc, label, base_dir, stem, overrides, max_iterations), spec
-
-
-def design_name(source) -> str:
-    """``[design] name`` of a design file or example (its stem when unnamed), without validating it."""
-    from ctubes.design.load import parse_toml, read_source
-
-    text, label, _, stem = read_source(source)
-    design = parse_toml(text, label).get("design")
-    name = design.get("name") if isinstance(design, dict) else None
-    return name if isinstance(name, str) and name else stem
-
-
-def _load_without_sweep(doc, label, base_dir: Path, stem: str, overrides, max_iterations):
-    """The design of a file minus its ``[sweep]`` table (which the design schema does not know)."""
-    from ctubes.design import load_design
-    from ctubes.design.lock import toml_dumps
-
-    d = doc.get("directrix")
-    if isinstance(d, dict) and isinstance(d.get("file"), str):
-        d["file"] = str((base_dir / d["file"]).expanduser())  # the copy is read from elsewhere
-    with tempfile.TemporaryDirectory(prefix="ctubes-sweep-") as tmp:
-        path = Path(tmp) / f"{stem}.toml"
-        path.write_text(toml_dumps(doc), encoding="utf-8")
-        try:
-            design = load_design(path, overrides=list(overrides), max_iterations=max_iterations)
-        except DesignError as exc:  # name the user's file, not the copy
-            raise DesignError(label, exc.problems) from None
-    return dataclasses.replace(design, source=label, base_dir=base_dir)
-
-
-def _design_for(source, point: dict, overrides, max_iterations):
-    design, _ = load_sweep_design(source, [*overrides, *override_strings(point)], max_iterations)
-    return design
 
 
 def _backend(workers, client, scheduler, dask):
@@ -208,11 +151,12 @@ def _tasks(source, pts, out_dir, overrides, max_iterations, opts, resume, rows_b
         pid = point_id(point)
         row = {**point, "id": pid, "run": f"runs/{pid}"}
         try:
-            design = _design_for(source, point, overrides, max_iterations)
+            r = recipe(source, [*overrides, *override_strings(point)], max_iterations)
+            load_recipe(r)
         except CTubeError as exc:
-            rows_by_id[pid] = {**row, "status": "bad_input", "error": str(exc)}
+            rows_by_id[pid] = {**{c: None for c in COLUMNS}, **row, "status": "bad_input", "error": str(exc)}
             continue
-        tasks.append({"id": pid, "design": design, "out": str(out_dir / "runs" / pid), "resume": resume,
+        tasks.append({"id": pid, "recipe": r, "out": str(out_dir / "runs" / pid), "resume": resume,
                       "point": point, **opts})
     return tasks
 

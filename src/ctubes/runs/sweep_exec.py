@@ -92,7 +92,8 @@ def run_point(task: dict) -> dict:
     Parameters
     ----------
     task : dict
-        ``id``, ``design`` (a loaded :class:`ctubes.design.Design`), ``out`` (its run folder),
+        ``id``, ``recipe`` (:func:`ctubes.runs.sweep_load.recipe`: the worker loads the design again),
+        ``out`` (its run folder),
         ``resume``, ``fabrication`` (bool), ``render_size``.
 
     Returns
@@ -104,6 +105,8 @@ def run_point(task: dict) -> dict:
     """
     from ctubes.errors import CTubeError
     from ctubes.runs.pipeline import run_design
+    from ctubes.runs.runner import run_kind
+    from ctubes.runs.sweep_load import load_recipe
 
     started = time.perf_counter()
     out = Path(task["out"])
@@ -111,9 +114,12 @@ def run_point(task: dict) -> dict:
     in_main = _is_main_thread()
     try:
         with _sigint_raises() if in_main else contextlib.nullcontext():
-            outcome = run_design(task["design"], out, resume=task.get("resume", False), quiet=True,
-                                 render_size=tuple(task.get("render_size", (900, 700))),
-                                 fabrication=task.get("fabrication", True))
+            design = load_recipe(task["recipe"])
+            # a Design, or a tube network's run kind: what `ctubes run` runs for each
+            run = run_kind if hasattr(design, "state_key") else run_design
+            outcome = run(design, out, resume=task.get("resume", False), quiet=True,
+                          render_size=tuple(task.get("render_size", (900, 700))),
+                          fabrication=task.get("fabrication", True))
         row.update(status=outcome.status, error="" if outcome.status == "ok" else outcome.message)
         row.update(metrics_row(outcome.result))
     except KeyboardInterrupt:
