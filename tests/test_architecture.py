@@ -130,7 +130,7 @@ def test_no_import_cycle():
 
 
 # Being split; remove an entry when its file is under the limit.
-LONG_FILES_PENDING = {"ctubes.fabrication.layout"}
+LONG_FILES_PENDING: set[str] = set()
 
 
 @pytest.mark.parametrize("limit", [600])
@@ -153,3 +153,76 @@ def test_old_import_paths_still_work():
     from ctubes.runs.pipeline import run_design as new
 
     assert run_design is new
+
+
+def _bound_at_top(tree: ast.Module) -> set[str]:
+    """Names a module binds at its top level (definitions, assignments, imports), in if/try/with blocks too."""
+    names: set[str] = set()
+
+    def visit(body):
+        for node in body:
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                names.add(node.name)
+            elif isinstance(node, ast.Assign | ast.AnnAssign | ast.AugAssign):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                names.update(n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name))
+            elif isinstance(node, ast.Import | ast.ImportFrom):
+                names.update((a.asname or a.name).split(".")[0] for a in node.names)
+            elif isinstance(node, ast.If | ast.Try | ast.With):
+                for block in (node.body, getattr(node, "orelse", []), getattr(node, "finalbody", []),
+                              *[h.body for h in getattr(node, "handlers", [])]):
+                    visit(block)
+
+    visit(tree.body)
+    return names
+
+
+def _declared_all(tree: ast.Module):
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            return ast.literal_eval(node.value)
+    return None
+
+
+def test_every_public_module_declares_all_and_defines_what_it_lists():
+    """A public module (no part of its name starts with ``_``) says what it exports, and exports only real names."""
+    missing, bad = [], []
+    for m, p in sorted(modules().items()):
+        if any(part.startswith("_") for part in m.split(".")):
+            continue
+        tree = ast.parse(p.read_text())
+        declared = _declared_all(tree)
+        if declared is None:
+            missing.append(m)
+            continue
+        defined = _bound_at_top(tree)
+        lazy = "__getattr__" in defined  # a module that resolves some names on first access
+        undefined = [n for n in declared if n not in defined and not lazy]
+        if undefined or len(set(declared)) != len(declared):
+            bad.append(f"{m}: {undefined or 'duplicates'}")
+    assert not missing, "public modules without __all__:\n" + "\n".join(missing)
+    assert not bad, "__all__ lists names the module does not define:\n" + "\n".join(bad)
+
+
+# Functions still over the limit, to be shrunk; remove an entry when its function is under it. The explorer's
+# GUI layout builders may stay long (they are one widget after another).
+LONG_FUNCTIONS_ALLOWED: set[str] = set()
+
+
+def _functions(tree: ast.Module, module: str):
+    def visit(node, prefix):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                name = f"{prefix}.{child.name}"
+                if not isinstance(child, ast.ClassDef):
+                    yield name, child.end_lineno - child.lineno + 1
+                yield from visit(child, name)
+
+    yield from visit(tree, module)
+
+
+@pytest.mark.parametrize("limit", [80])
+def test_no_function_too_long(limit):
+    long = {name: n for m, p in modules().items() for name, n in _functions(ast.parse(p.read_text()), m)
+            if n > limit and name not in LONG_FUNCTIONS_ALLOWED}
+    assert not long, f"functions over {limit} lines (split them, or allow a GUI layout builder): {long}"

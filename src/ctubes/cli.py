@@ -13,6 +13,8 @@ from pathlib import Path
 
 from ctubes import __version__
 
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_OPTIMIZATION", "main"]
+
 EXIT_OK, EXIT_BAD_INPUT, EXIT_OPTIMIZATION, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 

@@ -22,6 +22,11 @@ from ctubes.design.model import Design, thaw
 from ctubes.design.schema import UNIT_FIELDS
 from ctubes.errors import InvalidInputError
 
+__all__ = [
+    "BUILTIN_SURFACES", "control_points", "fabrication_options", "network_generatrix", "profile", "resample_polyline",
+    "stages", "symmetry", "target_directrix", "term_args", "tube_params",
+]
+
 
 def resample_polyline(points, count: int, closed: bool) -> np.ndarray:
     """``count`` points equispaced by arc length along a polyline.

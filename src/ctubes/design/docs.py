@@ -13,6 +13,8 @@ from ctubes.core.curves import CURVES
 from ctubes.design import gallery
 from ctubes.design.schema import REQUIRED, SCHEMA, walk
 
+__all__ = ["COMMANDS", "DEFAULT_PATH", "main", "render"]
+
 DEFAULT_PATH = Path(__file__).resolve().parents[3] / "docs" / "design-files.md"
 
 

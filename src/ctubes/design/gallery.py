@@ -12,6 +12,8 @@ import tomllib
 from functools import cache
 from pathlib import Path
 
+__all__ = ["DEFAULT", "EXAMPLES_DIR", "names", "ORDER", "path", "summary", "text"]
+
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "examples"
 
 DEFAULT = "trefoil-lamp"

@@ -19,6 +19,8 @@ from ctubes.design.model import Design
 from ctubes.design.schema import UNIT_FIELDS, VARIABLES, DesignError, did_you_mean, validate
 from ctubes.errors import CTubeError
 
+__all__ = ["apply_overrides", "design_from_dict", "load_design", "parse_toml", "read_source"]
+
 
 def read_source(source) -> tuple[str, str, Path, str]:
     """Resolve a path or an example name: ``(text, label, base_dir, stem)``."""

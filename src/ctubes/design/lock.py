@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+__all__ = ["lock_text", "state_of", "toml_dumps"]
+
 
 def _value(v) -> str:
     if isinstance(v, bool):

@@ -19,6 +19,11 @@ from typing import Any
 
 from ctubes.errors import DesignError
 
+__all__ = [
+    "DESIGN_KEYS", "did_you_mean", "Key", "NETWORK_SCHEMA", "NETWORK_STAGE_KEYS", "NETWORK_STATE", "NETWORK_VARIABLES",
+    "NETWORK_WEIGHTS", "REQUIRED", "SCHEMA", "STAGE_KEYS", "TERM_KEYS", "UNIT_FIELDS", "validate", "VARIABLES", "walk",
+]
+
 REQUIRED = object()
 
 

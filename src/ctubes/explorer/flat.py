@@ -17,6 +17,8 @@ from PIL import Image, ImageDraw
 from ctubes.core.metrics import strip_edges
 from ctubes.viz.palette import strip_color
 
+__all__ = ["flat_view_png", "layout", "unroll_strip", "unrolled_strips"]
+
 
 def unroll_strip(left, right) -> tuple[np.ndarray, np.ndarray]:
     """Unroll the strip between two polylines whose quads are planar.

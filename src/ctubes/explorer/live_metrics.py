@@ -17,6 +17,11 @@ from ctubes.core.metrics import (
 from ctubes.core.mtube import defect_angle
 from ctubes.core.tube import Tube
 
+__all__ = [
+    "CLOSURE_MAX", "CONE_RULINGS_MAX", "DEFECT_TOLERANCE_DEG", "EXACT_INTERSECTION_QUADS", "intersection_count",
+    "live_metrics", "Metric", "metrics_markdown", "PLANARITY_MAX", "self_intersections",
+]
+
 #: Bounds: planarity as the package guarantees, closure as a fabrication tolerance (relative to
 #: the cross-section size), defect angle within one degree of an angle that closes a regular n-gon.
 PLANARITY_MAX = 1e-10

@@ -38,6 +38,8 @@ from ctubes.errors import DegenerateConstructionError
 from ctubes.explorer.design import ExplorerDesign, check_design
 from ctubes.variants.line_network import NetworkTube
 
+__all__ = ["bucket_M", "bucket_N", "build", "BuildResult", "ExplorerNetworkTube", "M_BUCKET", "N_BUCKETS", "warm_up"]
+
 #: Directrix samples are padded to a multiple of this; generatrix vertices to the next of N_BUCKETS.
 M_BUCKET = 256
 N_BUCKETS = (4, 8, 16, 24, 32)

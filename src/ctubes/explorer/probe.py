@@ -23,6 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = [
+    "drag_control_point", "drag_slider", "frame_interval", "latencies", "Latency", "PAGE_PROBE", "READ", "RESET",
+    "screen_position", "strip_bytes", "summary", "visible_control_point",
+]
+
 #: Init script (``BrowserContext.add_init_script``): must run before the page creates its WebGL context.
 PAGE_PROBE = """
 (() => {

@@ -21,6 +21,8 @@ from ctubes.errors import CTubeError
 from ctubes.explorer.design import ExplorerDesign
 from ctubes.explorer.pipeline import build
 
+__all__ = ["Change", "ExplorerState", "HISTORY_LIMIT", "UNDO_MERGE_S"]
+
 #: Undo steps kept.
 HISTORY_LIMIT = 200
 #: Applies of one control less than this many seconds apart are one undo step (a slider dragged through values).

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["AffineMap", "images", "reflection", "rotation", "symmetric_move", "symmetry_maps"]
+
 
 def rotation(axis, angle: float) -> np.ndarray:
     """(3, 3) rotation by ``angle`` about the unit vector along ``axis`` (Rodrigues)."""

@@ -18,6 +18,10 @@ import numpy as np
 from ctubes import _jax  # noqa: F401  (float64)
 from ctubes.errors import InvalidInputError
 
+__all__ = [
+    "arm_frame", "Connector", "connector_mesh", "place", "rotation_matrix", "rotation_matrix_jax", "rotation_vector",
+]
+
 
 def _unit(v) -> np.ndarray:
     v = np.asarray(v, dtype=float)

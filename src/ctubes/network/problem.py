@@ -39,6 +39,11 @@ from ctubes.network.spec import NetworkSpec
 from ctubes.optimize.stage import NETWORK_TERMS, Stage
 from ctubes.optimize.terms import TERMS, chamfer
 
+__all__ = [
+    "initial_state", "joint_mismatch", "network_tubes", "NetworkProblem", "NetworkState", "reversed_correspondence",
+    "TERM_NAMES", "world_arms", "world_polygons",
+]
+
 TERM_NAMES = NETWORK_TERMS
 
 

@@ -13,6 +13,8 @@ from ctubes.core.spline import sampling_matrix
 from ctubes.core.tube import Tube, build_tube
 from ctubes.errors import InvalidInputError
 
+__all__ = ["TubeParams"]
+
 
 @dataclass
 class TubeParams:

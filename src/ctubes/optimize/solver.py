@@ -28,6 +28,8 @@ from ctubes.optimize.objective import Problem
 from ctubes.optimize.params import TubeParams
 from ctubes.optimize.stage import Stage
 
+__all__ = ["CHECKPOINT_VERSION", "load_checkpoint", "optimize", "OptimizeResult", "run_stages", "solve_stage"]
+
 CHECKPOINT_VERSION = 1
 
 

@@ -1,1 +1,3 @@
 """The run pipeline: optimize a design's stages, write every output, the report."""
+
+__all__ = []

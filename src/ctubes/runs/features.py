@@ -16,6 +16,8 @@ import numpy as np
 from ctubes.design.features import is_line_network
 from ctubes.io.atomic import atomic_write_text
 
+__all__ = ["main_tube", "network_metrics", "write_features"]
+
 
 def main_tube(design, params):
     """The tube the run's usual outputs describe (``tube.obj``, renders, metrics, fabrication).

@@ -15,6 +15,11 @@ import numpy as np
 
 from ctubes.io.atomic import atomic_write_bytes, atomic_write_text
 
+__all__ = [
+    "FEATURE_KEYS", "history_series", "report_html", "view_iframe", "VIEW_MAX_COORDINATES", "write_history_plot",
+    "write_report",
+]
+
 
 def history_series(records: list[dict]) -> tuple[list[int], dict[str, list[float]], list[int]]:
     """Concatenate the stages' histories.
