@@ -12,38 +12,46 @@ gluing curves (Algorithm 1), and every quad of every strip is planar.
 True
 """
 
-from ctubes import _compat, _jax  # noqa: F401  (_jax: float64, compilation cache: must come first)
-from ctubes.core.construction import construct, construct_jax
-from ctubes.core.curves import CURVES, load_polyline, sample_curve
-from ctubes.core.generatrix import place_generatrix, regular_polygon
-from ctubes.core.metrics import (
-    closure_chamfer,
-    closure_exact,
-    closure_report,
-    max_quad_nonplanarity,
-    quad_nonplanarity,
-    strip_faces,
-    strips,
-)
-from ctubes.core.mtube import bisector_normals, defect_angle, is_closed, transport
-from ctubes.core.spline import sample_spline, sampling_matrix
-from ctubes.core.tube import Tube, build_tube
-from ctubes.errors import CTubeError, DegenerateConstructionError, InvalidInputError
-from ctubes.viz.snapshot import install_notebook_display
-
-install_notebook_display()  # tubes show themselves in 3D in Jupyter
-_compat.install()  # old import paths (ctubes.construction, ctubes.run, ...) for one release
+from ctubes import _compat
 
 __version__ = "0.1.0"
 
+_compat.install()  # old import paths (ctubes.construction, ctubes.run, ...) for one release
+
+# The public API, imported on first use (PEP 562): `import ctubes` and the `ctubes` command start without JAX.
+_API = {
+    "construct": "ctubes.core.construction", "construct_jax": "ctubes.core.construction",
+    "CURVES": "ctubes.core.curves", "load_polyline": "ctubes.core.curves", "sample_curve": "ctubes.core.curves",
+    "place_generatrix": "ctubes.core.generatrix", "regular_polygon": "ctubes.core.generatrix",
+    "closure_chamfer": "ctubes.core.metrics", "closure_exact": "ctubes.core.metrics",
+    "closure_report": "ctubes.core.metrics", "max_quad_nonplanarity": "ctubes.core.metrics",
+    "quad_nonplanarity": "ctubes.core.metrics", "strip_faces": "ctubes.core.metrics", "strips": "ctubes.core.metrics",
+    "bisector_normals": "ctubes.core.mtube", "defect_angle": "ctubes.core.mtube", "is_closed": "ctubes.core.mtube",
+    "transport": "ctubes.core.mtube",
+    "sample_spline": "ctubes.core.spline", "sampling_matrix": "ctubes.core.spline",
+    "Tube": "ctubes.core.tube", "build_tube": "ctubes.core.tube",
+    "CTubeError": "ctubes.errors", "DegenerateConstructionError": "ctubes.errors",
+    "InvalidInputError": "ctubes.errors",
+    "sweep": "ctubes.runs.sweep",
+}
+
 
 def __getattr__(name: str):
-    # ``ctubes.sweep`` is imported on first use: ``import ctubes`` stays free of the sweep machinery (and Dask).
-    if name == "sweep":
-        from ctubes.runs.sweep import sweep
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ctubes' has no attribute {name!r}")
+    import importlib
 
-        return sweep
-    raise AttributeError(f"module 'ctubes' has no attribute {name!r}")
+    from ctubes.viz.snapshot import install_notebook_display
+
+    install_notebook_display()  # tubes show themselves in 3D in Jupyter
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))
 
 
 __all__ = [

@@ -33,8 +33,17 @@ sheets, Save, Export, downloads), :mod:`.resolve` (what a page starts from),
 
 from __future__ import annotations
 
-from ctubes.explorer.design import ExplorerDesign, example_design
-from ctubes.viz.snapshot import write_html
+import importlib
+
+# Imported on first use, so that `ctubes --help` (which reads the explorer's arguments) starts without JAX.
+_LAZY = {"ExplorerDesign": "ctubes.explorer.design", "example_design": "ctubes.explorer.design",
+         "write_html": "ctubes.viz.snapshot"}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'ctubes.explorer' has no attribute {name!r}")
+    return getattr(importlib.import_module(_LAZY[name]), name)
 
 
 def start(*args, **kwargs):

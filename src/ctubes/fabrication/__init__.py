@@ -40,8 +40,21 @@ Examples
 (3, True, 'strips.svg')
 """
 
-from ctubes.fabrication.layout import fabricate, plan, resolve_scale
-from ctubes.fabrication.options import FabricationOptions
-from ctubes.fabrication.result import FabricationResult
+import importlib
 
 __all__ = ["FabricationOptions", "FabricationResult", "fabricate", "plan", "resolve_scale"]
+
+# Imported on first use (PEP 562): reading FabricationOptions (the design schema does) needs no JAX.
+_LAZY = {"fabricate": "ctubes.fabrication.layout", "plan": "ctubes.fabrication.layout",
+         "resolve_scale": "ctubes.fabrication.layout", "FabricationOptions": "ctubes.fabrication.options",
+         "FabricationResult": "ctubes.fabrication.result"}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'ctubes.fabrication' has no attribute {name!r}")
+    return getattr(importlib.import_module(_LAZY[name]), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -1,11 +1,27 @@
-"""Reading and writing files: meshes, polylines, atomic writes, Rhino .3dm and glTF .glb."""
+"""Reading and writing files: meshes, polylines, atomic writes, Rhino .3dm and glTF .glb.
 
-from ctubes.io.atomic import atomic_write
-from ctubes.io.gltf import write_glb
-from ctubes.io.mesh import tube_mesh, write_obj, write_ply
-from ctubes.io.nurbs import DirectrixNurbs, directrix_nurbs
-from ctubes.io.rhino import write_3dm
-from ctubes.io.scene import MeshPart, strip_meshes
+The writers are imported on first use (PEP 562), so that modules needing only ``ctubes.io.atomic`` (the
+``ctubes`` command's start, say) do not pay for scipy, trimesh or rhino3dm.
+"""
+
+import importlib
 
 __all__ = ["DirectrixNurbs", "MeshPart", "atomic_write", "directrix_nurbs", "strip_meshes", "tube_mesh",
            "write_3dm", "write_glb", "write_obj", "write_ply"]
+
+_LAZY = {
+    "atomic_write": "ctubes.io.atomic", "write_glb": "ctubes.io.gltf", "tube_mesh": "ctubes.io.mesh",
+    "write_obj": "ctubes.io.mesh", "write_ply": "ctubes.io.mesh", "DirectrixNurbs": "ctubes.io.nurbs",
+    "directrix_nurbs": "ctubes.io.nurbs", "write_3dm": "ctubes.io.rhino", "MeshPart": "ctubes.io.scene",
+    "strip_meshes": "ctubes.io.scene",
+}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'ctubes.io' has no attribute {name!r}")
+    return getattr(importlib.import_module(_LAZY[name]), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
