@@ -79,6 +79,9 @@ class ExplorerDesign:
         ``symmetry_center``) or ``"mirror"`` (the plane through ``symmetry_center`` normal to ``mirror_normal``).
     weights : dict
         Objective-term weights by term name.
+    term_args : dict
+        The page's arguments of the terms, ``{term: {arg: value}}`` (the "<term> args" boxes); they
+        override the stage's arguments of the same term.
     stage : str
         Name of the optimization stage to run.
     max_iterations : int
@@ -119,6 +122,7 @@ class ExplorerDesign:
     symmetry_center: tuple = (0.0, 0.0, 0.0)
     mirror_normal: tuple = (1.0, 0.0, 0.0)
     weights: dict = field(default_factory=dict)
+    term_args: dict = field(default_factory=dict)
     stage: str = "closure"
     max_iterations: int = 200
     name: str = "design"
@@ -139,6 +143,7 @@ class ExplorerDesign:
         object.__setattr__(self, "apex", _frozen(self.apex))
         object.__setattr__(self, "plane_normals", _frozen(self.plane_normals))
         object.__setattr__(self, "weights", dict(self.weights))
+        object.__setattr__(self, "term_args", {k: dict(v) for k, v in self.term_args.items()})
         for name in ("symmetry_axis", "symmetry_center", "mirror_normal"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
 
@@ -281,6 +286,9 @@ def check_design(d: ExplorerDesign) -> None:
         if v.shape != (3,) or not np.isfinite(v).all() or (name != "symmetry_center" and not np.any(v)):
             raise InvalidInputError(f"{name}: expected a finite 3-vector{'' if name == 'symmetry_center' else ' != 0'}"
                                     f", received {getattr(d, name)!r}")
+    for key, args in d.term_args.items():
+        if not isinstance(args, dict):
+            raise InvalidInputError(f"term_args[{key!r}]: expected a table of arguments, received {args!r}")
     for key, w in d.weights.items():
         if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0):
             raise InvalidInputError(f"weights[{key!r}]: expected a finite weight >= 0, received {w!r}")
@@ -408,6 +416,13 @@ def check_limit(name: str, value, lo: int | None = None) -> int:
     if not ok:
         raise InvalidInputError(f"{name}: expected an integer in [{lo}, {hi}], received {value!r}")
     return int(value)
+
+
+def number_value(value) -> float:
+    """A number box's value as a float (a non-numeric value is refused like an out-of-range one)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InvalidInputError(f"expected a number, received {value!r}")
+    return float(value)
 
 
 def with_K(d: ExplorerDesign, K: int) -> ExplorerDesign:

@@ -87,6 +87,7 @@ def _stages_table(d: ExplorerDesign, base, stages: list) -> list:
     if d.kind == "cone_net":
         return stages
     variables, _, args, _ = stage_spec(base, d.kind, d.stage)
+    args = {name: {**args.get(name, {}), **d.term_args.get(name, {})} for name in d.weights}
     terms = [{"name": name, "weight": float(w), **({"args": dict(args[name])} if args.get(name) else {})}
              for name, w in d.weights.items() if w > 0]
     names = [s.get("name") or f"stage-{n + 1}" for n, s in enumerate(stages)]

@@ -12,14 +12,30 @@ from __future__ import annotations
 
 import base64
 import html
+import json
 
 import numpy as np
 
 from ctubes.explorer.design import APEX_MODES, NORMAL_MODES, SYMMETRIES
 from ctubes.explorer.scene import LIGHTING
-from ctubes.explorer.stages import NETWORK_TERMS, OPTIMIZE_UNAVAILABLE, WEIGHT_TERMS
+from ctubes.explorer.stages import NETWORK_TERMS, OPTIMIZE_UNAVAILABLE, WEIGHT_TERMS, term_args_hint
 
-__all__ = ["NO_ERROR_HTML", "Panels", "feature_note", "status_html"]
+__all__ = ["NO_ERROR_HTML", "Panels", "TERMS_WITH_ARGS", "feature_note", "status_html"]
+
+
+def _terms_with_args() -> tuple[str, ...]:
+    try:
+        from ctubes.optimize.terms import TERMS
+    except ImportError:  # no optimizer: no Optimize tab to fill
+        return ()
+    return tuple(t for t in WEIGHT_TERMS if TERMS[t].args)
+
+
+#: Terms with an "<term> args" box (those whose registry entry has arguments), in the page's order.
+TERMS_WITH_ARGS = _terms_with_args()
+#: The controls that change the design; they are locked while an optimization runs (issue 13 bug C).
+DESIGN_CONTROLS = ("sides", "radius", "theta", "K", "M", "apex_mode", "apex_value", "normal_mode", "symmetry",
+                   "symmetry_order", "stage", "max_iterations", "undo_button", "redo_button")
 
 NO_ERROR_HTML = '<div id="ctubes-error"></div>'
 _STATUS_COLORS = {"failed": "#d1242f", "running": "#0969da", "unavailable": "#888"}
@@ -70,6 +86,7 @@ class Panels:
     def __init__(self, gui, d, stage_names: list[str], out_dir, size: float):
         gui.configure_theme(control_width="large")
         self.error_html = gui.add_html(NO_ERROR_HTML)
+        self.lock_html = gui.add_html('<div id="ctubes-locked" data-locked="false"></div>')
         self.metrics_html = gui.add_html("")
         with gui.add_folder("History"):
             self.undo_button = gui.add_button("Undo", icon=None, disabled=True)
@@ -99,8 +116,13 @@ class Panels:
             self.max_iterations = gui.add_number("max iterations", 200, min=1, step=1)
             self.update_every = gui.add_number("view every (iterations)", 5, min=1, step=1)
             with gui.add_folder("Term weights"):
-                self.weights = {name: gui.add_number(name, float(d.weights.get(name, 0.0)), min=0.0, step=0.1)
-                                for name in WEIGHT_TERMS}
+                self.terms_html = gui.add_html('<div id="ctubes-terms"></div>')
+                self.weights, self.term_args = {}, {}
+                for name in WEIGHT_TERMS:
+                    self.weights[name] = gui.add_number(name, float(d.weights.get(name, 0.0)), min=0.0, step=0.1)
+                    if name in TERMS_WITH_ARGS:
+                        self.term_args[name] = gui.add_text(f"{name} args", json.dumps(d.term_args.get(name, {})),
+                                                            hint=term_args_hint(name))
             self.optimize_button = gui.add_button("Optimize", color="green")
             self.stop_button = gui.add_button("Stop", color="red", disabled=True)
             self.optimize_html = gui.add_html('<div id="ctubes-optimize">idle</div>')
@@ -130,11 +152,13 @@ class Panels:
             return None
         if d.kind == "cone_net":
             # N is one vertex per apex, the cross-section lies on the axes and the planes contain them.
-            for handle in (self.sides, self.theta, self.normal_mode):
+            self._kind_off = [self.sides, self.theta, self.normal_mode]
+            for handle in self._kind_off:
                 handle.disabled = True
             self.optimize_button.disabled = True
             return "unavailable", OPTIMIZE_UNAVAILABLE[d.kind]
         if d.network_preset is None:
+            self._kind_off = [self.sides]
             self.sides.disabled = True
         return "idle", ("line network: only terms summed over gluing curves or the directrix are offered ("
                         + ", ".join(NETWORK_TERMS) + ")")
@@ -158,9 +182,32 @@ class Panels:
             self.stage.value = d.stage
         for name, handle in self.weights.items():
             handle.value = float(d.weights.get(name, 0.0))
+        for name, handle in self.term_args.items():
+            handle.value = json.dumps(d.term_args.get(name, {}))
         self.max_iterations.value = int(d.max_iterations)
         self.undo_button.disabled = not can_undo
         self.redo_button.disabled = not can_redo
+
+    def design_controls(self) -> list:
+        """The handles of :data:`DESIGN_CONTROLS`, the weights and the term-args boxes."""
+        return ([getattr(self, n) for n in DESIGN_CONTROLS] + list(self.weights.values())
+                + list(self.term_args.values()))
+
+    def lock_design(self, locked: bool, can_undo: bool = False, can_redo: bool = False) -> None:
+        """Lock (disable) the design controls while an optimization runs, with a visible note; unlock after."""
+        off = {id(h) for h in getattr(self, "_kind_off", ())}
+        for handle in self.design_controls():
+            handle.disabled = locked or id(handle) in off
+        if not locked:
+            self.undo_button.disabled = not can_undo
+            self.redo_button.disabled = not can_redo
+        text = "design controls are locked while the optimization runs (Stop to edit)" if locked else ""
+        self.lock_html.content = status_html("ctubes-locked", text, "#9a6700", locked=str(locked).lower())
+
+    def show_inactive_terms(self, inactive: dict) -> None:
+        """Mark the terms that cannot act on the stage's variables (``{term: why}``)."""
+        text = "; ".join(f"{t}: no effect, {why}" for t, why in inactive.items())
+        self.terms_html.content = status_html("ctubes-terms", text, "#888", inactive=",".join(inactive))
 
     # -- messages ----------------------------------------------------------------------------------
     def show_error(self, text: str | None) -> None:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ctubes.errors import CTubeError
-from ctubes.explorer.design import ExplorerDesign, with_K, with_M, with_sides
+from ctubes.explorer.design import ExplorerDesign, check_limit, number_value, with_K, with_M, with_sides
 from ctubes.explorer.drag import DragController
 from ctubes.explorer.files import from_tube_params
 from ctubes.explorer.live_metrics import live_metrics, metrics_markdown
@@ -37,7 +37,17 @@ from ctubes.explorer.outputs import PageOutputs
 from ctubes.explorer.panels import Panels
 from ctubes.explorer.resolve import resolve_design
 from ctubes.explorer.scene import TubeScene
-from ctubes.explorer.stages import OPTIMIZE_UNAVAILABLE, make_stage, optimize_params, stage_names, stage_weights
+from ctubes.explorer.stages import (
+    OPTIMIZE_UNAVAILABLE,
+    default_term_args,
+    inactive_terms,
+    make_stage,
+    optimize_params,
+    parse_term_args,
+    stage_names,
+    stage_spec,
+    stage_weights,
+)
 from ctubes.explorer.state import Change, ExplorerState
 from ctubes.explorer.workers import EchoGuard, EditQueue, LatestWorker, OptimizeRun, start_warm_up
 
@@ -125,6 +135,10 @@ class ExplorerServer:
         self.outputs = PageOutputs(self.state, self.panels, base)
         if not d.weights:
             self._apply_stage_weights(self.panels.stage.value, record=False)
+        elif not d.term_args:
+            self.state.design = d.replace(term_args=self._stage_args(d.stage))
+            self._sync_gui(self.state.design)
+        self._show_inactive_terms()
         status = self.panels.disable_for_kind(d)
         if status is not None:
             self._set_optimize_status(*status)
@@ -133,7 +147,10 @@ class ExplorerServer:
             self._render(Change(self.state.design, self.state.tube, None, 0, False, self.state.build_s))
             self.state.subscribe(self._render)
         self.scene.set_camera_default(self.server.initial_camera, self.state.tube.directrix)
-        self._warm_thread = start_warm_up(design.M, design.N) if warm_up else None
+        self._warm_thread = None
+        if warm_up:
+            # Warm the kernels of the common shapes (sides 3-8 at this M) once a page has opened.
+            self.server.on_client_connect(lambda _client: self._start_warm_up())
 
     def __getattr__(self, name: str):
         # The controls are reachable as the server's attributes (``server.radius.value``) for scripts and tests.
@@ -146,6 +163,11 @@ class ExplorerServer:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}") from None
 
     # -- lifecycle ---------------------------------------------------------------------------------
+    def _start_warm_up(self) -> None:
+        if self._warm_thread is None:
+            d = self.state.design
+            self._warm_thread = start_warm_up(d.M, d.N)
+
     def stop(self) -> None:
         """Stop a running optimization and the server."""
         self.optimizer.stop(timeout=10)
@@ -172,6 +194,8 @@ class ExplorerServer:
     def _wire_controls(self) -> None:
         p, state, edits = self.panels, self.state, self._edits
 
+        locked = {id(h) for h in p.design_controls()}
+
         def on(handle, fn):
             # Async: runs on the event loop in arrival order and hands the edit to the one edit worker, so
             # quick slider moves are applied in order. Events without a client are the server's own syncs.
@@ -179,28 +203,46 @@ class ExplorerServer:
             async def _(event):
                 if event.client is None or self._echo.active:
                     return
-                edits.submit_guarded(lambda v: self._merged(handle.label, fn, v), event.target.value)
+                if self.optimizer.running and id(handle) in locked:
+                    edits.submit_guarded(lambda _v: self._refuse_locked(handle.label), None)
+                    return
+                arrived = time.monotonic()
+                edits.submit_guarded(lambda v: self._merged(handle.label, fn, v, arrived), event.target.value)
 
-        p.undo_button.on_click(lambda _: edits.submit_guarded(lambda _v: state.undo(), None))
-        p.redo_button.on_click(lambda _: edits.submit_guarded(lambda _v: state.redo(), None))
-        on(p.sides, lambda v: state.apply(lambda d: with_sides(d, int(v))))
-        on(p.radius, lambda v: state.apply(radius=float(v)))
-        on(p.theta, lambda v: state.apply(theta=float(v)))
-        on(p.K, lambda v: state.apply(lambda d: with_K(d, int(v))))
+        def click(button, fn):
+            @button.on_click
+            def _(event):
+                if self.optimizer.running and id(button) in locked:
+                    edits.submit_guarded(lambda _v: self._refuse_locked(button.label), None)
+                    return
+                edits.submit_guarded(lambda _v: fn(), None)
+
+        click(p.undo_button, state.undo)
+        click(p.redo_button, state.redo)
+        on(p.sides, lambda v: state.apply(lambda d: with_sides(d, v)))
+        on(p.radius, lambda v: state.apply(radius=number_value(v)))
+        on(p.theta, lambda v: state.apply(theta=number_value(v)))
+        on(p.K, lambda v: state.apply(lambda d: with_K(d, v)))
         on(p.M, lambda v: state.apply(lambda d: with_M(d, v)))
         on(p.apex_mode, lambda v: state.apply(apex_mode=v))
-        on(p.apex_value, lambda v: state.apply(apex_value=float(v)))
+        on(p.apex_value, lambda v: state.apply(apex_value=number_value(v)))
         on(p.normal_mode, lambda v: state.apply(normal_mode=v))
         on(p.symmetry, lambda v: state.apply(symmetry=v))
-        on(p.symmetry_order, lambda v: state.apply(symmetry_order=int(v)))
+        on(p.symmetry_order, lambda v: state.apply(lambda d: d.replace(symmetry_order=check_limit("symmetry_order",
+                                                                                                      v))))
         on(p.stage, lambda v: self._apply_stage_weights(v))
-        on(p.max_iterations, lambda v: state.apply(max_iterations=int(v)))
+        on(p.max_iterations, lambda v: state.apply(lambda d: d.replace(max_iterations=check_limit("max_iterations",
+                                                                                                      v))))
         on(p.show_handles, lambda v: self.scene.set_handles_visible(bool(v)))
         on(p.lighting, lambda v: self.scene.set_lighting(v))
         for name, handle in p.weights.items():
-            on(handle, lambda v, name=name: state.apply(weights={**state.design.weights, name: float(v)}))
+            on(handle, lambda v, name=name: state.apply(
+                lambda d: d.replace(weights={**d.weights, name: number_value(v)})))
+        for name, handle in p.term_args.items():
+            on(handle, lambda v, name=name: state.apply(
+                lambda d: d.replace(term_args={**d.term_args, name: parse_term_args(name, v)})))
         p.optimize_button.on_click(lambda _: self.start_optimize())
-        p.stop_button.on_click(lambda _: self.optimizer.stop_event.set())
+        p.stop_button.on_click(lambda _: self.optimizer.cancel())
         p.flat_refresh.on_click(lambda _: self._flat_worker.submit(self.outputs.update_flat))
         p.sheets_button.on_click(lambda _: self._flat_worker.submit(self.update_sheets))
         p.save_button.on_click(lambda _: self.save())
@@ -209,22 +251,39 @@ class ExplorerServer:
         p.download_export.on_click(lambda e: self.outputs.download_export(e.client))
         p.download_snapshot.on_click(lambda e: self.outputs.download_snapshot(e.client))
 
-    def _merged(self, key: str, fn, value) -> None:
+    def _merged(self, key: str, fn, value, arrived: float | None = None) -> None:
         # viser sends a slider's every value while it is dragged and no "end": quick successive values of one
-        # control make one undo step (ExplorerState.merging).
-        with self.state.merging(key):
+        # control make one undo step (ExplorerState.merging), timed by their arrival, not by when they applied.
+        with self.state.merging(key, at=arrived):
             fn(value)
+
+    def _refuse_locked(self, label: str) -> None:
+        """An edit that came in while optimizing: refused, and the control shows the state again (bug C)."""
+        self.panels.show_error(f"{label}: the design is locked while the optimization runs; press Stop to edit")
+        self._sync_gui(self.state.design)
+
+    def _stage_args(self, name: str) -> dict:
+        """The args boxes' values for stage ``name``: working defaults, then the stage's own arguments."""
+        _, _, args, _ = stage_spec(self.base, self.state.design.kind, name)
+        defaults = default_term_args(self.state.design, self.state.tube)
+        return {t: {**defaults.get(t, {}), **args.get(t, {})} for t in self.panels.term_args}
+
+    def _show_inactive_terms(self) -> None:
+        d = self.state.design
+        variables = stage_spec(self.base, d.kind, d.stage)[0] if d.stage in self.panels.stage.options else []
+        self.panels.show_inactive_terms(inactive_terms(variables))
 
     def _apply_stage_weights(self, name: str, record: bool = True) -> None:
         full, iterations = stage_weights(self.base, self.state.design.kind, name)
         iterations = int(iterations or self.state.design.max_iterations)
-        changes = {"weights": full, "stage": name, "max_iterations": iterations}
+        changes = {"weights": full, "stage": name, "max_iterations": iterations, "term_args": self._stage_args(name)}
         self.panels.max_iterations.value = iterations
         if record:
             self.state.apply(**changes)
         else:
             self.state.design = self.state.design.replace(**changes)
             self._sync_gui(self.state.design)
+        self._show_inactive_terms()
 
     def _sync_gui(self, d: ExplorerDesign) -> None:
         with self._echo:
@@ -291,6 +350,7 @@ class ExplorerServer:
             return False
         self.panels.optimize_button.disabled = True
         self.panels.stop_button.disabled = False
+        self.panels.lock_design(True)
         start = self.state.design
         self.optimizer.start(optimize, params, stage, every=int(self.panels.update_every.value),
                              to_design=lambda p: from_tube_params(p, start))
@@ -299,6 +359,7 @@ class ExplorerServer:
     def _optimize_finished(self) -> None:
         self.panels.optimize_button.disabled = False
         self.panels.stop_button.disabled = True
+        self.panels.lock_design(False, self.state.can_undo, self.state.can_redo)
         if self.panels.flat_auto.value:
             self._flat_worker.submit(self.outputs.update_flat)
 

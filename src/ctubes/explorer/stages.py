@@ -11,13 +11,16 @@ A stage is ``(variables, {term: weight}, {term: args}, max_iterations)``: from t
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from ctubes.core.metrics import closure_report
-from ctubes.errors import FeatureUnavailableError
+from ctubes.errors import FeatureUnavailableError, InvalidInputError
 from ctubes.explorer.design import page_params
 
-__all__ = ["NETWORK_PRESET_STAGES", "NETWORK_TERMS", "OPTIMIZE_UNAVAILABLE", "PRESET_STAGES", "WEIGHT_TERMS",
+__all__ = ["TERM_NEEDS", "default_term_args", "inactive_terms", "parse_term_args", "term_args_hint",
+           "NETWORK_PRESET_STAGES", "NETWORK_TERMS", "OPTIMIZE_UNAVAILABLE", "PRESET_STAGES", "WEIGHT_TERMS",
            "check_network_term", "make_stage", "optimize_params", "stage_names", "stage_spec", "stage_weights"]
 
 #: Stages offered when the design file has none: (variables, {term: weight}).
@@ -49,6 +52,64 @@ OPTIMIZE_UNAVAILABLE = {
                 "cone-net's construction (apices and lengths). `ctubes run` optimizes the usual tube and builds "
                 "the cone-net on its directrix.",
 }
+
+
+#: Terms that act only on one variable: with that variable not optimized by the stage their gradient is 0.
+TERM_NEEDS = {"apex_smoothness": "apex", "normal_smoothness": "plane_normals", "unit_normals": "plane_normals"}
+
+
+def inactive_terms(variables) -> dict[str, str]:
+    """``{term: why}`` for the terms of :data:`WEIGHT_TERMS` that cannot act on the stage's ``variables``.
+
+    >>> inactive_terms(["control_points"])["apex_smoothness"]
+    'apex is not optimized by this stage'
+    """
+    return {t: f"{v} is not optimized by this stage" for t, v in TERM_NEEDS.items() if v not in variables}
+
+
+def term_args_hint(name: str) -> str:
+    """One line per argument of term ``name``, from the term registry (type, required or default, doc)."""
+    from ctubes.optimize.terms import TERMS
+
+    info = TERMS[name]
+    parts = [f"{k} ({a.type}; {'required' if a.required else f'default {a.default!r}'}): {a.doc}"
+             for k, a in info.args.items()]
+    return f"{name}, {info.equation}: {info.summary}. Arguments as JSON: " + "; ".join(parts)
+
+
+def default_term_args(design, tube) -> dict[str, dict]:
+    """Arguments that let every term with required arguments run on ``tube`` at once (the page's args boxes).
+
+    A quad pair across the tube for tangency and quad_distance, the tube's generatrix size as the distances,
+    the first quad's up direction for orientation and a ground plane under the tube for the surface term.
+    """
+    V = np.asarray(tube.vertices)
+    X = np.asarray(tube.directrix)
+    r = float(np.linalg.norm(V[0] - X[0], axis=-1).mean()) or float(design.radius)
+    far = int(np.argmax(np.linalg.norm(X[:-1] - X[0], axis=1)))
+    lo, hi = V.reshape(-1, 3).min(axis=0), V.reshape(-1, 3).max(axis=0)
+    z = float(lo[2]) - r
+    ground = [[float(lo[0]), float(lo[1]), z], [float(hi[0]), float(lo[1]), z], [float(hi[0]), float(hi[1]), z],
+              [float(lo[0]), float(hi[1]), z]]
+    return {
+        "surface": {"vertices": ground, "faces": [[0, 1, 2], [0, 2, 3]], "curves": [0, 1]},
+        "orientation": {"strip": 0, "quads": [0], "directions": [0.0, 0.0, 1.0]},
+        "tangency": {"quad_a": [0, 0], "quad_b": [0, far], "opposite": True},
+        "quad_distance": {"quad_a": [0, 0], "quad_b": [0, far], "distance": 2.0 * r},
+        "self_repulsion": {"distance": 2.0 * r},
+    }
+
+
+def parse_term_args(name: str, text: str) -> dict:
+    """The "<name> args" box: a JSON table of the term's arguments."""
+    try:
+        args = json.loads(text) if str(text).strip() else {}
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(f"{name} args: expected a JSON table such as {{\"distance\": 0.1}}, received "
+                                f"{text!r} ({exc.msg})") from None
+    if not isinstance(args, dict):
+        raise InvalidInputError(f"{name} args: expected a JSON table {{...}}, received {text!r}")
+    return args
 
 
 def _presets(kind: str) -> dict:
@@ -119,7 +180,7 @@ def make_stage(design, tube, base, max_iterations: int):
     for name, w in d.weights.items():
         if w <= 0:
             continue
-        a = dict(args.get(name, {}))
+        a = {**args.get(name, {}), **d.term_args.get(name, {})}
         if network:
             check_network_term(name, a)
         elif name == "closure_exact" and "shift" not in a and tube.closed_directrix:

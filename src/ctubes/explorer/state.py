@@ -90,6 +90,7 @@ class ExplorerState:
         self._drag_start: ExplorerDesign | None = None
         self._listeners: list[Callable[[Change], None]] = []
         self._merge_key: str | None = None
+        self._merge_at: float | None = None  # when the merged edit arrived (time.monotonic())
         self._last_step: tuple[str | None, float] | None = None  # (merge key, time) of the newest undo step
 
     # -- listeners ---------------------------------------------------------------------------------
@@ -140,7 +141,7 @@ class ExplorerState:
                 return False
             ok = self._try(new)
             if ok and not new.equal(before):
-                now, key = time.monotonic(), self._merge_key
+                now, key = self._merge_at or time.monotonic(), self._merge_key
                 last = self._last_step
                 extends = (key is not None and last is not None and last[0] == key and now - last[1] < UNDO_MERGE_S
                            and bool(self._undo))
@@ -153,11 +154,13 @@ class ExplorerState:
             return ok
 
     @contextlib.contextmanager
-    def merging(self, key: str):
+    def merging(self, key: str, at: float | None = None):
         """Applies made inside this block with the same ``key`` extend the previous undo step.
 
         Only while they come less than :data:`UNDO_MERGE_S` apart and nothing else was done between
         them: a slider dragged through twenty values is one undo step, two separate moves are two.
+        ``at`` is when the edit arrived (``time.monotonic()``, default now): the gap is measured between
+        arrivals, so a drag stays one step however slow each value is to apply (issue 13 bug G).
 
         >>> from ctubes.explorer.design import example_design
         >>> s = ExplorerState(example_design("circle", K=8, M=40, radius=0.1))
@@ -167,11 +170,12 @@ class ExplorerState:
         (True, True, 0.1, False)
         """
         with self._lock:
-            previous, self._merge_key = self._merge_key, key
+            previous, self._merge_key = (self._merge_key, self._merge_at), key
+            self._merge_at = at
             try:
                 yield self
             finally:
-                self._merge_key = previous
+                self._merge_key, self._merge_at = previous
 
     def _resolve(self, design, changes) -> ExplorerDesign:
         if design is None:

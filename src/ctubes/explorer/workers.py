@@ -122,8 +122,26 @@ def _guarded(fn, value) -> None:
         print(f"ctubes explorer: edit failed: {type(exc).__name__}: {exc}", flush=True)
 
 
+class _Run:
+    """One optimization's flags: ``stop`` asks its thread to end, ``abandoned`` means its results are ignored.
+
+    ``lock`` orders the run's previews against Stop, so nothing of an abandoned run reaches the state.
+    """
+
+    def __init__(self):
+        self.stop = threading.Event()
+        self.abandoned = False
+        self.iterations = 0
+        self.lock = threading.Lock()
+
+
 class OptimizeRun:
     """One optimization at a time on a background thread, with a stop flag and the objective's history.
+
+    Stop takes effect at once in every phase (issue 13 bug F): compiling cannot be interrupted, so
+    :meth:`cancel` abandons the run instead; its thread (a daemon) ends at its next iteration or when its
+    compilation is done, and nothing it computes after the cancel reaches the state. The previews shown so
+    far become one undo step.
 
     Parameters
     ----------
@@ -132,7 +150,7 @@ class OptimizeRun:
     set_status : callable ``(status, text)``
         Shows the run's progress in the page.
     on_finish : callable
-        Called on the run's thread once it has ended, however it ended.
+        Called once the run has ended (finished, failed or cancelled), before the next run can start.
     """
 
     def __init__(self, state, set_status, on_finish):
@@ -140,51 +158,98 @@ class OptimizeRun:
         self.set_status = set_status
         self.on_finish = on_finish
         self.thread: threading.Thread | None = None
-        self.stop_event = threading.Event()
+        self._run_flags: _Run | None = None
         self.objective_history: list[float] = []
 
     @property
     def running(self) -> bool:
-        return self.thread is not None
+        return self._run_flags is not None
+
+    @property
+    def stop_event(self) -> threading.Event:
+        """The current run's stop flag (a set, unused event when nothing runs)."""
+        run = self._run_flags
+        if run is None:
+            done = threading.Event()
+            done.set()
+            return done
+        return run.stop
 
     def start(self, optimize, params, stage, every: int, to_design) -> None:
         """Run ``optimize(params, stage)``; ``to_design(p)`` turns the optimizer's parameters into a design."""
-        self.stop_event.clear()
+        run = self._run_flags = _Run()
         self.objective_history.clear()
         self.set_status("running", f"stage {stage.name}: compiling ...")
-        self.thread = threading.Thread(target=self._run, args=(optimize, params, stage, max(1, int(every)),
+        self.thread = threading.Thread(target=self._run, args=(run, optimize, params, stage, max(1, int(every)),
                                                                to_design),
                                        name="ctubes-explorer-optimize", daemon=True)
         self.thread.start()
 
+    def cancel(self) -> bool:
+        """Stop the current run now (see the class); False if nothing runs."""
+        run = self._run_flags
+        if run is None:
+            return False
+        run.stop.set()
+        with run.lock:
+            if run.abandoned or self._run_flags is not run:
+                return False
+            run.abandoned = True
+        self.state.commit_preview()
+        self.set_status("stopped", f"stopped after {run.iterations} iterations" if run.iterations else
+                        "stopped while compiling")
+        self._finish(run)
+        return True
+
     def stop(self, timeout: float = 10) -> None:
-        self.stop_event.set()
+        """Cancel the current run and give its thread ``timeout`` seconds to end (the server's shutdown)."""
         thread = self.thread
+        self.cancel()
         if thread is not None:
             thread.join(timeout=timeout)
 
-    def _run(self, optimize, params, stage, every: int, to_design) -> None:
+    def _finish(self, run: _Run) -> None:
+        if self._run_flags is run:
+            self._run_flags = None
+            self.on_finish()
+
+    def _run(self, run: _Run, optimize, params, stage, every: int, to_design) -> None:
+        history = self.objective_history
+
         def callback(iteration, p, info):
             objective = float(info.get("objective", np.nan)) if isinstance(info, dict) else np.nan
-            self.objective_history.append(objective)
-            if iteration % every == 0:
-                with contextlib.suppress(CTubeError):
-                    self.state.preview(to_design(p))
-                self.set_status("running", f"iteration {iteration}: objective {objective:.6g}")
-            return self.stop_event.is_set()
+            with run.lock:
+                if run.abandoned:
+                    return True
+                history.append(objective)
+                run.iterations = int(iteration)
+                if iteration % every == 0:
+                    with contextlib.suppress(CTubeError):
+                        self.state.preview(to_design(p))
+                    self.set_status("running", f"iteration {iteration}: objective {objective:.6g}")
+            return run.stop.is_set()
 
         try:
             result = optimize(params, stage, callback=callback, progress=False)
-            self.state.preview(to_design(result.params))
-            self.state.commit_preview()
-            self.set_status(result.status, f"{result.status} after {result.iterations} iterations: "
-                            f"objective {result.objective:.6g} ({result.time_s:.1f} s)")
+            with run.lock:
+                if run.abandoned:
+                    return
+                run.abandoned = True  # from here on this run is over: a late Stop has nothing to cancel
+                self.state.preview(to_design(result.params))
+                self.state.commit_preview()
+                self.set_status(result.status, f"{result.status} after {result.iterations} iterations: "
+                                f"objective {result.objective:.6g} ({result.time_s:.1f} s)")
         except Exception as exc:  # noqa: BLE001  (the server must survive a failing optimization)
-            self.state.commit_preview()
-            self.set_status("failed", f"{type(exc).__name__}: {exc}")
+            with run.lock:
+                if run.abandoned and self._run_flags is not run:
+                    return
+                run.abandoned = True
+                self.state.commit_preview()
+                self.set_status("failed", f"{type(exc).__name__}: {exc}")
         finally:
-            self.thread = None
-            self.on_finish()
+            if self.thread is threading.current_thread():
+                self.thread = None
+            self._finish(run)
 
 
 def start_warm_up(M: int, N: int) -> threading.Thread:

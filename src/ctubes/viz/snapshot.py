@@ -73,8 +73,12 @@ _VIEWER_JS = r"""
     canvas.dataset.drawn = String(Number(canvas.dataset.drawn || 0) + 1);
   }
   function resize() {
+    // Size the drawing buffer to the laid-out canvas; a notebook's iframe may have no size yet (1 x 1 px) when
+    // this first runs, so the ResizeObserver below sizes it again on first layout and on every later change.
     const r = canvas.getBoundingClientRect();
-    canvas.width = Math.max(1, Math.round(r.width)); canvas.height = Math.max(1, Math.round(r.height));
+    const w = Math.max(1, Math.round(r.width)), h = Math.max(1, Math.round(r.height));
+    if (w === canvas.width && h === canvas.height && canvas.dataset.drawn) return;
+    canvas.width = w; canvas.height = h;
     draw();
   }
   let dragging = null;
@@ -91,7 +95,9 @@ _VIEWER_JS = r"""
   canvas.addEventListener('wheel', (e) => { e.preventDefault(); zoom *= Math.exp(-0.001 * e.deltaY); draw(); },
     { passive: false });
   window.addEventListener('resize', resize);
+  if (window.ResizeObserver) new ResizeObserver(() => resize()).observe(canvas);
   resize();
+  requestAnimationFrame(resize);
 })();
 """
 
