@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 
 import ezdxf
@@ -81,8 +82,23 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
 
 
 def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010", borders: bool = True) -> None:
-    """Write :func:`dxf_document` atomically."""
+    """Write :func:`dxf_document` atomically; the same sheets give the same bytes (no dates, GUIDs or times)."""
     doc = dxf_document(sheets, units, colors, version, borders=borders)
     stream = io.StringIO()
-    doc.write(stream)
+    with _fixed_metadata():
+        doc.write(stream)
     atomic_write_bytes(path, stream.getvalue().encode(doc.output_encoding, errors="replace"))
+
+
+@contextlib.contextmanager
+def _fixed_metadata():
+    """ezdxf's own switch for reproducible files: fixed $TDCREATE/$TDUPDATE, GUIDs and marker string.
+
+    It is a process-wide option, so it is set only around the write and put back afterwards.
+    """
+    before = ezdxf.options.write_fixed_meta_data_for_testing
+    ezdxf.options.write_fixed_meta_data_for_testing = True
+    try:
+        yield
+    finally:
+        ezdxf.options.write_fixed_meta_data_for_testing = before

@@ -12,7 +12,7 @@ from ctubes.core.faces import edge_faces, edges_of, strip_edges
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
 
-__all__ = ["obj_lines", "read_obj_groups", "tube_mesh", "write_obj", "write_ply"]
+__all__ = ["format_float", "obj_lines", "read_obj_groups", "tube_mesh", "write_obj", "write_ply"]
 
 
 def tube_mesh(tube, closed_generatrix: bool | None = None, caps: bool = False):
@@ -52,8 +52,20 @@ def tube_mesh(tube, closed_generatrix: bool | None = None, caps: bool = False):
     return vertices.reshape(-1, 3), faces, groups
 
 
+def format_float(c, precision: int | None = None) -> str:
+    """``c`` as text: the shortest string that reads back to the same float (``repr``), or ``precision`` digits.
+
+    Full precision keeps the planarity of the quads (1e-10) in the files: 12 digits move a vertex by up
+    to 5e-13 of its size, enough to show 5e-10 on small quads.
+
+    >>> format_float(0.1 + 0.2), format_float(2.0), format_float(1 / 3, 4)
+    ('0.30000000000000004', '2.0', '0.3333')
+    """
+    return repr(float(c)) if precision is None else f"{float(c):.{precision}g}"
+
+
 def write_obj(path, tube, closed_generatrix: bool | None = None, directrix=None, caps: bool = False,
-              precision: int = 12) -> None:
+              precision: int | None = None) -> None:
     """Write a tube as an OBJ file: one group per strip, optional directrix polyline and end caps.
 
     Parameters
@@ -65,8 +77,8 @@ def write_obj(path, tube, closed_generatrix: bool | None = None, directrix=None,
     directrix : (M, 3) float array or bool, optional
         Written as an ``l`` polyline in group ``directrix``; True takes the Tube's.
     caps : bool
-    precision : int
-        Significant digits of the coordinates.
+    precision : int, optional
+        Significant digits of the coordinates; default full precision (:func:`format_float`).
     """
     points, faces, groups = tube_mesh(tube, closed_generatrix, caps)
     if directrix is True:
@@ -78,27 +90,26 @@ def write_obj(path, tube, closed_generatrix: bool | None = None, directrix=None,
         f.write("\n".join(lines) + "\n")
 
 
-def obj_lines(points, faces, groups, header: list[str], directrix=None, precision: int = 12) -> list[str]:
+def obj_lines(points, faces, groups, header: list[str], directrix=None, precision: int | None = None) -> list[str]:
     """The lines of an OBJ file: ``header`` comments, vertices, one ``g`` group of faces per range in ``groups``
     (``(name, start, stop)``, as from :func:`tube_mesh`) and, if given, the ``(M, 3)`` directrix as an ``l``
     polyline in group ``directrix``."""
-    fmt = f"%.{precision}g"
     lines = list(header)
-    lines += ["v " + " ".join(fmt % c for c in p) for p in points]
+    lines += ["v " + " ".join(format_float(c, precision) for c in p) for p in points]
     for name, a, b in groups:
         lines.append(f"g {name}")
         lines += ["f " + " ".join(str(int(v) + 1) for v in faces[k]) for k in range(a, b)]
     if directrix is not None:
         X = np.asarray(directrix, dtype=float)
         base = len(points)
-        lines += ["v " + " ".join(fmt % c for c in p) for p in X]
+        lines += ["v " + " ".join(format_float(c, precision) for c in p) for p in X]
         lines.append("g directrix")
         lines.append("l " + " ".join(str(base + k + 1) for k in range(len(X))))
     return lines
 
 
 def write_ply(path, tube, closed_generatrix: bool | None = None, caps: bool = False) -> None:
-    """Write a tube as an ASCII PLY file with a per-face ``strip`` property (-1 for caps)."""
+    """Write a tube as an ASCII PLY file with a per-face ``strip`` property (-1 for caps); floats at full precision."""
     points, faces, groups = tube_mesh(tube, closed_generatrix, caps)
     strip_id = np.full(len(faces), -1, dtype=int)
     for s, (name, a, b) in enumerate(groups):
@@ -107,7 +118,7 @@ def write_ply(path, tube, closed_generatrix: bool | None = None, caps: bool = Fa
     header = ["ply", "format ascii 1.0", "comment ctubes C-tube", f"element vertex {len(points)}",
               "property double x", "property double y", "property double z", f"element face {len(faces)}",
               "property list uchar int vertex_indices", "property int strip", "end_header"]
-    body = [" ".join(f"{c:.12g}" for c in p) for p in points]
+    body = [" ".join(format_float(c) for c in p) for p in points]
     body += [f"{len(fc)} " + " ".join(map(str, fc)) + f" {sid}" for fc, sid in zip(faces, strip_id, strict=True)]
     with atomic_write(path) as f:
         f.write("\n".join(header + body) + "\n")

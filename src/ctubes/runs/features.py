@@ -15,6 +15,7 @@ import numpy as np
 
 from ctubes.design.features import is_line_network
 from ctubes.io.atomic import atomic_write_text
+from ctubes.io.mesh import format_float
 
 __all__ = ["main_tube", "network_metrics", "write_features"]
 
@@ -76,7 +77,7 @@ def network_metrics(tube) -> dict:
 
 
 def _v(p) -> str:
-    return "v " + " ".join(f"{float(c):.12g}" for c in p)
+    return "v " + " ".join(format_float(c) for c in p)
 
 
 def _self_intersections(tube) -> int | None:

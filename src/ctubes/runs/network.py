@@ -27,7 +27,7 @@ import numpy as np
 from ctubes.design.network import load_network_design
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write_text
-from ctubes.io.mesh import tube_mesh
+from ctubes.io.mesh import format_float, tube_mesh
 from ctubes.network.connectors import connector_mesh, rotation_matrix
 from ctubes.network.problem import NetworkState, initial_state, joint_mismatch, network_tubes
 from ctubes.network.solver import optimize_network
@@ -40,7 +40,7 @@ __all__ = ["NetworkRun", "connector_meshes", "export_network", "network_lock_tex
 
 
 def _fmt(p) -> str:
-    return " ".join(f"{c:.12g}" for c in p)
+    return " ".join(format_float(c) for c in p)
 
 
 def write_network_obj(path, tubes) -> None:

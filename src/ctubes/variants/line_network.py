@@ -175,7 +175,7 @@ def network_mesh(tube: NetworkTube) -> tuple[np.ndarray, np.ndarray, list[tuple[
     return points, np.asarray(faces, dtype=np.int64).reshape(-1, 4), groups
 
 
-def write_network_obj(path, tube: NetworkTube, directrix: bool = True, precision: int = 12) -> None:
+def write_network_obj(path, tube: NetworkTube, directrix: bool = True, precision: int | None = None) -> None:
     """Write a network tube as OBJ: shared vertices, one group per strip, optional directrix polyline.
 
     Gluing curves shared by several strips are single vertices, so the file keeps the
