@@ -236,6 +236,16 @@ def test_cli_sweep_of_a_design_file_with_a_sweep_table(tmp_path, capsys):
                  "--out", str(tmp_path / "t"), "--no-fabrication"]) == 3  # a failed row: exit code 3
 
 
+def test_a_tube_network_design_is_swept_like_a_tube(tmp_path):
+    rows = sweep("fig21-network", {"network.connector.circumradius": [0.05, 0.06]}, out=tmp_path, workers=0,
+                 max_iterations=2, fabrication=False, render_size=(160, 120), as_frame=False)
+    assert [r["status"] for r in rows] == ["ok", "ok"], [r["error"] for r in rows]
+    for r in rows:
+        result = json.loads((tmp_path / r["run"] / "result.json").read_text())
+        assert result["kind"] == "network" and r["objective"] == result["objective"]
+    assert rows[0]["objective"] != rows[1]["objective"]
+
+
 @pytest.mark.slow  # two command-line sweeps in subprocesses: about 30 s
 def test_ctrl_c_stops_the_sweep_and_resume_finishes_it(tmp_path):
     out = tmp_path / "s"
