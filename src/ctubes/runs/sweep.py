@@ -25,14 +25,12 @@ import numpy as np
 from ctubes.errors import CTubeError, InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.runs.outcome import jsonable
-from ctubes.runs.sweep_exec import METRICS, DaskBackend, InProcess, LocalPool
+from ctubes.runs.sweep_exec import COLUMNS, DaskBackend, InProcess, LocalPool
 from ctubes.runs.sweep_load import design_name, load_recipe, load_sweep_design, recipe
 from ctubes.runs.sweep_spec import Bisection, SweepSpec, override_strings, point_id, points
 
 __all__ = ["SweepResult", "bisect", "design_name", "load_sweep_design", "run_sweep", "sweep"]
 
-COLUMNS = ("id", "status", "error", "iterations", "evaluations", "time_s", "compile_s", *METRICS, "material_use",
-           "run")
 FINISHED = ("ok", "failed", "bad_input", "error")  # what --resume does not run again
 ANGLE_METRICS = ("defect_angle_deg",)  # compared modulo 360 degrees
 

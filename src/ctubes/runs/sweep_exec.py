@@ -25,7 +25,7 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 
-__all__ = ["WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "run_point"]
+__all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "run_point"]
 
 # One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process.
 WORKER_ENV = {
@@ -39,6 +39,9 @@ WORKER_ENV = {
 # Columns a sweep row takes from a run's result.json, in order.
 METRICS = ("objective", "closure_error", "defect_angle_deg", "max_quad_nonplanarity", "min_gluing_edge_length",
            "self_intersections", "strips", "segments", "sheets")
+# The columns of a sweep row after the swept values.
+COLUMNS = ("id", "status", "error", "iterations", "evaluations", "time_s", "compile_s", *METRICS, "material_use",
+           "run")
 
 
 def worker_env(base=None) -> dict:

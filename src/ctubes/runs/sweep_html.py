@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 from ctubes.io.atomic import atomic_write_text
+from ctubes.runs.sweep_exec import COLUMNS
 
 __all__ = ["DEFAULT_METRICS", "scatter_png", "sweep_html", "write_sweep_html"]
 
@@ -94,8 +95,6 @@ def _contact_sheet(rows, keys, out_dir: Path) -> str:
 
 def sweep_html(result, out_dir, metrics=None) -> str:
     """The page of a :class:`ctubes.runs.sweep.SweepResult` (a string); renders are looked up in ``out_dir``."""
-    from ctubes.runs.sweep import COLUMNS
-
     out_dir = Path(out_dir)
     rows, keys = result.rows, list(result.keys)
     columns = [*keys, *(c for c in COLUMNS if c != "id")]
