@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ctubes.errors import CTubeError
 from ctubes.fabrication.drawing import transform
 from ctubes.fabrication.geometry import points_in_polygon, segments_cross
-from ctubes.fabrication.nest import default_cell, grow_cells, nest
+from ctubes.fabrication.nest import default_cell, grow_cells, nest, raster_nest
 from ctubes.fabrication.pack import pack_rectangles
 from ctubes.fabrication.segments import fit_angle, split_chain
+from ctubes.fabrication.sparrow import available
 
 
 def arc_strip(rng):
@@ -85,3 +88,52 @@ def test_split_respects_max_length_and_fits():
         assert L <= 90 + 1e-9
         assert fit_angle(R[q0:q1 + 1].reshape(-1, 2), 120, 60) is not None
     assert ranges[0][0] == 0 and ranges[-1][1] == 300
+
+
+def _sheet_check(parts, places, W, H, gap):
+    placed = [transform(p, pl.angle, pl.offset) for p, pl in zip(parts, places, strict=True)]
+    for P in placed:
+        assert P.min() >= 0 and P[:, 0].max() <= W and P[:, 1].max() <= H
+    for a in range(len(placed)):
+        for b in range(a + 1, len(placed)):
+            if places[a].sheet == places[b].sheet:
+                assert min_distance(placed[a], placed[b]) >= gap - 1e-9
+
+
+@pytest.mark.skipif(not available(), reason="spyrrow is not installed")
+def test_sparrow_saves_sheets_keeps_gaps_and_repeats_for_a_seed():
+    # Eight half rings: bottom-left masks waste their insides, sparrow nests them into each other.
+    t = np.linspace(0, np.pi, 24)
+    ring = np.concatenate([np.c_[40 * np.cos(t), 40 * np.sin(t)], np.c_[30 * np.cos(t), 30 * np.sin(t)][::-1]])
+    parts = [ring.copy() for _ in range(8)]
+    W, H, gap = 200.0, 120.0, 2.0
+    raster = raster_nest(parts, W, H, gap)
+    first = nest(parts, W, H, gap, engine="sparrow", time_limit=4, seed=3)
+    again = nest(parts, W, H, gap, engine="sparrow", time_limit=4, seed=3)
+    assert max(p.sheet for p in first) < max(p.sheet for p in raster)
+    assert first == again
+    _sheet_check(parts, first, W, H, gap)
+
+
+@pytest.mark.skipif(not available(), reason="spyrrow is not installed")
+def test_sparrow_grain_keeps_the_chord_along_x():
+    rng = np.random.default_rng(5)
+    parts = [arc_strip(rng) for _ in range(8)]
+    chords = [float(np.arctan2(*(p[len(p) // 2 - 1] - p[0])[::-1])) for p in parts]
+    W, H, gap = 400.0, 300.0, 3.0
+    places = nest(parts, W, H, gap, rotation="grain", chord_angles=chords, engine="sparrow", time_limit=3)
+    _sheet_check(parts, places, W, H, gap)
+    for pl, c in zip(places, chords, strict=True):
+        a = (pl.angle + c) % np.pi
+        assert min(a, np.pi - a) < 1e-12
+
+
+def test_without_spyrrow_every_engine_is_the_raster_packer(monkeypatch):
+    from ctubes.fabrication import nest as nest_module
+
+    monkeypatch.setattr(nest_module, "available", lambda: False)
+    sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], dtype=float)
+    for engine in ("auto", "sparrow"):
+        assert nest_module.nest([sq] * 3, 25, 12, 1, engine=engine) == raster_nest([sq] * 3, 25, 12, 1)
+    with pytest.raises(CTubeError, match="engine"):
+        nest_module.nest([sq], 25, 12, 1, engine="magic")

@@ -284,7 +284,8 @@ def pack_segments(segments, options: FabricationOptions) -> int:
     W, H, reserve = _usable(options)
     places = nest([seg.outline for seg in segments], W, H, gap=options.spacing + options.kerf,
                   rotation=options.rotation, chord_angles=[seg.chord_angle() for seg in segments],
-                  fit_angles=[seg.fit_angle for seg in segments])
+                  fit_angles=[seg.fit_angle for seg in segments], engine=options.nesting,
+                  time_limit=options.nest_time, seed=options.nest_seed)
     for seg, pl in zip(segments, places, strict=True):
         seg.angle = pl.angle
         seg.offset = (options.margin + pl.offset[0], options.margin + reserve + pl.offset[1])

@@ -1,4 +1,8 @@
-"""Nesting parts on sheets: bottom-left placement of conservative raster masks.
+"""Nesting parts on sheets: irregular nesting with sparrow, or bottom-left placement of raster masks.
+
+:func:`nest` tries the raster packer below and, when that needs more than one sheet and spyrrow is
+installed, the sparrow heuristic (:mod:`ctubes.fabrication.sparrow`), keeping whichever needs fewer
+sheets. The raster packer is the fallback where spyrrow is missing and the first guess elsewhere:
 
 Each part, in each allowed orientation, is rasterized onto a grid of cells and
 grown by half the part spacing (plus a cell, for safety); two parts whose grown
@@ -19,9 +23,13 @@ from scipy.ndimage import binary_dilation
 
 from ctubes.errors import CTubeError
 from ctubes.fabrication.drawing import transform
-from ctubes.fabrication.geometry import min_area_angle
+from ctubes.fabrication.geometry import min_area_angle, polygon_area
+from ctubes.fabrication.sparrow import available, sparrow_nest
 
-__all__ = ["default_cell", "grow_cells", "nest", "part_mask", "Placed"]
+__all__ = ["default_cell", "ENGINES", "grow_cells", "nest", "part_mask", "Placed", "raster_nest"]
+
+#: Nesting engines: ``auto`` (sparrow where it saves a sheet, else raster), ``sparrow`` or ``raster``.
+ENGINES = ("auto", "sparrow", "raster")
 
 
 @dataclass(frozen=True)
@@ -73,7 +81,56 @@ def grow_cells(gap: float, cell: float) -> int:
 
 
 def nest(outlines, width: float, height: float, gap: float, rotation: str = "free", chord_angles=None,
-         fit_angles=None, cell: float | None = None, lookback: int = 4) -> list[Placed]:
+         fit_angles=None, engine: str = "auto", time_limit: float = 10.0, seed: int = 0) -> list[Placed]:
+    """Place every outline on sheets of ``width x height``: the fewest sheets of the engines tried.
+
+    Parameters
+    ----------
+    outlines, width, height, gap, rotation, chord_angles, fit_angles
+        As for :func:`raster_nest`.
+    engine : {"auto", "sparrow", "raster"}
+        ``auto`` runs sparrow only when the raster packer needs more than one sheet, and keeps it
+        only when it needs fewer; ``sparrow`` prefers it whenever it succeeds. Without spyrrow both
+        fall back to the raster packer.
+    time_limit : float
+        Seconds for sparrow, all sheets together.
+    seed : int
+        sparrow's random seed: the same seed gives the same placements (unless the time limit is hit).
+
+    Returns
+    -------
+    list of Placed, in the input order
+
+    Examples
+    --------
+    >>> sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], dtype=float)
+    >>> out = nest([sq, sq], 25, 12, gap=1, engine="raster")
+    >>> [p.sheet for p in out]
+    [0, 0]
+    """
+    if engine not in ENGINES:
+        raise CTubeError(f"nest: engine {engine!r}: expected one of {list(ENGINES)}")
+    raster = raster_nest(outlines, width, height, gap, rotation, chord_angles, fit_angles) if engine != "sparrow" \
+        else None
+    sheets = None if raster is None else 1 + max((p.sheet for p in raster), default=-1)
+    if engine == "raster" or not available() or sheets == 1 or not len(outlines):
+        return raster if raster is not None else raster_nest(outlines, width, height, gap, rotation, chord_angles,
+                                                             fit_angles)
+    if rotation == "grain":
+        a0 = [0.0] * len(outlines) if chord_angles is None else [float(a) for a in chord_angles]
+        orientations = [[-a, -a + np.pi] for a in a0]
+    else:
+        orientations = [None] * len(outlines)
+    found = sparrow_nest(outlines, width, height, gap, orientations, time_limit, seed,
+                         max_sheets=None if sheets is None else sheets - 1)
+    if found is None:
+        return raster if raster is not None else raster_nest(outlines, width, height, gap, rotation, chord_angles,
+                                                             fit_angles)
+    return [Placed(s, a, o) for s, a, o in found]
+
+
+def raster_nest(outlines, width: float, height: float, gap: float, rotation: str = "free", chord_angles=None,
+                fit_angles=None, cell: float | None = None, lookback: int = 4) -> list[Placed]:
     """Place every outline on sheets of ``width x height``, largest parts first, bottom-left.
 
     Parameters
@@ -101,7 +158,7 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     Examples
     --------
     >>> sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], dtype=float)
-    >>> out = nest([sq, sq, sq], 25, 12, gap=1)
+    >>> out = raster_nest([sq, sq, sq], 25, 12, gap=1)
     >>> [p.sheet for p in out]
     [0, 0, 1]
     """
@@ -112,7 +169,7 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     shape = (next_fast_len(gx, real=True), next_fast_len(gy, real=True))
     sheets: list[np.ndarray] = []
     spectra: list[np.ndarray] = []
-    order = sorted(range(len(outlines)), key=lambda k: -_area(outlines[k]))
+    order = sorted(range(len(outlines)), key=lambda k: -abs(polygon_area(outlines[k])))
     out: list[Placed | None] = [None] * len(outlines)
     for k in order:
         P = np.asarray(outlines[k], dtype=float)
@@ -187,7 +244,3 @@ def _masks(P, angles, c, grow, gx, gy, shape):
             out.append((ang, m, lo, rfft2(m[::-1, ::-1].astype(np.float64), shape), float(m.sum())))
     return out
 
-
-def _area(P) -> float:
-    p = np.asarray(P, dtype=float)
-    return abs(float(0.5 * (np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1)))))

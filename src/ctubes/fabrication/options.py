@@ -64,6 +64,15 @@ class FabricationOptions:
                                "(negative shrinks)", "units")
     rotation: str = _f("free", "part rotations allowed when packing: any angle, or only 0/180 degrees with "
                        "the strip running along the sheet's x axis (material grain)", "", ("free", "grain"))
+    nesting: str = _f("auto", "how parts are nested on the sheets: auto (the sparrow heuristic of spyrrow where it "
+                      "saves a sheet over the raster packer), sparrow, or raster (bottom-left raster masks only); "
+                      "without spyrrow installed every choice uses the raster packer", "",
+                      ("auto", "sparrow", "raster"))
+    nest_time: float = _f(20.0, "time limit of the sparrow nesting, all sheets together", "seconds")
+    nest_seed: int = _f(0, "random seed of the sparrow nesting: the same seed gives the same sheets")
+    print_page: str = _f("A4", "paper of strips.pdf: each sheet is tiled onto pages of this size at 1:1 (with "
+                         "overlap marks, page numbers and a check square), after an overview page; 'sheet' prints "
+                         "one page per sheet at the sheet's size", "", ("A4", "Letter", "sheet"))
     max_segment_length: float = _f(0.0, "longest segment along the strip; 0 = only limited by the sheet",
                                    "units")
     segments: int = _f(0, "target number of strip segments in all, shared among the chains by length and cut "
@@ -128,10 +137,11 @@ class FabricationOptions:
             if choices and value not in choices:
                 raise InvalidInputError(f"fabrication.{f.name}: expected one of {list(choices)}, received {value!r}")
         positive = ["sheet_width", "sheet_height", "label_height", "min_label_height", "tab_quads",
-                    "hole_diameter", "hole_spacing", "beam_width", "beam_height", "png_dpi", "stroke_width"]
+                    "hole_diameter", "hole_spacing", "beam_width", "beam_height", "png_dpi", "stroke_width",
+                    "nest_time"]
         nonneg = ["scale", "target_length", "tube_radius", "margin", "spacing", "kerf", "max_segment_length",
                   "closure_tolerance", "tick_every", "segment_rows", "segments", "tick_length", "tab_width",
-                  "hole_inset", "calibration_square"]
+                  "hole_inset", "calibration_square", "nest_seed"]
         for name in positive:
             if not getattr(self, name) > 0:
                 raise InvalidInputError(f"fabrication.{name}: expected a positive number, received "

@@ -1,0 +1,155 @@
+"""Irregular nesting through ``spyrrow`` (MIT; Python bindings of the sparrow strip-packing heuristic).
+
+sparrow packs parts into one strip of fixed height and shortest length. Sheets come out of it one
+at a time: the parts of the remaining set are strip-packed at the usable height, the window of the
+usable width that holds the most part area becomes a sheet (a subset of a valid packing is a valid
+packing), and the parts left outside it are packed again, until the strip itself fits a sheet.
+
+Every placement is checked afterwards with shapely (inside the area, ``gap`` from every other part
+on its sheet); a placement that fails the check is not returned. The solver runs on one thread with
+a fixed seed and an evaluation budget, so a run is repeatable as long as the time limit is not hit.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import shapely
+
+from ctubes.fabrication.drawing import transform
+
+__all__ = ["available", "sparrow_nest"]
+
+try:  # an optional accelerator: without it the raster packer of ctubes.fabrication.nest is used
+    import spyrrow
+except ImportError:  # pragma: no cover - depends on the installation
+    spyrrow = None
+
+#: Candidate placements evaluated per part and solver call: enough for the lamp and the Fig. 21
+#: network to converge, small enough that a call takes about a second.
+EVALUATIONS_PER_PART = 4000
+
+
+def available() -> bool:
+    """Whether spyrrow is importable."""
+    return spyrrow is not None
+
+
+def _shape(P) -> np.ndarray:
+    """A simple polygon for the solver: the outline itself, or its convex hull when it is not simple."""
+    g = shapely.Polygon(P)
+    if not g.is_valid:
+        g = shapely.make_valid(g)
+        if g.geom_type != "Polygon":
+            g = g.convex_hull
+    return np.asarray(shapely.get_coordinates(g.exterior))[:-1]
+
+
+def _solve(shapes, keys, height, gap, orientations, seconds: int, seed: int):
+    """One strip packing of ``shapes[keys]``: ``{key: (angle_rad, (tx, ty))}`` and the strip length."""
+    items = [spyrrow.Item(str(k), [tuple(p) for p in shapes[k].tolist()], demand=1,
+                          allowed_orientations=orientations[k]) for k in keys]
+    instance = spyrrow.StripPackingInstance("ctubes", strip_height=float(height), items=items)
+    config = spyrrow.StripPackingConfig(total_computation_time=max(int(seconds), 1), seed=int(seed), num_workers=1,
+                                        min_items_separation=float(gap) if gap > 0 else None,
+                                        max_evaluations=EVALUATIONS_PER_PART * len(keys))
+    solution = instance.solve(config)
+    return {int(p.id): (np.radians(p.rotation), tuple(p.translation)) for p in solution.placed_items}, solution.width
+
+
+def _best_window(polys: dict, width: float):
+    """The x-range ``[x0, x0 + width]`` holding the most part area and the keys of the parts inside it."""
+    bounds = {k: g.bounds for k, g in polys.items()}
+    best = (-1.0, 0.0, [])
+    for x0 in sorted({b[0] for b in bounds.values()}):
+        inside = [k for k, b in bounds.items() if b[0] >= x0 - 1e-9 and b[2] <= x0 + width + 1e-9]
+        area = sum(polys[k].area for k in inside)
+        if area > best[0]:
+            best = (area, x0, inside)
+    return best[1], best[2]
+
+
+def _valid(polys: list, width: float, height: float, gap: float) -> bool:
+    """Parts inside ``[0, width] x [0, height]`` and at least ``gap`` apart."""
+    box = shapely.box(0.0, 0.0, width, height)
+    if not all(box.contains(g) for g in polys):
+        return False
+    for a in range(len(polys)):
+        rest = polys[a + 1:]
+        if rest and np.min(shapely.distance(polys[a], rest)) < gap:
+            return False
+    return True
+
+
+def _snap(angle: float, allowed) -> float:
+    """The allowed rotation nearest the solver's ``angle`` (it reports angles in single precision)."""
+    if allowed is None:
+        return angle
+    d = [abs((angle - a + np.pi) % (2 * np.pi) - np.pi) for a in allowed]
+    return float(allowed[int(np.argmin(d))])
+
+
+def sparrow_nest(outlines, width: float, height: float, gap: float, orientations, time_limit: float = 10.0,
+                 seed: int = 0, max_sheets: int | None = None):
+    """Sheets of ``width x height`` for ``outlines``, or None when spyrrow is missing or gives up.
+
+    Parameters
+    ----------
+    outlines : list of (P, 2) float arrays
+    width, height : float
+        Usable area of a sheet.
+    gap : float
+        Smallest distance between two parts.
+    orientations : list of (list of float radians) or None
+        Per part, the allowed rotations; None = any angle.
+    time_limit : float
+        Seconds for all solver calls together.
+    seed : int
+    max_sheets : int, optional
+        Give up (return None) once this many sheets would be needed.
+
+    Returns
+    -------
+    list of (sheet, angle, (ox, oy)) in the input order, or None
+        Sheet point = ``R(angle) p + (ox, oy)``.
+    """
+    if spyrrow is None:
+        return None
+    outlines = [np.asarray(P, dtype=float) for P in outlines]
+    centres = [P.mean(axis=0) for P in outlines]
+    # The solver works best near the origin; parts are moved there and moved back in the offsets.
+    shapes = [_shape(np.asarray(P, dtype=float) - c) for P, c in zip(outlines, centres, strict=True)]
+    degs = [None if o is None else [float(np.degrees(a)) % 360.0 for a in o] for o in orientations]
+    # The solver computes in single precision: a sliver of room at the edges and between parts keeps
+    # its placements inside the area and ``gap`` apart in double precision.
+    eps = 1e-4 * max(width, height)
+    out: list = [None] * len(outlines)
+    remaining, sheet, spent = list(range(len(outlines))), 0, 0.0
+    while remaining:
+        if max_sheets is not None and sheet >= max_sheets:
+            return None
+        seconds = max(time_limit - spent, 1.0)  # past the limit, each further sheet gets a second
+        t0 = time.perf_counter()
+        placed, length = _solve(shapes, remaining, height - 2 * eps, gap + eps, degs, int(np.ceil(seconds)),
+                                seed + sheet)
+        spent += time.perf_counter() - t0
+        if set(placed) != set(remaining):
+            return None
+        placed = {k: (_snap(a, orientations[k]), (tx + eps, ty + eps)) for k, (a, (tx, ty)) in placed.items()}
+        polys = {k: shapely.Polygon(transform(shapes[k], a, t)) for k, (a, t) in placed.items()}
+        x0, keys = (0.0, list(remaining)) if length <= width - 2 * eps else _best_window(polys, width - 2 * eps)
+        x0 -= eps if length > width - 2 * eps else 0.0
+        if not keys:
+            return None
+        moved = [shapely.Polygon(transform(outlines[k] - centres[k], placed[k][0],
+                                           (placed[k][1][0] - x0, placed[k][1][1]))) for k in keys]
+        if not _valid(moved, width, height, gap):
+            return None
+        for k in keys:
+            a, (tx, ty) = placed[k]
+            off = np.array([tx - x0, ty]) - transform(centres[k], a, (0.0, 0.0))
+            out[k] = (sheet, float(a), (float(off[0]), float(off[1])))
+        remaining = [k for k in remaining if k not in set(keys)]
+        sheet += 1
+    return out
