@@ -149,3 +149,16 @@ def test_fabricate_network_files_keep_lengths(beam, tmp_path):
     assert sum(k.startswith("support_") for k in sgroups) == beam.N
     axes = [ln for ln in (tmp_path / "supports.obj").read_text().splitlines() if ln.startswith("l ")]
     assert len(axes) == beam.M * beam.N
+
+
+def test_network_group_names_match_between_tube_obj_and_flat_obj(tmp_path):
+    from ctubes.runs.network import write_network_obj
+
+    X = ctubes.sample_spline(ctubes.sample_curve("circle", 8)[:5], 30, closed=False)
+    tubes = [ctubes.build_tube(X + [0, 0, z], ctubes.regular_polygon(4, 0.2)) for z in (0.0, 1.0)]
+    res = fabricate(tubes, FabricationOptions(scale=40, formats=("obj",)), tmp_path)
+    write_network_obj(tmp_path / "tube.obj", tubes)
+    _, flat = read_obj_groups(tmp_path / "strips_flat.obj")
+    _, solid = read_obj_groups(tmp_path / "tube.obj")
+    strips = {g for g in solid if "_strip_" in g}
+    assert strips == set(flat) and len(strips) == res.strips == 8

@@ -339,7 +339,7 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
     ----------
     tube : ctubes.Tube, ctubes.variants.line_network.NetworkTube or a list of them
         Several tubes (a network) share the sheets; each gets its own ``supports_tube<k>.obj``
-        and ``tube<k>_`` prefixed groups in ``strips_flat.obj``. A NetworkTube's strips are
+        and ``tube<kk>_`` prefixed groups (as in a network's ``tube.obj``) in ``strips_flat.obj``. A NetworkTube's strips are
         one chain each (never chained across a seam); a glued edge is labelled with every
         other part on its gluing curve, tabs only join curves of exactly two strips and
         curves of three or more get stitching holes (:mod:`ctubes.fabrication.topology`).
@@ -436,7 +436,8 @@ def _write_flat_chains(path: Path, flat_chains, many: bool) -> None:
             F = strip_rulings_from_chain(fc.flat_near, fc.flat_far, fc.quad_strip, s, fc.quad_j) + shift
             flats.append((fc.tube, fc.kind, s, F))
     flats.sort(key=lambda t: (t[0], t[1] != "strip", t[2]))
-    names = [(f"tube{t}_" if many else "") + (f"strip_{s}" if kind == "strip" else f"support_{s}")
+    # the network's tube.obj names its groups tube<kk>_strip_<s> (ctubes.runs.network.write_network_obj)
+    names = [(f"tube{t:02d}_" if many else "") + (f"strip_{s}" if kind == "strip" else f"support_{s}")
              for t, kind, s, _ in flats]
     write_flat_obj(path, [F for *_, F in flats], names)
 

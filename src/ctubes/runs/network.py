@@ -255,8 +255,10 @@ def _network_fabrication(spec, tubes, out: Path, files, notes) -> dict | None:
         return None
     files.update({f"fabrication_{k}": Path(v).name for k, v in fres.files.items()})
     notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
-    return {"strips": fres.strips, "sheets": fres.sheets, "segments": fres.segments,
-            "files": {k: Path(v).name for k, v in fres.files.items()}}
+    # the same summary as a single tube's result.json: material use, labels skipped, warnings, parts per sheet
+    summary = fres.to_dict()
+    summary["files"] = {k: Path(v).name for k, v in fres.files.items()}
+    return summary
 
 
 def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: NetworkState, records: list, out: Path,
