@@ -94,7 +94,7 @@ def test_a_sweep_table_reads_like_the_flags():
 
 def test_local_pool_writes_a_row_and_a_run_folder_per_design(local_sweep):
     rows, out = local_sweep.rows, local_sweep.out_dir
-    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
+    assert len(rows) == 6 and all(r["exit_code"] == 0 for r in rows), [r["error"] for r in rows]
     assert len({r["pid"] for r in rows}) == 2  # both processes worked
     for r in rows:
         result = json.loads((out / r["run"] / "result.json").read_text())
@@ -146,12 +146,13 @@ def test_a_worker_killed_mid_sweep_on_dask_every_design_still_finishes_once(clus
                  out=tmp_path, as_frame=False, **RUN)
     killer.join()
     assert killed, "no worker was seen running a design"
-    assert [r["status"] for r in rows] == ["ok"] * 4, [r["error"] for r in rows]
+    assert [r["exit_code"] for r in rows] == [0] * 4, [r["error"] for r in rows]
     assert len({r["id"] for r in rows}) == 4
     assert killed[0] not in {r["pid"] for r in rows}  # what the killed worker ran was run again elsewhere
     client.wait_for_workers(2, timeout=60)  # the nanny restarts it
 
 
+@pytest.mark.slow  # a second pool of spawned processes: about 15 s
 def test_a_local_worker_killed_mid_sweep_every_design_still_finishes_once(tmp_path):
     psutil = pytest.importorskip("psutil")
 
@@ -167,7 +168,7 @@ def test_a_local_worker_killed_mid_sweep_every_design_still_finishes_once(tmp_pa
                        workers=2, **RUN)
     killer.join()
     assert killed
-    assert [r["status"] for r in result.rows] == ["ok"] * 3, [r["error"] for r in result.rows]
+    assert [r["exit_code"] for r in result.rows] == [0] * 3, [r["error"] for r in result.rows]
     assert killed[0] not in {r["pid"] for r in result.rows}
 
 
@@ -204,18 +205,32 @@ def test_resume_runs_only_the_designs_not_finished(local_sweep, tmp_path):
     _same_rows(result.rows, local_sweep.rows)
 
 
-def test_a_failed_design_is_a_row_with_its_error_and_the_others_go_on(tmp_path):
-    zero = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]  # validates, but the objective is not finite
-    two = [[0.0, 0.0], [0.3, 0.0]]  # a closed polygon of two points: bad input
+def test_a_failed_design_is_a_row_with_its_error_and_the_others_go_on(tmp_path, monkeypatch):
+    import ctubes.runs.pipeline as pipeline
+
+    zero = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]  # validates, but the tube is degenerate: the run refuses it
+    two = [[0.0, 0.0], [0.3, 0.0]]  # a closed polygon of two points: refused when loading
     triangle = [[0.3, 0.0], [-0.15, 0.26], [-0.15, -0.26]]
-    rows = sweep("trefoil-lamp", {"generatrix.points": [zero, two, triangle]}, out=tmp_path, workers=0,
+    crash = [[0.31, 0.0], [-0.15, 0.26], [-0.15, -0.26]]  # the run raises (a bug, simulated)
+    real = pipeline.run_design
+
+    def run_design(design, out, *args, **kwargs):
+        if "0.31" in Path(out).name:  # the run folder is named by the point's values
+            raise RuntimeError("simulated crash")
+        return real(design, out, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "run_design", run_design)
+    rows = sweep("trefoil-lamp", {"generatrix.points": [zero, two, triangle, crash]}, out=tmp_path, workers=0,
                  as_frame=False, **{**RUN, "overrides": [*BASE, 'generatrix.kind="polygon"']})
-    assert [r["status"] for r in rows] == ["failed", "bad_input", "ok"]
-    assert "not finite" in rows[0]["error"] and "generatrix.points" in rows[1]["error"]
+    assert [r["exit_code"] != 0 for r in rows] == [True, True, False, True]
+    assert rows[0]["status"] in ("failed", "bad_input") and rows[0]["error"]
+    assert rows[1]["status"] == "bad_input" and "generatrix.points" in rows[1]["error"]
     assert rows[2]["error"] == "" and rows[2]["strips"] == 3
+    assert rows[3]["status"] == "error" and "RuntimeError: simulated crash" in rows[3]["error"]
     assert rows[0]["generatrix.points"] == zero  # the swept value is in the row
     table = list(csv.DictReader((tmp_path / "sweep.csv").open()))
-    assert [t["status"] for t in table] == ["failed", "bad_input", "ok"] and "not finite" in table[0]["error"]
+    assert [t["status"] for t in table] == [r["status"] for r in rows] and "simulated crash" in table[3]["error"]
+    assert 'class="bad"' in (tmp_path / "sweep.html").read_text()
 
 
 def test_cli_sweep_of_a_design_file_with_a_sweep_table(tmp_path, capsys):
@@ -239,7 +254,7 @@ def test_cli_sweep_of_a_design_file_with_a_sweep_table(tmp_path, capsys):
 def test_a_tube_network_design_is_swept_like_a_tube(tmp_path):
     rows = sweep("fig21-network", {"network.connector.circumradius": [0.05, 0.06]}, out=tmp_path, workers=0,
                  max_iterations=2, fabrication=False, render_size=(160, 120), as_frame=False)
-    assert [r["status"] for r in rows] == ["ok", "ok"], [r["error"] for r in rows]
+    assert [r["exit_code"] for r in rows] == [0, 0], [r["error"] for r in rows]
     for r in rows:
         result = json.loads((tmp_path / r["run"] / "result.json").read_text())
         assert result["kind"] == "network" and r["objective"] == result["objective"]
@@ -263,11 +278,11 @@ def test_ctrl_c_stops_the_sweep_and_resume_finishes_it(tmp_path):
     assert proc.returncode == 130, err
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["interrupted"] and 1 <= len(doc["rows"]) < 4
-    done = {r["id"]: r for r in doc["rows"] if r["status"] == "ok"}
+    done = {r["id"]: r for r in doc["rows"] if r["status"] != "interrupted"}
     again = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     rows = json.loads((out / "sweep.json").read_text())["rows"]
-    assert [r["status"] for r in rows] == ["ok"] * 4
+    assert [r["exit_code"] for r in rows] == [0] * 4
     assert all(rows_by == done[rows_by["id"]] for rows_by in rows if rows_by["id"] in done)
 
 

@@ -24,14 +24,14 @@ import numpy as np
 
 from ctubes.errors import CTubeError, InvalidInputError
 from ctubes.io.atomic import atomic_write_text
-from ctubes.runs.outcome import jsonable
-from ctubes.runs.sweep_exec import COLUMNS, DaskBackend, InProcess, LocalPool
+from ctubes.runs.outcome import EXIT_BAD_INPUT, jsonable
+from ctubes.runs.sweep_exec import COLUMNS, DaskBackend, InProcess, LocalPool, row_ok
 from ctubes.runs.sweep_load import design_name, load_recipe, load_sweep_design, recipe
 from ctubes.runs.sweep_spec import Bisection, SweepSpec, override_strings, point_id, points
 
 __all__ = ["SweepResult", "bisect", "design_name", "load_sweep_design", "run_sweep", "sweep"]
 
-FINISHED = ("ok", "failed", "bad_input", "error")  # what --resume does not run again
+UNFINISHED = ("interrupted",)  # what --resume runs again (every other row is a finished design)
 ANGLE_METRICS = ("defect_angle_deg",)  # compared modulo 360 degrees
 
 
@@ -62,7 +62,8 @@ class SweepResult:
 
     @property
     def failed(self) -> list:
-        return [r for r in self.rows if r["status"] != "ok"]
+        """The rows of designs whose run did not exit 0 (failed, bad input, a crash, self-intersecting...)."""
+        return [r for r in self.rows if not row_ok(r)]
 
 
 def _backend(workers, client, scheduler, dask):
@@ -81,7 +82,7 @@ def _read_previous(out_dir: Path) -> dict:
         rows = json.loads(path.read_text())["rows"]
     except (OSError, ValueError, KeyError):
         return {}
-    return {r["id"]: r for r in rows if r.get("status") in FINISHED}
+    return {r["id"]: r for r in rows if r.get("status") not in UNFINISHED}
 
 
 def _same_values(row: dict, point: dict) -> bool:
@@ -152,7 +153,8 @@ def _tasks(source, pts, out_dir, overrides, max_iterations, opts, resume, rows_b
             r = recipe(source, [*overrides, *override_strings(point)], max_iterations)
             load_recipe(r)
         except CTubeError as exc:
-            rows_by_id[pid] = {**{c: None for c in COLUMNS}, **row, "status": "bad_input", "error": str(exc)}
+            rows_by_id[pid] = {**{c: None for c in COLUMNS}, **row, "status": "bad_input",
+                               "exit_code": EXIT_BAD_INPUT, "error": str(exc)}
             continue
         tasks.append({"id": pid, "recipe": r, "out": str(out_dir / "runs" / pid), "resume": resume,
                       "point": point, **opts})
@@ -177,7 +179,7 @@ def _run_grid(source, spec, out_dir, backend, overrides, max_iterations, opts, q
         for task, row in backend.run(tasks):
             rows_by_id[task["id"]] = _row(task, row, out_dir)
             bar.update(1)
-            bar.set_postfix(failed=sum(r["status"] != "ok" for r in rows_by_id.values()), refresh=False)
+            bar.set_postfix(failed=sum(not row_ok(r) for r in rows_by_id.values()), refresh=False)
             _write_tables(_ordered(rows_by_id, ids, pts), spec.keys, out_dir)
     except KeyboardInterrupt:
         result.interrupted = True
@@ -226,7 +228,7 @@ def _write_tables(rows, keys, out_dir: Path, result: SweepResult | None = None) 
 def _residual(row: dict, b: Bisection) -> float | None:
     """Signed distance of the row's metric from the target; angles are wrapped into [-180, 180)."""
     v = row.get(b.metric)
-    if row.get("status") != "ok" or not isinstance(v, int | float) or not math.isfinite(v):
+    if not row_ok(row) or not isinstance(v, int | float) or not math.isfinite(v):
         return None
     d = float(v) - b.value
     return ((d + 180.0) % 360.0) - 180.0 if b.metric in ANGLE_METRICS else d

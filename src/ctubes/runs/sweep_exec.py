@@ -25,7 +25,10 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 
-__all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "run_point"]
+from ctubes.runs.outcome import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OPTIMIZATION
+
+__all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "row_ok",
+           "run_point"]
 
 # One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process.
 WORKER_ENV = {
@@ -39,9 +42,10 @@ WORKER_ENV = {
 # Columns a sweep row takes from a run's result.json, in order.
 METRICS = ("objective", "closure_error", "defect_angle_deg", "max_quad_nonplanarity", "min_gluing_edge_length",
            "self_intersections", "strips", "segments", "sheets")
-# The columns of a sweep row after the swept values.
-COLUMNS = ("id", "status", "error", "iterations", "evaluations", "time_s", "compile_s", *METRICS, "material_use",
-           "run")
+# The columns of a sweep row after the swept values. ``exit_code`` is what `ctubes run` of the design would exit
+# with (0: usable, whatever the run's status says about its tolerances), so a row is good when it is 0.
+COLUMNS = ("id", "status", "exit_code", "error", "iterations", "evaluations", "time_s", "compile_s", *METRICS,
+           "material_use", "run")
 
 
 def worker_env(base=None) -> dict:
@@ -102,7 +106,8 @@ def run_point(task: dict) -> dict:
     Returns
     -------
     dict
-        ``id``, ``status`` (``ok``, ``failed``, ``interrupted``, ``bad_input`` or ``error``), ``error``,
+        ``id``, ``status`` (the run's status, or ``interrupted``, ``bad_input``, ``error`` for a crash),
+        ``exit_code`` (that of `ctubes run`), ``error`` (the run's message when the exit code is not 0),
         the :func:`metrics_row` columns, ``host`` and ``pid``, and ``artifacts``: the bytes of
         ``result.json`` and ``render.png``, for a client that does not share the workers' disk.
     """
@@ -113,7 +118,8 @@ def run_point(task: dict) -> dict:
 
     started = time.perf_counter()
     out = Path(task["out"])
-    row = {"id": task["id"], "status": "error", "error": "", "host": os.uname().nodename, "pid": os.getpid()}
+    row = {"id": task["id"], "status": "error", "exit_code": EXIT_OPTIMIZATION, "error": "",
+           "host": os.uname().nodename, "pid": os.getpid()}
     in_main = _is_main_thread()
     try:
         with _sigint_raises() if in_main else contextlib.nullcontext():
@@ -123,12 +129,13 @@ def run_point(task: dict) -> dict:
             outcome = run(design, out, resume=task.get("resume", False), quiet=True,
                           render_size=tuple(task.get("render_size", (900, 700))),
                           fabrication=task.get("fabrication", True))
-        row.update(status=outcome.status, error="" if outcome.status == "ok" else outcome.message)
+        row.update(status=outcome.status, exit_code=outcome.exit_code,
+                   error=outcome.message if outcome.exit_code else "")
         row.update(metrics_row(outcome.result))
     except KeyboardInterrupt:
-        row.update(status="interrupted", error="interrupted")
+        row.update(status="interrupted", exit_code=EXIT_INTERRUPTED, error="interrupted")
     except CTubeError as exc:
-        row.update(status="bad_input", error=str(exc))
+        row.update(status="bad_input", exit_code=EXIT_BAD_INPUT, error=str(exc))
     except Exception as exc:  # noqa: BLE001  (one design's crash is its row; the sweep goes on)
         tail = "".join(traceback.format_exception(exc)[-3:]).strip()
         row.update(status="error", error=f"{type(exc).__name__}: {exc}\n{tail}")
@@ -241,7 +248,13 @@ class LocalPool:
 
 
 def _lost(task, why: str) -> dict:
-    return {"id": task["id"], "status": "error", "error": f"design lost: {why}", "time_s": None, "artifacts": {}}
+    return {"id": task["id"], "status": "error", "exit_code": EXIT_OPTIMIZATION, "error": f"design lost: {why}",
+            "time_s": None, "artifacts": {}}
+
+
+def row_ok(row: dict) -> bool:
+    """True for a design whose run exited 0 (``ok``, or a usable state such as ``max_iterations``)."""
+    return row.get("exit_code") == 0 or (row.get("exit_code") is None and row.get("status") == "ok")
 
 
 class DaskBackend:

@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 
 from ctubes.io.atomic import atomic_write_text
-from ctubes.runs.sweep_exec import COLUMNS
+from ctubes.runs.sweep_exec import COLUMNS, row_ok
 
 __all__ = ["DEFAULT_METRICS", "scatter_png", "sweep_html", "write_sweep_html"]
 
@@ -62,7 +62,7 @@ def scatter_png(rows, keys, metrics) -> bytes | None:
     for i, m in enumerate(metrics):
         for j, k in enumerate(keys):
             ax = fig.add_subplot(len(metrics), len(keys), i * len(keys) + j + 1)
-            ok = [r for r in rows if r.get("status") == "ok" and _number(r.get(m)) is not None]
+            ok = [r for r in rows if row_ok(r) and _number(r.get(m)) is not None]
             xs = [r.get(k) for r in ok]
             if xs and all(_number(x) is not None for x in xs):
                 ax.scatter(xs, [r[m] for r in ok], s=14)
@@ -88,7 +88,7 @@ def _contact_sheet(rows, keys, out_dir: Path) -> str:
         img = (f'<a href="{html.escape(r.get("run", ""))}/report.html"><img loading="lazy" '
                f'alt="{html.escape(caption)}" src="{html.escape(render)}"></a>' if (out_dir / render).is_file()
                else '<div class="none">no render</div>')
-        status = "" if r.get("status") == "ok" else f' <b class="bad">{html.escape(str(r.get("status")))}</b>'
+        status = "" if row_ok(r) else f' <b class="bad">{html.escape(str(r.get("status")))}</b>'
         cards.append(f"<figure>{img}<figcaption>{html.escape(caption)}{status}</figcaption></figure>")
     return "".join(cards)
 
@@ -113,7 +113,7 @@ def sweep_html(result, out_dir, metrics=None) -> str:
                 num = _number(v)
                 data = f' data-v="{num!r}"' if num is not None else ""
                 cells.append(f"<td{data}>{html.escape(_fmt(v))}</td>")
-        cls = "" if r.get("status") == "ok" else ' class="bad"'
+        cls = "" if row_ok(r) else ' class="bad"'
         body.append(f"<tr{cls}>{''.join(cells)}</tr>")
     png = scatter_png(rows, keys, list(metrics or DEFAULT_METRICS))
     plots = (f'<h2>Metrics against the swept values</h2><img class="plots" alt="scatter plots" '
@@ -124,7 +124,7 @@ def sweep_html(result, out_dir, metrics=None) -> str:
         bis = (f"<h2>Bisection</h2><p>{html.escape(b['metric'])} = {b['value']:g} at <b>{html.escape(b['key'])} = "
                f"{_fmt(b['found'])}</b> (bracket {_fmt(b['bracket'][0])} to {_fmt(b['bracket'][1])}, "
                f"{b['runs']} runs{'' if b['converged'] else ', not converged'}) {html.escape(b['message'])}</p>")
-    n_bad = sum(r.get("status") != "ok" for r in rows)
+    n_bad = sum(not row_ok(r) for r in rows)
     title = f"ctubes sweep: {out_dir.name}"
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
@@ -143,7 +143,8 @@ figure img {{ width: 220px; border: 1px solid #ddd; }} figcaption {{ font-size: 
 img.plots {{ max-width: 100%; }}
 </style></head><body>
 <h1>{html.escape(title)}</h1>
-<p>{len(rows)} designs, {n_bad} not ok; swept: {html.escape(", ".join(keys))}; {result.wall_s:.1f} s on
+<p>{len(rows)} designs, {n_bad} not usable (exit code not 0); swept: {html.escape(", ".join(keys))};
+{result.wall_s:.1f} s on
 {html.escape(result.backend)}{" (interrupted: run again with --resume)" if result.interrupted else ""}.
 Data: <a href="sweep.csv">sweep.csv</a>, <a href="sweep.json">sweep.json</a>. Click a column to sort.</p>
 {bis}
