@@ -31,6 +31,7 @@ from ctubes.runs.sweep_spec import Bisection, SweepSpec, override_strings, point
 
 __all__ = ["SweepResult", "bisect", "design_name", "load_sweep_design", "run_sweep", "sweep"]
 
+NO_METRICS = ("failed", "bad_input", "error", "interrupted")  # rows whose metrics are not those of their design
 UNFINISHED = ("interrupted",)  # what --resume runs again (every other row is a finished design)
 ANGLE_METRICS = ("defect_angle_deg",)  # compared modulo 360 degrees
 
@@ -228,7 +229,8 @@ def _write_tables(rows, keys, out_dir: Path, result: SweepResult | None = None) 
 def _residual(row: dict, b: Bisection) -> float | None:
     """Signed distance of the row's metric from the target; angles are wrapped into [-180, 180)."""
     v = row.get(b.metric)
-    if not row_ok(row) or not isinstance(v, int | float) or not math.isfinite(v):
+    # a usable tube's metric counts even when the tube is unfit to cut (self-intersecting, too small to fabricate)
+    if row.get("status") in NO_METRICS or not isinstance(v, int | float) or not math.isfinite(v):
         return None
     d = float(v) - b.value
     return ((d + 180.0) % 360.0) - 180.0 if b.metric in ANGLE_METRICS else d

@@ -1,7 +1,7 @@
 """The ``ctubes sweep`` subcommand: its arguments and its handler (exit codes as for ``ctubes run``).
 
-Exit code 0 when every design is ok, 3 when some failed (their rows say why), 130 when interrupted
-(``--resume`` continues), 2 for bad input (the sweep itself, or the base design).
+Exit code 0 when every design's run exits 0, 3 when some do not (their rows say why) or a bisection does not
+converge, 130 when interrupted (``--resume`` continues), 2 for bad input in the sweep itself.
 """
 
 from __future__ import annotations
