@@ -17,7 +17,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +59,6 @@ class SweepResult:
     bisection: dict | None = None
     wall_s: float = 0.0
     backend: str = "local"
-    notes: list = field(default_factory=list)
 
     @property
     def failed(self) -> list:
@@ -157,7 +156,8 @@ def _tasks(source, pts, out_dir, overrides, max_iterations, opts, resume, rows_b
             rows_by_id[pid] = {**{c: None for c in COLUMNS}, **row, "status": "bad_input",
                                "exit_code": EXIT_BAD_INPUT, "error": str(exc)}
             continue
-        tasks.append({"id": pid, "recipe": r, "out": str(out_dir / "runs" / pid), "resume": resume,
+        # absolute: a Dask worker's working directory is not ours (with a shared disk the folder is the same)
+        tasks.append({"id": pid, "recipe": r, "out": str((out_dir / "runs" / pid).resolve()), "resume": resume,
                       "point": point, **opts})
     return tasks
 
