@@ -167,15 +167,42 @@ def test_dxf_reads_back(written, tmp_path, trefoil):
     assert len(polys) == res.segments + res.sheets and all(p.is_closed for p in polys)
 
 
-def test_pdf_one_page_per_sheet_at_true_size(written):
+def test_pdf_overview_then_sheets_tiled_on_a4_at_true_size(written):
+    from ctubes.fabrication.printing import tile_grid
+
     out, res, opts = written
     data = (out / "strips.pdf").read_bytes()
     assert data.startswith(b"%PDF")
-    assert len(re.findall(rb"/Type /Page\b", data)) == res.sheets
-    box = re.search(rb"/MediaBox \[\s*0 0 ([\d.]+) ([\d.]+)", data)
-    assert float(box.group(1)) == pytest.approx(opts.sheet_width / 25.4 * 72, abs=0.1)
-    assert float(box.group(2)) == pytest.approx(opts.sheet_height / 25.4 * 72, abs=0.1)
+    tiles = tile_grid(opts.sheet_width, opts.sheet_height, "A4")
+    assert tiles[1] * tiles[2] > 1  # a 400 x 300 mm sheet does not fit one A4 page
+    assert len(re.findall(rb"/Type /Page\b", data)) == 1 + res.sheets * tiles[1] * tiles[2]
+    boxes = {tuple(round(float(v), 1) for v in m) for m in re.findall(rb"/MediaBox \[\s*0 0 ([\d.]+) ([\d.]+)", data)}
+    a4 = (round(210 / 25.4 * 72, 1), round(297 / 25.4 * 72, 1))
+    assert boxes <= {a4, a4[::-1]}
     assert (out / "strips.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_pdf_pages_carry_number_check_square_and_overview(written):
+    pypdf = pytest.importorskip("pypdf")
+    out, res, _ = written
+    reader = pypdf.PdfReader(out / "strips.pdf")
+    n = len(reader.pages)
+    first = reader.pages[0].extract_text()
+    assert f"{res.sheets} sheet(s)" in first and "Assembly order" in first
+    assert all(pid in first for parts in res.sheet_parts for pid in parts)
+    for k, page in enumerate(reader.pages, start=1):
+        text = page.extract_text()
+        assert f"page {k} of {n}" in text and "10 x 10 mm" in text
+
+
+def test_pdf_one_page_per_sheet_at_sheet_size(trefoil, tmp_path):
+    opts = FabricationOptions(**{**OPTIONS, "print_page": "sheet", "formats": ("pdf",)})
+    res = fabricate(trefoil, opts, tmp_path)
+    data = (tmp_path / "strips.pdf").read_bytes()
+    assert len(re.findall(rb"/Type /Page\b", data)) == 1 + res.sheets
+    box = re.findall(rb"/MediaBox \[\s*0 0 ([\d.]+) ([\d.]+)", data)[-1]
+    assert float(box[0]) == pytest.approx(opts.sheet_width / 25.4 * 72, abs=0.1)
+    assert float(box[1]) == pytest.approx(opts.sheet_height / 25.4 * 72, abs=0.1)
 
 
 def test_flat_obj_matches_3d_strips_quad_by_quad(written, trefoil, tmp_path):

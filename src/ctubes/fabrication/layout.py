@@ -418,7 +418,7 @@ def _write_sheets(sheets, options: FabricationOptions, out: Path) -> dict:
                           borders=False)
     if "pdf" in fmts:
         files["pdf"] = out / "strips.pdf"
-        write_pdf(files["pdf"], sheets, colors, options.mm_per_unit)
+        write_pdf(files["pdf"], sheets, colors, options.mm_per_unit, options.print_page)
     if "png" in fmts:
         files["png"] = out / "strips.png"
         write_png(files["png"], sheets, colors, options.mm_per_unit, options.png_dpi)

@@ -1,18 +1,17 @@
-"""PDF for print-and-cut (one page per sheet, true scale), written directly; PNG overview with matplotlib.
+"""strips.pdf and strips.png: the PDF through fpdf2 (:mod:`ctubes.fabrication.printing`), the PNG overview
+with matplotlib.
 
-The PDF is drawn with the page's own operators: lines in points at 72 / 25.4 points
-per millimetre, text in the standard Courier font (advance 0.6 em, inside the label
-boxes that were fitted), so printing at 100 % gives parts at size; the calibration
-square on every sheet checks it.
+The PDF starts with an overview page and tiles each sheet onto ``page`` (A4 or Letter) at 1:1, or
+prints one page per sheet at the sheet's size (``page="sheet"``); text is the standard Courier font
+(advance 0.6 em, inside the label boxes that were fitted).
 """
 
 from __future__ import annotations
 
 import io
-import math
-import zlib
 
-from ctubes.fabrication.drawing import hex_to_rgb, upright
+from ctubes.fabrication.drawing import upright
+from ctubes.fabrication.printing import pdf_document
 from ctubes.io.atomic import atomic_write_bytes
 
 __all__ = ["pdf_bytes", "png_bytes", "POINTS_PER_INCH", "write_pdf", "write_png"]
@@ -20,89 +19,9 @@ __all__ = ["pdf_bytes", "png_bytes", "POINTS_PER_INCH", "write_pdf", "write_png"
 POINTS_PER_INCH = 72.0
 
 
-def _rgb(color: str) -> str:
-    r, g, b = hex_to_rgb(color)
-    return f"{r / 255:.3f} {g / 255:.3f} {b / 255:.3f}"
-
-
-def _esc(text: str) -> str:
-    return text.replace("\\", "\\\\").replace("(", "\\(").replace(")", "\\)")
-
-
-def _page_stream(s, colors: dict, k: float) -> bytes:
-    """Content stream of one sheet; ``k`` points per drawing unit."""
-    out = [f"{k:.6f} 0 0 {k:.6f} 0 0 cm", "1 J 1 j"]
-    lw = 0.25 / k  # 0.25 pt lines
-
-    def poly(P, closed):
-        pts = " ".join(f"{x:.3f} {y:.3f} {'m' if i == 0 else 'l'}" for i, (x, y) in enumerate(P))
-        return pts + (" h S" if closed else " S")
-
-    out.append(f"{lw:.5f} w 0 0 0 RG")
-    out += [poly(P, True) for P in s.outlines]
-    out += [poly(P, False) for P in s.cut_lines]
-    for x, y, r in s.circles:
-        # Four Bezier arcs.
-        c = 0.5523 * r
-        out.append(f"{x + r:.3f} {y:.3f} m {x + r:.3f} {y + c:.3f} {x + c:.3f} {y + r:.3f} {x:.3f} {y + r:.3f} c "
-                   f"{x - c:.3f} {y + r:.3f} {x - r:.3f} {y + c:.3f} {x - r:.3f} {y:.3f} c "
-                   f"{x - r:.3f} {y - c:.3f} {x - c:.3f} {y - r:.3f} {x:.3f} {y - r:.3f} c "
-                   f"{x + c:.3f} {y - r:.3f} {x + r:.3f} {y - c:.3f} {x + r:.3f} {y:.3f} c h S")
-    if s.score:
-        out.append(f"[{2.0 / k:.4f} {1.5 / k:.4f}] 0 d 0.45 0.45 0.45 RG")
-        out += [poly(P, False) for P in s.score]
-        out.append("[] 0 d")
-    if s.engrave:
-        out.append(f"{_rgb(colors['engrave'])} RG")
-        out += [poly(P, False) for P in s.engrave]
-    out.append(f"{_rgb(colors['engrave'])} rg")
-    for t in s.texts:
-        a = math.radians(upright(t.angle_deg))
-        ca, sa = math.cos(a), math.sin(a)
-        # Centre the text: half the advance back along the baseline, a third of the em down.
-        w = 0.6 * t.height * len(t.text)
-        x0 = t.x - 0.5 * w * ca + 0.33 * t.height * sa
-        y0 = t.y - 0.5 * w * sa - 0.33 * t.height * ca
-        out.append(f"BT /F1 {t.height:.4f} Tf {ca:.6f} {sa:.6f} {-sa:.6f} {ca:.6f} {x0:.4f} {y0:.4f} Tm "
-                   f"({_esc(t.text)}) Tj ET")
-    return "\n".join(out).encode("latin-1", errors="replace")
-
-
-def pdf_bytes(sheets, colors: dict, mm_per_unit: float) -> bytes:
-    """One page per sheet, page size = sheet size, drawn at 1:1 (print at 100 %)."""
-    k = POINTS_PER_INCH * mm_per_unit / 25.4
-    objects: list[bytes] = []
-
-    def add(body: bytes) -> int:
-        objects.append(body)
-        return len(objects)
-
-    catalog = add(b"")  # filled below
-    pages = add(b"")
-    font = add(b"<< /Type /Font /Subtype /Type1 /BaseFont /Courier /Encoding /WinAnsiEncoding >>")
-    kids = []
-    for s in sheets:
-        data = zlib.compress(_page_stream(s, colors, k))
-        content = add(b"<< /Length %d /Filter /FlateDecode >>\nstream\n" % len(data) + data + b"\nendstream")
-        kids.append(add((f"<< /Type /Page /Parent {pages} 0 R /MediaBox [0 0 {s.width * k:.3f} {s.height * k:.3f}] "
-                         f"/Resources << /Font << /F1 {font} 0 R >> >> /Contents {content} 0 R >>").encode()))
-    objects[catalog - 1] = f"<< /Type /Catalog /Pages {pages} 0 R >>".encode()
-    objects[pages - 1] = (f"<< /Type /Pages /Kids [{' '.join(f'{p} 0 R' for p in kids)}] /Count {len(kids)} >>"
-                          ).encode()
-    info = add(b"<< /Title (ctubes strips) /Creator (ctubes) >>")
-    buf = io.BytesIO()
-    buf.write(b"%PDF-1.4\n%\xe2\xe3\xcf\xd3\n")
-    offsets = []
-    for i, body in enumerate(objects, start=1):
-        offsets.append(buf.tell())
-        buf.write(b"%d 0 obj\n" % i + body + b"\nendobj\n")
-    xref = buf.tell()
-    buf.write(b"xref\n0 %d\n0000000000 65535 f \n" % (len(objects) + 1))
-    for off in offsets:
-        buf.write(b"%010d 00000 n \n" % off)
-    buf.write(b"trailer\n<< /Size %d /Root %d 0 R /Info %d 0 R >>\nstartxref\n%d\n%%%%EOF\n"
-              % (len(objects) + 1, catalog, info, xref))
-    return buf.getvalue()
+def pdf_bytes(sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> bytes:
+    """The PDF of :func:`ctubes.fabrication.printing.pdf_document`."""
+    return pdf_document(sheets, colors, mm_per_unit, page)
 
 
 def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: float = 20.0) -> bytes:
@@ -154,9 +73,9 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
     return buf.getvalue()
 
 
-def write_pdf(path, sheets, colors: dict, mm_per_unit: float) -> None:
+def write_pdf(path, sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> None:
     """Write :func:`pdf_bytes` atomically."""
-    atomic_write_bytes(path, pdf_bytes(sheets, colors, mm_per_unit))
+    atomic_write_bytes(path, pdf_bytes(sheets, colors, mm_per_unit, page))
 
 
 def write_png(path, sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0) -> None:

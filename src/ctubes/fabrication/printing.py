@@ -1,0 +1,249 @@
+"""strips.pdf through fpdf2: an overview page, then every sheet tiled onto A4 or Letter pages at 1:1.
+
+Home printers take A4 or Letter, not a 600 x 400 mm laser bed, so each sheet is cut into tiles of
+the printable area that overlap by :data:`OVERLAP` mm; every tile page carries its sheet's drawing
+clipped to the tile, dashed lines where the neighbouring tiles begin (align and tape there), corner
+marks, its page number and tile name, and a 1:1 check square (print at 100 %, "actual size", and the
+square measures :data:`CHECK_MM` mm). The first page shows a thumbnail of every sheet with its tile
+grid, the parts on each sheet and an assembly order. ``page="sheet"`` instead prints one page per
+sheet at the sheet's own size (for a plotter or a print shop), after the same overview page.
+
+fpdf2 (LGPL-3.0) is a maintained pure-Python PDF library; ctubes only calls it, which the LGPL allows
+from MIT-licensed code without changing the licence.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+from fpdf import FPDF
+
+from ctubes.fabrication.drawing import hex_to_rgb, upright
+
+__all__ = ["CHECK_MM", "OVERLAP", "PAGES", "assembly_order", "pdf_document", "tile_grid"]
+
+#: Paper sizes (portrait, mm).
+PAGES = {"A4": (210.0, 297.0), "Letter": (215.9, 279.4)}
+#: Overlap of neighbouring tiles, mm.
+OVERLAP = 10.0
+#: Side of the 1:1 check square on every page, mm.
+CHECK_MM = 10.0
+_MARGIN, _FOOTER = 8.0, 18.0  # page margin and the band below the tile for the page label and square, mm
+_LINE = 0.25 * 25.4 / 72  # 0.25 pt in mm
+
+
+def tile_grid(width: float, height: float, page: str) -> tuple[tuple[float, float], int, int, float, float]:
+    """Pages needed for a ``width x height`` mm sheet: page size, columns, rows and the tile's size.
+
+    The page is turned to landscape when that needs fewer pages.
+
+    >>> tile_grid(600, 400, "A4")[1:3]
+    (3, 2)
+    """
+    best = None
+    for pw, ph in (PAGES[page], PAGES[page][::-1]):
+        tw, th = pw - 2 * _MARGIN, ph - _MARGIN - _FOOTER
+        nx = max(1, math.ceil((width - OVERLAP) / (tw - OVERLAP) - 1e-9))
+        ny = max(1, math.ceil((height - OVERLAP) / (th - OVERLAP) - 1e-9))
+        if best is None or nx * ny < best[1] * best[2]:
+            best = ((pw, ph), nx, ny, tw, th)
+    return best
+
+
+def assembly_order(parts) -> list[str]:
+    """Part ids in gluing order: chain by chain (letters), along each chain (numbers); supports last.
+
+    >>> assembly_order(["B1", "A10", "A2", "P1-", "A1"])
+    ['A1', 'A2', 'A10', 'B1', 'P1-']
+    """
+    def key(pid):
+        m = re.match(r"([A-Za-z]*)(\d*)(.*)", pid)
+        return (pid.startswith("P"), len(m.group(1)), m.group(1), int(m.group(2) or 0), m.group(3))
+
+    return sorted(parts, key=key)
+
+
+class _Pen:
+    """Draws a sheet drawing onto the page: sheet point ``(x, y)`` -> page ``(ox + k x, oy - k y)``."""
+
+    def __init__(self, pdf: FPDF, colors: dict, k: float, ox: float, oy: float, detail: bool = True):
+        self.pdf, self.colors, self.k, self.ox, self.oy, self.detail = pdf, colors, k, ox, oy, detail
+
+    def xy(self, P):
+        P = np.asarray(P, dtype=float).reshape(-1, 2)
+        return list(zip((self.ox + self.k * P[:, 0]).tolist(), (self.oy - self.k * P[:, 1]).tolist(), strict=True))
+
+    def color(self, name: str) -> None:
+        self.pdf.set_draw_color(*hex_to_rgb(self.colors.get(name, "#000000")))
+
+    def sheet(self, s) -> None:
+        pdf = self.pdf
+        pdf.set_line_width(_LINE)
+        self.color("cut")
+        for P in s.outlines:
+            pdf.polyline(self.xy(P), polygon=True)
+        self.color("cut_inner" if "cut_inner" in self.colors else "cut")
+        for P in s.cut_lines:
+            pdf.polyline(self.xy(P))
+        for x, y, r in s.circles:
+            (cx, cy), = self.xy([x, y])
+            pdf.circle(cx, cy, self.k * r)
+        if not self.detail:
+            return
+        self.color("score")
+        kinds = list(getattr(s, "score_kinds", [])) or ["valley"] * len(s.score)
+        for P, kind in zip(s.score, kinds + ["valley"] * (len(s.score) - len(kinds)), strict=False):
+            pdf.set_dash_pattern(*((3.0, 1.0) if kind == "mountain" else (1.5, 1.5)))
+            pdf.polyline(self.xy(P))
+        pdf.set_dash_pattern()
+        self.color("engrave")
+        for P in s.engrave:
+            pdf.polyline(self.xy(P))
+        self.texts(s.texts)
+
+    def texts(self, texts) -> None:
+        pdf = self.pdf
+        pdf.set_text_color(*hex_to_rgb(self.colors.get("engrave", "#000000")))
+        for t in texts:
+            h = self.k * t.height
+            a = math.radians(upright(t.angle_deg))
+            ca, sa = math.cos(a), math.sin(a)
+            w = 0.6 * h * len(t.text)  # Courier: 0.6 em advance, as the label boxes were fitted
+            x0 = self.ox + self.k * t.x - 0.5 * w * ca + 0.33 * h * sa
+            y0 = self.oy - (self.k * t.y - 0.5 * w * sa - 0.33 * h * ca)
+            pdf.set_font("Courier", size=h * 72 / 25.4)
+            with pdf.rotation(math.degrees(a), x0, y0):
+                pdf.text(x0, y0, t.text.encode("latin-1", "replace").decode("latin-1"))
+
+
+def _footer(pdf: FPDF, pw: float, ph: float, label: str) -> None:
+    """Page label and the 1:1 check square in the band at the bottom of the page."""
+    y = ph - _FOOTER + 4.0
+    pdf.set_draw_color(0, 0, 0)
+    pdf.set_line_width(_LINE)
+    pdf.rect(_MARGIN, y, CHECK_MM, CHECK_MM)
+    pdf.set_text_color(0, 0, 0)
+    pdf.set_font("Helvetica", size=7.5)
+    pdf.text(_MARGIN + CHECK_MM + 3, y + 4, f"check: this square is {CHECK_MM:g} x {CHECK_MM:g} mm when printed at "
+                                           "100 % (actual size)")
+    pdf.text(_MARGIN + CHECK_MM + 3, y + 8.5, label)
+
+
+def _tile_marks(pdf: FPDF, x0: float, y0: float, tw: float, th: float, i: int, j: int, nx: int, ny: int) -> None:
+    """Tile frame corners and dashed lines where the neighbouring tiles begin (the overlap to align)."""
+    pdf.set_draw_color(120, 120, 120)
+    c = 4.0
+    for x, y, dx, dy in ((x0, y0, 1, 1), (x0 + tw, y0, -1, 1), (x0, y0 + th, 1, -1), (x0 + tw, y0 + th, -1, -1)):
+        pdf.line(x, y, x + dx * c, y)
+        pdf.line(x, y, x, y + dy * c)
+    pdf.set_dash_pattern(1.0, 1.0)
+    if i > 0:
+        pdf.line(x0 + OVERLAP, y0, x0 + OVERLAP, y0 + th)
+    if i < nx - 1:
+        pdf.line(x0 + tw - OVERLAP, y0, x0 + tw - OVERLAP, y0 + th)
+    if j > 0:
+        pdf.line(x0, y0 + OVERLAP, x0 + tw, y0 + OVERLAP)
+    if j < ny - 1:
+        pdf.line(x0, y0 + th - OVERLAP, x0 + tw, y0 + th - OVERLAP)
+    pdf.set_dash_pattern()
+
+
+def _tiles(pdf: FPDF, s, colors: dict, mm: float, page: str, count: int, first_page: int, total: int) -> int:
+    """The pages of sheet ``s``; returns how many."""
+    W, H = s.width * mm, s.height * mm
+    (pw, ph), nx, ny, tw, th = tile_grid(W, H, page)
+    n = 0
+    for j in range(ny):  # rows from the top of the sheet, like reading a page
+        for i in range(nx):
+            pdf.add_page(format=(pw, ph))
+            left, top = i * (tw - OVERLAP), H - j * (th - OVERLAP)
+            with pdf.rect_clip(_MARGIN, _MARGIN, tw, th):
+                _Pen(pdf, colors, mm, _MARGIN - left, _MARGIN + top).sheet(s)
+            _tile_marks(pdf, _MARGIN, _MARGIN, tw, th, i, j, nx, ny)
+            n += 1
+            _footer(pdf, pw, ph, f"sheet {s.index + 1}/{count}, tile {chr(65 + j)}{i + 1} (row {j + 1} of {ny}, "
+                                 f"column {i + 1} of {nx}; overlap {OVERLAP:g} mm at the dashed lines) - page "
+                                 f"{first_page + n} of {total}")
+    return n
+
+
+def _whole(pdf: FPDF, s, colors: dict, mm: float, count: int, page_no: int, total: int) -> None:
+    """One page the size of the sheet (``page="sheet"``), the label in the sheet's bottom margin."""
+    pdf.add_page(format=(s.width * mm, s.height * mm))
+    _Pen(pdf, colors, mm, 0.0, s.height * mm).sheet(s)
+    pdf.set_font("Helvetica", size=6)
+    pdf.set_text_color(0, 0, 0)
+    pdf.text(2.0, s.height * mm - 1.5, f"sheet {s.index + 1}/{count} - page {page_no} of {total}")
+
+
+def _overview(pdf: FPDF, sheets, colors: dict, mm: float, page: str, total: int) -> None:
+    """Page 1: a thumbnail of every sheet with its tile grid, the parts on it and the assembly order."""
+    pw, ph = PAGES.get(page, PAGES["A4"])[::-1]  # landscape
+    pdf.add_page(format=(pw, ph))
+    pdf.set_font("Helvetica", "B", 14)
+    pdf.set_text_color(0, 0, 0)
+    pdf.text(_MARGIN, _MARGIN + 6, f"ctubes strips: {len(sheets)} sheet(s), {total} page(s)")
+    cols = min(len(sheets), 3)
+    rows = math.ceil(len(sheets) / cols)
+    cw, ch = (pw - 2 * _MARGIN) / cols, (ph - _MARGIN - 14 - 34) / rows
+    pdf.set_font("Helvetica", size=7)
+    for n, s in enumerate(sheets):
+        cx, cy = _MARGIN + (n % cols) * cw, _MARGIN + 12 + (n // cols) * ch
+        k = min((cw - 6) / s.width, (ch - 14) / s.height)
+        pdf.set_draw_color(150, 150, 150)
+        pdf.rect(cx, cy, k * s.width, k * s.height)
+        if page in PAGES:
+            _, nx, ny, tw, th = tile_grid(s.width * mm, s.height * mm, page)
+            pdf.set_dash_pattern(0.6, 0.6)
+            for i in range(1, nx):
+                x = cx + k / mm * i * (tw - OVERLAP)
+                pdf.line(x, cy, x, cy + k * s.height)
+            for j in range(1, ny):
+                y = cy + k / mm * j * (th - OVERLAP)
+                pdf.line(cx, y, cx + k * s.width, y)
+            pdf.set_dash_pattern()
+        _Pen(pdf, colors, k, cx, cy + k * s.height, detail=False).sheet(s)
+        pdf.set_text_color(0, 0, 0)
+        pdf.set_font("Helvetica", size=7)
+        pdf.text(cx, cy + k * s.height + 4, f"sheet {s.index + 1}: {', '.join(assembly_order(s.parts))}")
+    order = assembly_order([p for s in sheets for p in s.parts])
+    pdf.set_font("Helvetica", size=8)
+    pdf.set_xy(_MARGIN, ph - 32)
+    pdf.multi_cell(pw - 2 * _MARGIN, 4, "Assembly order: " + " > ".join(order) + ". Each part is glued to the "
+                   "next one along its strip (end labels) and to the parts named along its edges; assembly.png shows "
+                   "where every part goes. Print at 100 % (actual size); the square on every page measures "
+                   f"{CHECK_MM:g} mm.")
+    _footer(pdf, pw, ph, f"overview - page 1 of {total}")
+
+
+def pdf_document(sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> bytes:
+    """strips.pdf: the overview page, then the sheets (tiled onto ``page``, or one page each for ``"sheet"``).
+
+    Parameters
+    ----------
+    sheets : list of SheetDrawing
+    colors : dict
+        ``cut``, ``score``, ``engrave`` (and ``cut_inner``) as ``#rrggbb``.
+    mm_per_unit : float
+        Millimetres per drawing unit.
+    page : {"A4", "Letter", "sheet"}
+    """
+    pdf = FPDF(unit="mm")
+    pdf.set_auto_page_break(False)
+    pdf.set_creator("ctubes")
+    pdf.set_title("ctubes strips")
+    mm = float(mm_per_unit)
+    counts = [1 if page not in PAGES else (lambda g: g[1] * g[2])(tile_grid(s.width * mm, s.height * mm, page))
+              for s in sheets]
+    total = 1 + sum(counts)
+    _overview(pdf, sheets, colors, mm, page, total)
+    done = 1
+    for s in sheets:
+        if page in PAGES:
+            done += _tiles(pdf, s, colors, mm, page, len(sheets), done, total)
+        else:
+            done += 1
+            _whole(pdf, s, colors, mm, len(sheets), done, total)
+    return bytes(pdf.output())
