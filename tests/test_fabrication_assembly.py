@@ -47,9 +47,23 @@ def test_the_picture_shows_every_part_in_its_colour(lamp):
 def test_fabricate_writes_assembly_png_and_a_network_gets_one_too(tmp_path):
     tube = closing_trefoil(M=81)
     res = fabricate(tube, FabricationOptions(tube_radius=15.0, segments=7, formats=("assembly",)), tmp_path / "a")
-    assert sorted(res.files) == ["assembly"] and Image.open(res.files["assembly"]).size == (1000, 760)
+    assert sorted(res.files) == ["assembly"] and Image.open(res.files["assembly"]).size == (1500, 1000)
     X = ctubes.sample_spline(np.c_[np.linspace(0, 3, 6), np.zeros(6), np.sin(np.linspace(0, 3, 6))], 40, closed=False)
     tubes = [ctubes.build_tube(X, ctubes.regular_polygon(4, 0.2)), ctubes.build_tube(X + [0, 1, 0],
                                                                                      ctubes.regular_polygon(4, 0.2))]
-    res = fabricate(tubes, FabricationOptions(scale=40.0, formats=("assembly", "svg")), tmp_path / "b")
+    box = (np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float) * 0.3 + [1.4, 0.3, 0.5], [[0, 1, 2, 3]])
+    res = fabricate(tubes, FabricationOptions(scale=40.0, formats=("assembly", "svg")), tmp_path / "b",
+                    connectors=[box])
     assert (tmp_path / "b" / "assembly.png").is_file() and res.strips == 8
+    rgb = np.asarray(Image.open(tmp_path / "b" / "assembly.png"), float)[..., :3]
+    grey = np.all(np.abs(rgb - 150) < 60, axis=-1) & (np.ptp(rgb, axis=-1) < 2)  # shaded neutral grey
+    assert grey.mean() > 1e-4  # the connector, in grey
+
+
+def test_several_views_label_every_part(lamp):
+    tube, _, planned = lamp
+    segments = planned["segments"]
+    labelled: set = set()
+    image = assembly_image([tube], segments, labelled=labelled)
+    assert image.size == (1500, 1000)
+    assert labelled == {k for k, s in enumerate(segments) if s.kind == "strip"}

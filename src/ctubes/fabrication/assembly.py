@@ -3,7 +3,10 @@
 The parts on the sheets carry their id and their neighbours' ids; this picture answers the other
 question a maker has, where on the tube each part goes. Every quad of the tube is coloured by the
 part it was cut into, and each part's id is written on it: at the quad nearest the part's middle that
-is in sight and leaves room for the label (parts hidden in this view get none).
+is in sight and leaves room for the label. One view hides the back of the tube, so the picture has
+several (:data:`VIEWS`, around and from above and below): each view labels the parts no earlier view
+could, and a last, exploded view (every part moved away from the tube's centre) labels all it can.
+A network's connectors are drawn in grey.
 """
 
 from __future__ import annotations
@@ -16,7 +19,12 @@ from PIL import Image, ImageDraw, ImageFont
 from ctubes.io.atomic import atomic_write_bytes
 from ctubes.viz.render import PALETTE, rasterize
 
-__all__ = ["assembly_image", "quad_parts", "write_assembly_png"]
+__all__ = ["assembly_image", "quad_parts", "VIEWS", "write_assembly_png"]
+
+#: (azimuth, elevation) in degrees of the views of the assembly map, before the exploded one.
+VIEWS = ((35.0, 25.0), (155.0, 25.0), (275.0, 25.0), (35.0, 80.0), (215.0, -40.0))
+#: How far each part moves out in the exploded view, relative to its distance from the centre.
+EXPLODE = 0.35
 
 
 def quad_parts(tube, segments, tube_index: int = 0) -> np.ndarray:
@@ -37,23 +45,11 @@ def quad_parts(tube, segments, tube_index: int = 0) -> np.ndarray:
     return owner
 
 
-def assembly_image(tubes, segments, size=(1000, 760), azimuth: float = 35.0, elevation: float = 25.0,
-                   font_size: int = 15) -> Image.Image:
-    """Render the tubes with one colour per cut part and each part's id on it.
-
-    Parameters
-    ----------
-    tubes : list of ctubes.Tube or NetworkTube
-    segments : list of Segment
-        What :func:`ctubes.fabrication.layout.plan` cut.
-    size : (width, height) pixels
-
-    Returns
-    -------
-    PIL.Image.Image
-    """
+def _scene(tubes, segments, explode: float = 0.0, connectors=()):
+    """Points, triangles, colours of the tubes (parts moved out by ``explode``) and each part's quad centres."""
     points, triangles, colours, base = [], [], [], 0
     centre_of = {}  # part -> (n, 3) centroids of its quads, in the order they were cut (along the strip)
+    middle = np.concatenate([t.vertices.reshape(-1, 3) for t in tubes]).mean(axis=0)
     for t, tube in enumerate(tubes):
         faces, strip_of = tube.faces()
         N = tube.vertices.shape[1]
@@ -61,27 +57,47 @@ def assembly_image(tubes, segments, size=(1000, 760), azimuth: float = 35.0, ele
         owner = quad_parts(tube, segments, t)[strip_of, j]
         rgb = np.where(owner[:, None] >= 0, PALETTE[np.maximum(owner, 0) % len(PALETTE)], 200.0)
         V = tube.vertices.reshape(-1, 3)
+        centroids = V[faces].mean(axis=1)
+        quad_of = {(int(s), int(jj)): q for q, (s, jj) in enumerate(zip(strip_of, j, strict=True))}
+        F = faces
+        if explode > 0:
+            # every face gets its own corners, moved with its part
+            shift = np.zeros((len(faces), 3))
+            for k in np.unique(owner[owner >= 0]):
+                sel = owner == k
+                shift[sel] = explode * (centroids[sel].mean(axis=0) - middle)
+            V = (V[faces] + shift[:, None, :]).reshape(-1, 3)
+            centroids = centroids + shift
+            F = np.arange(4 * len(faces)).reshape(-1, 4)
         points.append(V)
-        triangles.append(np.concatenate([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]]) + base)
+        triangles.append(np.concatenate([F[:, [0, 1, 2]], F[:, [0, 2, 3]]]) + base)
         colours.append(np.concatenate([rgb, rgb]))
         base += len(V)
-        quad_of = {(int(s), int(jj)): q for q, (s, jj) in enumerate(zip(strip_of, j, strict=True))}
-        centroids = V[faces].mean(axis=1)
         for k, seg in enumerate(segments):
             if seg.tube == t and seg.kind == "strip":
                 centre_of[k] = centroids[[quad_of[(int(s), int(jj))] for s, jj in
                                           zip(seg.quad_strip, seg.quad_j, strict=True)]]
-    P = np.concatenate(points)
-    seen: dict = {}
-    image = rasterize(P, np.concatenate(triangles), np.concatenate(colours), size, azimuth, elevation,
-                      depth_out=seen)
+    for V, F in connectors:
+        F = np.asarray(F, dtype=int)
+        tri = F if F.shape[1] == 3 else np.concatenate([F[:, [0, 1, 2]], F[:, [0, 2, 3]]])
+        points.append(np.asarray(V, dtype=float))
+        triangles.append(tri + base)
+        colours.append(np.full((len(tri), 3), 150.0))
+        base += len(V)
+    return np.concatenate(points), np.concatenate(triangles), np.concatenate(colours), centre_of
+
+
+def _label_view(image, seen: dict, P, centre_of: dict, segments, skip: set, font, size) -> set:
+    """Write the ids of the parts in ``centre_of`` but not in ``skip`` that are in sight; returns those labelled."""
     zbuf, project = seen["zbuf"], seen["projection"]
     ss = zbuf.shape[1] / size[0]
     span = float(np.ptp(project(P)[2])) or 1.0
     draw = ImageDraw.Draw(image)
-    font = ImageFont.load_default(size=font_size)
     placed: list[tuple[float, float, float, float]] = []
+    done = set()
     for k, centres in sorted(centre_of.items()):
+        if k in skip:
+            continue
         text = segments[k].id
         box = draw.textbbox((0, 0), text, font=font)
         w, h = box[2] - box[0] + 6, box[3] - box[1] + 6
@@ -103,14 +119,62 @@ def assembly_image(tubes, segments, size=(1000, 760), azimuth: float = 35.0, ele
         if spot is None:
             continue  # hidden behind other parts in this view, or no room
         placed.append(spot)
+        done.add(k)
         draw.rounded_rectangle(spot, radius=3, fill=(255, 255, 255),
                                outline=tuple(int(c) for c in PALETTE[k % len(PALETTE)]), width=2)
         draw.text((spot[0] + 3 - box[0], spot[1] + 3 - box[1]), text, fill=(20, 20, 20), font=font)
-    return image
+    return done
 
 
-def write_assembly_png(path, tubes, segments, size=(1000, 760)) -> None:
+def assembly_image(tubes, segments, size=(1500, 1000), font_size: int = 15, connectors=(),
+                   views=VIEWS, labelled: set | None = None) -> Image.Image:
+    """Render the tubes from several sides and exploded, one colour per cut part and each part's id on it.
+
+    Parameters
+    ----------
+    tubes : list of ctubes.Tube or NetworkTube
+    segments : list of Segment
+        What :func:`ctubes.fabrication.layout.plan` cut.
+    size : (width, height) pixels
+        Of the whole picture: a grid of ``len(views) + 1`` panels, three per row.
+    connectors : list of (V (n, 3), F (f, 3 or 4)) meshes
+        A network's connectors, drawn grey.
+    views : sequence of (azimuth, elevation)
+    labelled : set, optional
+        Receives the indices of the parts labelled in some view other than the exploded one.
+
+    Returns
+    -------
+    PIL.Image.Image
+    """
+    panels = [(az, el, 0.0) for az, el in views] + [(views[0][0], views[0][1], EXPLODE)]
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    pw, ph = int(size[0]) // cols, int(size[1]) // rows
+    out = Image.new("RGB", (int(size[0]), int(size[1])), (255, 255, 255))
+    font = ImageFont.load_default(size=font_size)
+    done: set = set()
+    scenes = {}
+    for n, (az, el, explode) in enumerate(panels):
+        if explode not in scenes:
+            scenes[explode] = _scene(tubes, segments, explode, connectors)
+        P, T, C, centre_of = scenes[explode]
+        seen: dict = {}
+        image = rasterize(P, T, C, (pw, ph), az, el, depth_out=seen)
+        skip = done if explode == 0 else set()
+        got = _label_view(image, seen, P, centre_of, segments, skip, font, (pw, ph))
+        if explode == 0:
+            done |= got
+        ImageDraw.Draw(image).text((6, 4), "exploded" if explode else f"view {n + 1}: azimuth {az:g}, "
+                                   f"elevation {el:g}", fill=(90, 90, 90), font=font)
+        out.paste(image, ((n % cols) * pw, (n // cols) * ph))
+    if labelled is not None:
+        labelled |= done
+    return out
+
+
+def write_assembly_png(path, tubes, segments, size=(1500, 1000), connectors=()) -> None:
     """Write :func:`assembly_image` as a PNG, atomically."""
     buf = io.BytesIO()
-    assembly_image(tubes, segments, size).save(buf, format="PNG", optimize=True)
+    assembly_image(tubes, segments, size, connectors=connectors).save(buf, format="PNG", optimize=True)
     atomic_write_bytes(path, buf.getvalue())

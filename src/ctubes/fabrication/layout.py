@@ -326,7 +326,7 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
 
 
 def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, directrix_splines=None,
-              name: str = "ctubes", metrics: dict | None = None) -> FabricationResult:
+              name: str = "ctubes", metrics: dict | None = None, connectors=()) -> FabricationResult:
     """Write cutting files for ``tube`` into ``out_dir``.
 
     Writes ``strips.svg``, ``strips.dxf``, ``strips.pdf``, ``strips_flat.obj``,
@@ -339,8 +339,8 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
     ----------
     tube : ctubes.Tube, ctubes.variants.line_network.NetworkTube or a list of them
         Several tubes (a network) share the sheets; each gets its own ``supports_tube<k>.obj``
-        and ``tube<kk>_`` prefixed groups (as in a network's ``tube.obj``) in ``strips_flat.obj``. A NetworkTube's strips are
-        one chain each (never chained across a seam); a glued edge is labelled with every
+        and ``tube<kk>_`` prefixed groups (as in a network's ``tube.obj``) in ``strips_flat.obj``. A
+        NetworkTube's strips are one chain each (never chained across a seam); a glued edge is labelled with every
         other part on its gluing curve, tabs only join curves of exactly two strips and
         curves of three or more get stitching holes (:mod:`ctubes.fabrication.topology`).
     options : FabricationOptions, optional
@@ -352,6 +352,8 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
         The design's name, for ``tube.3dm`` and ``tube.glb``.
     metrics : dict, optional
         Stored in ``tube.3dm``'s user strings.
+    connectors : list of (V (n, 3), F (f, 3 or 4)), optional
+        A network's connector meshes, drawn grey in ``assembly.png``.
 
     Returns
     -------
@@ -381,7 +383,7 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
         _write_flat_chains(res.files["obj"], flat_chains, many)
     if "assembly" in fmts:
         res.files["assembly"] = out / "assembly.png"
-        write_assembly_png(res.files["assembly"], tubes, segments)
+        write_assembly_png(res.files["assembly"], tubes, segments, connectors=connectors)
     if "supports" in fmts:
         for t, tb in enumerate(tubes):
             file_name = f"supports_tube{t}.obj" if many else "supports.obj"

@@ -243,13 +243,13 @@ def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, re
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 
 
-def _network_fabrication(spec, tubes, out: Path, files, notes) -> dict | None:
+def _network_fabrication(spec, tubes, out: Path, files, notes, connectors=()) -> dict | None:
     """The fabrication files of every tube on shared sheets; their summary (None when the design has none)."""
     from ctubes.fabrication import FabricationOptions, fabricate
 
     opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
     try:
-        fres = fabricate(tubes, opts, out)
+        fres = fabricate(tubes, opts, out, connectors=connectors)
     except ValueError as exc:
         notes.append(f"fabrication failed: {exc}")
         return None
@@ -279,7 +279,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     write_connectors_obj(out / "connectors.obj", meshes)
     files["connectors"] = "connectors.obj"
     _network_pictures(spec, state, state0, tubes, meshes, records, out, render_size, files, notes)
-    fab_summary = _network_fabrication(spec, tubes, out, files, notes) if (
+    fab_summary = _network_fabrication(spec, tubes, out, files, notes, meshes) if (
         fabrication and spec.fabrication is not None) else None
     if spec.doc is not None:  # a spec built in Python (fig21_spec()) has no document to lock
         atomic_write_text(out / "design.lock.toml", network_lock_text(spec, state))
