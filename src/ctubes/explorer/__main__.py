@@ -38,8 +38,12 @@ def run(args: argparse.Namespace) -> int:
                 from ctubes.explorer.pipeline import build
                 from ctubes.explorer.resolve import resolve_design
 
-                design, _ = resolve_design(args.design)
-                write_html(build(design).tube, args.snapshot, title=design.name)
+                design, base = resolve_design(args.design)
+                # A design with [state] (a design.lock.toml) is drawn as locked; say which one the picture is.
+                which = ("locked state ([state])" if base is not None and base.state is not None else
+                         "initial state, not optimized (no [state]; `ctubes run` writes design.lock.toml)")
+                write_html(build(design).tube, args.snapshot, title=f"{design.name}: {which}")
+                print(f"{design.name}: {which}")
             print(f"wrote {args.snapshot}")
             return 0
         from ctubes.explorer.server import serve

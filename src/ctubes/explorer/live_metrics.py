@@ -156,9 +156,7 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
                               f"within {DEFECT_TOLERANCE_DEG:g}° of k·360°/N"))
         else:
             out.append(Metric("defect_angle", "defect angle", phi, True, f"{phi:.2f}°", "-"))
-    lengths = np.asarray(signed_gluing_edge_lengths(tube.vertices, tube.directrix))
-    lmin = float(lengths.min())
-    out.append(Metric("min_gluing_edge_length", "min gluing edge", lmin, lmin > 0, f"{lmin:.3g}", "> 0"))
+    out.append(_gluing_edges(tube.vertices, tube.directrix))
     planar = max_quad_nonplanarity(tube.vertices, tube.closed_generatrix)
     out.append(Metric("planarity", "max non-planarity", planar, planar <= PLANARITY_MAX, f"{planar:.1e}",
                       f"<= {PLANARITY_MAX:g}"))
@@ -176,6 +174,20 @@ def live_metrics(tube: Tube, exact: bool = False) -> list[Metric]:
 CONE_RULINGS_MAX = 1e-8
 
 
+def _gluing_edges(V, X) -> Metric:
+    """The shortest signed gluing edge (eq. (8)), shown relative to the mean directrix edge.
+
+    An absolute length reads -1e+06 on a tube much wider than its directrix; relative to the directrix step it
+    reads as what eq. (8) compares with l_min, and anything beyond a thousand steps is shown as such.
+    """
+    lengths = np.asarray(signed_gluing_edge_lengths(V, X))
+    lmin = float(lengths.min())
+    step = float(np.linalg.norm(np.diff(np.asarray(X), axis=0), axis=1).mean()) or 1.0
+    rel = lmin / step
+    text = f"{rel:.3f} × directrix edge" if abs(rel) < 1000 else ("< -1000 ×" if rel < 0 else "> 1000 ×")
+    return Metric("min_gluing_edge_length", "min gluing edge", lmin, lmin > 0, text, "> 0")
+
+
 def _intersections(tube, exact: bool) -> Metric:
     count, how = intersection_count(tube, exact)
     return Metric("self_intersections", "self-intersections", float(count), count == 0, f"{count} ({how})", "0")
@@ -191,9 +203,7 @@ def _network_metrics(tube, exact: bool) -> list[Metric]:
         out.append(Metric("closure_error", "closure error", err, err <= CLOSURE_MAX, f"{err:.2e} (no shift)",
                           f"<= {CLOSURE_MAX:g}"))
     out.append(Metric("defect_angle", "defect angle", float("nan"), True, "n/a", "a graph has no holonomy angle"))
-    lengths = np.asarray(signed_gluing_edge_lengths(V, tube.directrix))
-    lmin = float(lengths.min())
-    out.append(Metric("min_gluing_edge_length", "min gluing edge", lmin, lmin > 0, f"{lmin:.3g}", "> 0"))
+    out.append(_gluing_edges(V, tube.directrix))
     faces, _ = tube.faces()
     planar = float(quad_nonplanarity(V.reshape(-1, 3)[faces]).max())
     out.append(Metric("planarity", "max non-planarity", planar, planar <= PLANARITY_MAX, f"{planar:.1e}",
@@ -214,6 +224,8 @@ def metrics_markdown(metrics: list[Metric], revision: int | None = None) -> str:
                     f'<td style="color:{color};font-weight:600">{m.text}</td>'
                     f'<td style="color:#888">{m.bound}</td></tr>')
     rev = "" if revision is None else f' data-revision="{revision}"'
-    return (f'<table class="ctubes-metrics"{rev} style="font-size:12px;width:100%">' + "".join(rows) + "</table>"
+    # Fixed layout with wrapping cells: long bounds wrap inside the panel instead of being clipped at its edge.
+    return (f'<table class="ctubes-metrics"{rev} style="font-size:12px;width:100%;table-layout:fixed;'
+            f'overflow-wrap:anywhere">' + "".join(rows) + "</table>"
             + ("" if revision is None else f'<div class="ctubes-revision" style="font-size:10px;color:#888">'
                f"revision {revision}</div>"))

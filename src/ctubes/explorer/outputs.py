@@ -6,6 +6,8 @@ become messages in the page, so a failing write never reaches the server's event
 
 from __future__ import annotations
 
+import threading
+import time
 from io import BytesIO
 from pathlib import Path
 
@@ -44,6 +46,8 @@ class PageOutputs:
         self.base = base
         self.last_saved: Path | None = None
         self.last_export: dict | None = None
+        self._sheets_run = 0  # the current layout's number; a cancelled or superseded one is ignored
+        self._sheets_lock = threading.Lock()
 
     def save(self, path=None) -> Path | None:
         """Write the design file (the TOML the CLI reads); the path defaults to the page's field."""
@@ -104,12 +108,45 @@ class PageOutputs:
         self.panels.flat_image.image = np.asarray(Image.open(BytesIO(png)).convert("RGB"))
 
     def update_sheets(self) -> bool:
-        """Lay the current tube out on sheets with ``ctubes.fabrication`` and show them (labels included)."""
-        self.panels.show_sheets_running()
+        """Lay the current tube out on sheets with ``ctubes.fabrication`` and show them (labels included).
+
+        The page shows the elapsed time while it runs (a layout at M = 2000 takes a minute); :meth:`cancel_sheets`
+        drops it at once: its result is not shown, even if it arrives later. False if it failed or was cancelled.
+        """
+        with self._sheets_lock:
+            self._sheets_run += 1
+            run = self._sheets_run
+        self.panels.show_sheets_running(0.0)
+        done = threading.Event()
+        threading.Thread(target=self._tick, args=(run, done, time.monotonic()), name="ctubes-explorer-sheets-clock",
+                         daemon=True).start()
         try:
             png, result, assembly = sheets_png(self.state.tube, self.base, assembly=True)
         except (CTubeError, OSError) as exc:
-            self.panels.show_sheets_failed(str(exc))
+            with self._sheets_lock:
+                if run == self._sheets_run:
+                    self.panels.show_sheets_failed(str(exc))
             return False
-        self.panels.show_sheets(png, result, assembly)
+        finally:
+            done.set()
+        with self._sheets_lock:
+            if run != self._sheets_run:
+                return False
+            self.panels.show_sheets(png, result, assembly)
         return True
+
+    def cancel_sheets(self) -> bool:
+        """Drop the running layout (see :meth:`update_sheets`); False if none runs."""
+        with self._sheets_lock:
+            running = self.panels.sheets_state == "running"
+            self._sheets_run += 1
+            if running:
+                self.panels.show_sheets_cancelled()
+        return running
+
+    def _tick(self, run: int, done: threading.Event, t0: float) -> None:
+        while not done.wait(1.0):
+            with self._sheets_lock:
+                if run != self._sheets_run:
+                    return
+                self.panels.show_sheets_running(time.monotonic() - t0)

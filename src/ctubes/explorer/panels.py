@@ -132,6 +132,7 @@ class Panels:
             self.flat_image = gui.add_image(np.full((8, 8, 3), 255, dtype=np.uint8), label="unrolled strips",
                                             format="png")
             self.sheets_button = gui.add_button("Lay out on sheets (fabrication)")
+            self.sheets_cancel = gui.add_button("Cancel layout")
             self.sheets_html = gui.add_html('<div id="ctubes-sheets"></div>')
         with tabs.add_tab("Files"):
             self.save_path = gui.add_text("design file", str(out_dir / f"{d.name}.toml"))
@@ -225,8 +226,20 @@ class Panels:
     def show_flat_failed(self, text: str) -> None:
         self.files_html.content = f'<div style="color:#d1242f">flat view failed: {html.escape(text)}</div>'
 
-    def show_sheets_running(self) -> None:
-        self.sheets_html.content = '<div id="ctubes-sheets" data-state="running">laying out ...</div>'
+    @property
+    def sheets_state(self) -> str:
+        """The sheets box's state: ``""``, ``"running"``, ``"done"``, ``"failed"`` or ``"cancelled"``."""
+        content = self.sheets_html.content
+        start = content.find('data-state="')
+        return "" if start < 0 else content[start + 12:content.index('"', start + 12)]
+
+    def show_sheets_running(self, elapsed_s: float = 0.0) -> None:
+        self.sheets_html.content = (f'<div id="ctubes-sheets" data-state="running" style="font-size:12px">laying out '
+                                    f'... {elapsed_s:.0f} s (Cancel layout drops it)</div>')
+
+    def show_sheets_cancelled(self) -> None:
+        self.sheets_html.content = ('<div id="ctubes-sheets" data-state="cancelled" style="font-size:12px;color:#888">'
+                                    'sheet layout cancelled</div>')
 
     def show_sheets_failed(self, text: str) -> None:
         self.sheets_html.content = (f'<div id="ctubes-sheets" data-state="failed" style="color:#d1242f;'

@@ -36,7 +36,7 @@ def resolve_design(source=None):
     (ExplorerDesign, ctubes.design.Design or None)
     """
     if source is None:
-        return example_design("trefoil", K=18, M=199, radius=0.3), None
+        return _default_design()
     if isinstance(source, ExplorerDesign):
         return source, None
     if hasattr(source, "control_points") and hasattr(source, "profile"):
@@ -54,6 +54,22 @@ def resolve_design(source=None):
         raise FeatureUnavailableError(f"design files are not available ({exc}); pass a curve name") from None
     _refuse_tube_network(text)
     base = load_design(text)
+    return _from_design_file(base), base
+
+
+#: The page's default design: the trefoil at the size of the trefoil lamp (tube radius 12 mm, about 25 cm
+#: across), so its sheets hold parts of a real size (issue 13 H), without the lamp's symmetry or stages.
+DEFAULT_DESIGN = {"design": {"name": "trefoil"}, "directrix": {"curve": "trefoil", "K": 18, "M": 199},
+                  "generatrix": {"kind": "regular", "sides": 3, "circumradius": 0.3},
+                  "units": {"length": "mm", "tube_radius": 12.0}}
+
+
+def _default_design():
+    try:
+        from ctubes.design.load import design_from_dict
+    except ImportError:  # no design package: the bare trefoil, without units
+        return example_design("trefoil", K=18, M=199, radius=0.3), None
+    base = design_from_dict(DEFAULT_DESIGN, "explorer default", Path("."), "trefoil")
     return _from_design_file(base), base
 
 

@@ -20,6 +20,7 @@ from).
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 import webbrowser
 from collections import deque
@@ -244,7 +245,10 @@ class ExplorerServer:
         p.optimize_button.on_click(lambda _: self.start_optimize())
         p.stop_button.on_click(lambda _: self.optimizer.cancel())
         p.flat_refresh.on_click(lambda _: self._flat_worker.submit(self.outputs.update_flat))
-        p.sheets_button.on_click(lambda _: self._flat_worker.submit(self.update_sheets))
+        # The layout runs on its own thread (a minute at M = 2000): the flat view and edits go on meanwhile.
+        p.sheets_button.on_click(lambda _: threading.Thread(target=self.update_sheets, name="ctubes-explorer-sheets",
+                                                            daemon=True).start())
+        p.sheets_cancel.on_click(lambda _: self.outputs.cancel_sheets())
         p.save_button.on_click(lambda _: self.save())
         p.export_button.on_click(lambda _: self.export())
         p.download_design.on_click(lambda e: self.outputs.download_design(e.client))
