@@ -14,7 +14,7 @@ __all__ = ["optimize_network"]
 
 def optimize_network(spec: NetworkSpec, stage: Stage, state: NetworkState, *, progress: bool = True,
                      callback: Callable | None = None, stream=None, checkpoint_path=None, resume: bool = False,
-                     checkpoint_every: float = 5.0) -> OptimizeResult:
+                     checkpoint_every: float | None = None) -> OptimizeResult:
     """Minimize one network stage's objective from ``state``.
 
     Parameters
@@ -30,7 +30,8 @@ def optimize_network(spec: NetworkSpec, stage: Stage, state: NetworkState, *, pr
         ``callback(iteration, state, info) -> bool | None`` with the current :class:`NetworkState`;
         True stops (status ``interrupted``).
     checkpoint_path, resume, checkpoint_every
-        As in :func:`ctubes.optimize.optimize`: a JSON checkpoint to continue an interrupted stage from.
+        As in :func:`ctubes.optimize.optimize`: a JSON checkpoint to continue an interrupted stage from, written
+        every ``checkpoint_every`` seconds (default :data:`ctubes.optimize.solver.CHECKPOINT_EVERY`, 5 s).
 
     Returns
     -------

@@ -28,9 +28,13 @@ from ctubes.optimize.objective import Problem
 from ctubes.optimize.params import TubeParams
 from ctubes.optimize.stage import Stage
 
-__all__ = ["CHECKPOINT_VERSION", "load_checkpoint", "optimize", "OptimizeResult", "run_stages", "solve_stage"]
+__all__ = ["CHECKPOINT_EVERY", "CHECKPOINT_VERSION", "load_checkpoint", "optimize", "OptimizeResult", "run_stages",
+           "solve_stage"]
 
 CHECKPOINT_VERSION = 1
+#: Seconds between two checkpoints of a running stage: a ``kill -9`` loses at most this much work (plus the
+#: iteration under way); ``--resume`` continues from the last one. Read at each call, so it can be changed.
+CHECKPOINT_EVERY = 5.0
 
 
 @dataclass
@@ -197,7 +201,7 @@ def _resume(path: Path | None, resume: bool, initial, stage) -> _Resumed:
 
 
 def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | None = None, progress: bool = True,
-                checkpoint_path=None, resume: bool = False, checkpoint_every: float = 5.0, stream=None,
+                checkpoint_path=None, resume: bool = False, checkpoint_every: float | None = None, stream=None,
                 backoff_gradient: str = "last", minimizer: Callable = minimize) -> OptimizeResult:
     """Minimize one stage of any problem (Algorithm 2): compile, drive L-BFGS-B, checkpoint, report.
 
@@ -221,6 +225,7 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
     OptimizeResult
     """
     t_start = time.perf_counter()
+    every = CHECKPOINT_EVERY if checkpoint_every is None else float(checkpoint_every)
     ckpt_path = None if checkpoint_path is None else Path(checkpoint_path)
     start = _resume(ckpt_path, resume, initial, stage)
     if start.finished is not None:
@@ -234,7 +239,7 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
     last_ckpt = [time.perf_counter()]
 
     def save_checkpoint(k, x, f, values, evaluations):
-        if ckpt_path is not None and time.perf_counter() - last_ckpt[0] >= checkpoint_every:
+        if ckpt_path is not None and time.perf_counter() - last_ckpt[0] >= every:
             # counts the evaluations L-BFGS-B asked for, as checkpoints always have
             _checkpoint(ckpt_path, problem, start.initial, x, k, start.evaluations + evaluations - 1, f,
                         start.history)
@@ -262,7 +267,7 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
 
 
 def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = None, progress: bool = True,
-             checkpoint_path=None, resume: bool = False, checkpoint_every: float = 5.0) -> OptimizeResult:
+             checkpoint_path=None, resume: bool = False, checkpoint_every: float | None = None) -> OptimizeResult:
     """Minimize the stage's objective over its free variables (Algorithm 2).
 
     Parameters
@@ -277,7 +282,8 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
     progress : bool
         Print a progress line to stderr at most twice a second.
     checkpoint_path : path, optional
-        JSON checkpoint written atomically every ``checkpoint_every`` seconds and at the end.
+        JSON checkpoint written atomically every ``checkpoint_every`` seconds (default :data:`CHECKPOINT_EVERY`,
+        5 s) and at the end.
     resume : bool
         Continue from ``checkpoint_path`` if it exists (the problem is rebuilt from the checkpoint's
         initial parameters, so every term's reference data is unchanged).

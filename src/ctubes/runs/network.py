@@ -12,7 +12,8 @@ Run folder::
     result.json       per-stage iterations, times and terms; the mismatch at every joint in mm
     strips.svg ...    fabrication files (ctubes.fabrication, every tube on shared sheets)
     design.lock.toml  the design with the variables reached, [network.state] (ctubes export re-exports it)
-    progress.json     the stages done and the state after them (ctubes run --resume continues from it)
+    progress.json     the stages done and the state after them (ctubes run --resume continues from it); removed
+                      when the run is done
     checkpoint/       stage-<n>.json while a stage runs (--resume continues it); removed when the run is done
 """
 
@@ -116,9 +117,10 @@ class NetworkRun:
     """
 
     state_key = "state"
-    # as before the shared runner: an interrupted network run still writes its outputs, a done one keeps progress.json
+    # an interrupted network run still writes the outputs of its best state; a finished one, like a tube, removes
+    # progress.json (a later --resume says it is finished)
     writes_outputs_when_interrupted = True
-    keeps_progress_when_done = True
+    keeps_progress_when_done = False
 
     def __init__(self, spec: NetworkSpec, source: str = "", stream=None):
         self.spec, self.name, self.source, self.stream = spec, spec.name, source or spec.name, stream
@@ -129,8 +131,9 @@ class NetworkRun:
     def load(cls, source, overrides=None, max_iterations: int | None = None, stream=None) -> NetworkRun:
         """Read a network design (``load_network_design``) with its stages capped at ``max_iterations``."""
         spec = load_network_design(source, overrides=overrides)
-        return cls(spec.with_max_iterations(max_iterations), source if isinstance(source, str | Path) else "",
-                   stream)
+        run = cls(spec.with_max_iterations(max_iterations), source if isinstance(source, str | Path) else "", stream)
+        run.overrides, run.max_iterations = list(overrides or ()), max_iterations  # for the --resume hint
+        return run
 
     def initial_curves(self) -> NetworkState:
         """The initial M-tubes (``render_initial.png`` and the initial mismatch), whatever state the design saved."""
@@ -294,7 +297,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     files["report"] = "report.html"
     write_report(_jsonable(result), out / "report.html", view=view_iframe(tubes, meshes, title=spec.name))
     atomic_write_text(out / "result.json", json.dumps(_jsonable(result), indent=1))
-    log(f"wrote {out}: max joint mismatch {joints['max_mismatch_mm']:.3g} mm")
+    log(f"outputs written: max joint mismatch {joints['max_mismatch_mm']:.3g} mm")
     return _jsonable(result)
 
 
