@@ -10,6 +10,7 @@ or the generatrix's ``D`` as in eqs. (5)-(7).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -337,6 +338,9 @@ def _prep_surface(ctx, args):
     if args["mesh"] is not None:
         import gpytoolbox  # a second to import: only for designs with a surface term
 
+        if not os.path.isfile(args["mesh"]):  # a folder, a pipe or /dev/zero would hang or exhaust memory
+            raise InvalidInputError(f"surface.mesh: {str(args['mesh'])!r} is not a regular file (missing, a folder, "
+                                    "a pipe or a device); expected a triangle mesh file (OBJ, PLY, ...)")
         try:
             Vm, Fm = gpytoolbox.read_mesh(str(args["mesh"]))
         except Exception as exc:  # noqa: BLE001  (any reader failure is bad input)
