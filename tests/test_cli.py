@@ -83,7 +83,7 @@ def test_default_run_end_to_end(tmp_path):
     proc = ctubes_cmd("run", "--max-iterations", "3", "--json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
-    assert summary["status"] == "ok" and summary["design"] == "trefoil-lamp"
+    assert summary["status"] == "max_iterations" and summary["design"] == "trefoil-lamp"
     out = tmp_path / "ctubes-out" / "trefoil-lamp"
     result = json.loads((out / "result.json").read_text())
     assert REQUIRED_KEYS <= set(result)
@@ -264,7 +264,8 @@ def test_export_reuses_result_without_optimizing(tmp_path, monkeypatch, capsys):
     assert main(["export", str(out / "result.json"), "--out", str(again), "--set", "units.length=\"in\"",
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["status"] == "ok"
+    # the same tube: its status is the run's (3 iterations leave SMALL's seam overlapping: self_intersecting)
+    assert summary["status"] == before["status"] == "self_intersecting"
     after = json.loads((again / "result.json").read_text())
     assert after["params"] == before["params"]
     assert (again / "tube.obj").read_bytes() == (out / "tube.obj").read_bytes()

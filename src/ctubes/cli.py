@@ -1,7 +1,10 @@
 """The ``ctubes`` command: run, check, export designs, browse the built-in gallery, explore in the browser.
 
-Exit codes: 0 ok, 2 bad input (invalid design, unreadable file, degenerate
-construction), 3 optimization failed or diverged, 130 interrupted (checkpoint kept).
+Exit codes (``ctubes.design.statuses.STATUSES``, docs/design-files.md): 0 every requested file written (status
+``ok``, ``stalled``, ``max_iterations`` or ``self_intersecting``: read the status for whether it converged and
+can be cut), 2 bad input refused before any work (invalid design, unreadable file, degenerate construction, a
+symmetry the curve does not have), 3 a stage failed or the strip files could not be made (``failed``,
+``fabrication_failed``, ``too_small``), 130 interrupted (checkpoint kept).
 """
 
 from __future__ import annotations
@@ -120,7 +123,25 @@ def _describe(design, max_iterations=None) -> dict:
     m = tube.metrics()
     info["initial"] = {"max_quad_nonplanarity": m["max_quad_nonplanarity"],
                        "closure_error": m.get("closure_error"), "defect_angle_deg": m.get("defect_angle_deg")}
+    info["symmetry_check"] = design_preflight(design)["symmetry"]
+    info["narrowest_strip"] = _narrowest(design, tube)
     return info
+
+
+def design_preflight(design) -> dict:
+    from ctubes.design.preflight import preflight
+    return preflight(design)
+
+
+def _narrowest(design, tube) -> dict | None:
+    """The initial tube's narrowest strip once built at the design's size, against ``min_strip_width``."""
+    if not design.doc["fabrication"]["enabled"]:
+        return None
+    from ctubes.fabrication import resolve_scale
+    from ctubes.runs.pipeline import fabrication_options_for, narrowest_strip
+    options = fabrication_options_for(design, tube)
+    return {"width": narrowest_strip(tube) * resolve_scale(tube, options), "units": options.units,
+            "min_strip_width": float(design.doc["fabrication"]["min_strip_width"])}
 
 
 def _network(source):
@@ -165,7 +186,11 @@ def _check(args) -> int:
     print(f"  directrix: {info['directrix']} ({'closed' if info['closed'] else 'open'}), K={info['K']}, "
           f"M={info['M']}; generatrix: {info['generatrix']} (N={info['N']})")
     if info["symmetry"]:
-        print(f"  symmetry: {info['symmetry']}")
+        sc = info["symmetry_check"]
+        step = "" if sc["step"] is None else (f", step {sc['step']} (a turn of {360.0 * sc['step'] / sc['order']:g}"
+                                               f" degrees per 1/{sc['order']} of the control points)")
+        print(f"  symmetry: {info['symmetry']}{step}; the symmetrized initial directrix is {sc['distance']:.3g} "
+              f"from the declared one ({sc['mismatch']:.2g} of the bounding-box diagonal)")
     if info["starts_from_state"]:
         print("  starts from the [state] table (a lock file of an earlier run)")
     ini = info["initial"]
@@ -177,7 +202,15 @@ def _check(args) -> int:
     for n, s in enumerate(info["stages"]):
         print(f"  stage {n + 1} {s['name'] or ''}: free {', '.join(s['variables'])}; terms {', '.join(s['terms'])}; "
               f"at most {s['max_iterations']} iterations")
-    print(f"  fabrication: {'on' if info['fabrication'] else 'off'}")
+    narrow = info["narrowest_strip"]
+    if narrow is None:
+        print("  fabrication: off")
+    else:
+        print(f"  fabrication: on; narrowest strip of the initial tube {narrow['width']:.3g} {narrow['units']}")
+        if narrow["width"] < narrow["min_strip_width"]:
+            print(f"  WARNING: that is under fabrication.min_strip_width = {narrow['min_strip_width']:g} "
+                  f"{narrow['units']}: unless the optimization widens it, `run` writes no strip files (status "
+                  "too_small); give the design a size in [units]", file=sys.stderr)
     return EXIT_OK
 
 

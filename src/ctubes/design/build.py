@@ -161,7 +161,9 @@ def symmetry(design):
         return None
     from ctubes.optimize.symmetry import Symmetry
     order = s.order if s.kind == "rotation" else 2
-    return Symmetry(s.kind, order=order, axis=tuple(s.axis), center=tuple(s.center), plane_normal=tuple(s.plane_normal))
+    step = (s.step or None) if s.kind == "rotation" else None
+    return Symmetry(s.kind, order=order, axis=tuple(s.axis), center=tuple(s.center), plane_normal=tuple(s.plane_normal),
+                    step=step)
 
 
 def _resample_values(values, M: int, closed: bool) -> list[float]:
@@ -179,6 +181,8 @@ def _resample_values(values, M: int, closed: bool) -> list[float]:
 
 
 BUILTIN_SURFACES = {"enneper": "enneper_surface"}
+#: ``[fabrication]`` keys of the design file that are not ``FabricationOptions`` fields.
+DESIGN_ONLY_FABRICATION = ("enabled", "min_strip_width")
 
 
 def term_args(design, term: dict) -> dict:
@@ -231,7 +235,7 @@ def fabrication_options(doc, **changes):
 
     if isinstance(doc, Design):
         doc = {"fabrication": doc.fabrication.to_table(), "units": doc.units.to_table()}
-    fab = {k: v for k, v in doc["fabrication"].items() if k != "enabled"}
+    fab = {k: v for k, v in doc["fabrication"].items() if k not in DESIGN_ONLY_FABRICATION}
     for key, field in UNIT_FIELDS.items():
         fab[field] = doc["units"][key]
     fab.update(changes)

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from ctubes.core.curves import CURVES
 from ctubes.design import gallery
-from ctubes.design.schema import REQUIRED, SCHEMA, walk
+from ctubes.design.schema import LIMITS, REQUIRED, SCHEMA, walk
+from ctubes.design.statuses import STATUSES
 
 __all__ = ["COMMANDS", "DEFAULT_PATH", "main", "render"]
 
@@ -98,6 +99,56 @@ runs of a design give the same files (only the times in `result.json` and `repor
 """
 
 
+def _limits_section() -> list[str]:
+    from ctubes.design.load import MAX_FILE_BYTES, MAX_SIZE_MM
+    from ctubes.design.preflight import MAX_COORDINATE
+
+    L = LIMITS
+    return [
+        "## Limits", "",
+        "Checked when the design is read, before anything is allocated or computed; a value past a limit is "
+        "refused with exit code 2, naming the key.", "",
+        "| what | limit |", "|---|---|",
+        f"| design file | a regular UTF-8 file (not a pipe or a device, no NUL bytes, no UTF-16), at most "
+        f"{MAX_FILE_BYTES:,} bytes, nested at most a few hundred levels |",
+        f"| `directrix.K`, `symmetry.order` | at most {L['K']} |",
+        f"| `directrix.M`, `smooth.M`, `folding.lobes` | at most {L['M']} |",
+        f"| `generatrix.sides`, `network.connector.sides` | at most {L['sides']} |",
+        f"| `stages[].max_iterations`, `network.stages[].max_iterations` | at most {L['max_iterations']} |",
+        f"| `smooth.samples` | at most {L['smooth_samples']} |",
+        f"| `folding.steps`, `folding.frames`, `folding.size` | at most {L['folding_steps']}, "
+        f"{L['folding_frames']}, {L['image_pixels']} pixels a side |",
+        f"| `network.K`, `network.M` | at most {L['network_K']}, {L['network_M']} |",
+        "| numbers | finite (no `nan`, `inf`), integers that fit a float |",
+        f"| initial directrix | coordinates at most {MAX_COORDINATE:g} (after `directrix.scale`) |",
+        f"| `units.target_length`, `units.tube_radius`, sheet size | at most {MAX_SIZE_MM / 1000:g} m |",
+        "| `fabrication.kerf`, `fabrication.spacing` | under a quarter of the sheet's short side |",
+        "| `fabrication.hole_spacing` | at least `hole_diameter` and 0.5 mm |",
+        "| `fabrication.*_color` | `#rrggbb` or `#rgb` |",
+        "| `directrix.file`, `surface` `mesh` | a regular file (not a folder, a pipe or a device) |",
+        "| strips.png | at most 16 million pixels (the resolution is lowered for large sheets) |",
+        "",
+        "Also refused before any work: a symmetry the declared curve does not have (more than 2 % of its "
+        "bounding-box diagonal off; `ctubes check` prints the step it found and the distance), a rotational "
+        "symmetry on an open directrix, an initial tube with a strip of zero width (an apex value of 0, two "
+        "equal profile points), and stage arguments the optimizer would reject (indices out of range, a "
+        "target of the wrong shape, a negative `l_min`, a stage freeing only `theta`/`scale`).",
+        "",
+    ]
+
+
+def _statuses_section() -> list[str]:
+    lines = ["## Statuses and exit codes", "",
+             "`result.json`, the summary and `--json` give the run's `status`, the worst of its stages' and of what "
+             "writing the outputs found; the exit code of `ctubes run` and `ctubes export` follows from it. Exit 0 "
+             "means every requested file was written: read `status` to know whether the optimization converged.",
+             "", "| status | exit code | meaning |", "|---|---|---|"]
+    for name, (code, meaning) in STATUSES.items():
+        lines.append(f"| `{name}` | {code} | {_cell(meaning)} |")
+    lines.append("")
+    return lines
+
+
 def render() -> str:
     """The Markdown text of ``docs/design-files.md``."""
     lines = [
@@ -136,6 +187,8 @@ def render() -> str:
     ]
     lines.extend(COMMANDS.strip("\n").splitlines())
     lines.append("")
+    lines.extend(_statuses_section())
+    lines.extend(_limits_section())
     for top in SCHEMA.children:
         lines.append(f"## `[{'[' + top.name + ']' if top.kind == 'tables' else top.name}]`")
         lines.append("")

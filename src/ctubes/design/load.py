@@ -8,6 +8,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -22,18 +24,55 @@ from ctubes.errors import CTubeError
 __all__ = ["apply_overrides", "design_from_dict", "load_design", "parse_toml", "read_source"]
 
 
+#: Largest design file read (bytes); a design is a few kilobytes, inline points a few hundred.
+MAX_FILE_BYTES = 10_000_000
+
+
+def read_text_file(path: Path, label: str, what: str = "the design file") -> str:
+    """The UTF-8 text of a regular file, or a :class:`DesignError` that says what is wrong with it.
+
+    A named pipe or a device is refused before it is opened (reading one would hang), and so are a
+    file over :data:`MAX_FILE_BYTES`, UTF-16/32 text, NUL bytes (a binary file) and bytes that are not
+    UTF-8. A UTF-8 byte-order mark is dropped.
+    """
+    import stat
+
+    try:
+        info = path.stat()
+    except OSError as exc:
+        raise DesignError(label, [("", f"could not read {what}: {exc.strerror or exc}")]) from None
+    if not stat.S_ISREG(info.st_mode):
+        raise DesignError(label, [("", f"{what} is not a regular file (a folder, a pipe or a device)")])
+    if info.st_size > MAX_FILE_BYTES:
+        raise DesignError(label, [("", f"{what} has {info.st_size} bytes; expected at most {MAX_FILE_BYTES}")])
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DesignError(label, [("", f"could not read {what}: {exc.strerror or exc}")]) from None
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise DesignError(label, [("", f"{what} is UTF-16 or UTF-32 text; expected UTF-8 (save it as UTF-8)")])
+    if b"\x00" in data:
+        raise DesignError(label, [("", f"{what} holds NUL bytes: a binary file, not TOML text")])
+    try:
+        return data.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise DesignError(label, [("", f"{what} is not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line}")]
+                          ) from None
+
+
 def read_source(source) -> tuple[str, str, Path, str]:
     """Resolve a path or an example name: ``(text, label, base_dir, stem)``."""
     src = str(source)
+    if "\x00" in src:
+        raise DesignError(repr(src), [("", "a file name cannot hold a NUL character")])
     path = Path(src).expanduser()
-    if path.is_file():
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise DesignError(src, [("", f"could not read the file: {exc}")]) from None
-        return text, src, path.resolve().parent, path.stem.removesuffix(".lock")
+    if path.exists() and not path.is_dir():
+        return read_text_file(path, src), src, path.resolve().parent, path.stem.removesuffix(".lock")
     if src in gallery.names():
         return gallery.text(src), src, gallery.EXAMPLES_DIR, src
+    if path.is_dir():
+        raise DesignError(src, [("", "is a folder; expected a design file (.toml) or a built-in example name")])
     if path.suffix or "/" in src or path.exists():
         hint = did_you_mean(src, gallery.names())
         raise DesignError(src, [("", f"no such design file{hint}")])
@@ -42,10 +81,14 @@ def read_source(source) -> tuple[str, str, Path, str]:
 
 
 def parse_toml(text: str, label: str) -> dict:
+    """Parse TOML text; invalid or too deeply nested text is a :class:`DesignError` naming ``label``."""
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DesignError(label, [("", f"not valid TOML: {exc}")]) from None
+    except RecursionError:
+        raise DesignError(label, [("", "nested too deeply (arrays or inline tables hundreds of levels deep)")]
+                          ) from None
 
 
 def apply_overrides(doc: dict, overrides, label: str) -> dict:
@@ -65,28 +108,49 @@ def apply_overrides(doc: dict, overrides, label: str) -> dict:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
             value = raw
+        except RecursionError:
+            raise DesignError(label, [(path, "override: the value is nested too deeply")]) from None
         parts = path.strip().split(".")
+        if not all(parts):
+            raise DesignError(label, [(path, "override: expected a key path such as directrix.M")])
         node = doc
         for n, part in enumerate(parts[:-1]):
-            nxt = parts[n + 1]
-            if isinstance(node, list):
-                try:
-                    node = node[int(part)]
-                except (ValueError, IndexError):
-                    raise DesignError(label, [(path, f"override: no entry {part!r}")]) from None
-                continue
-            if part not in node:
-                node[part] = [] if nxt.isdigit() else {}
-            node = node[part]
-        last = parts[-1]
-        if isinstance(node, list):
-            try:
-                node[int(last)] = value
-            except (ValueError, IndexError):
-                raise DesignError(label, [(path, f"override: no entry {last!r}")]) from None
-        else:
-            node[last] = value
+            node = _override_step(node, part, parts[n + 1], ".".join(parts[:n + 1]), path, label)
+        _override_set(node, parts[-1], value, path, label)
     return doc
+
+
+def _override_step(node, part: str, nxt: str, where: str, path: str, label: str):
+    """The child ``part`` of ``node`` (created as a table or array when missing) on the way along ``path``."""
+    if isinstance(node, list):
+        try:
+            return node[int(part)]
+        except (ValueError, IndexError):
+            raise DesignError(label, [(path, f"override: no entry {part!r} in {where.rpartition('.')[0]}")]
+                              ) from None
+    if not isinstance(node, dict):
+        raise DesignError(label, [(path, f"override: {where.rpartition('.')[0]} is a value, not a table")])
+    if part not in node:
+        node[part] = [] if nxt.isdigit() else {}
+    child = node[part]
+    if not isinstance(child, dict | list):
+        raise DesignError(label, [(path, f"override: {where} is a value ({_short(child)}), not a table")])
+    return child
+
+
+def _override_set(node, last: str, value, path: str, label: str) -> None:
+    if isinstance(node, list):
+        try:
+            node[int(last)] = value
+        except (ValueError, IndexError):
+            raise DesignError(label, [(path, f"override: no entry {last!r}")]) from None
+    else:
+        node[last] = value
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def load_design(source, overrides=None, max_iterations: int | None = None) -> Design:
@@ -139,7 +203,7 @@ def design_from_dict(raw: dict, label: str, base_dir: Path = Path("."), stem: st
     _check_directrix(doc, base_dir, problems)
     _check_generatrix(doc, problems)
     _check_symmetry(doc, problems)
-    _check_stages(doc, problems)
+    _check_stages(doc, problems, base_dir)
     _check_fabrication(doc, problems)
     _check_state(doc, problems)
     from ctubes.design.features import check as _check_features
@@ -178,14 +242,18 @@ def _check_directrix(doc, base_dir: Path, problems) -> None:
             problems.append(("directrix.points", "expected a list of at least 2 [x, y, z] points"))
     if d["file"]:
         path = (base_dir / d["file"]).expanduser()
-        if not path.is_file():
-            problems.append(("directrix.file", f"file {str(path)!r} does not exist"))
+        why = _not_a_data_file(path)
+        if why:
+            problems.append(("directrix.file", f"{str(path)!r} {why}"))
         else:
             from ctubes.core.curves import load_polyline
             try:
-                load_polyline(path)
-            except CTubeError as exc:
-                problems.append(("directrix.file", str(exc)))
+                pts = np.asarray(load_polyline(path), dtype=float)
+                if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2 or not np.isfinite(pts).all():
+                    problems.append(("directrix.file", f"{str(path)!r}: expected at least 2 finite [x, y, z] "
+                                     f"points, got shape {pts.shape}"))
+            except (CTubeError, TypeError, ValueError, OverflowError) as exc:
+                problems.append(("directrix.file", f"{str(path)!r} could not be read as a polyline: {exc}"))
         d["file"] = str(path)
     if len(d["offset"]) != 3:
         problems.append(("directrix.offset", f"expected 3 numbers, got {len(d['offset'])}"))
@@ -193,10 +261,25 @@ def _check_directrix(doc, base_dir: Path, problems) -> None:
         problems.append(("directrix.M", f"expected M >= K = {d['K']} (M samples of a K-point spline), got {d['M']}"))
 
 
+def _not_a_data_file(path: Path) -> str:
+    """Why ``path`` cannot be read as a data file (curve, mesh), or ``''``: it must be a regular file, not huge."""
+    import stat
+
+    try:
+        info = path.stat()
+    except OSError:
+        return "does not exist"
+    if not stat.S_ISREG(info.st_mode):
+        return "is not a regular file (a folder, a pipe or a device)"
+    if info.st_size > 20 * MAX_FILE_BYTES:
+        return f"has {info.st_size} bytes; expected at most {20 * MAX_FILE_BYTES}"
+    return ""
+
+
 def _rectangular(value) -> bool:
     try:
         np.asarray(value, dtype=float)
-    except ValueError:
+    except (TypeError, ValueError, OverflowError):
         return False
     return True
 
@@ -228,6 +311,13 @@ def _check_generatrix(doc, problems) -> None:
     if arr is None or arr.ndim != 2 or arr.shape[1] != width or len(arr) < least:
         problems.append(("generatrix.points", f"expected at least {least} points of {width} coordinates for "
                          f"kind = {g['kind']!r}, got shape {None if arr is None else arr.shape}"))
+        return
+    ring = np.vstack([arr, arr[:1]]) if g["closed"] else arr
+    gaps = np.linalg.norm(np.diff(ring[:, :2], axis=0), axis=1)
+    if (gaps <= 1e-12 * max(float(np.ptp(arr[:, :2])), 1e-300)).any():
+        k = int(np.flatnonzero(gaps <= 1e-12 * max(float(np.ptp(arr[:, :2])), 1e-300))[0])
+        problems.append(("generatrix.points", f"points {k} and {(k + 1) % len(arr)} coincide: that strip would "
+                         "have zero width"))
 
 
 def _check_network(g, problems) -> None:
@@ -269,6 +359,13 @@ def _check_symmetry(doc, problems) -> None:
         d = doc["directrix"]
         n = s["order"]
         closed = _directrix_closed(d)
+        if not closed:
+            problems.append(("symmetry.kind", "a rotational symmetry needs a closed directrix; this one is open "
+                             "(use kind = 'mirror', or a closed curve)"))
+            return
+        if s["step"] and (s["step"] >= n or math.gcd(s["step"], n) != 1):
+            problems.append(("symmetry.step", f"expected 0 (find it) or an integer from 1 to {n - 1} with no "
+                             f"common factor with the order {n}, got {s['step']}"))
         if closed and d["K"] % n:
             problems.append(("directrix.K", f"expected a multiple of the symmetry order {n}, got {d['K']}"))
         if closed and (d["M"] - 1) % n:
@@ -316,7 +413,7 @@ def _arg_type_ok(spec_type, value) -> bool:
     return ok
 
 
-def _check_stages(doc, problems) -> None:
+def _check_stages(doc, problems, base_dir: Path = Path(".")) -> None:
     terms = _term_registry()
     d = doc["directrix"]
     for n, stage in enumerate(doc["stages"]):
@@ -327,6 +424,10 @@ def _check_stages(doc, problems) -> None:
                                  f"expected some of {', '.join(VARIABLES)}"))
         if not stage["variables"]:
             problems.append((f"{where}.variables", "expected at least one variable"))
+        elif set(stage["variables"]) <= {"theta", "scale"}:
+            problems.append((f"{where}.variables", f"expected at least one of control_points, plane_normals, apex "
+                             f"besides {', '.join(stage['variables'])}: alone they only turn and scale the "
+                             "cross-section, which the objective can drive to zero"))
         for var, idx in stage["freeze"].items():
             if var not in VARIABLES:
                 problems.append((f"{where}.freeze.{var}", f"unknown variable{did_you_mean(var, VARIABLES)}"))
@@ -343,10 +444,16 @@ def _check_stages(doc, problems) -> None:
         if not stage["terms"]:
             problems.append((f"{where}.terms", "expected at least one term"))
         for m, term in enumerate(stage["terms"]):
-            _check_term(term, f"{where}.terms[{m}]", terms, problems)
+            _check_term(term, f"{where}.terms[{m}]", terms, problems, base_dir)
 
 
-def _check_term(term, where, terms, problems) -> None:
+def _builtin_surfaces() -> tuple:
+    from ctubes.design.build import BUILTIN_SURFACES
+
+    return tuple(BUILTIN_SURFACES)
+
+
+def _check_term(term, where, terms, problems, base_dir: Path = Path(".")) -> None:
     if terms is None:
         return  # optimizer not installed: names are checked when it is
     name = term["name"]
@@ -361,6 +468,12 @@ def _check_term(term, where, terms, problems) -> None:
                              f"expected some of {', '.join(spec) or 'none'}"))
         elif not _arg_type_ok(getattr(spec[arg], "type", None), value):
             problems.append((f"{where}.args.{arg}", f"expected {spec[arg].type}, got {value!r}"))
+    mesh = term["args"].get("mesh")
+    if name == "surface" and isinstance(mesh, str) and mesh.partition(":")[0] not in _builtin_surfaces():
+        why = _not_a_data_file((base_dir / mesh).expanduser())
+        if why:
+            problems.append((f"{where}.args.mesh", f"{str(base_dir / mesh)!r} {why}; expected a mesh file (OBJ, "
+                             f"PLY, STL, OFF) or one of {', '.join(_builtin_surfaces())}"))
     for arg, info in spec.items():
         if getattr(info, "required", False) and arg not in term["args"]:
             problems.append((f"{where}.args.{arg}", f"missing required argument of {name!r}: {info.doc}"))
@@ -378,6 +491,7 @@ def _check_fabrication(doc, problems) -> None:
                              f"expected some of {', '.join(FORMATS)}"))
     if bad:
         return
+    _check_fabrication_limits(doc, problems)
     from ctubes.design.build import fabrication_options
     try:
         fabrication_options(doc)
@@ -393,6 +507,38 @@ def _check_fabrication(doc, problems) -> None:
             problems.append(("fabrication", text))
 
 
+#: Largest physical size (mm) of the built object or of a sheet: a tube of 100 m is not cut from sheets.
+MAX_SIZE_MM = 100_000.0
+_COLOR = re.compile(r"#(?:[0-9a-fA-F]{3}|[0-9a-fA-F]{6})")
+
+
+def _check_fabrication_limits(doc, problems) -> None:
+    """Values that would make the fabrication fail or run away, refused before any work."""
+    from ctubes.fabrication.options import MM_PER_UNIT
+
+    f, u = doc["fabrication"], doc["units"]
+    mm = MM_PER_UNIT.get(u["length"], 1.0)
+    for key in ("cut_color", "score_color", "engrave_color"):
+        if key in f and isinstance(f[key], str) and not _COLOR.fullmatch(f[key]):
+            problems.append((f"fabrication.{key}", f"expected a colour #rrggbb (or #rgb), got {_short(f[key])}"))
+    for key in ("target_length", "tube_radius"):
+        if u[key] * mm > MAX_SIZE_MM:
+            problems.append((f"units.{key}", f"expected at most {MAX_SIZE_MM / mm:g} {u['length']} "
+                             f"({MAX_SIZE_MM / 1000:g} m), got {u[key]:g}"))
+    for key in ("sheet_width", "sheet_height"):
+        if f.get(key, 0) * mm > MAX_SIZE_MM:
+            problems.append((f"fabrication.{key}", f"expected at most {MAX_SIZE_MM / mm:g} {u['length']}, got "
+                             f"{f[key]:g}"))
+    sheet = min(f.get("sheet_width", 600.0), f.get("sheet_height", 400.0))
+    for key in ("kerf", "spacing"):
+        if f.get(key, 0) >= sheet / 4:
+            problems.append((f"fabrication.{key}", f"expected less than a quarter of the sheet's short side "
+                             f"({sheet / 4:g} {u['length']}), got {f[key]:g}"))
+    if f.get("hole_spacing", 8.0) < max(f.get("hole_diameter", 1.0), 0.5 / mm):
+        problems.append(("fabrication.hole_spacing", f"expected at least the hole diameter "
+                         f"({f.get('hole_diameter', 1.0):g}) and 0.5 mm, got {f['hole_spacing']:g}"))
+
+
 def _check_state(doc, problems) -> None:
     state = doc["state"]
     if state is None:
@@ -401,8 +547,38 @@ def _check_state(doc, problems) -> None:
     for key in state:
         if key not in VARIABLES:
             problems.append((f"state.{key}", f"unknown variable{did_you_mean(key, VARIABLES)}"))
-    if "control_points" in state:
-        q = np.asarray(state["control_points"], dtype=float) if _rectangular(state["control_points"]) else None
-        if q is None or q.shape != (d["K"], 3):
-            problems.append(("state.control_points", f"expected shape ({d['K']}, 3), got "
-                             f"{None if q is None else q.shape}"))
+    M, K = d["M"], d["K"]
+    shapes = {"control_points": [(K, 3)], "plane_normals": [(M, 3), (M, None, 3)], "apex": [(M,)]}
+    for key, allowed in shapes.items():
+        if key not in state:
+            continue
+        value = state[key]
+        arr = _finite_array(value)
+        text = " or ".join("(" + ", ".join("N" if n is None else str(n) for n in a) + ("," if len(a) == 1 else "")
+                           + ")" for a in allowed)
+        if arr is None or not any(arr.ndim == len(a) and all(n is None or n == m for n, m in zip(a, arr.shape,
+                                                                                                   strict=True))
+                                  for a in allowed):
+            got = f"shape {arr.shape}" if arr is not None else _short(value)
+            problems.append((f"state.{key}", f"expected finite numbers of shape {text}, got {got}"))
+        elif key == "apex" and (arr == 0).any():
+            problems.append(("state.apex", f"expected non-zero values (0 puts the cone apex on the directrix), got "
+                             f"{int((arr == 0).sum())} zero(s)"))
+    for key in ("theta", "scale"):
+        if key in state:
+            v = state[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or abs(v) > 1e100:
+                problems.append((f"state.{key}", f"expected a finite number, got {_short(v)}"))
+            elif key == "scale" and v == 0:
+                problems.append(("state.scale", "expected a non-zero factor, got 0"))
+
+
+def _finite_array(value) -> np.ndarray | None:
+    """``value`` as a float array when it is a rectangular nested list of finite numbers, else None."""
+    if not isinstance(value, list) or not _rectangular(value):
+        return None
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return arr if np.isfinite(arr).all() else None

@@ -151,10 +151,14 @@ class TubeInit(_Section):
 
 @dataclass(frozen=True)
 class SymmetrySpec(_Section):
-    """``[symmetry]``: rotation of ``order`` about ``axis`` through ``center``, or mirror in a plane."""
+    """``[symmetry]``: rotation of ``order`` about ``axis`` through ``center``, or mirror in a plane.
+
+    ``step``: the rotation's turn per index shift K/n, in units of 360/n degrees (0: found from the curve).
+    """
 
     kind: str = "rotation"
     order: int = 2
+    step: int = 0
     axis: tuple = (0.0, 0.0, 1.0)
     center: tuple = (0.0, 0.0, 0.0)
     plane_normal: tuple = (1.0, 0.0, 0.0)

@@ -31,12 +31,12 @@ unknown keys, wrong types and out-of-range values are errors, reported with thei
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from ctubes.core.generatrix import regular_polygon
+from ctubes.design.load import parse_toml, read_text_file
 from ctubes.design.schema import NETWORK_SCHEMA, NETWORK_STATE, NETWORK_VARIABLES, validate
 from ctubes.errors import CTubeError, DesignError
 from ctubes.network.connectors import Connector, rotation_matrix
@@ -94,10 +94,13 @@ def is_network_design(source) -> bool:
     """
     if isinstance(source, dict):
         return isinstance(source.get("network"), dict)
-    try:
-        doc = tomllib.loads(_resolve(source).read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
+    path = _resolve(source)
+    if "\x00" in str(source) or not path.is_file():  # not a readable file: the tube loader says why
         return False
+    try:
+        doc = parse_toml(read_text_file(path, str(source)), str(source))
+    except DesignError:
+        return False  # the tube loader reads it again and reports what is wrong
     return isinstance(doc.get("network"), dict)
 
 
@@ -106,12 +109,7 @@ def _read(source, overrides) -> tuple[str, dict]:
     label = "network"
     if isinstance(source, str | Path):
         label = str(source)
-        try:
-            doc = tomllib.loads(_resolve(source).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise DesignError(label, [("", f"could not be read ({exc})")]) from None
-        except tomllib.TOMLDecodeError as exc:
-            raise DesignError(label, [("", f"not valid TOML: {exc}")]) from None
+        doc = parse_toml(read_text_file(_resolve(source), label), label)
     elif isinstance(source, dict):
         doc = source
     else:

@@ -26,6 +26,12 @@ __all__ = [
 
 REQUIRED = object()
 
+#: Upper limits of the sizes a design may ask for, checked by the validator before anything is allocated
+#: (``M = 10**7`` or ``sides = 10**6`` would exhaust the memory). Documented in docs/design-files.md.
+LIMITS = {"K": 1000, "M": 10000, "sides": 64, "max_iterations": 100000, "smooth_samples": 100000,
+          "folding_steps": 1000, "folding_frames": 200, "image_pixels": 4096, "network_K": 100, "network_M": 1000,
+          "points": 100000}
+
 
 @dataclass(frozen=True)
 class Key:
@@ -90,7 +96,7 @@ STAGE_KEYS = (
     _k("terms", "tables", "Objective terms; `gluing_edges` (eq. (8)) is always added by the optimizer.",
        REQUIRED, children=TERM_KEYS),
     _k("symmetry", "boolean", "Apply the design's `[symmetry]` in this stage.", True),
-    _k("max_iterations", "integer", "L-BFGS iteration limit.", 500, minimum=0),
+    _k("max_iterations", "integer", "L-BFGS iteration limit.", 500, minimum=0, maximum=LIMITS["max_iterations"]),
     _k("gtol", "float", "Gradient-norm tolerance (Table 1: 1e-5).", 1e-5, minimum=0.0, exclusive_minimum=True),
     _k("ftol", "float", "Relative objective-reduction tolerance (Table 1: 1e-10).", 1e-10, minimum=0.0,
        exclusive_minimum=True),
@@ -151,8 +157,10 @@ SCHEMA = _k("design file", "table", "", children=[
            _k("closed", "boolean", "For `points`/`file`: the curve is closed (a repeated last point is dropped). "
               "Built-in curves know whether they are closed.", False),
            _k("K", "integer", "Number of spline control points Q (eq. (4)); a polyline is resampled by arc length "
-              "to K points.", 18, minimum=2),
-           _k("M", "integer", "Number of directrix vertices (samples of the spline).", 199, minimum=3),
+              "to K points.", 18, minimum=2,
+              maximum=LIMITS["K"]),
+           _k("M", "integer", "Number of directrix vertices (samples of the spline).", 199, minimum=3,
+              maximum=LIMITS["M"]),
            _k("scale", "float", "Uniform factor applied to the curve.", 1.0, minimum=0.0, exclusive_minimum=True),
            _k("offset", "floats", "Translation [x, y, z] applied after scaling.", [0.0, 0.0, 0.0]),
        ]),
@@ -161,7 +169,7 @@ SCHEMA = _k("design file", "table", "", children=[
            "(non-planar cross-section, Fig. 10); `line_network`: a graph of 2D `points` and `edges`, or the "
            "`preset` (Fig. 20), each edge sweeping one strip (stages see its vertices as an open polyline).", "regular",
            choices=("regular", "polygon", "offsets", "line_network")),
-        _k("sides", "integer", "Number of sides of the regular polygon.", 3, minimum=2),
+        _k("sides", "integer", "Number of sides of the regular polygon.", 3, minimum=2, maximum=LIMITS["sides"]),
         _k("circumradius", "float", "Circumradius of the regular polygon, in design units.", 0.3, minimum=0.0,
            exclusive_minimum=True),
         _k("phase", "float", "Rotation of the regular polygon in its plane, degrees.", 0.0),
@@ -190,7 +198,11 @@ SCHEMA = _k("design file", "table", "", children=[
        children=[
            _k("kind", "choice", "Rotational (n-fold about an axis) or mirror (about a plane).", REQUIRED,
               choices=("rotation", "mirror")),
-           _k("order", "integer", "Order n of the rotation.", 2, minimum=2),
+           _k("order", "integer", "Order n of the rotation.", 2, minimum=2, maximum=LIMITS["K"]),
+           _k("step", "integer", "Rotation: the index shift K/n of the control points goes with a turn of "
+              "step * 360/n degrees (step coprime to n; 2 for a (2, 5) torus knot). 0 finds it from the initial "
+              "curve; a curve that no step maps onto itself within 2 % of its bounding-box diagonal is refused.",
+              0, minimum=0, maximum=LIMITS["K"]),
            _k("axis", "floats", "Rotation axis.", [0.0, 0.0, 1.0]),
            _k("center", "floats", "A point on the axis or the mirror plane.", [0.0, 0.0, 0.0]),
            _k("plane_normal", "floats", "Normal of the mirror plane.", [1.0, 0.0, 0.0]),
@@ -200,9 +212,10 @@ SCHEMA = _k("design file", "table", "", children=[
            _k("length", "choice", "Drawing unit of every fabrication length and of the SVG, DXF and PDF files.",
               "mm", choices=("mm", "in")),
            _k("scale", "float", "Drawing units per design unit; 0 derives it from `target_length` or "
-              "`tube_radius` (1 when both are 0).", 0.0, minimum=0.0),
-           _k("target_length", "float", "Length of the built directrix, used when `scale` is 0.", 0.0,
-              minimum=0.0),
+              "`tube_radius`. When all three are 0 the tube is built 100 mm across (the largest side of its "
+              "bounding box).", 0.0, minimum=0.0),
+           _k("target_length", "float", "Length of the built directrix, used when `scale` is 0 (at most 100 m).",
+              0.0, minimum=0.0),
            _k("tube_radius", "float", "Mean cross-section circumradius once built, used when `scale` and "
               "`target_length` are 0.", 0.0, minimum=0.0),
        ]),
@@ -211,19 +224,25 @@ SCHEMA = _k("design file", "table", "", children=[
     _k("fabrication", "table", "Flat strips for cutting. Every key but `enabled` is a field of "
        "`ctubes.fabrication.FabricationOptions`; lengths are in `units.length`.", {},
        children=[_k("enabled", "boolean", "Write the fabrication files at all.", True),
+                 _k("min_strip_width", "float", "Narrowest strip (its shortest ruling, in `units.length`) that "
+                    "is cut: a run whose built tube has a narrower one writes no strip files and ends with "
+                    "status `too_small` (exit 3); `ctubes check` warns. 0 turns the check off.", 3.0,
+                    minimum=0.0),
                  *_fabrication_keys()]),
     _k("folding", "table", "Rigid folding motion of a foldable M-tube (Fig. 19), traced after optimizing; "
        "omit for none. Writes `folding.gif` and `folding/frame_<k>.png`; result.json gets `folding`.", None,
        children=[
            _k("lobes", "integer", "Fold this many congruent lobes independently (M - 1 divisible by it).", 1,
-              minimum=1),
-           _k("steps", "integer", "Fold parameters from 1 (designed) to `end`.", 11, minimum=2),
+              minimum=1, maximum=LIMITS["M"]),
+           _k("steps", "integer", "Fold parameters from 1 (designed) to `end`.", 11, minimum=2,
+              maximum=LIMITS["folding_steps"]),
            _k("end", "float", "Last fold parameter: the driving diagonal's length over its designed length "
               "(0: flat for a rhombic cross-section).", 0.0),
            _k("frames", "integer", "PNG frames of the first lobe's motion to write (evenly spaced, ends kept).",
-              4, minimum=0),
+              4, minimum=0, maximum=LIMITS["folding_frames"]),
            _k("gif", "boolean", "Write the animated `folding.gif` (first lobe, there and back).", True),
-           _k("size", "integers", "Pixels [width, height] of the frames.", [320, 240]),
+           _k("size", "integers", "Pixels [width, height] of the frames.", [320, 240],
+              maximum=LIMITS["image_pixels"]),
        ]),
     _k("smooth", "table", "Also solve the smooth C-tube of the directrix spline (Appendix B, scipy `solve_ivp`): "
        "normal planes, the constant apex of `[tube].apex`, the design's first cross-section. Writes `smooth.obj`; "
@@ -234,9 +253,9 @@ SCHEMA = _k("design file", "table", "", children=[
            _k("rtol", "float", "Relative tolerance of the ODE solver.", 1e-9, minimum=0.0, exclusive_minimum=True),
            _k("atol", "float", "Absolute tolerance of the ODE solver.", 1e-11, minimum=0.0, exclusive_minimum=True),
            _k("samples", "integer", "Samples of the smooth gluing curves written to `smooth.obj`.", 400,
-              minimum=2),
+              minimum=2, maximum=LIMITS["smooth_samples"]),
            _k("M", "integer", "Directrix vertices of the discrete tube compared with the smooth one "
-              "(0: `directrix.M`).", 0, minimum=0),
+              "(0: `directrix.M`).", 0, minimum=0, maximum=LIMITS["M"]),
        ]),
     _k("cone_net", "table", "Make the tube a double cone-net (Appendix D): support strip i is a cone with apex "
        "`apices[i]` (a cylinder for a homogeneous [u, v, w, 0] point at infinity); the generatrix is placed on "
@@ -280,7 +299,7 @@ NETWORK_STAGE_KEYS = (
        "centres), rotations (connector rotation vectors).", REQUIRED),
     _k("weights", "table", "Weight of each network term (each the mean over the tubes).", {},
        children=[_k(n, "float", doc, w, minimum=0.0) for n, doc, w in NETWORK_WEIGHTS]),
-    _k("max_iterations", "integer", "L-BFGS iteration limit.", 1000, minimum=0),
+    _k("max_iterations", "integer", "L-BFGS iteration limit.", 1000, minimum=0, maximum=LIMITS["max_iterations"]),
     _k("gtol", "float", "Gradient tolerance (Table 1: 1e-5).", 1e-5, minimum=0.0, exclusive_minimum=True),
     _k("ftol", "float", "Relative objective-reduction tolerance (Table 1: 1e-10).", 1e-10, minimum=0.0,
        exclusive_minimum=True),
@@ -301,13 +320,15 @@ NETWORK_SCHEMA = _k("network design file", "table", "", children=[
               exclusive_minimum=True),
            _k("unit_mm", "float", "Millimetres per model unit: the physical size of the design.", 250.0,
               minimum=0.0, exclusive_minimum=True),
-           _k("K", "integer", "Spline control points per tube (the two end ones follow the arms).", 6, minimum=3),
-           _k("M", "integer", "Directrix vertices per tube.", 15, minimum=3),
+           _k("K", "integer", "Spline control points per tube (the two end ones follow the arms).", 6, minimum=3,
+              maximum=LIMITS["network_K"]),
+           _k("M", "integer", "Directrix vertices per tube.", 15, minimum=3, maximum=LIMITS["network_M"]),
            _k("handle", "float", "Initial curves: Hermite tangent length / chord length.", 1.0, minimum=0.0,
               exclusive_minimum=True),
            _k("l_min", "float", "Eq. (8): shortest gluing edge.", 0.1, minimum=0.0),
            _k("connector", "table", "The one connector shape every node shares.", {}, children=[
-               _k("sides", "integer", "Sides of the regular polygon at every arm end.", 4, minimum=3),
+               _k("sides", "integer", "Sides of the regular polygon at every arm end.", 4, minimum=3,
+                  maximum=LIMITS["sides"]),
                _k("circumradius", "float", "Circumradius of that polygon.", 0.06, minimum=0.0,
                   exclusive_minimum=True),
                _k("phase_deg", "float", "Rotation of the polygon in the arm's (u, w) plane, degrees.", 45.0),
@@ -351,7 +372,10 @@ def did_you_mean(word: str, options) -> str:
 
 
 def _is_number(v) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+    """A finite int or float that a float holds (``10**400`` is not: float() would overflow)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    return abs(v) < 1e308 if isinstance(v, int) else math.isfinite(v)
 
 
 def _describe(v) -> str:
@@ -368,6 +392,8 @@ def _check_value(key: Key, value, path: str, problems: list) -> Any:
         return None
 
     if kind == "string":
+        if isinstance(value, str) and "\x00" in value:
+            return bad("a string without NUL characters")
         return value if isinstance(value, str) else bad("a string")
     if kind == "boolean":
         return value if isinstance(value, bool) else bad("true or false")
@@ -380,10 +406,11 @@ def _check_value(key: Key, value, path: str, problems: list) -> Any:
     if kind in ("integer", "float"):
         if kind == "integer" and (not isinstance(value, int) or isinstance(value, bool)):
             return bad("an integer")
-        if kind == "float" and not _is_number(value):
+        if kind == "float" and (not isinstance(value, int | float) or isinstance(value, bool)):
             return bad("a number")
-        if not math.isfinite(value):
-            return bad("a finite number")
+        if not _is_number(value):
+            return bad("a finite number" if kind == "float" else "an integer of at most " +
+                       (f"{key.maximum:g}" if key.maximum is not None else "1e308"))
         if key.minimum is not None and (value < key.minimum or (key.exclusive_minimum and value == key.minimum)):
             op = ">" if key.exclusive_minimum else ">="
             problems.append((path, f"expected a value {op} {key.minimum:g}, got {_describe(value)}"))
@@ -395,15 +422,21 @@ def _check_value(key: Key, value, path: str, problems: list) -> Any:
     if kind == "float-or-list":
         if _is_number(value) or (isinstance(value, list) and all(_is_number(v) for v in value)):
             return value
-        return bad("a number or a list of numbers")
+        return bad("a finite number or a list of finite numbers")
     if kind in ("strings", "integers", "floats"):
         want = {"strings": (str,), "integers": (int,), "floats": (int, float)}[kind]
         if not isinstance(value, list) or not all(isinstance(v, want) and not isinstance(v, bool) for v in value):
             return bad(key.type_text().replace("list of", "a list of"))
+        if kind == "floats" and not all(_is_number(v) for v in value):
+            return bad("a list of finite numbers")
+        if kind == "integers" and key.maximum is not None and not all(0 <= v <= key.maximum for v in value):
+            return bad(f"a list of integers from 0 to {key.maximum:g}")
+        if kind == "strings" and any("\x00" in v for v in value):
+            return bad("strings without NUL characters")
         return [float(v) for v in value] if kind == "floats" else list(value)
     if kind == "array":
         if not isinstance(value, list) or not _numeric_nested(value):
-            return bad("a (nested) list of numbers")
+            return bad("a (nested) list of finite numbers")
         return value
     if kind == "free-table":
         return dict(value) if isinstance(value, dict) else bad("a table")
@@ -418,9 +451,9 @@ def _check_value(key: Key, value, path: str, problems: list) -> Any:
     return value
 
 
-def _numeric_nested(value) -> bool:
+def _numeric_nested(value, depth: int = 0) -> bool:
     if isinstance(value, list):
-        return all(_numeric_nested(v) for v in value)
+        return depth < 8 and all(_numeric_nested(v, depth + 1) for v in value)
     return _is_number(value)
 
 

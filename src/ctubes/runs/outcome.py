@@ -11,10 +11,18 @@ import numpy as np
 
 from ctubes.io.atomic import atomic_write_text
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_OPTIMIZATION", "TIMING_KEYS", "RunOutcome",
-           "default_out_dir", "jsonable", "write_json"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_OPTIMIZATION", "STATUSES",
+           "TIMING_KEYS", "RunOutcome", "default_out_dir", "exit_code", "jsonable", "worst_status", "write_json"]
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_OPTIMIZATION, EXIT_INTERRUPTED = 0, 2, 3, 130
+from ctubes.design.statuses import (  # noqa: F401  (re-exported: the run's statuses and their exit codes)
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_OPTIMIZATION,
+    STATUSES,
+    exit_code,
+    worst_status,
+)
 
 # Fields of result.json that change from run to run (wall-clock times); everything else is reproducible.
 TIMING_KEYS = ("time_s", "compile_s", "total_time_s", "output_time_s")
@@ -27,9 +35,10 @@ class RunOutcome:
     Attributes
     ----------
     status : str
-        ``ok``, ``failed`` (optimization failed or diverged) or ``interrupted``.
+        One of :data:`STATUSES`: ``ok``, ``stalled``, ``max_iterations``, ``self_intersecting``, ``too_small``,
+        ``fabrication_failed``, ``failed`` or ``interrupted``.
     exit_code : int
-        0, 3 or 130 (bad input raises :class:`ctubes.errors.CTubeError` before any work).
+        :func:`exit_code` of the status (bad input raises :class:`ctubes.errors.CTubeError` before any work).
     out_dir : Path
     result : dict
         The content of ``result.json``.

@@ -19,17 +19,22 @@ Run folder::
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
+
+import numpy as np
 
 from ctubes.design import build
 from ctubes.design.features import is_line_network
 from ctubes.design.lock import lock_text
+from ctubes.design.preflight import preflight
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import write_obj
 from ctubes.runs.outcome import (
     RunOutcome,
     _jsonable,
+    worst_status,
     write_json,
 )
 from ctubes.runs.runner import export_kind, optimize_stages, run_kind, stage_line
@@ -76,6 +81,7 @@ class TubeRun:
     def __init__(self, design):
         self.design = design
         self.name, self.source = design.name, design.source
+        self.preflight = preflight(design)  # what would fail the run is refused now, with exit 2
         self.stages = build.stages(design) if design.stages else []
 
     def initial(self):
@@ -163,19 +169,26 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
 
     metrics = features.network_metrics(tube) if network else tube_metrics(tube)
     fab_summary = {"segments": None, "sheets": None}
+    if metrics.get("self_intersections"):
+        warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
+                   "(ctubes.core.intersections): check the design before cutting")
+        notes.append(warning)
+        log(f"warning: {warning}")
+        if worst_status(status, "self_intersecting") == "self_intersecting":
+            status, message = "self_intersecting", warning
     if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
-        if metrics.get("self_intersections"):
-            warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
-                       "(ctubes.core.intersections): check the design before cutting")
-            notes.append(f"fabrication: {warning}")
-            log(f"warning: {warning}")
         fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics)
+        if fab_summary.get("failed"):
+            status = worst_status(status, fab_summary["failed"])
+            message = fab_summary["message"]
 
     from ctubes.runs.report import view_iframe, write_history_plot, write_report
     if records:
         try:
             write_history_plot(records, out_dir / "history.png")
             files["history"] = "history.png"
+        except OSError:  # a full disk or a read-only folder: exit 74, not a note
+            raise
         except Exception as exc:  # noqa: BLE001
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 
@@ -223,27 +236,69 @@ def _render(tube, design, initial_params, out_dir: Path, render_size, files: dic
         if initial_params is not None:
             render_tube(features.main_tube(design, initial_params), out_dir / "render_initial.png", size=render_size)
             files["render_initial"] = "render_initial.png"
+    except OSError:  # a full disk or a read-only folder: exit 74, not a note
+        raise
     except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
         notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
 
 
+#: Largest extent (mm) of a design that gives no physical size (`[units]` scale, target_length, tube_radius all 0).
+DEFAULT_SIZE_MM = 100.0
+
+
+def fabrication_options_for(design, tube):
+    """The design's fabrication options, sized: a design without a size is ``DEFAULT_SIZE_MM`` across.
+
+    "Across" is the largest side of the tube's bounding box.
+    """
+    from ctubes.fabrication.options import MM_PER_UNIT
+
+    options = build.fabrication_options(design.doc)
+    if options.scale == 0 and options.target_length == 0 and options.tube_radius == 0:
+        extent = float(np.max(np.ptp(np.asarray(tube.vertices).reshape(-1, 3), axis=0)))
+        if extent > 0:
+            options = dataclasses.replace(options, scale=DEFAULT_SIZE_MM / MM_PER_UNIT[options.units] / extent)
+    return options
+
+
+def narrowest_strip(tube) -> float:
+    """The shortest ruling of the tube (the narrowest place of any strip), in model units."""
+    strips = np.asarray(tube.strips())
+    return float(np.linalg.norm(strips[:, :, 1] - strips[:, :, 0], axis=-1).min())
+
+
 def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:
+    """Write the strip files; a failure is ``{"failed": status, "message": ...}`` (no file was asked for in vain)."""
+    from ctubes.fabrication import fabricate, resolve_scale
+
+    none = {"segments": None, "sheets": None}
+
+    def failed(status, text):
+        notes.append(text)
+        log(f"error: {text}")
+        return {**none, "failed": status, "message": text}
+
     try:
-        from ctubes.fabrication import fabricate
-    except ImportError:
-        notes.append("fabrication files skipped: ctubes.fabrication is not available")
-        return {"segments": None, "sheets": None}
+        options = fabrication_options_for(design, tube)
+        width = narrowest_strip(tube) * resolve_scale(tube, options)
+    except Exception as exc:  # noqa: BLE001  (the tube and its state are written already; say what failed)
+        return failed("fabrication_failed", f"fabrication failed: {type(exc).__name__}: {exc}")
+    least = float(design.doc["fabrication"].get("min_strip_width", 0.0))
+    if width < least:
+        return failed("too_small", f"fabrication refused: the narrowest strip would be {width:.3g} {options.units} "
+                                   f"wide, under fabrication.min_strip_width = {least:g} {options.units}; give the "
+                                   "design a size ([units] target_length, tube_radius or scale) or lower "
+                                   "min_strip_width")
     try:
         # the spline, name and metrics go into tube.3dm when fabrication.formats asks for it
-        res = fabricate(tube, build.fabrication_options(design.doc), out_dir,
-                        directrix_splines=[(params.control_points, params.closed)], name=design.name, metrics=metrics)
+        res = fabricate(tube, options, out_dir, directrix_splines=[(params.control_points, params.closed)],
+                        name=design.name, metrics=metrics)
     except NotImplementedError as exc:
-        notes.append(f"fabrication files skipped: {exc}")
-        return {"segments": None, "sheets": None}
+        return failed("fabrication_failed", f"fabrication files not written: {exc}")
+    except OSError:  # a full disk or a read-only folder: exit 74, not a note
+        raise
     except Exception as exc:  # noqa: BLE001  (the tube and its state are written already; say what failed)
-        notes.append(f"fabrication failed: {type(exc).__name__}: {exc}")
-        log(f"warning: fabrication failed: {type(exc).__name__}: {exc}")
-        return {"segments": None, "sheets": None}
+        return failed("fabrication_failed", f"fabrication failed: {type(exc).__name__}: {exc}")
     summary = res.to_dict()
     for kind, path in summary.pop("files").items():
         p = Path(path)
@@ -264,7 +319,9 @@ def load_run(source, overrides=None, max_iterations: int | None = None):
         return NetworkRun.load(source, overrides=overrides, max_iterations=max_iterations)
     from ctubes.design import load_design
 
-    return TubeRun(load_design(source, overrides=overrides, max_iterations=max_iterations))
+    kind = TubeRun(load_design(source, overrides=overrides, max_iterations=max_iterations))
+    kind.overrides, kind.max_iterations = list(overrides or ()), max_iterations  # for the --resume hint
+    return kind
 
 
 def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None,
