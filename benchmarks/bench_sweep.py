@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ctubes.io.atomic import atomic_write_text
 from ctubes.runs.sweep import run_sweep
+from ctubes.runs.sweep_exec import row_ok
 from ctubes.runs.sweep_spec import SweepSpec
 
 GRID = {"generatrix.circumradius": [0.2, 0.3], "generatrix.sides": [3, 4, 5], "directrix.K": [12, 18, 24, 30]}
@@ -66,7 +67,7 @@ def run_config(name: str, out: Path, max_iterations: int, fabrication: bool) -> 
     rows = [{**r, "finished_at": order[r["id"]]} for r in res.rows]
     later, first = _compile_shares(rows)
     return {"config": name, "label": LABELS[name], "wall_s": wall, "designs": len(rows),
-            "ok": sum(r["status"] == "ok" for r in rows), "design_time_s": sum(r["time_s"] or 0 for r in rows),
+            "ok": sum(row_ok(r) for r in rows), "design_time_s": sum(r["time_s"] or 0 for r in rows),
             "compile_share_after_first": later, "compile_share_first": first, "load_before": load,
             "load_after": os.getloadavg()[0]}
 
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
     for name in args.configs.split(","):
         results.append(run_config(name, out, args.max_iterations, args.fabrication))
         r = results[-1]
-        print(f"  {r['label']}: {r['wall_s']:.1f} s, {r['ok']}/{r['designs']} ok (load {r['load_before']:.1f} -> "
+        print(f"  {r['label']}: {r['wall_s']:.1f} s, {r['ok']}/{r['designs']} usable (load {r['load_before']:.1f} -> "
               f"{r['load_after']:.1f})", file=sys.stderr)
     base = next((r["wall_s"] for r in results if r["config"] == "1"), None)
     header = (f"{'configuration':<32} {'wall s':>8} {'speed-up':>9} {'design s':>9} {'compile after first':>20} "
