@@ -30,9 +30,9 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from ctubes.design import tube_params
+    from ctubes.design import stages, tube_params
     from ctubes.optimize import Problem
-    from table1 import ROWS, benchmark_stages, make_row
+    from table1 import ROWS, make_row
 
     designs = [make_row(name, None).design for name, _ in ROWS if name.startswith("fig9") or name == "fig12-r0.205"]
     if args.only:
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
         return 1e3 * float(np.median(walls)), 1e3 * (time.process_time() - c0) / n
 
     def bench(d):
-        prob = Problem(tube_params(d), benchmark_stages(d)[0])
+        prob = Problem(tube_params(d), stages(d)[0])
         compile_s = prob.compile()
         x = jnp.asarray(prob.x0)
         forward = jax.jit(lambda x, c: prob.state(x, c)["V"])

@@ -16,7 +16,6 @@ are inflated; re-run to compare. Run twice to see warm-cache times.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -124,27 +123,11 @@ def _defect_deg(directrix, reference_deg: float) -> float:
     return float(phi + 360.0 * np.round((reference_deg - phi) / 360.0))
 
 
-def benchmark_stages(design) -> list:
-    """The design's stages, but a ``target_fit`` the file gives no target fits the stage's own start.
-
-    That is the optimizer's default (the start directrix, its closing vertex counted once), which Table 1's
-    rows have always used; the loader's default target is the file's initial directrix with the closing vertex
-    counted twice (``ctubes.design.build.term_args``), which moves Fig. 9 (1)-(2) by about 1e-3.
-    """
-    out = []
-    for spec, stage in zip(design.stages, stages(design), strict=True):
-        given = [("target" in t.args) or t.name != "target_fit" for t in spec.terms]
-        terms = [t if keep else dataclasses.replace(t, args={k: v for k, v in t.args.items() if k != "target"})
-                 for t, keep in zip(stage.terms, given, strict=True)]
-        out.append(dataclasses.replace(stage, terms=terms))
-    return out
-
-
 def run_design(row: Row, results: dict) -> dict:
     initial = tube_params(row.design)
     params = results[row.start_from].params if row.start_from else initial
     initial_tube = initial.tube()
-    design_stages = benchmark_stages(row.design)
+    design_stages = stages(row.design)
     t0 = time.perf_counter()
     stage_results = run_stages(params, design_stages, progress=False)
     wall = time.perf_counter() - t0

@@ -28,13 +28,13 @@ def table1_problem(name: str):
     import importlib.util
     import sys
 
-    from ctubes.design import tube_params
+    from ctubes.design import stages, tube_params
 
     spec = importlib.util.spec_from_file_location("ctubes_bench_table1", TABLE1)
     table1 = sys.modules.setdefault(spec.name, importlib.util.module_from_spec(spec))
     spec.loader.exec_module(table1)
     design = table1.make_row(name, None).design
-    return tube_params(design), table1.benchmark_stages(design)[0]
+    return tube_params(design), stages(design)[0]
 
 
 def trefoil(**kw) -> TubeParams:

@@ -102,6 +102,7 @@ def _summary_table(result: dict, out_dir) -> str:
 
 def _describe(design, max_iterations=None) -> dict:
     from ctubes.design import build
+    pre = design_preflight(design)  # first: what would fail the run is refused with its key path
     doc = design.doc
     p = build.tube_params(design)
     d, g = doc["directrix"], doc["generatrix"]
@@ -123,7 +124,7 @@ def _describe(design, max_iterations=None) -> dict:
     m = tube.metrics()
     info["initial"] = {"max_quad_nonplanarity": m["max_quad_nonplanarity"],
                        "closure_error": m.get("closure_error"), "defect_angle_deg": m.get("defect_angle_deg")}
-    info["symmetry_check"] = design_preflight(design)["symmetry"]
+    info["symmetry_check"] = pre["symmetry"]
     info["narrowest_strip"] = _narrowest(design, tube)
     return info
 

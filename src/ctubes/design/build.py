@@ -112,11 +112,24 @@ def network_generatrix(design) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(g.points, dtype=float), np.asarray(g.edges, dtype=int)
 
 
-def target_directrix(design) -> np.ndarray:
-    """The directrix of the design's initial control points, the fitting target ``X_target`` of eq. (5)."""
+def target_directrix(design, *, distinct: bool = False) -> np.ndarray:
+    """The directrix of the design's initial control points, the fitting target ``X_target`` of eq. (5).
+
+    Parameters
+    ----------
+    distinct : bool
+        Drop a closed directrix's last vertex, which repeats the first: the point set the chamfer
+        distance of ``target_fit`` (eq. (5)) compares, each vertex once, as the optimizer's own default
+        target does. ``pointwise_fit`` needs all M vertices (one per directrix vertex).
+
+    Returns
+    -------
+    (M, 3) float array, or (M - 1, 3) when ``distinct`` and the directrix is closed
+    """
     from ctubes.core.spline import sampling_matrix
     Q, closed = control_points(design)
-    return sampling_matrix(len(Q), design.directrix.M, closed) @ Q
+    X = sampling_matrix(len(Q), design.directrix.M, closed) @ Q
+    return np.asarray(X[:-1] if distinct and closed else X)
 
 
 def tube_params(design, initial: bool = False):
@@ -197,7 +210,8 @@ def term_args(design, term: dict) -> dict:
     args = thaw(term["args"])
     _, closed = control_points(design)
     if term["name"] in ("target_fit", "pointwise_fit") and "target" not in args:
-        args["target"] = target_directrix(design).tolist()
+        # target_fit's chamfer mean counts a closed curve's seam vertex once, pointwise_fit needs all M
+        args["target"] = target_directrix(design, distinct=term["name"] == "target_fit").tolist()
     if term["name"] == "diameter" and isinstance(args.get("target"), list):
         args["target"] = _resample_values(args["target"], design.directrix.M, closed)
     if term["name"] == "surface" and isinstance(args.get("mesh"), str):
