@@ -52,9 +52,11 @@ def test_svg_units_layers_and_parts(written):
     vb = [float(v) for v in root.get("viewBox").split()]
     assert vb[:2] == [0, 0] and vb[2] == pytest.approx(float(W[:-2])) and vb[3] == pytest.approx(float(H[:-2]))
     layers = {g.get("id"): g for g in root.findall("svg:g", NS)}
-    assert {"cut", "score", "engrave", "sheet"} <= set(layers)
+    assert {"cut", "cut_inner", "score_mountain", "score_valley", "engrave", "sheet"} <= set(layers)
     assert layers["cut"].get("stroke") == opts.cut_color
-    assert layers["score"].get("stroke") == opts.score_color and layers["score"].get("stroke-dasharray")
+    for kind in ("score_mountain", "score_valley"):
+        assert layers[kind].get("stroke") == opts.score_color and layers[kind].get("stroke-dasharray")
+    assert layers["score_mountain"].get("stroke-dasharray") != layers["score_valley"].get("stroke-dasharray")
     assert layers["engrave"].get("stroke") == opts.engrave_color
     assert float(layers["cut"].get("stroke-width")) == pytest.approx(0.01)
     sheets = [(float(r.get("y")), float(r.get("width")), float(r.get("height")))
@@ -134,7 +136,7 @@ def test_dxf_reads_back(written, tmp_path, trefoil):
     doc = ezdxf.readfile(out / "strips.dxf")
     assert doc.header["$INSUNITS"] == 4
     names = {layer.dxf.name for layer in doc.layers}
-    assert {"CUT", "SCORE", "ENGRAVE"} <= names
+    assert {"CUT", "CUT_INNER", "SCORE_MOUNTAIN", "SCORE_VALLEY", "ENGRAVE"} <= names
     msp = doc.modelspace()
     cuts = msp.query("LWPOLYLINE[layer=='CUT']")
     assert len(cuts) == res.segments + res.sheets and all(e.closed for e in cuts)
@@ -158,7 +160,7 @@ def test_dxf_reads_back(written, tmp_path, trefoil):
     for t in texts:
         p = [[t.dxf.align_point.x, t.dxf.align_point.y]]
         assert any(points_in_polygon(p, P)[0] for P in polys) or "square" in t.dxf.text
-    assert len(msp.query("LWPOLYLINE[layer=='SCORE']")) > 0
+    assert len(msp.query("LWPOLYLINE[layer=='SCORE_MOUNTAIN' | layer=='SCORE_VALLEY']")) > 0
     # The older R12 format: closed POLYLINE entities.
     fabricate(trefoil, FabricationOptions(**{**OPTIONS, "dxf_version": "R12", "formats": ("dxf",)}), tmp_path)
     old = ezdxf.readfile(tmp_path / "strips.dxf")
@@ -240,7 +242,8 @@ def test_material_use_and_counts(written, trefoil):
     for k in range(1, res.sheets + 1 if res.sheets > 1 else 1):
         # One file per sheet, the sheet's parts and square only, no sheet border to cut by mistake.
         root = ET.parse(out / f"strips_sheet{k}.svg").getroot()
-        assert {g.get("id") for g in root.findall("svg:g", NS)} == {"cut", "score", "engrave"}
+        assert {g.get("id") for g in root.findall("svg:g", NS)} == {"engrave", "score_mountain", "score_valley",
+                                                                     "cut_inner", "cut"}
         cut = [g for g in root.findall("svg:g", NS) if g.get("id") == "cut"][0]
         assert len(cut.findall("svg:path", NS)) == len(res.sheet_parts[k - 1]) + 1
         doc = ezdxf.readfile(out / f"strips_sheet{k}.dxf")
@@ -301,9 +304,8 @@ def test_stitching_holes_match_across_glued_edges(trefoil):
     from collections import Counter
 
     keys = Counter(k for s in data["segments"] for k in s.hole_keys)
-    assert len(keys) > 50 and max(keys.values()) == 2
-    # Both parts of a glued edge carry the same holes, except a few dropped near segment ends.
-    assert sum(v == 2 for v in keys.values()) >= 0.9 * len(keys)
+    # Both parts of a glued edge carry the same holes, also next to segment ends.
+    assert len(keys) > 50 and set(keys.values()) == {2}
 
 
 def test_lamp_one_strip_seven_segments(tmp_path):
@@ -336,7 +338,8 @@ def test_grain_rotation_keeps_strips_along_x(trefoil):
 
 
 def test_outline_offset_grows_parts(trefoil):
-    opts = FabricationOptions(**{**OPTIONS, "joining": "none", "outline_offset": 0.5, "kerf_compensation": True})
+    opts = FabricationOptions(**{**OPTIONS, "joining": "none", "end_joint": "none", "outline_offset": 0.5,
+                                 "kerf_compensation": True})
     d = 0.5 + 0.5 * opts.kerf
     for seg in plan(trefoil, opts)["segments"]:
         body = seg.body
@@ -352,8 +355,8 @@ def test_zipper_tabs_and_slits(trefoil, tmp_path):
     data = plan(trefoil, opts)
     segs = data["segments"]
     slits = [sl for s in segs for sl in s.slits]
-    tabs = sum(len(s.folds) - (s.num_quads - 1) for s in segs)  # a tab's base is a fold line
-    assert len(slits) > 10 and abs(len(slits) - tabs) <= 0.25 * tabs
+    tabs = sum(len(f) > 2 for s in segs for f in s.folds)  # a tab's base is a fold line along the edge
+    assert len(slits) > 10 and len(slits) == tabs  # every tab has its slit (tests/test_fabrication_joints.py)
     for s in segs:
         cuts = np.array(s.slits).reshape(-1, 2, 2)
         for sl in cuts:
@@ -365,11 +368,11 @@ def test_zipper_tabs_and_slits(trefoil, tmp_path):
     res = fabricate(trefoil, FabricationOptions(**{**OPTIONS, "joining": "zipper", "formats": ("svg", "dxf")}),
                     tmp_path)
     root = ET.parse(tmp_path / "strips.svg").getroot()
-    cut = [g for g in root.findall("svg:g", NS) if g.get("id") == "cut"][0]
+    cut = [g for g in root.findall("svg:g", NS) if g.get("id") == "cut_inner"][0]
     open_paths = [p for p in cut.findall("svg:path", NS) if not p.get("d").strip().endswith("Z")]
     assert len(open_paths) == len(slits)
     msp = ezdxf.readfile(tmp_path / "strips.dxf").modelspace()
-    assert len([e for e in msp.query("LWPOLYLINE[layer=='CUT']") if not e.closed]) == len(slits)
+    assert len([e for e in msp.query("LWPOLYLINE[layer=='CUT_INNER']") if not e.closed]) == len(slits)
     assert res.segments == len(segs)
 
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ctubes.fabrication.geometry import box_corners
-from ctubes.fabrication.labels import RECENT, LabelPlacer, boxes_overlap, rectangles_overlap
+from ctubes.fabrication.labels import LabelPlacer, boxes_overlap, rectangles_overlap
 
 
 def random_boxes(rng, k):
@@ -26,11 +26,10 @@ def test_boxes_overlap_is_pairwise_rectangles_overlap(seed, k, m):
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1))
-def test_collisions_check_the_most_recent_boxes(seed):
+def test_collisions_check_every_box_placed(seed):
     rng = np.random.default_rng(seed)
     placer = LabelPlacer(np.zeros((2, 2, 2)), [], 1.0, 0.5)
     placer._boxes = list(random_boxes(rng, 14))
     probes = random_boxes(rng, 10)
-    recent = placer._boxes[-RECENT:]
-    expected = [any(rectangles_overlap(p, o) for o in recent) for p in probes]
+    expected = [any(rectangles_overlap(p, o) for o in placer._boxes) for p in probes]
     assert [placer._collides(p) for p in probes] == expected

@@ -86,8 +86,8 @@ def test_plan_names_every_strip_on_a_shared_curve(beam):
                 g = sc[s, side]
                 want = {lookup[(t, j)] for t in np.flatnonzero((sc == g).any(axis=1)) if t != s}
                 assert set(ids[q].tolist()) == want
-        # no tab where three strips meet: the outline is the bare strip, holes instead
-        assert len(seg.outline) == 2 * (n + 1)
+        # no tab where three strips meet: the outline is the bare strip (and its end tab), holes instead
+        assert len(seg.outline) == 2 * (n + 1) + (2 if seg.next >= 0 else 0)
         assert seg.holes
 
 
@@ -112,7 +112,7 @@ def test_tabs_where_two_strips_meet():
     X = ctubes.sample_spline(ctubes.sample_curve("helix", 8), 30, closed=False)
     profile = ctubes.regular_polygon(4, 0.25)
     net = build_network_tube(X, profile, [[0, 1], [1, 2], [2, 3], [3, 0], [0, 2]])
-    p = plan(net, options(joining="tabs", tab_side="one_sided", formats=()))
+    p = plan(net, options(joining="tabs", tab_side="one_sided", end_joint="none", formats=()))
     sc = side_curves(net)
     deg = curve_degrees(sc, 4)
     tabbed_curves = set()

@@ -1,7 +1,9 @@
 """Sheet drawings: the placed primitives every writer (SVG, DXF, PDF, PNG) draws.
 
-Layers are operations: ``cut`` (closed outlines, holes), ``score`` (dashed fold
-lines) and ``engrave`` (labels, ticks). Coordinates are drawing units with the
+Layers are operations, in the order a cutter should run them (:data:`LAYERS`): ``engrave``
+(labels, ticks), ``score_mountain`` and ``score_valley`` (fold lines, as seen on the drawn
+face), ``cut_inner`` (slits and holes) and last ``cut`` (outlines), so that no part falls out
+of the sheet before the work inside it is done. Coordinates are drawing units with the
 origin at the sheet's lower-left corner, y up.
 """
 
@@ -11,9 +13,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["hex_to_rgb", "LAYERS", "SheetDrawing", "Text", "transform", "upright"]
+__all__ = ["hex_to_rgb", "is_closed", "LAYERS", "layer_color", "SheetDrawing", "Text", "transform", "upright"]
 
-LAYERS = ("cut", "score", "engrave")
+#: The layers in file (and cutting) order.
+LAYERS = ("engrave", "score_mountain", "score_valley", "cut_inner", "cut")
+
+
+def is_closed(P) -> bool:
+    """Whether polyline ``P (k, 2)`` ends where it starts (a closed inner cut)."""
+    return len(P) > 2 and bool(np.allclose(P[0], P[-1]))
+
+
+def layer_color(colors: dict, layer: str) -> str:
+    """Stroke colour of ``layer``: its own entry in ``colors``, else its operation's (``score_valley``: ``score``)."""
+    return colors.get(layer) or colors.get(layer.split("_")[0], "#000000")
 
 
 @dataclass(frozen=True)
@@ -40,9 +53,11 @@ class SheetDrawing:
     circles : list of (x, y, r)
         Cut holes.
     cut_lines : list of (k, 2) arrays
-        Open cut polylines (zipper slits).
+        Inner cuts other than holes: zipper slits, open lines or closed (first point repeated) when they have a width.
     score : list of (k, 2) arrays
-        Open dashed fold polylines.
+        Open fold polylines (score lines).
+    score_kinds : list of str
+        ``"mountain"`` or ``"valley"`` for each score line, as seen on the drawn face.
     engrave : list of (k, 2) arrays
         Open engraved polylines (ticks, calibration marks).
     texts : list of Text
@@ -58,6 +73,7 @@ class SheetDrawing:
     circles: list = field(default_factory=list)
     cut_lines: list = field(default_factory=list)
     score: list = field(default_factory=list)
+    score_kinds: list = field(default_factory=list)
     engrave: list = field(default_factory=list)
     texts: list = field(default_factory=list)
     parts: list = field(default_factory=list)

@@ -1,17 +1,20 @@
-"""DXF output with ezdxf: closed polylines (no splines), one layer per operation, units set."""
+"""DXF output with ezdxf: closed polylines (no splines), one layer per operation in cutting order, units set."""
 
 from __future__ import annotations
 
 import contextlib
 import io
+import re
 
 import ezdxf
+import numpy as np
 from ezdxf.enums import TextEntityAlignment
 
-from ctubes.fabrication.drawing import LAYERS, hex_to_rgb, upright
+from ctubes.fabrication.drawing import LAYERS, hex_to_rgb, is_closed, layer_color, upright
 from ctubes.io.atomic import atomic_write_bytes
 
-__all__ = ["CAP_HEIGHT", "dxf_document", "INSUNITS", "nearest_aci", "WIDTH_FACTOR", "write_dxf"]
+__all__ = ["CAP_HEIGHT", "dxf_document", "dxf_text", "INSUNITS", "LINETYPES", "nearest_aci", "WIDTH_FACTOR",
+           "write_dxf"]
 
 #: ``$INSUNITS`` codes.
 INSUNITS = {"mm": 4, "in": 1}
@@ -19,6 +22,8 @@ INSUNITS = {"mm": 4, "in": 1}
 CAP_HEIGHT = 0.7
 #: Horizontal scale of TEXT entities, so a character's advance stays within the label box.
 WIDTH_FACTOR = 0.8
+#: Linetypes of the score layers: valleys dashed, mountains dash-dotted (as in paper craft).
+LINETYPES = {"score_valley": "DASHED", "score_mountain": "DASHDOT"}
 
 _ACI = {(255, 0, 0): 1, (255, 255, 0): 2, (0, 255, 0): 3, (0, 255, 255): 4, (0, 0, 255): 5, (255, 0, 255): 6,
         (0, 0, 0): 7, (255, 255, 255): 7, (128, 128, 128): 8}
@@ -37,23 +42,34 @@ def nearest_aci(color: str) -> int:
 def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: float = 20.0, borders: bool = True):
     """An ezdxf document of ``sheets`` laid side by side along x, ``gap`` apart.
 
-    Layers ``CUT``, ``SCORE`` (linetype DASHED), ``ENGRAVE`` and ``SHEET`` (sheet borders,
-    not to be cut). Outlines are closed LWPOLYLINEs, or closed POLYLINEs in R12.
+    Layers ``ENGRAVE``, ``SCORE_MOUNTAIN`` (linetype DASHDOT), ``SCORE_VALLEY`` (DASHED),
+    ``CUT_INNER`` (slits, holes), ``CUT`` (outlines) and ``SHEET`` (sheet borders, not to be
+    cut); on every sheet the entities come in that order. Outlines are closed LWPOLYLINEs, or
+    closed POLYLINEs in R12. ``$EXTMIN``/``$EXTMAX`` bound the drawing.
     """
     doc = ezdxf.new("R12" if version == "R12" else "R2010", setup=True)
-    doc.header["$INSUNITS"] = INSUNITS[units]
-    doc.header["$MEASUREMENT"] = 1 if units == "mm" else 0
+    if version != "R12":
+        doc.header["$INSUNITS"] = INSUNITS[units]
+        doc.header["$MEASUREMENT"] = 1 if units == "mm" else 0
+    else:  # written by dxf_text: ezdxf leaves them out of R12 (and warns about them)
+        for name in ("$INSUNITS", "$MEASUREMENT"):
+            if name in doc.header:
+                del doc.header[name]
     for name in LAYERS:
-        attrs = {"color": nearest_aci(colors[name])}
-        if name == "score":
-            attrs["linetype"] = "DASHED"
+        attrs = {"color": nearest_aci(layer_color(colors, name))}
+        if name in LINETYPES:
+            attrs["linetype"] = LINETYPES[name]
         doc.layers.add(name.upper(), **attrs)
     doc.layers.add("SHEET", color=8)
     msp = doc.modelspace()
     r12 = version == "R12"
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     x0 = 0.0
 
     def poly(P, layer, closed):
+        P = np.asarray(P, dtype=float)
+        if closed and is_closed(P):
+            P = P[:-1]
         pts = [(float(x + x0), float(y)) for x, y in P]
         if r12:
             msp.add_polyline2d(pts, close=closed, dxfattribs={"layer": layer})
@@ -63,31 +79,57 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
     for s in sheets:
         if borders:
             poly([(0, 0), (s.width, 0), (s.width, s.height), (0, s.height)], "SHEET", True)
-        for P in s.outlines:
-            poly(P, "CUT", True)
-        for P in s.cut_lines:
-            poly(P, "CUT", False)
-        for x, y, r in s.circles:
-            msp.add_circle((x + x0, y), r, dxfattribs={"layer": "CUT"})
-        for P in s.score:
-            poly(P, "SCORE", False)
-        for P in s.engrave:
-            poly(P, "ENGRAVE", False)
         for t in s.texts:
             e = msp.add_text(t.text, height=CAP_HEIGHT * t.height, rotation=upright(t.angle_deg),
                              dxfattribs={"layer": "ENGRAVE", "width": WIDTH_FACTOR, "style": "Standard"})
             e.set_placement((t.x + x0, t.y), align=TextEntityAlignment.MIDDLE_CENTER)
+        for P in s.engrave:
+            poly(P, "ENGRAVE", is_closed(P))
+        kinds = list(s.score_kinds) + ["valley"] * (len(s.score) - len(s.score_kinds))
+        for P, kind in zip(s.score, kinds, strict=True):
+            poly(P, f"SCORE_{kind.upper()}", False)
+        for P in s.cut_lines:
+            poly(P, "CUT_INNER", is_closed(P))
+        for x, y, r in s.circles:
+            msp.add_circle((x + x0, y), r, dxfattribs={"layer": "CUT_INNER"})
+        for P in s.outlines:
+            poly(P, "CUT", True)
+        lo = np.minimum(lo, [x0, 0.0])
+        hi = np.maximum(hi, [x0 + s.width, s.height])
         x0 += s.width + gap
+    if np.isfinite(lo).all():
+        doc.header["$EXTMIN"] = (float(lo[0]), float(lo[1]), 0.0)
+        doc.header["$EXTMAX"] = (float(hi[0]), float(hi[1]), 0.0)
+        doc.ctubes_extents = (lo, hi)  # ezdxf resets the two on writing: dxf_text puts them back
     return doc
 
 
-def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010", borders: bool = True) -> None:
-    """Write :func:`dxf_document` atomically; the same sheets give the same bytes (no dates, GUIDs or times)."""
-    doc = dxf_document(sheets, units, colors, version, borders=borders)
+def dxf_text(doc, units: str) -> str:
+    """The DXF file's text. ezdxf leaves ``$INSUNITS`` and ``$MEASUREMENT`` out of R12 files (AutoCAD R12 had
+    neither), but cutter software reads them from any version: they are written into the header here. The same
+    document gives the same bytes (no creation dates, GUIDs or times)."""
     stream = io.StringIO()
     with _fixed_metadata():
         doc.write(stream)
-    atomic_write_bytes(path, stream.getvalue().encode(doc.output_encoding, errors="replace"))
+    text = stream.getvalue()
+    extents = getattr(doc, "ctubes_extents", None)
+    if extents is not None:  # ezdxf resets $EXTMIN/$EXTMAX on writing
+        for name, (x, y) in zip(("$EXTMIN", "$EXTMAX"), extents, strict=True):
+            text = re.sub(rf"(  9\n\{name}\n 10\n)[^\n]*\n 20\n[^\n]*\n 30\n[^\n]*\n",
+                          rf"\g<1>{x:.6f}\n 20\n{y:.6f}\n 30\n0.0\n", text, count=1)
+    if doc.dxfversion == "AC1009" and "$INSUNITS" not in text:
+        extra = (f"  9\n$INSUNITS\n 70\n{INSUNITS[units]:6d}\n  9\n$MEASUREMENT\n 70\n"
+                 f"{1 if units == 'mm' else 0:6d}\n")
+        head = text.index("ENDSEC")  # the HEADER section comes first
+        cut = text.rindex("  0\n", 0, head)
+        text = text[:cut] + extra + text[cut:]
+    return text
+
+
+def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010", borders: bool = True) -> None:
+    """Write :func:`dxf_document` atomically."""
+    doc = dxf_document(sheets, units, colors, version, borders=borders)
+    atomic_write_bytes(path, dxf_text(doc, units).encode(doc.output_encoding, errors="replace"))
 
 
 @contextlib.contextmanager

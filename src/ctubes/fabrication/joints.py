@@ -10,7 +10,7 @@ place of the tube, so it gets a joint too (``fabrication.end_joint``):
   segments, so it bends with them;
 * ``none``: the plain butt joint.
 
-Either way both segments name each other next to the cut ("to A2" at A1's end).
+Either way both segments name each other next to the cut (``-> A2`` at A1's end, ``A1 ->`` at A2's start).
 """
 
 from __future__ import annotations
@@ -92,10 +92,12 @@ def end_tab(seg: Segment, width: float, angle_deg: float, others) -> np.ndarray 
 
 
 def label_ends(placer, seg: Segment, segments, heading) -> None:
-    """Name the segment before and after ``seg`` next to its start and end ruling."""
+    """Name the segment before and after ``seg`` next to its start and end ruling: ``A7 ->`` at A1's start (A7
+    comes before it), ``-> A2`` at its end (A2 follows)."""
     R, n = seg.rulings, seg.num_quads
-    for other, r0, tries in ((seg.prev, 0, [1, 2, 3, 4, 6]), (seg.next, n, [-1, -2, -3, -4, -6])):
+    ends = ((seg.prev, 0, [1, 2, 3, 4, 6], "{} ->"), (seg.next, n, [-1, -2, -3, -4, -6], "-> {}"))
+    for other, r0, tries, text in ends:
         if other < 0:
             continue
-        placer.place("to " + segments[other].id, r0, lambda r, h: 0.5 * (R[r, 0] + R[r, 1]),
+        placer.place(text.format(segments[other].id), r0, lambda r, h: 0.5 * (R[r, 0] + R[r, 1]),
                      lambda r: heading[r], "end", tries=[t for t in tries if 0 <= r0 + t <= n])

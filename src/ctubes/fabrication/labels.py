@@ -18,14 +18,12 @@ from ctubes.fabrication.geometry import box_corners, box_inside, segments_cross
 from ctubes.tolerances import TINY
 
 __all__ = [
-    "boxes_overlap", "chain_name", "CHAR_WIDTH", "direction", "directions", "Label", "LabelPlacer", "RECENT",
+    "boxes_overlap", "chain_name", "CHAR_WIDTH", "direction", "directions", "Label", "LabelPlacer",
     "rectangles_overlap", "SHRINK", "side_frame",
 ]
 
 #: Advance of one character over the text height (monospace fonts are about 0.6).
 CHAR_WIDTH = 0.7
-#: Labels are kept apart from this many of the most recently placed ones (neighbours along the part).
-RECENT = 8
 #: Each retry shrinks a label by this factor until it fits or reaches the smallest height.
 SHRINK = 0.8
 
@@ -114,6 +112,10 @@ class LabelPlacer:
         self._boxes: list[np.ndarray] = []
         self.skipped = 0
 
+    def cut_lines(self) -> list:
+        """The cuts labels keep off, as ``(2, 2)`` segments."""
+        return [np.array([a, b]) for a, b in zip(*self.cuts, strict=True)]
+
     def fits(self, label: Label, r: int, corners=None) -> bool:
         corners = label.box() if corners is None else corners
         half = 0.5 * np.hypot(CHAR_WIDTH * label.height * len(label.text), label.height) + label.height
@@ -187,15 +189,15 @@ class LabelPlacer:
             hit = segments_cross(c0, c1, self.cuts[0], self.cuts[1]).reshape(len(items), -1)
             ok &= ~hit.any(axis=1)
         # Collisions with the boxes placed before and among the batch, all at once; then the same
-        # sequential rule as _collides (each against the last RECENT boxes placed).
-        prev = self._boxes[-RECENT:]
+        # sequential rule as _collides (each against every box placed before it).
+        prev = list(self._boxes)  # a copy: the loop below appends to self._boxes
         pool = np.concatenate([np.asarray(prev).reshape(-1, 4, 2), corners])
         cand = np.flatnonzero(ok)
         meets = boxes_overlap(corners[cand], pool) if len(cand) else np.zeros((0, len(pool)), bool)
         order = list(range(len(prev)))  # pool indices of the placed boxes, in placement order
         placed = [False] * len(items)
         for row, k in enumerate(cand):
-            if not meets[row, order[-RECENT:]].any():
+            if not meets[row, order].any():
                 text, x, y, angle = items[k]
                 self.placed.append(Label(text, float(x), float(y), float(angle), height, kind))
                 self._boxes.append(corners[k])
@@ -204,24 +206,21 @@ class LabelPlacer:
         return placed
 
     def _collides(self, b) -> bool:
-        """Whether box ``b (4, 2)`` meets one of the last ``RECENT`` boxes placed.
+        """Whether box ``b (4, 2)`` meets any box placed so far.
 
-        One label at a time is checked against at most ``RECENT`` boxes: plain floats
-        beat numpy's per-call overhead on such tiny arrays (same tests as
-        :func:`boxes_overlap`: circumscribed circles, then separating axes).
+        Circumscribed circles of all placed boxes first (one vectorized test), then separating
+        axes in plain floats for the few that are close (same tests as :func:`boxes_overlap`).
         """
         if not self._boxes:
             return False
-        bl = np.asarray(b, dtype=float).tolist()
-        cx, cy = 0.5 * (bl[0][0] + bl[2][0]), 0.5 * (bl[0][1] + bl[2][1])
-        rb = 0.5 * math.hypot(bl[2][0] - bl[0][0], bl[2][1] - bl[0][1])
-        for o in self._boxes[-RECENT:]:
-            ol = o.tolist()
-            ox, oy = 0.5 * (ol[0][0] + ol[2][0]), 0.5 * (ol[0][1] + ol[2][1])
-            ro = 0.5 * math.hypot(ol[2][0] - ol[0][0], ol[2][1] - ol[0][1])
-            if math.hypot(ox - cx, oy - cy) <= rb + ro and _sat_overlap(bl, ol):
-                return True
-        return False
+        placed = np.asarray(self._boxes, dtype=float)
+        centres = 0.5 * (placed[:, 0] + placed[:, 2])
+        radii = 0.5 * np.hypot(*(placed[:, 2] - placed[:, 0]).T)
+        b = np.asarray(b, dtype=float)
+        c, r = 0.5 * (b[0] + b[2]), 0.5 * math.hypot(*(b[2] - b[0]))
+        close = np.flatnonzero(np.hypot(*(centres - c).T) <= r + radii)
+        bl = b.tolist()
+        return any(_sat_overlap(bl, placed[k].tolist()) for k in close)
 
 
 def _sat_overlap(a, b) -> bool:

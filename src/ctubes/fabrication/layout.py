@@ -15,6 +15,8 @@ from ctubes.fabrication.chain import Chain, chain_rulings, seam_chains
 from ctubes.fabrication.drawing import SheetDrawing, Text, transform
 from ctubes.fabrication.flatobj import strip_rulings_from_chain, write_flat_obj
 from ctubes.fabrication.geometry import extent, min_area_angle, polygon_area
+from ctubes.fabrication.glyphs import outline_texts
+from ctubes.fabrication.joints import link_ends, splice_plates
 from ctubes.fabrication.labels import chain_name
 from ctubes.fabrication.nest import default_cell, grow_cells, nest
 from ctubes.fabrication.options import FabricationOptions
@@ -24,8 +26,10 @@ from ctubes.fabrication.parts import build_parts, runs_by_key, runs_by_rows
 from ctubes.fabrication.pdf import write_pdf, write_png
 from ctubes.fabrication.result import FabricationResult
 from ctubes.fabrication.segments import Segment, SheetTooSmallError, fit_angle, split_chain
+from ctubes.fabrication.sides import orient_flat, quad_centres
 from ctubes.fabrication.supports import support_strips, write_supports_obj
 from ctubes.fabrication.svg import write_svg
+from ctubes.fabrication.tabs import slit_shape
 from ctubes.fabrication.topology import is_line_network
 
 __all__ = [
@@ -82,7 +86,7 @@ def unroll_chains(tube, options: FabricationOptions, first_chain: int = 0, tube_
     t = 0 if tube_index is None else tube_index
     for c, chain in enumerate(chains):
         near, far, qs, qj = chain_rulings(S3, chain)
-        fn, ff = unroll_quads(near, far)
+        fn, ff = orient_flat(near, far, *unroll_quads(near, far), quad_centres(tube.directrix, qj), options.label_side)
         out.append(FlatChain(chain_name(first_chain + c), "strip", chain, near, far, fn, ff, qs, qj, t))
     if options.supports:
         P = support_strips(tube.directrix, tube.vertices)
@@ -105,7 +109,7 @@ def _usable(options: FabricationOptions) -> tuple[float, float, float]:
 def _pad(options: FabricationOptions) -> float:
     """Room kept around a segment when fitting it: tabs, offsets and the nesting grid's growth."""
     pad = max(options.outline_offset, 0.0) + (0.5 * options.kerf if options.kerf_compensation else 0.0)
-    if options.joining in ("tabs", "zipper"):
+    if options.joining in ("tabs", "zipper") or options.end_joint == "tab":
         pad += options.tab_width
     W, H, _ = _usable(options)
     cell = default_cell(W, H)
@@ -119,7 +123,15 @@ def _restart(fc: FlatChain, start: int) -> FlatChain:
     roll = lambda a: np.roll(a, -start, axis=0)  # noqa: E731
     near, far = roll(fc.near), roll(fc.far)
     fn, ff = unroll_quads(near, far)
+    if _turn(fn[0], ff[0]) * _turn(fc.flat_near[start], fc.flat_far[start]) < 0:  # keep the drawn face
+        fn, ff = fn * [-1.0, 1.0], ff * [-1.0, 1.0]
     return FlatChain(fc.name, fc.kind, fc.chain, near, far, fn, ff, roll(fc.quad_strip), roll(fc.quad_j), fc.tube)
+
+
+def _turn(near, far) -> float:
+    """Orientation of a flat quad (the sign of its diagonals' cross product)."""
+    d1, d2 = far[1] - near[0], far[0] - near[1]
+    return float(d1[0] * d2[1] - d1[1] * d2[0])
 
 
 def _prepare(fc: FlatChain, options: FabricationOptions, scale: float):
@@ -305,8 +317,9 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
         for x, y, r in seg.holes:
             cx, cy = T(np.array([x, y]))
             sh.circles.append((float(cx), float(cy), r))
-        sh.cut_lines += [T(P) for P in seg.slits]
+        sh.cut_lines += [T(slit_shape(P, seg.slit_width)) for P in seg.slits]
         sh.score += [T(P) for P in seg.folds]
+        sh.score_kinds += list(seg.fold_kinds) or ["valley"] * len(seg.folds)
         sh.engrave += [T(P) for P in seg.engrave]
         for lab in seg.labels:
             x, y = T(np.array([lab.x, lab.y]))
@@ -322,6 +335,8 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
                     f"{options.units}/model unit")
             sh.texts.append(Text(note, m + c + options.spacing + 0.5 * 0.7 * h * len(note), m + 0.5 * c, 0.0, h,
                                  "note"))
+        if options.text_outlines:
+            outline_texts(sh)
     return sheets
 
 
@@ -398,7 +413,8 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
 
 def _write_sheets(sheets, options: FabricationOptions, out: Path) -> dict:
     """The sheet drawings as SVG, DXF (also one file per sheet), PDF and PNG, as ``options.formats`` says."""
-    colors = {"cut": options.cut_color, "score": options.score_color, "engrave": options.engrave_color}
+    colors = {"cut": options.cut_color, "cut_inner": options.inner_cut_color, "score": options.score_color,
+              "engrave": options.engrave_color}
     fmts, files = set(options.formats), {}
     if "dxf" in fmts:
         from ctubes.fabrication.dxf import write_dxf  # ezdxf takes a quarter of a second to import: only if asked
@@ -481,6 +497,11 @@ def plan(tube, options: FabricationOptions) -> dict:
                             f"(closure error {error:.3g} > {options.closure_tolerance:g}): strips not chained "
                             "across the seam")
     segments, overlaps = segment_chains(flat_chains, options, scale)
+    link_ends(segments, flat_chains)
+    if options.end_joint == "splice":
+        W, H, _ = _usable(options)
+        segments += splice_plates(segments, flat_chains, tubes, scale, options.splice_length, options.label_side,
+                                  (W - 2 * _pad(options), H - 2 * _pad(options)), options.rotation)
     placed = skipped = 0
     for t, tb in enumerate(tubes):
         p, k = build_parts(segments, tb, options, scale, t)

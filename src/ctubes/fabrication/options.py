@@ -92,7 +92,16 @@ class FabricationOptions:
                                  "left out and counted", "units")
     tick_every: int = _f(5, "index tick every this many quads along glued edges; 0 = no ticks", "quads")
     tick_length: float = _f(2.0, "length of an index tick, inward from the edge", "units")
-    fold_lines: bool = _f(True, "score the rulings between quads (dashed, score layer)")
+    fold_lines: bool = _f(True, "score the rulings between quads: mountain folds (dash-dot, layer SCORE_MOUNTAIN) "
+                          "and valley folds (dashed, layer SCORE_VALLEY), as seen on the drawn side")
+    min_fold_angle: float = _f(1.0, "folds bent less than this are left unscored; score lines closer than two "
+                               "kerfs to a stronger one are dropped so they do not burn through", "degrees")
+    label_side: str = _f("inside", "which face of the parts is drawn (labels, ticks, scores): the tube's inside, "
+                         "so no marks show (parts are mirrored as needed), or its outside", "",
+                         ("inside", "outside"))
+    side_mark: bool = _f(True, "engrave a 'this side in' (or 'out') mark on every part")
+    text_outlines: bool = _f(False, "write text as engraved outlines instead of font text, for cutters without "
+                             "fonts")
     joining: str = _f("none", "how glued edges are joined: plain edges, glue tabs on one side, interlocking "
                       "zipper tabs (alternating, barbed heads through slits in the partner, Fig. 1) or stitching "
                       "holes on both sides", "", ("none", "tabs", "zipper", "holes"))
@@ -101,6 +110,14 @@ class FabricationOptions:
     tab_quads: int = _f(4, "quads covered by one tab", "quads")
     tab_side: str = _f("alternate", "which part of a glued edge carries the tabs: alternating along the edge, "
                        "or always the same one", "", ("alternate", "one_sided"))
+    end_joint: str = _f("tab", "how two segments of one strip are joined where the strip was cut: a plain butt "
+                        "joint, a glue tab on the end of the first segment that goes under the next, or a "
+                        "splice plate (its own part, the strip across the cut) glued behind both", "",
+                        ("none", "tab", "splice"))
+    splice_length: float = _f(12.0, "how far a splice plate reaches into each of the two segments it joins",
+                              "units")
+    thickness: float = _f(0.0, "material thickness: zipper slits are cut this wide (0 = a single line, for paper)",
+                          "units")
     hole_diameter: float = _f(1.0, "diameter of stitching holes", "units")
     hole_spacing: float = _f(8.0, "distance between stitching holes along an edge", "units")
     hole_inset: float = _f(2.0, "distance of stitching holes from the edge", "units")
@@ -114,6 +131,8 @@ class FabricationOptions:
     dxf_version: str = _f("R2010", "DXF version: R2010 (LWPOLYLINE) or the older R12 (POLYLINE)", "",
                           ("R2010", "R12"))
     cut_color: str = _f("#ff0000", "stroke colour of the cut layer (SVG; DXF uses the nearest ACI colour)")
+    inner_cut_color: str = _f("#ff00ff", "stroke colour of the inner cut layer (slits, holes: cut before the "
+                              "outlines)")
     score_color: str = _f("#0000ff", "stroke colour of the score (fold line) layer")
     engrave_color: str = _f("#000000", "stroke colour of the engrave (labels) layer")
     stroke_width: float = _f(0.01, "hairline stroke width in the SVG", "mm")
@@ -141,7 +160,7 @@ class FabricationOptions:
                     "nest_time"]
         nonneg = ["scale", "target_length", "tube_radius", "margin", "spacing", "kerf", "max_segment_length",
                   "closure_tolerance", "tick_every", "segment_rows", "segments", "tick_length", "tab_width",
-                  "hole_inset", "calibration_square", "nest_seed"]
+                  "hole_inset", "calibration_square", "nest_seed", "splice_length", "thickness", "min_fold_angle"]
         for name in positive:
             if not getattr(self, name) > 0:
                 raise InvalidInputError(f"fabrication.{name}: expected a positive number, received "

@@ -36,12 +36,16 @@ class Segment:
     body: np.ndarray | None = None  # (P, 2) the strip itself, without tabs or offsets
     holes: list = field(default_factory=list)  # (x, y, radius)
     slits: list = field(default_factory=list)  # (2, 2) open cut lines (zipper slits)
+    slit_width: float = 0.0  # slits are cut this wide (material thickness), see tabs.slit_shape
     hole_keys: list = field(default_factory=list)  # (tube, gluing curve, m): equal on the two glued parts
     folds: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) score lines
+    fold_kinds: list = field(default_factory=list)  # "mountain" | "valley" of each fold, seen on the drawn face
     engrave: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) engraved lines (ticks)
     labels: list = field(default_factory=list)  # Label
     neighbours: dict = field(default_factory=dict)  # side (0: A, 1: B) -> (n,) array of neighbour ids
     neighbour_sets: dict = field(default_factory=dict)  # side -> (n, D) every part on that curve, -1 padded
+    prev: int = -1  # index (into the segments) of the segment before this one along its strip, -1 at a free end
+    next: int = -1  # ... and after it; a closed strip's last segment is followed by its first
     fit_angle: float | None = None  # an orientation known to fit the sheet, see fit_angle()
     angle: float = 0.0
     offset: tuple = (0.0, 0.0)

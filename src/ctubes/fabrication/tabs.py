@@ -9,7 +9,7 @@ from ctubes.tolerances import TINY
 
 __all__ = [
     "body_edges", "hole_positions", "role_carriers", "runs", "tab_carriers", "tab_is_clear", "tab_path_is_clear",
-    "tab_polygon", "zipper_slit", "zipper_tab",
+    "slit_shape", "tab_polygon", "zipper_necks", "zipper_slit", "zipper_tab",
 ]
 
 
@@ -102,53 +102,105 @@ def tab_polygon(base, inward, width: float, angle_deg: float):
     return o0, o1
 
 
-def _chord_frame(base, inward):
-    c = base[-1] - base[0]
-    L = float(np.hypot(*c))
-    if L <= 1e-12:
+def _along(base, inward, s_at):
+    """Points of the polyline ``base`` at arc lengths ``s_at`` and the unit outward normals of their edges."""
+    step = np.linalg.norm(np.diff(base, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    k = np.clip(np.searchsorted(arc, s_at, side="right") - 1, 0, len(step) - 1)
+    f = (np.asarray(s_at) - arc[k]) / np.maximum(step[k], TINY)
+    p = base[k] + f[:, None] * (base[k + 1] - base[k])
+    t = (base[k + 1] - base[k]) / np.maximum(step[k], TINY)[:, None]
+    n = np.stack([t[:, 1], -t[:, 0]], axis=1)
+    n *= np.where(n @ np.asarray(inward) > 0, -1.0, 1.0)[:, None]
+    return p, n, float(arc[-1])
+
+
+def zipper_necks(base, inward, height: float):
+    """Where a zipper tab's neck is narrowest: ``height / 2`` out from the edge ``base``, a quarter of the way in.
+
+    Each end of the neck sits over the middle of the edge segment that holds the point a
+    quarter (three quarters) of the way along ``base``, ``height / 2`` out along that segment's
+    normal (over the quarter points themselves when one segment holds both). Over the middle
+    of a segment the nearest point of the edge is that middle, on either side of the edge,
+    however the edge bends at its vertices; the partner's :func:`zipper_slit` is the same
+    construction mirrored into the partner, so the neck and its slit sit over the same point of
+    the gluing curve, as far out as in.
+
+    Returns
+    -------
+    (2, 2) float array (the neck's ends) and the edge length, or None when the edge is too short.
+    """
+    base = np.asarray(base, dtype=float)
+    step = np.linalg.norm(np.diff(base, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    L = float(arc[-1])
+    if L < 2.0 * height or L <= 1e-12:
         return None
-    t = c / L
-    n = np.array([t[1], -t[0]])
-    if np.dot(n, inward) > 0:
-        n = -n
-    return L, t, n
+    k0 = min(int(np.searchsorted(arc, 0.25 * L, side="right")) - 1, len(step) - 1)
+    k1 = max(int(np.searchsorted(arc, 0.75 * L, side="left")) - 1, 0)
+    at = np.array([0.25 * L, 0.75 * L]) if k0 >= k1 else 0.5 * (arc[[k0, k1]] + arc[[k0 + 1, k1 + 1]])
+    p, n, _ = _along(base, inward, at)
+    return p + 0.5 * height * n, L
 
 
 def zipper_tab(base, inward, height: float):
     """Outer points of an interlocking zipper tab on ``base``: a neck, then a barbed head.
 
-    In the edge's frame (``t`` along the chord of length ``L``, ``n`` outward) the tab
-    runs ``(0, 0)``, neck ``(L/4, h/2)``, barb ``(L/4 - L/8, h/2)``, top ``(L/4 + L/16, h)``
-    ... symmetric ... ``(L, 0)``; its head (wider than the neck) goes through the
-    partner's :func:`zipper_slit` and the barbs hold it.
+    Along the neck's line (``t``, from one end of the neck to the other, ``W`` long, ``n``
+    outward) the tab runs from ``base[0]`` to the neck (:func:`zipper_necks`), back to a barb
+    ``W/4`` wider, up ``h/2`` to the head's top ``W/8`` in ... symmetric ... to ``base[-1]``; its
+    head (half as wide again as the neck) goes through the partner's :func:`zipper_slit` and the
+    barbs hold it.
 
     Returns
     -------
     (6, 2) float array, or None when the edge is too short.
+
+    Examples
+    --------
+    >>> base = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]])
+    >>> zipper_tab(base, np.array([0.0, 1.0]), 4.0)[[0, -1]].tolist()
+    [[5.0, -2.0], [15.0, -2.0]]
     """
-    frame = _chord_frame(base, inward)
-    if frame is None:
+    necks = zipper_necks(base, inward, height)
+    if necks is None:
         return None
-    L, t, n = frame
-    if L < 2.0 * height:
-        return None
-    bulge = max(float(np.max((base - base[0]) @ n)), 0.0)
-    i, f, e = 0.25 * L, 0.125 * L, 0.0625 * L
-    pts = [(i, 0.5), (i - f, 0.5), (i + e, 1.0), (L - i - e, 1.0), (L - i + f, 0.5), (L - i, 0.5)]
-    return np.array([base[0] + a * t + (bulge + b * height) * n for a, b in pts])
+    (a, b), _ = necks
+    W = float(np.hypot(*(b - a)))
+    t = (b - a) / max(W, TINY)
+    n = np.array([t[1], -t[0]])
+    if np.dot(n, inward) > 0:
+        n = -n
+    f, e, up = 0.25 * W, 0.125 * W, 0.5 * height * n
+    return np.array([a, a - f * t, a + e * t + up, b - e * t + up, b + f * t, b])
 
 
 def zipper_slit(base, inward, height: float):
-    """The slit ``(2, 2)`` that takes the partner's zipper tab: the neck's width, ``h/2`` in from the edge."""
-    frame = _chord_frame(base, inward)
-    if frame is None:
-        return None
-    L, t, n = frame
-    if L < 2.0 * height:
-        return None
-    inner = max(float(np.max((base - base[0]) @ -n)), 0.0)
-    i = 0.25 * L
-    return np.array([base[0] + i * t - (inner + 0.5 * height) * n, base[0] + (L - i) * t - (inner + 0.5 * height) * n])
+    """The slit ``(2, 2)`` that takes the partner's zipper tab: its neck, mirrored ``h/2`` into this part.
+
+    Examples
+    --------
+    >>> base = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]])
+    >>> zipper_slit(base, np.array([0.0, 1.0]), 4.0).tolist()
+    [[5.0, 2.0], [15.0, 2.0]]
+    """
+    necks = zipper_necks(base, -np.asarray(inward, dtype=float), height)
+    return None if necks is None else necks[0]
+
+
+def slit_shape(slit, width: float) -> np.ndarray:
+    """A slit as cut: the line itself, or for ``width > 0`` a closed ``width``-wide rectangle (first point repeated).
+
+    >>> slit_shape(np.array([[0.0, 0.0], [4.0, 0.0]]), 1.0)[:, 1].tolist()
+    [-0.5, -0.5, 0.5, 0.5, -0.5]
+    """
+    slit = np.asarray(slit, dtype=float)
+    if width <= 0:
+        return slit
+    t = slit[1] - slit[0]
+    t = t / max(float(np.hypot(*t)), TINY)
+    n = 0.5 * width * np.array([-t[1], t[0]])
+    return np.array([slit[0] - n, slit[1] - n, slit[1] + n, slit[0] + n, slit[0] - n])
 
 
 def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
