@@ -1,10 +1,15 @@
-"""Small planar geometry helpers on plain arrays: areas, containment, intersections, hulls, offsets."""
+"""Small planar geometry helpers on plain arrays: areas, containment, intersections, hulls, offsets.
+
+Areas, containment and hulls go through shapely 2's vectorized functions. Segment crossings and the
+separating-axis overlap of many triangle pairs stay numpy broadcasts: they are called on thousands of
+pairs at once (label boxes against cut lines, quads of a strip), where building a shapely geometry
+per segment would cost more than the test itself.
+"""
 
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.path import Path
-from scipy.spatial import ConvexHull, QhullError
+import shapely
 
 from ctubes.tolerances import TINY
 
@@ -21,8 +26,10 @@ def polygon_area(poly) -> float:
     2.0
     """
     p = np.asarray(poly, dtype=float)
-    x, y = p[:, 0], p[:, 1]
-    return float(0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    if len(p) < 3:
+        return 0.0
+    ring = shapely.linearrings(p)
+    return float(shapely.area(shapely.polygons(ring))) * (1.0 if shapely.is_ccw(ring) else -1.0)
 
 
 def points_in_polygon(points, poly) -> np.ndarray:
@@ -32,7 +39,7 @@ def points_in_polygon(points, poly) -> np.ndarray:
     [True, False]
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return Path(np.asarray(poly, dtype=float)).contains_points(pts)
+    return np.asarray(shapely.contains_xy(shapely.polygons(np.asarray(poly, dtype=float)), pts[:, 0], pts[:, 1]))
 
 
 def segments_cross(p0, p1, q0, q1, eps: float = 0.0) -> np.ndarray:
@@ -107,7 +114,7 @@ def box_inside(corners, poly, edges=None) -> bool:
     """
     c = np.asarray(corners, dtype=float)
     p = np.asarray(poly, dtype=float)
-    if not Path(p).contains_points(c).all():
+    if not points_in_polygon(c, p).all():
         return False
     u, v = c[1] - c[0], c[3] - c[0]
     d = p - c[0]
@@ -128,11 +135,13 @@ def convex_hull(points) -> np.ndarray:
     [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    try:
-        hull = ConvexHull(pts)
-    except (QhullError, ValueError):
+    hull = shapely.convex_hull(shapely.multipoints(pts))
+    if hull.geom_type != "Polygon":  # fewer than three points off one line
         return np.unique(pts, axis=0)
-    v = pts[hull.vertices]  # counter-clockwise for 2-D input
+    ring = hull.exterior
+    v = np.asarray(shapely.get_coordinates(ring))[:-1]
+    if not ring.is_ccw:
+        v = v[::-1]
     start = np.lexsort((v[:, 1], v[:, 0]))[0]
     return np.roll(v, -start, axis=0)
 

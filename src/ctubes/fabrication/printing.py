@@ -39,8 +39,8 @@ def tile_grid(width: float, height: float, page: str) -> tuple[tuple[float, floa
 
     The page is turned to landscape when that needs fewer pages.
 
-    >>> tile_grid(600, 400, "A4")[1:3]
-    (3, 2)
+    >>> tile_grid(600, 400, "A4")[1:3]  # portrait A4: 4 columns of 194 mm wide tiles, 2 rows of 271 mm
+    (4, 2)
     """
     best = None
     for pw, ph in (PAGES[page], PAGES[page][::-1]):
