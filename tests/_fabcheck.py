@@ -135,6 +135,13 @@ def to_3d(tubes, seg, side, k, f, scale):
     return scale * ((1 - f) * S3[s, j, side] + f * S3[s, j + 1, side])
 
 
+def curve_of(tubes, seg, side, k):
+    """``(tube, gluing curve)`` of side ``side`` of quad ``k`` (a polygon tube's side s, s + 1; a graph's edge)."""
+    from ctubes.fabrication.topology import side_curves
+
+    return seg.tube, int(side_curves(tubes[seg.tube])[seg.quad_strip[k], side])
+
+
 def end_distance(seg, p) -> float:
     R = seg.rulings
     out = []
@@ -150,7 +157,7 @@ def joints(elements, segments, tubes, scale, tab_width):
 
     Returns
     -------
-    tabs : list of (neck heights (2,), 3D feet (2, 3), seg)
+    tabs : list of (neck heights (2,), 3D feet (2, 3), seg, (tube, gluing curve))
     slits : list of (insets (2,), 3D feet (2, 3), seg)
     holes : list of (3D foot (3,), (tube, strip), seg)
     """
@@ -178,7 +185,8 @@ def joints(elements, segments, tubes, scale, tab_width):
                 fa, fb = foot(seg, a), foot(seg, b)
                 if fa[0] < end_distance(seg, a) and fb[0] < end_distance(seg, b):  # a side tab, not an end tab
                     tabs.append((np.array([fa[0], fb[0]]), np.array([to_3d(tubes, seg, *fa[1:], scale),
-                                                                     to_3d(tubes, seg, *fb[1:], scale)]), seg))
+                                                                     to_3d(tubes, seg, *fb[1:], scale)]), seg,
+                                 curve_of(tubes, seg, fa[1], fa[2])))
                 run = []
     for e, (layer, kind, _k, d) in enumerate(elements):
         if layer != "cut_inner" or owner[e] not in parts:
@@ -202,7 +210,7 @@ def pair_tabs_and_slits(tabs, slits, tol=0.2):
     used = np.zeros(len(slits), bool)
     unpaired_tabs, worst = 0, 0.0
     ends = np.array([s[1] for s in slits]).reshape(-1, 2, 3)
-    for heights, feet, _seg in tabs:
+    for heights, feet, *_ in tabs:
         d = np.linalg.norm(ends - feet[None], axis=2).max(axis=1)
         d_rev = np.linalg.norm(ends[:, ::-1] - feet[None], axis=2).max(axis=1)
         dd = np.minimum(d, d_rev)

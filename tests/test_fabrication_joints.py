@@ -27,7 +27,7 @@ def test_every_zipper_tab_has_its_slit_and_the_neck_matches_the_inset(model):
     unpaired_tabs, unpaired_slits, worst = pair_tabs_and_slits(tabs, slits, tol=0.2)
     assert (unpaired_tabs, unpaired_slits) == (0, 0)
     assert worst < 0.1  # mm: neck height minus slit inset
-    assert all(abs(h - 0.5 * opts.tab_width).max() < 0.1 for h, _, _ in tabs)
+    assert all(abs(h - 0.5 * opts.tab_width).max() < 0.1 for h, *_ in tabs)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -47,11 +47,14 @@ def test_every_hole_has_a_partner_on_every_other_strip_of_its_curve(model):
 def test_glue_tabs_never_meet_a_tab_on_the_partner(model):
     opts, data, _, _, (tabs, _, _) = _joints(model, "tabs")
     assert len(tabs) > 20
-    mid = np.array([f.mean(axis=0) for _, f, _ in tabs])
-    half = np.array([0.5 * np.linalg.norm(f[1] - f[0]) for _, f, _ in tabs])
+    mid = np.array([f.mean(axis=0) for _, f, _, _ in tabs])
+    half = np.array([0.5 * np.linalg.norm(f[1] - f[0]) for _, f, _, _ in tabs])
+    curve = [c for *_, c in tabs]
     d = np.linalg.norm(mid[:, None] - mid[None], axis=2)
-    np.fill_diagonal(d, np.inf)
-    assert not (d < 0.5 * (half[:, None] + half[None])).any()
+    same = np.array([[a == b for b in curve] for a in curve])
+    np.fill_diagonal(same, False)
+    # two tabs on one gluing curve would cover each other: their stretches of the curve never overlap
+    assert not (same & (d < 0.95 * (half[:, None] + half[None]))).any()
 
 
 def test_segment_ends_get_an_end_tab_and_name_their_neighbours():

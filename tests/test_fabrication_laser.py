@@ -109,14 +109,16 @@ def _folds_from_file(model, **extra):
             continue
         seg = parts[o]
         P = to_flat(seg, d[0])
-        if len(P) > 2:
-            edges += 1  # a tab's base along a glued edge
-            continue
         R = seg.rulings
-        err = np.minimum(np.abs(R - P).max(axis=(1, 2)), np.abs(R - P[::-1]).max(axis=(1, 2)))
+        err = np.minimum(np.abs(R - P[[0, -1]]).max(axis=(1, 2)), np.abs(R - P[[-1, 0]]).max(axis=(1, 2)))
         r = int(np.argmin(err))
-        assert err[r] < 1e-3
-        found.append((seg, r, layer))
+        if len(P) == 2 and err[r] < 1e-3:
+            found.append((seg, r, layer))
+            continue
+        # otherwise a tab's base: a run of one side's vertices along a glued edge
+        on_side = [np.abs(R[:, side] - p).max(axis=1).min() < 1e-3 for side in (0, 1) for p in P[[0, -1]]]
+        assert on_side[:2] == [True, True] or on_side[2:] == [True, True]
+        edges += 1
     return opts, data, tubes, found, edges
 
 
@@ -243,6 +245,10 @@ def test_text_as_outlines():
     doc = ezdxf.readfile(out / "strips.dxf")
     assert not doc.modelspace().query("TEXT")
     # The glyphs stay inside their parts.
+    # The glyphs stay inside their parts, but for the note next to each sheet's calibration square.
     parts = [MplPath(d[0]) for layer, kind, _, d in elements if layer == "cut"]
-    inside = [any(p.contains_point(g.mean(axis=0)) for p in parts) for g in glyphs]
-    assert sum(inside) >= 0.95 * len(glyphs)
+    opts = made_with("lamp", joining="zipper", text_outlines=True)[0]
+    note = (opts.margin, opts.margin + opts.calibration_square)
+    for g in glyphs:
+        c = g.mean(axis=0)
+        assert any(p.contains_point(c) for p in parts) or note[0] <= c[1] <= note[1]
