@@ -47,7 +47,8 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
     cut); on every sheet the entities come in that order. Outlines are closed LWPOLYLINEs, or
     closed POLYLINEs in R12. ``$EXTMIN``/``$EXTMAX`` bound the drawing.
     """
-    doc = ezdxf.new("R12" if version == "R12" else "R2010", setup=True)
+    with _fixed_metadata():  # ezdxf stamps the creation time into a new document
+        doc = ezdxf.new("R12" if version == "R12" else "R2010", setup=True)
     if version != "R12":
         doc.header["$INSUNITS"] = INSUNITS[units]
         doc.header["$MEASUREMENT"] = 1 if units == "mm" else 0
@@ -109,6 +110,7 @@ def dxf_text(doc, units: str) -> str:
     neither), but cutter software reads them from any version: they are written into the header here. The same
     document gives the same bytes (no creation dates, GUIDs or times)."""
     stream = io.StringIO()
+    _classes_in_sorted_order(doc)
     with _fixed_metadata():
         doc.write(stream)
     text = stream.getvalue()
@@ -144,3 +146,16 @@ def _fixed_metadata():
         yield
     finally:
         ezdxf.options.write_fixed_meta_data_for_testing = before
+
+
+def _classes_in_sorted_order(doc) -> None:
+    """Register the CLASS entries before ezdxf does: it adds one per entity type in use by iterating a set, whose
+    order changes with the hash seed of the process (LAYOUT and ACDBPLACEHOLDER swapped places)."""
+    from ezdxf.sections.classes import REQ_R2004, REQUIRED_CLASSES
+
+    if doc.dxfversion <= "AC1009":  # R12 has no CLASSES section
+        return
+    for name in REQUIRED_CLASSES.get(doc.dxfversion, REQ_R2004):
+        doc.classes.add_class(name)
+    for name in sorted(doc.entitydb.dxf_types_in_use()):
+        doc.classes.add_class(name)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import re
+from datetime import UTC, datetime
 
 import numpy as np
 from fpdf import FPDF
@@ -218,6 +219,10 @@ def _overview(pdf: FPDF, sheets, colors: dict, mm: float, page: str, total: int)
     _footer(pdf, pw, ph, f"overview - page 1 of {total}")
 
 
+#: The creation date written into strips.pdf: fixed, so that two runs give the same file.
+_FIXED_DATE = datetime(2000, 1, 1, tzinfo=UTC)
+
+
 def pdf_document(sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> bytes:
     """strips.pdf: the overview page, then the sheets (tiled onto ``page``, or one page each for ``"sheet"``).
 
@@ -233,6 +238,7 @@ def pdf_document(sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> 
     pdf = FPDF(unit="mm")
     pdf.set_auto_page_break(False)
     pdf.set_creator("ctubes")
+    pdf.set_creation_date(_FIXED_DATE)  # same sheets, same bytes (fpdf2 would write the time of the run)
     pdf.set_title("ctubes strips")
     mm = float(mm_per_unit)
     counts = [1 if page not in PAGES else (lambda g: g[1] * g[2])(tile_grid(s.width * mm, s.height * mm, page))
