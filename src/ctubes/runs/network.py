@@ -242,6 +242,8 @@ def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, re
 
             write_history_plot(records, out / "history.png")
             files["history"] = "history.png"
+        except OSError:  # a full disk or a read-only folder: exit 74, not a note
+            raise
         except Exception as exc:  # noqa: BLE001  (the plot is optional; keep every other output)
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 

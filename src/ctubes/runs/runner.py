@@ -11,6 +11,7 @@ writes. :func:`run_kind` does the rest the same way for all of them: ``--resume`
 from __future__ import annotations
 
 import json
+import shlex
 import shutil
 import time
 from pathlib import Path
@@ -18,19 +19,28 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ctubes.errors import CTubeError
+from ctubes.errors import CTubeError, DesignError
 from ctubes.io.atomic import atomic_write_text
+from ctubes.runs.folder import (
+    EXIT_ENVIRONMENT,
+    RunFolderError,
+    default_out_dir,
+    finished_run,
+    run_folder,
+    write_staged,
+)
 from ctubes.runs.outcome import (
     EXIT_INTERRUPTED,
-    EXIT_OK,
     EXIT_OPTIMIZATION,
+    STATUSES,
     RunOutcome,
     _Log,
-    default_out_dir,
+    exit_code,
+    worst_status,
     write_json,
 )
 
-__all__ = ["RunKind", "export_kind", "optimize_stages", "run_kind", "stage_line"]
+__all__ = ["RunKind", "export_kind", "optimize_stages", "read_record", "resume_command", "run_kind", "stage_line"]
 
 
 class RunKind(Protocol):
@@ -108,18 +118,33 @@ def _restore(kind: RunKind, out_dir: Path, state, log) -> tuple[Any, list]:
     path = out_dir / "progress.json"
     if not path.is_file():
         return state, []
-    saved = json.loads(path.read_text())
+    again = (f"delete it, or run without --resume to start from the beginning (`ctubes run {kind.source} --out "
+             f"{out_dir}`)")
+    saved = read_record(path, again)
     if saved.get("design") != kind.name or saved.get("stages_total") != len(kind.stages):
         log(f"{path} belongs to another design or stage list: running from the start")
         return state, []
-    records = list(saved["stages"])
+    try:
+        records = list(saved["stages"])
+        restored = kind.state_from_dict(saved[kind.state_key])
+    except (CTubeError, KeyError, TypeError, ValueError) as exc:
+        raise DesignError(str(path), [(kind.state_key, f"broken saved state ({exc}); {again}")]) from None
     log(f"resuming {kind.name}: {len(records)} of {len(kind.stages)} stage(s) already done")
-    return kind.state_from_dict(saved[kind.state_key]), records
+    return restored, records
+
+
+def resume_command(kind: RunKind, out_dir: Path) -> str:
+    """The ``ctubes run ... --resume`` that continues this run: the same design, ``--set`` edits and cap."""
+    words = ["ctubes", "run", str(kind.source)]
+    for item in getattr(kind, "overrides", None) or ():
+        words += ["--set", str(item)]
+    if (cap := getattr(kind, "max_iterations", None)) is not None:
+        words += ["--max-iterations", str(cap)]
+    return shlex.join([*words, "--out", str(out_dir), "--resume"])
 
 
 def _interrupted(kind: RunKind, out_dir: Path, n: int, ckpt: Path) -> str:
-    return (f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; continue with "
-            f"`ctubes run {kind.source} --out {out_dir} --resume`")
+    return f"interrupted in stage {n + 1}; checkpoint kept in {ckpt}; continue with `{resume_command(kind, out_dir)}`"
 
 
 def optimize_stages(kind: RunKind, out_dir: Path, *, resume: bool = False, quiet: bool = False, log=None):
@@ -132,7 +157,7 @@ def optimize_stages(kind: RunKind, out_dir: Path, *, resume: bool = False, quiet
     records : list of dict
         One per stage that ran (or was restored from ``progress.json``).
     status : str
-        ``ok``, ``failed`` or ``interrupted``.
+        ``ok``, ``stalled``, ``max_iterations`` (the worst stage), ``failed`` or ``interrupted``.
     message : str
     """
     log = log or _Log(quiet)
@@ -171,7 +196,8 @@ def optimize_stages(kind: RunKind, out_dir: Path, *, resume: bool = False, quiet
         if res.status == "stalled":  # a usable minimum the line search could not improve: keep going, but say so
             log(f"warning: stage {n + 1} ({stage.name}) stalled: {res.message}")
         log(kind.done_line(n, stage, res))
-    return state, records, "ok", ""
+    status = worst_status(*(r.get("status", "ok") for r in records))
+    return state, records, status, ("" if status == "ok" else f"a stage ended {status}: {STATUSES[status][1]}")
 
 
 def run_kind(kind: RunKind, out=None, *, resume: bool = False, quiet: bool = False, stream=None,
@@ -195,7 +221,9 @@ def run_kind(kind: RunKind, out=None, *, resume: bool = False, quiet: bool = Fal
     Returns
     -------
     RunOutcome
-        Exit code 0 (ok), 3 (a stage failed) or 130 (interrupted).
+        Exit code 0 (ok), 3 (a stage failed), 130 (interrupted) or 74 (:data:`ctubes.runs.folder.EXIT_ENVIRONMENT`:
+        the folder is read-only, a file, on a full disk or in use by another run; nothing of an earlier run in it
+        is lost).
 
     Raises
     ------
@@ -206,26 +234,44 @@ def run_kind(kind: RunKind, out=None, *, resume: bool = False, quiet: bool = Fal
     log = _Log(quiet, stream)
     out_dir = default_out_dir(kind, out)
     kind.initial()  # bad input (a degenerate initial construction too) fails before any work
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        with run_folder(out_dir):  # one run per folder; a write that fails is the environment's fault
+            if resume and (done := finished_run(out_dir, kind.name)) is not None:
+                msg = f"{out_dir} holds a finished run of {kind.name!r}: nothing to resume (run without --resume " \
+                      "to compute it again)"
+                log(msg)
+                code = exit_code(done["status"]) if done["status"] in STATUSES else EXIT_OPTIMIZATION
+                return RunOutcome(done["status"], code, out_dir, done, msg)
+            return _run_in_folder(kind, out_dir, started, log, resume=resume, quiet=quiet, render_size=render_size,
+                                  fabrication=fabrication)
+    except RunFolderError as exc:
+        return RunOutcome("environment", EXIT_ENVIRONMENT, out_dir, {}, str(exc))
+
+
+def _run_in_folder(kind: RunKind, out_dir: Path, started: float, log, *, resume, quiet, render_size,
+                   fabrication) -> RunOutcome:
+    """:func:`run_kind` in its locked folder: the stages, then the outputs staged and moved in at once."""
     state, records, status, message = optimize_stages(kind, out_dir, resume=resume, quiet=quiet, log=log)
     if status == "interrupted" and not kind.writes_outputs_when_interrupted:
         return RunOutcome("interrupted", EXIT_INTERRUPTED, out_dir, {}, message)
     if message and status == "ok":
         log(message)
     try:
-        result = kind.write_outputs(state, records, out_dir, log=log, status=status, message=message,
-                                    started=started, optimization_s=time.perf_counter() - started,
-                                    render_size=render_size, fabrication=fabrication, exporting=False)
+        result = write_staged(out_dir, lambda folder: kind.write_outputs(
+            state, records, folder, log=log, status=status, message=message, started=started,
+            optimization_s=time.perf_counter() - started, render_size=render_size, fabrication=fabrication,
+            exporting=False))
     except CTubeError as exc:
         msg = f"the optimized tube could not be built: {exc}; last state saved in {out_dir / 'design.lock.toml'}"
         return RunOutcome("failed", EXIT_OPTIMIZATION, out_dir, {}, msg)
-    if status != "ok":
+    if status in ("failed", "interrupted"):
         code = EXIT_INTERRUPTED if status == "interrupted" else EXIT_OPTIMIZATION
         return RunOutcome(status, code, out_dir, result, message)
     if not kind.keeps_progress_when_done:
         (out_dir / "progress.json").unlink(missing_ok=True)
     shutil.rmtree(out_dir / "checkpoint", ignore_errors=True)  # finished: nothing to resume
-    return RunOutcome("ok", EXIT_OK, out_dir, result, message)
+    status = result.get("status", status)  # writing the outputs may find self-intersections or a failed file
+    return RunOutcome(status, exit_code(status), out_dir, result, result.get("message", message))
 
 
 def export_kind(kind: RunKind, lock: Path, out=None, *, quiet: bool = False, stream=None,
@@ -233,12 +279,38 @@ def export_kind(kind: RunKind, lock: Path, out=None, *, quiet: bool = False, str
     """Write the outputs of a lock file's state again (``ctubes export``), keeping the run's stage records."""
     kind.check_export(lock)
     out_dir = Path(out) if out is not None else lock.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        with run_folder(out_dir):
+            return _export_in_folder(kind, lock, out_dir, quiet=quiet, stream=stream, message=message)
+    except RunFolderError as exc:
+        return RunOutcome("environment", EXIT_ENVIRONMENT, out_dir, {}, str(exc))
+
+
+def _export_in_folder(kind: RunKind, lock: Path, out_dir: Path, *, quiet, stream, message) -> RunOutcome:
     old = {}
     if (lock.parent / "result.json").is_file():
-        old = json.loads((lock.parent / "result.json").read_text())
+        old = read_record(lock.parent / "result.json", "export again from the lock file alone: `ctubes export "
+                          f"{lock}` after deleting it")
     records = old.get("stages", []) if old.get("design") == kind.name else []
-    result = kind.write_outputs(kind.initial(), records, out_dir, log=_Log(quiet, stream), status="ok",
-                                message=message, started=None, optimization_s=0.0, render_size=(900, 700),
-                                fabrication=True, exporting=True)
-    return RunOutcome("ok", EXIT_OK, out_dir, result, "re-exported")
+    state = kind.initial()
+    result = write_staged(out_dir, lambda folder: kind.write_outputs(
+        state, records, folder, log=_Log(quiet, stream), status="ok", message=message, started=None,
+        optimization_s=0.0, render_size=(900, 700), fabrication=True, exporting=True))
+    status = result.get("status", "ok")
+    return RunOutcome(status, exit_code(status), out_dir, result,
+                      "re-exported" if status == "ok" else result.get("message", status))
+
+
+def read_record(path: Path, restart: str) -> dict:
+    """A JSON record of a run folder (``progress.json``, ``result.json``); a broken one is a :class:`DesignError`.
+
+    ``restart`` tells the user how to start again without it.
+    """
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise DesignError(str(path), [("", f"is not a readable JSON record of a run ({type(exc).__name__}: "
+                                           f"{exc}); {restart}")]) from None
+    if not isinstance(data, dict):
+        raise DesignError(str(path), [("", f"expected a JSON object, got {type(data).__name__}; {restart}")])
+    return data
