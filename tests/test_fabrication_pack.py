@@ -137,3 +137,31 @@ def test_without_spyrrow_every_engine_is_the_raster_packer(monkeypatch):
         assert nest_module.nest([sq] * 3, 25, 12, 1, engine=engine) == raster_nest([sq] * 3, 25, 12, 1)
     with pytest.raises(CTubeError, match="engine"):
         nest_module.nest([sq], 25, 12, 1, engine="magic")
+
+
+def test_sparrow_shapes_contain_the_outline_and_bad_ones_fall_back():
+    """A long, thin, nearly collinear outline (a chair strip, Fig. 15) reaches the solver as a simple polygon
+    containing it; an outline the solver still refuses gives None (the raster packer takes over), not a crash."""
+    import shapely
+
+    from ctubes.fabrication import sparrow
+
+    t = np.linspace(0.0, 1.0, 400)
+    top = np.c_[1000 * t, 5 + 1e-7 * np.sin(40 * t)]
+    outline = np.r_[top, top[::-1] - [0, 5]]
+    shape = sparrow._shape(outline)
+    g = shapely.Polygon(shape)
+    assert g.is_valid and g.contains(shapely.Polygon(outline).buffer(-1e-9))
+    if sparrow.available():
+        bow = np.array([[0, 0], [10, 10], [10, 0], [0, 10]], dtype=float)  # self-crossing even as given
+
+        class Refusing:
+            def solve(self, config):
+                raise ValueError("Invalid StripPackingInstance")
+
+        real = sparrow.spyrrow.StripPackingInstance
+        try:
+            sparrow.spyrrow.StripPackingInstance = lambda *a, **k: Refusing()
+            assert sparrow.sparrow_nest([bow], 100.0, 100.0, 1.0, [None], time_limit=1.0) is None
+        finally:
+            sparrow.spyrrow.StripPackingInstance = real

@@ -36,13 +36,23 @@ def available() -> bool:
     return spyrrow is not None
 
 
+#: Outlines are grown by this fraction of their size and simplified as much before they go to the solver:
+#: it computes in single precision and refuses a polygon whose edges come closer than that (long thin
+#: strips with hundreds of nearly collinear edges do), and a slightly larger shape is still a safe one.
+SHAPE_GROWTH = 1e-4
+
+
 def _shape(P) -> np.ndarray:
-    """A simple polygon for the solver: the outline itself, or its convex hull when it is not simple."""
+    """A simple polygon for the solver that contains the outline (its convex hull when nothing simpler works)."""
     g = shapely.Polygon(P)
     if not g.is_valid:
         g = shapely.make_valid(g)
         if g.geom_type != "Polygon":
             g = g.convex_hull
+    size = float(np.ptp(np.asarray(P, dtype=float), axis=0).max())
+    grown = g.buffer(SHAPE_GROWTH * size, join_style="mitre").simplify(SHAPE_GROWTH * size / 4)
+    if grown.geom_type == "Polygon" and grown.is_valid and grown.contains(g):
+        g = grown
     return np.asarray(shapely.get_coordinates(g.exterior))[:-1]
 
 
@@ -54,7 +64,10 @@ def _solve(shapes, keys, height, gap, orientations, seconds: int, seed: int):
     config = spyrrow.StripPackingConfig(total_computation_time=max(int(seconds), 1), seed=int(seed), num_workers=1,
                                         min_items_separation=float(gap) if gap > 0 else None,
                                         max_evaluations=EVALUATIONS_PER_PART * len(keys))
-    solution = instance.solve(config)
+    try:
+        solution = instance.solve(config)
+    except ValueError:  # an outline the solver cannot take: the caller falls back to the raster packer
+        return None, None
     return {int(p.id): (np.radians(p.rotation), tuple(p.translation)) for p in solution.placed_items}, solution.width
 
 
@@ -134,7 +147,7 @@ def sparrow_nest(outlines, width: float, height: float, gap: float, orientations
         placed, length = _solve(shapes, remaining, height - 2 * eps, gap + eps, degs, int(np.ceil(seconds)),
                                 seed + sheet)
         spent += time.perf_counter() - t0
-        if set(placed) != set(remaining):
+        if placed is None or set(placed) != set(remaining):
             return None
         placed = {k: (_snap(a, orientations[k]), (tx + eps, ty + eps)) for k, (a, (tx, ty)) in placed.items()}
         polys = {k: shapely.Polygon(transform(shapes[k], a, t)) for k, (a, t) in placed.items()}
