@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from ctubes.cli import main
+from ctubes.design.statuses import exit_code
 from ctubes.optimize.solver import load_checkpoint
 from ctubes.runs.folder import EXIT_ENVIRONMENT, LOCK_NAME, STAGING_NAME, folder_lock
 
@@ -106,9 +107,10 @@ def test_kill_9_at_a_random_moment_then_resume(tmp_path, attempt):
     proc.wait()
     _assert_whole(out)
     checkpoints = {p.name: load_checkpoint(p) for p in (out / "checkpoint").glob("stage-*.json")}
-    assert main(["run", str(design), "--out", str(out), "--resume", "--quiet"]) == 0
+    code = main(["run", str(design), "--out", str(out), "--resume", "--quiet"])
     _assert_whole(out)
     result = json.loads((out / "result.json").read_text())
+    assert result["status"] not in ("failed", "interrupted") and code == exit_code(result["status"])
     assert [s["name"] for s in result["stages"]] == ["first", "second"]
     for name, ckpt in checkpoints.items():
         stage = result["stages"][int(name[6:-5]) - 1]
@@ -260,3 +262,20 @@ def test_a_design_name_never_chooses_a_folder_outside_ctubes_out(tmp_path, capsy
     assert main(["run", str(design), "--quiet"]) == 2
     assert "design.name" in capsys.readouterr().err
     assert not list(tmp_path.rglob("escaped*")) and not (work / "ctubes-out").exists()
+
+
+def test_a_finished_network_run_removes_its_progress_and_is_not_resumed(tmp_path, monkeypatch, capsys):
+    import ctubes.runs.network as network_run
+    from ctubes.runs.network import run_network_design
+    from test_network import SMALL
+
+    overrides = ["network.stages.0.max_iterations=3", "network.stages.1.max_iterations=4"]
+    out = tmp_path / "net"
+    first = run_network_design(SMALL, out, quiet=True, render_size=(120, 90), overrides=overrides)
+    assert first.exit_code == exit_code(first.status) and first.status != "failed"
+    assert not (out / "progress.json").exists() and not (out / "checkpoint").exists()  # done: nothing to resume
+    before = (out / "result.json").read_bytes()
+    monkeypatch.setattr(network_run, "optimize_network", lambda *a, **k: pytest.fail("optimized again"))
+    again = run_network_design(SMALL, out, quiet=False, render_size=(120, 90), overrides=overrides, resume=True)
+    assert again.exit_code == first.exit_code and "nothing to resume" in capsys.readouterr().err
+    assert (out / "result.json").read_bytes() == before

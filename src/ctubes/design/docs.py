@@ -86,7 +86,8 @@ in 3D without a server |
 
 `run`, `check` and `export` take `--set KEY.PATH=VALUE` (TOML value); all take `--quiet` and `--json` (a summary on
 stdout). Exit codes: 0 ok, 2 bad input (invalid design, unreadable file, degenerate construction), 3 optimization
-failed (the last good state is kept in `design.lock.toml`), 130 interrupted (resumable).
+failed (the last good state is kept in `design.lock.toml`), 130 interrupted (resumable), 74 the run folder could
+not be written (read-only, a file, a full disk, or another run holds it; the earlier run in it is kept).
 
 The run folder holds `tube.obj` (one group per strip, and the directrix), `render.png` and `render_initial.png`
 (one colour per strip), `history.png` (objective terms per iteration, log scale), `strips_flat.obj`, `strips.svg`,

@@ -6,10 +6,12 @@ Kept with the design files because ``docs/design-files.md`` documents them; :mod
 
 from __future__ import annotations
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_OPTIMIZATION", "STATUSES",
+__all__ = ["EXIT_BAD_INPUT", "EXIT_ENVIRONMENT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_OPTIMIZATION", "STATUSES",
            "exit_code", "worst_status"]
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_OPTIMIZATION, EXIT_INTERRUPTED = 0, 2, 3, 130
+#: The machine, not the input (``EX_IOERR`` of sysexits.h): see :mod:`ctubes.runs.folder`.
+EXIT_ENVIRONMENT = 74
 
 #: Every status a run ends with (``result.json`` ``status``, the summary, ``--json``), its exit code and
 #: what it means. A run's status is the worst of its stages' and of what writing the outputs found.
@@ -29,6 +31,9 @@ STATUSES = {
                                               "could not be made (the message says why)"),
     "failed": (EXIT_OPTIMIZATION, "a stage failed or diverged; the last good state is in design.lock.toml"),
     "interrupted": (EXIT_INTERRUPTED, "stopped by Ctrl-C; continue with --resume"),
+    "environment": (EXIT_ENVIRONMENT, "the run folder could not be written: read-only, a file, on a full disk or in "
+                                      "use by another run (the message names the path); nothing of an earlier run "
+                                      "in it is lost, and --resume continues from the last checkpoint"),
     "bad_input": (EXIT_BAD_INPUT, "refused before any work: the message names the file, the key and what was "
                                   "expected"),
 }

@@ -22,6 +22,7 @@ import shutil
 import socket
 from pathlib import Path
 
+from ctubes.design.statuses import EXIT_ENVIRONMENT
 from ctubes.errors import DesignError
 from ctubes.io.atomic import atomic_write_text
 
@@ -34,9 +35,8 @@ __all__ = ["EXIT_ENVIRONMENT", "LOCK_NAME", "MANIFEST_NAME", "STAGING_NAME", "Ru
            "default_out_dir", "environment_error", "finished_run", "folder_lock", "prepare_folder", "recover",
            "run_folder", "safe_folder_name", "write_staged"]
 
-#: Exit code of an environment failure (``EX_IOERR`` of sysexits.h): the folder is read-only, a file, on a full
-#: disk, or in use by another run.
-EXIT_ENVIRONMENT = 74
+# EXIT_ENVIRONMENT (74, ``EX_IOERR`` of sysexits.h): the folder is read-only, a file, on a full disk, or in use by
+# another run; documented with the statuses (ctubes.design.statuses)
 LOCK_NAME = ".ctubes.lock"
 STAGING_NAME = ".ctubes-staging"
 MANIFEST_NAME = ".ctubes-files"
