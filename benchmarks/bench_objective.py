@@ -1,12 +1,15 @@
 """Time one value-and-gradient of the Table 1 objectives, and its parts.
 
-    python benchmarks/bench_objective.py [--repeats 300] [--threads 1]
+    python benchmarks/bench_objective.py [--repeats 300] [--threads 1] [--sizes 199 1000 1999 10000]
 
 Prints, per design: free variables, compile time (tracing + lowering + XLA or
 cache load), and the median wall time of the forward construction, of the
 objective value, and of value-and-gradient through :class:`ctubes.optimize.Problem`
-(including the host round trip the solver pays). ``--threads 1`` pins XLA to one
-thread (set before JAX starts). Numbers taken on a loaded machine are inflated.
+(including the host round trip the solver pays). Then the scaling in M of the
+Fig. 9 (1) objective (control points, target fit, closure; M - 1 a multiple of 3)
+and the ratio to M = 1000 (issue 17: at most 12x at M = 10000). ``--threads 1``
+pins XLA to one thread (set before JAX starts). Numbers taken on a loaded machine
+are inflated; the CPU column is less so.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=300)
     ap.add_argument("--threads", type=int, default=1, help="XLA CPU threads (0: JAX default)")
     ap.add_argument("--only", nargs="*", help="design name prefixes")
+    ap.add_argument("--sizes", nargs="*", type=int, default=[199, 1000, 1999, 10000],
+                    help="directrix sizes M of the Fig. 9 (1) scaling table (none: skip it)")
     args = ap.parse_args(argv)
     if args.threads:
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false "
@@ -30,8 +35,9 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from ctubes.design import stages, tube_params
+    from ctubes.design import load_design, stages, tube_params
     from ctubes.optimize import Problem
+    from table1 import DESIGNS_DIR as ROWS_DIR
     from table1 import ROWS, make_row
 
     designs = [make_row(name, None).design for name, _ in ROWS if name.startswith("fig9") or name == "fig12-r0.205"]
@@ -66,6 +72,18 @@ def main(argv=None) -> int:
         n, compile_s, t_fwd, t_val, t_vg = bench(d)
         cells = " ".join(f"{w:7.3f}/{c:7.3f}" for w, c in (t_fwd, t_val, t_vg))
         print(f"{d.name:14s} {n:5d} {compile_s:9.2f} {cells}")
+    if args.sizes:
+        print("\nscaling in M, fig9-1 objective")
+        print(f"{'M':>6s} {'compile s':>9s} {'val+grad ms':>17s} {'CPU / M=1000':>12s}")
+        base = None
+        for M in args.sizes:
+            d = load_design(ROWS_DIR / "fig9-1.toml", overrides=[f"directrix.M={M}"])
+            prob = Problem(tube_params(d), stages(d)[0])
+            compile_s = prob.compile()
+            wall, cpu = timed(lambda prob=prob: prob.value_and_grad(prob.x0), max(10, args.repeats * 199 // M))
+            base = cpu if M == 1000 else base
+            ratio = f"{cpu / base:12.1f}" if base else f"{'':12s}"
+            print(f"{M:6d} {compile_s:9.2f} {wall:8.3f}/{cpu:8.3f} {ratio}")
     print("(median of", args.repeats, "calls; measured under whatever load the machine has)", file=sys.stderr)
     return 0
 

@@ -131,3 +131,24 @@ def test_closure_terms_vanish_on_a_closed_prism():
     values = Problem(p, Stage("c", ["theta"], terms=terms)).values(np.zeros(1) + p.theta)
     assert values["closure"] < 1e-20 and values["closure_exact"] < 1e-20 and values["end_match"] < 1e-20
     assert values["closure_exact#2"] > 0.1
+
+
+def test_target_fit_closest_points_from_kd_trees_match_the_distance_matrix(monkeypatch):
+    """Above DENSE_CHAMFER_MAX the minima of eq. (5) come from k-d trees on the host: same value and gradient."""
+    from ctubes.optimize import chamfer_distance
+
+    p = TubeParams.from_curve("trefoil", 12, 301, regular_polygon(3, 0.3))
+    rng = np.random.default_rng(3)
+    target = p.directrix()[::2] * 1.05 + 0.01 * rng.normal(size=(151, 3))
+    stage = Stage("fit", ["control_points"], terms=[Term("target_fit", 1.0, {"target": target.tolist()})])
+    x = None
+    results = {}
+    for name, limit in (("dense", 10**9), ("tree", 0)):
+        monkeypatch.setattr(chamfer_distance, "DENSE_CHAMFER_MAX", limit)
+        prob = Problem(p, stage)
+        assert bool(prob._host) == (name == "tree")
+        x = prob.x0 + 0.02 * rng.normal(size=prob.x0.size) if x is None else x
+        results[name] = prob.value_and_grad(x)
+    (J0, g0, _), (J1, g1, _) = results["dense"], results["tree"]
+    assert J1 == pytest.approx(J0, rel=1e-10) and J0 > 1e-4
+    np.testing.assert_allclose(g1, g0, rtol=1e-8, atol=1e-10 * np.abs(g0).max())

@@ -99,12 +99,17 @@ def _bisectors_numpy(X: np.ndarray, closed: bool) -> np.ndarray:
 
 
 def _split(data: dict) -> tuple[dict, dict]:
-    """Term data: floats become arguments of the compiled function (so the persistent cache hits
-    across designs with other numbers); ints, bools, strings and index arrays stay static."""
+    """Term data: arrays and floats become arguments of the compiled function (so the persistent cache hits
+    across designs with other numbers, and no M-sized constant is baked into the program, whose compile
+    time would grow with M); ints, bools and strings stay static; ``_`` keys are host-only."""
     static, dynamic = {}, {}
     for k, v in data.items():
-        if isinstance(v, bool | int | str | type(None)) or (isinstance(v, np.ndarray) and v.dtype.kind in "iub"):
+        if k.startswith("_"):
+            continue
+        if isinstance(v, bool | int | str | type(None)):
             static[k] = v
+        elif isinstance(v, np.ndarray) and v.dtype.kind in "iub":
+            dynamic[k] = jax.device_put(v)
         else:
             dynamic[k] = _put(v)
     return static, dynamic
@@ -249,6 +254,7 @@ class Problem:
         split = [_split(d) for d in self._data]
         self._static = [a for a, _ in split]
         self.consts = {
+            "S": _put(self.S),
             "base0": [_put(b.base0) for b in self.blocks],
             "Q": _put(params.control_points),
             "P": self._P_fixed if self._P_mode == "fixed" else jnp.zeros(()),
@@ -259,7 +265,8 @@ class Problem:
             "weights": _put(self.weights),
             "terms": [b for _, b in split],
         }
-        self._host = [(k, TERMS[t.name].host) for k, t in enumerate(self.terms) if TERMS[t.name].host is not None]
+        self._host = [(k, TERMS[t.name].host, TERMS[t.name].host_needs) for k, t in enumerate(self.terms)
+                      if TERMS[t.name].host is not None and self._data[k].get("_host", True)]
 
     # -- the map from x to the tube -----------------------------------------------------------------------------
     def _full_numpy(self, x=None):
@@ -319,7 +326,7 @@ class Problem:
         """Every array the terms see (JAX): ``Q, X, P_raw, P, a, theta, scale, G0, V``."""
         c = self.consts if consts is None else consts
         Q, P_raw, a, theta, scale = self.full_arrays(x, c)
-        X = self.S @ Q
+        X = c["S"] @ Q
         if P_raw is None:
             P_raw = bisector_normals_jax(X, self.closed)
         P = P_raw / jnp.linalg.norm(P_raw, axis=-1, keepdims=True)
@@ -331,7 +338,7 @@ class Problem:
         """(T,) unweighted term values (JAX)."""
         c = self.consts if consts is None else consts
         st = self.state(x, c)
-        dyn = dict(zip((k for k, _ in self._host), dyn, strict=True))
+        dyn = dict(zip((k for k, _, _ in self._host), dyn, strict=True))
         out = []
         for k, (t, static, data) in enumerate(zip(self.terms, self._static, c["terms"], strict=True)):
             out.append(TERMS[t.name].evaluate(st, {**static, **data}, dyn.get(k)))
@@ -349,7 +356,7 @@ class Problem:
                         None if b.expansion is None else _freeze(vars(b.expansion))) for b in self.blocks)
         shapes = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), self.consts)
         return (self.K, self.M, self.N, self.closed, self._P_mode, blocks, tuple(self.term_names),
-                _freeze(self._static), tuple(k for k, _ in self._host), _freeze(shapes))
+                _freeze(self._static), tuple((k, n) for k, _, n in self._host), _freeze(shapes))
 
     def compile(self) -> float:
         """Compile the value-and-gradient (once); returns the seconds it took.
@@ -374,13 +381,10 @@ class Problem:
                     return jnp.concatenate([J[None], values, g])
 
                 compiled = jax.jit(flat)
+                self._forward = jax.jit(self._host_arrays) if any(n == "V" for _, _, n in self._host) else None
                 dyn = self.host_data(self.x0)
                 compiled(self.x0, self.consts, dyn).block_until_ready()  # trace, compile (or load), run once
-                forward = None
-                if self._host:
-                    forward = jax.jit(lambda x, c: self.state(x, c)["V"])
-                    forward(self.x0, self.consts).block_until_ready()
-                hit = (compiled, forward, T)
+                hit = (compiled, self._forward, T)
                 with _EXECUTABLES_LOCK:
                     _EXECUTABLES[key] = hit
                     while len(_EXECUTABLES) > _MAX_EXECUTABLES:
@@ -389,15 +393,23 @@ class Problem:
             self.compile_s = time.perf_counter() - t0
         return self.compile_s
 
+    def _host_arrays(self, x, consts) -> dict:
+        """The gluing-curve vertices and directrix the host hooks read (JAX)."""
+        st = self.state(x, consts)
+        return {"X": st["X"], "V": st["V"]}
+
     def host_data(self, x) -> tuple:
-        """Outside-jit data for the current iterate (the closest triangles of the surface term)."""
+        """Outside-jit data for the current iterate (closest triangles, closest target points)."""
         if not self._host:
             return ()
-        if self._forward is None:
-            V = np.asarray(jax.jit(lambda x, c: self.state(x, c)["V"])(np.asarray(x, dtype=float), self.consts))
+        x = np.asarray(x, dtype=float)
+        if any(n == "V" for _, _, n in self._host):
+            forward = self._forward if self._forward is not None else jax.jit(self._host_arrays)
+            arrays = {k: np.asarray(v) for k, v in forward(x, self.consts).items()}
         else:
-            V = np.asarray(self._forward(np.asarray(x, dtype=float), self.consts))
-        return tuple(jax.device_put(np.asarray(h(V, self._data[k]))) for k, h in self._host)
+            # the directrix alone: one small matrix product here costs less than a second dispatch
+            arrays = {"X": self.S @ self._full_numpy(x)[0]}
+        return tuple(jax.device_put(h(arrays[n], self._data[k])) for k, h, n in self._host)
 
     def value_and_grad(self, x):
         """``(J, grad (n,), term values (T,))`` as numpy, from the compiled function."""

@@ -17,9 +17,12 @@ from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ctubes.core.mtube import bisector_normals_jax
 from ctubes.errors import InvalidInputError
+from ctubes.optimize import chamfer_distance
+from ctubes.optimize.chamfer_distance import chamfer, chamfer_at, closest_points
 from ctubes.optimize.geometry import point_triangle_squared_distance, quad_centroids, quad_normals
 from ctubes.tolerances import TINY
 
@@ -41,7 +44,10 @@ class TermInfo:
     """Registry entry of an objective term.
 
     ``prepare(ctx, args) -> data`` runs once per stage on the host, ``evaluate(state, data, dyn)``
-    inside jit; ``host(V, data) -> dyn`` (optional) runs before each evaluation outside jit.
+    inside jit; ``host(state[host_needs], data) -> dyn`` (optional) runs before each evaluation outside jit
+    and reads the current directrix (``host_needs = "X"``) or gluing-curve vertices (``"V"``); ``evaluate``
+    then receives its result as ``dyn`` (None when ``data["_host"]`` is False: no hook for that data). Keys of
+    ``data`` starting with ``_`` are host-only (search trees) and never enter the compiled function.
     """
 
     name: str
@@ -51,6 +57,7 @@ class TermInfo:
     prepare: Callable = field(repr=False, compare=False, default=None)
     evaluate: Callable = field(repr=False, compare=False, default=None)
     host: Callable | None = field(repr=False, compare=False, default=None)
+    host_needs: str = "V"
 
 
 @dataclass
@@ -145,23 +152,6 @@ def _fit_vertices(ctx, mask) -> np.ndarray:
     return _indices("mask", mask, ctx.M)
 
 
-def chamfer(A, B):
-    """Symmetric squared chamfer distance of section 4.3.2, ``d(A, B) = d_C(A, B) + d_C(B, A)``.
-
-    Same value as :func:`ctubes.core.metrics.chamfer_squared`; for large sets the distance matrix comes
-    from one matrix product instead of an ``(M, M, 3)`` difference tensor, which halves the gradient's
-    cost (Fig. 9 (1): 0.95 to 0.55 ms per value-and-gradient, CPU time, one thread).
-    """
-    if A.shape[0] * B.shape[0] <= 4096:
-        # small sets (cross-sections): the difference form keeps full precision near closure
-        D2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
-    else:
-        c = jnp.mean(B, axis=0)  # centred, so the expanded form cancels less
-        A, B = A - c, B - c
-        D2 = jnp.sum(A**2, axis=1)[:, None] + jnp.sum(B**2, axis=1)[None, :] - 2.0 * A @ B.T
-    return jnp.mean(jnp.min(D2, axis=1)) + jnp.mean(jnp.min(D2, axis=0))
-
-
 def _second_differences(Y, closed: bool):
     if closed:
         Z = Y[:-1]  # the seam vertex appears once
@@ -178,12 +168,24 @@ def _prep_target(ctx, args):
     else:
         target = _points("target_fit.target", args["target"], "(T, 3)")
     B = _bbox_diag(target)
-    return {"mask": mask, "target": np.asarray(target), "B2": B * B}
+    data = {"mask": mask, "target": np.asarray(target), "B2": B * B}
+    if len(mask) * len(target) > chamfer_distance.DENSE_CHAMFER_MAX:
+        data["_tree"] = cKDTree(target)
+    else:
+        data["_host"] = False
+    return data
+
+
+def _host_target(X, data):
+    return closest_points(np.asarray(X)[data["mask"]], data["target"], data["_tree"])
 
 
 def _eval_target(state, data, dyn):
     """T = d(X, X_target) / (2 B^2), eq. (5); B is the target's bounding-box diagonal."""
-    return chamfer(state["X"][data["mask"]], data["target"]) / (2.0 * data["B2"])
+    A, B = state["X"][data["mask"]], data["target"]
+    if dyn is None:
+        return chamfer(A, B) / (2.0 * data["B2"])
+    return chamfer_at(A, B, *dyn) / (2.0 * data["B2"])
 
 
 def _prep_pointwise(ctx, args):
@@ -518,7 +520,7 @@ TERMS: dict[str, TermInfo] = {
     "target_fit": TermInfo(
         "target_fit", "eq. (5)", "symmetric squared chamfer distance of the directrix to a target curve, over 2 B^2",
         {"target": ArgInfo("list[[x, y, z]] | null", None, False, "target points (default: the initial directrix)"),
-         "mask": _MASK}, _prep_target, _eval_target),
+         "mask": _MASK}, _prep_target, _eval_target, _host_target, "X"),
     "pointwise_fit": TermInfo(
         "pointwise_fit", "eq. (5), pointwise", "mean squared distance of each directrix vertex to its target / 2 B^2",
         {"target": ArgInfo("list[[x, y, z]] | null", None, False, "M target points (default: the initial directrix)"),
