@@ -1,6 +1,7 @@
 """Speed of the discrete construction (Algorithm 1) on one thread.
 
-Prints, for (M, N) = (199, 3), (2001, 6), (10001, 8): the sweep alone, the whole
+Prints, for (M, N) = (199, 3), (2001, 6), (10001, 8): the sweep alone, the public checked
+:func:`ctubes.construct` (numpy in, numpy out, every input check; issue 17: <= 6 ms at (10001, 8)), the whole
 forward map from control points to vertices (spline sampling, bisecting planes,
 generatrix placement, sweep), the value-and-gradient of a scalar of the vertices
 with respect to the control points, and compile times. Medians of --repeat runs.
@@ -81,24 +82,29 @@ def main(argv=None) -> int:
         vg = jax.jit(jax.value_and_grad(scalar))
         row = {
             "M": M, "N": N, "K": K,
-            "sweep_ms": None, "forward_ms": None, "value_and_grad_ms": None,
+            "sweep_ms": None, "construct_ms": None, "forward_ms": None, "value_and_grad_ms": None,
             "compile_forward_s": compile_time(fwd, Q), "compile_value_and_grad_s": compile_time(vg, Q),
         }
         row["sweep_ms"] = timed(sweep, X, G0, P, apex)
+        Xn, G0n = np.asarray(X), np.asarray(G0)
+        row["construct_ms"] = timed(ctubes.construct, Xn, G0n)
         row["forward_ms"] = timed(fwd, Q)
         row["value_and_grad_ms"] = timed(vg, Q)
         rows.append(row)
 
     print(f"construction benchmark: one thread, median of {args.repeat} runs, jax {jax.__version__}, "
           f"compilation cache {'off' if args.no_cache else 'on'}")
-    header = f"{'M':>6} {'N':>3} {'K':>4} {'sweep ms':>9} {'forward ms':>11} {'value+grad ms':>14} " \
+    header = f"{'M':>6} {'N':>3} {'K':>4} {'sweep ms':>9} {'construct ms':>12} {'forward ms':>11} " \
+             f"{'value+grad ms':>14} " \
              f"{'compile fwd s':>14} {'compile v+g s':>14}"
     print(header)
     print("-" * len(header))
     for r in rows:
-        print(f"{r['M']:>6} {r['N']:>3} {r['K']:>4} {r['sweep_ms']:>9.4f} {r['forward_ms']:>11.4f} "
+        print(f"{r['M']:>6} {r['N']:>3} {r['K']:>4} {r['sweep_ms']:>9.4f} {r['construct_ms']:>12.4f} "
+              f"{r['forward_ms']:>11.4f} "
               f"{r['value_and_grad_ms']:>14.4f} {r['compile_forward_s']:>14.3f} {r['compile_value_and_grad_s']:>14.3f}")
-    print("targets: forward <= 0.15 ms at (199, 3), <= 5 ms at (10001, 8); value+grad <= 0.5 ms at (199, 3)")
+    print("targets: forward <= 0.15 ms at (199, 3), <= 5 ms at (10001, 8); value+grad <= 0.5 ms at (199, 3); "
+          "construct <= 6 ms at (10001, 8)")
     if args.json:
         from ctubes.io.atomic import atomic_write_text
 

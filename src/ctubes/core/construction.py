@@ -20,7 +20,7 @@ import numpy as np
 
 from ctubes import _jax  # noqa: F401  (float64)
 from ctubes._validate import as_float_array
-from ctubes.core.mtube import bisector_normals
+from ctubes.core.mtube import bisector_normals, bisector_normals_jax, is_closed
 from ctubes.errors import DegenerateConstructionError, InvalidInputError
 from ctubes.tolerances import DEGENERATE_RTOL, OFF_PLANE_RTOL, TINY
 
@@ -80,7 +80,41 @@ def construct_jax(directrix, generatrix, plane_normals, apex, unroll: int = 4):
     return vertices
 
 
-_construct_checked = jax.jit(_sweep, static_argnames="unroll")
+def _checked_sweep(X, G0, P, a, closed: bool | None, shared: bool):
+    """The sweep and every input check in one compiled call: the vertices, the denominators' cosines and
+    one flag per check (True: passed), in the order :func:`construct` reports failures.
+
+    Only the flags cross to the host on success; a failed check is located by the numpy check functions,
+    whose messages name ``j`` and ``i``.
+    """
+    E = X[1:] - X[:-1]
+    lengths = jnp.linalg.norm(E, axis=1)
+    scale = jnp.maximum(jnp.max(jnp.max(X, axis=0) - jnp.min(X, axis=0)), np.finfo(float).tiny)
+    edges_ok = jnp.all(lengths > DEGENERATE_RTOL * scale)
+    T = E / lengths[:, None]
+    reversal_ok = jnp.bool_(True)
+    if P is None:
+        reversal_ok = jnp.all(jnp.linalg.norm(T[:-1] + T[1:], axis=1) >= 1e-8)
+        P = bisector_normals_jax(X, closed)
+    norms = jnp.linalg.norm(P, axis=-1)
+    normals_ok = jnp.all(norms > TINY)
+    P = P / norms[..., None]
+    Pb = P[:, None, :] if shared else P  # (M, 1 or N, 3): shared normals are not copied N times
+    cos_in = jnp.abs(jnp.sum(Pb[1:] * T[:, None, :], axis=-1))
+    cos_out = jnp.abs(jnp.sum(Pb[:-1] * T[:, None, :], axis=-1))
+    planes_ok = jnp.all(cos_in >= EDGE_IN_PLANE_RTOL) & jnp.all(cos_out >= EDGE_IN_PLANE_RTOL)
+    size = jnp.maximum(jnp.maximum(jnp.max(jnp.max(G0, axis=0) - jnp.min(G0, axis=0)),
+                                   jnp.max(jnp.linalg.norm(G0 - X[0], axis=1))), TINY)
+    off = jnp.abs(jnp.sum((G0 - X[0]) * Pb[0], axis=-1)) / size
+    on_plane_ok = jnp.all(off <= OFF_PLANE_RTOL)
+    P_full = jnp.broadcast_to(Pb, (X.shape[0], G0.shape[0], 3))
+    vertices, cosine = _sweep(X, G0, P_full, a, unroll=4)
+    sweep_ok = jnp.all(jnp.abs(cosine) >= DENOMINATOR_RTOL) & jnp.all(jnp.isfinite(vertices))
+    flags = jnp.stack([edges_ok, reversal_ok, normals_ok, planes_ok, on_plane_ok, sweep_ok])
+    return vertices, cosine, flags
+
+
+_construct_checked = jax.jit(_checked_sweep, static_argnames=("closed", "shared"))
 
 
 def construct(directrix, generatrix, plane_normals=None, apex=None) -> np.ndarray:
@@ -130,24 +164,33 @@ def construct(directrix, generatrix, plane_normals=None, apex=None) -> np.ndarra
     X = as_float_array("directrix", directrix, ("M", 3), min_sizes={0: 2})
     G0 = as_float_array("generatrix", generatrix, ("N", 3), min_sizes={0: 2})
     M, N = X.shape[0], G0.shape[0]
-    _check_edges(X)
-    if plane_normals is None:
-        P = bisector_normals(X)
-    else:
+    P = None
+    if plane_normals is not None:
         P = np.asarray(plane_normals, dtype=float)
         if P.shape not in {(M, 3), (M, N, 3)}:
             raise InvalidInputError(f"plane_normals: expected shape ({M}, 3) or ({M}, {N}, 3) for M={M}, "
                                     f"N={N}, received {P.shape}")
         P = as_float_array("plane_normals", P, P.shape)
     a = np.ones(M) if apex is None else as_float_array("apex", apex, (M,))
+    shared = P is None or P.ndim == 2
+    closed = is_closed(X) if P is None else None
+    vertices, cosine, flags = _construct_checked(X, G0, P, a, closed=closed, shared=shared)
+    vertices = np.asarray(vertices)
+    if not np.asarray(flags).all():
+        _explain_failure(X, G0, P, np.asarray(cosine), vertices)
+    return vertices
+
+
+def _explain_failure(X, G0, P, cosine, vertices) -> None:
+    """Raise the error of the first failed check (numpy, in the order of the checks)."""
+    _check_edges(X)
+    if P is None:
+        P = bisector_normals(X)  # raises on a reversal
+    M, N = X.shape[0], G0.shape[0]
     P_full = np.broadcast_to(P[:, None, :] if P.ndim == 2 else P, (M, N, 3))
     P_unit = _unit_normals(P_full, shared=P.ndim == 2)
     _check_planes(X, G0, P_unit, shared=P.ndim == 2)
-    vertices, cosine = _construct_checked(jnp.asarray(X), jnp.asarray(G0), jnp.asarray(P_unit),
-                                          jnp.asarray(a), unroll=4)
-    vertices, cosine = np.asarray(vertices), np.asarray(cosine)
     _check_denominators(cosine, vertices)
-    return vertices
 
 
 def _check_edges(X: np.ndarray) -> None:
