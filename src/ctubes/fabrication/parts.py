@@ -368,7 +368,7 @@ def _label_segment(seg: Segment, options: FabricationOptions, segments, inward) 
         for side in (0, 1):
             _label_ticks(placer, seg, side, options, heading, jr)
             _label_neighbours(placer, seg, side, options, segments, heading, jr)
-    if options.side_mark:
+    if options.side_mark and seg.kind in ("strip", "splice"):  # supports have no inside
         text = f"this side {'in' if options.label_side == 'inside' else 'out'}"
         quarter = max(n // 4, 1)
         placer.place(text, mid, lambda r, h: 0.5 * (R[r, 0] + R[r, 1]), lambda r: heading[r], "side",
