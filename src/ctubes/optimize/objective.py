@@ -23,6 +23,7 @@ from ctubes.core.generatrix import place_generatrix, place_generatrix_jax
 from ctubes.core.mtube import bisector_normals_jax
 from ctubes.core.spline import sampling_matrix
 from ctubes.errors import InvalidInputError
+from ctubes.optimize.exported import load_or_export
 from ctubes.optimize.params import TubeParams
 from ctubes.optimize.stage import Stage
 from ctubes.optimize.symmetry import (
@@ -257,7 +258,7 @@ class Problem:
             "S": _put(self.S),
             "base0": [_put(b.base0) for b in self.blocks],
             "Q": _put(params.control_points),
-            "P": self._P_fixed if self._P_mode == "fixed" else jnp.zeros(()),
+            "P": self._P_fixed if self._P_mode == "fixed" else _put(0.0),
             "a": _put(a0),
             "theta": _put(params.theta),
             "scale": _put(params.scale),
@@ -363,7 +364,8 @@ class Problem:
 
         Executables are shared in-process between problems of the same structure (same shapes,
         frozen entries, symmetry and terms, other numbers), so re-running a stage with new values
-        costs no tracing; across processes the persistent compilation cache serves XLA's part.
+        costs no tracing; across processes the exported program (:mod:`ctubes.optimize.exported`) saves
+        tracing and lowering, and the persistent compilation cache XLA's part.
         """
         if self._compiled is None:
             t0 = time.perf_counter()
@@ -380,10 +382,12 @@ class Problem:
                     (J, values), g = jax.value_and_grad(self.objective, has_aux=True)(x, consts, dyn)
                     return jnp.concatenate([J[None], values, g])
 
-                compiled = jax.jit(flat)
-                self._forward = jax.jit(self._host_arrays) if any(n == "V" for _, _, n in self._host) else None
+                self._forward = None
+                if any(n == "V" for _, _, n in self._host):
+                    self._forward = load_or_export(key + ("forward",), self._host_arrays, self.x0, self.consts)
                 dyn = self.host_data(self.x0)
-                compiled(self.x0, self.consts, dyn).block_until_ready()  # trace, compile (or load), run once
+                compiled = load_or_export(key, flat, self.x0, self.consts, dyn)
+                compiled(self.x0, self.consts, dyn).block_until_ready()  # compile (or load), run once
                 hit = (compiled, self._forward, T)
                 with _EXECUTABLES_LOCK:
                     _EXECUTABLES[key] = hit
