@@ -183,7 +183,7 @@ def _quick_summary(result):
 def test_fig21_runs_end_to_end_quickly(fig21, tmp_path):
     out = tmp_path / "fig21"
     result = run_network(fig21, out, quiet=True, max_iterations=3, render_size=(200, 150))
-    assert result["status"] == "ok"
+    assert result["status"] == "max_iterations"  # capped at 3: an honest status, still exit 0
     assert [s["iterations"] for s in result["stages"]] == [3, 3]
     assert result["max_quad_nonplanarity"] < 1e-10
     assert len(result["joints"]) == 32 and result["max_start_mismatch_mm"] == 0.0
@@ -255,7 +255,7 @@ def test_design_file_loads(tmp_path):
 @pytest.mark.slow
 def test_fig21_full_run(fig21, tmp_path):
     result = run_network(fig21, tmp_path / "fig21", quiet=True)
-    assert result["status"] == "ok"
+    assert result["status"] in ("ok", "max_iterations")  # the paper's stage 2 also stops at its 5000 cap
     assert result["max_quad_nonplanarity"] < 1e-10
     assert result["max_mismatch_mm"] < 0.05
     assert result["stages"][0]["max_mismatch_mm"] < 0.05
@@ -265,7 +265,7 @@ def test_fig21_full_run(fig21, tmp_path):
 def test_run_network_design_applies_overrides_and_returns_an_outcome(tmp_path):
     outcome = run_network_design(SMALL, tmp_path / "small", quiet=True, render_size=(120, 90),
                                  overrides=["network.stages.0.max_iterations=2", "network.stages.1.max_iterations=1"])
-    assert outcome.exit_code == 0 and outcome.status == "ok"
+    assert outcome.exit_code == 0 and outcome.status == "max_iterations"
     assert [s["iterations"] for s in outcome.result["stages"]] == [2, 1]
     assert [s["name"] for s in outcome.result["stages"]] == ["mtube", "ctube"]
     assert outcome.result["strips"] == 8 and outcome.result["fabrication"] is None
