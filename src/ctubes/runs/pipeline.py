@@ -326,30 +326,11 @@ def load_run(source, overrides=None, max_iterations: int | None = None):
 
 def run_design(design, out=None, *, resume: bool = False, quiet: bool = False, stream=None,
                render_size=(900, 700), fabrication: bool = True) -> RunOutcome:
-    """Optimize every stage of ``design`` and write the outputs.
+    """Optimize every stage of ``design`` (a :class:`ctubes.design.Design`) and write the outputs.
 
-    Parameters
-    ----------
-    design : ctubes.design.Design
-    out : str or Path, optional
-        Run folder; default ``./ctubes-out/<design name>``.
-    resume : bool
-        Continue from ``progress.json`` and the interrupted stage's checkpoint.
-    quiet : bool
-        No progress output.
-    render_size : (int, int)
-        Pixels of ``render.png`` and ``render_initial.png``.
-    fabrication : bool
-        False skips the fabrication files whatever the design says.
-
-    Returns
-    -------
-    RunOutcome
-
-    Raises
-    ------
-    CTubeError
-        Bad input found before any optimization (including a degenerate initial construction).
+    The single-tube form of :func:`ctubes.runs.runner.run_kind`: the other parameters, the returned
+    :class:`RunOutcome` and its exit codes are the same. Bad input found before any optimization (including
+    a degenerate initial construction) raises :class:`ctubes.errors.CTubeError`.
     """
     return run_kind(TubeRun(design), out, resume=resume, quiet=quiet, stream=stream, render_size=render_size,
                     fabrication=fabrication)
