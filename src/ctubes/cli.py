@@ -46,8 +46,10 @@ def _parser() -> argparse.ArgumentParser:
     common(run)
 
     check = sub.add_parser("check", help="validate a design and print what `run` would do")
-    check.add_argument("design", nargs="?", default=None)
-    check.add_argument("--max-iterations", type=int, default=None, metavar="N")
+    check.add_argument("design", nargs="?", default=None,
+                       help="a design file or a built-in example name (default: the trefoil lamp)")
+    check.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                       help="cap every stage's iteration limit, as `run --max-iterations` would")
     common(check)
 
     export = sub.add_parser("export", help="re-export a saved run with other fabrication options, no optimization")
@@ -66,7 +68,8 @@ def _parser() -> argparse.ArgumentParser:
                                                  "local process pool or a Dask cluster"))
 
     ex = sub.add_parser("examples", help="list the built-in designs, or write one out to start from")
-    ex.add_argument("name", nargs="?", default=None)
+    ex.add_argument("name", nargs="?", default=None,
+                    help="a built-in design: print its file (with --write: copy it); none lists them all")
     ex.add_argument("--write", metavar="FILE", default=None, help="copy the design file to FILE")
     common(ex, design=False)
     return parser
@@ -147,11 +150,29 @@ def _narrowest(design, tube) -> dict | None:
 
 def _network(source):
     """The network-design module when ``source`` is a network design (a ``[network]`` table), else None."""
+    if "network" not in _peek(source):
+        return None  # clearly a tube design: the network machinery (JAX, 0.2-0.5 s to import) is not needed
     try:
         from ctubes.design import network as network_design
     except ImportError:
         return None
     return network_design if network_design.is_network_design(source) else None
+
+
+def _peek(source) -> str:
+    """The text of a design file or gallery design; "network" (undecided) when it cannot be read here."""
+    from ctubes.design import gallery
+    try:
+        path = Path(source)
+        if not path.is_file() and source in gallery.names():
+            path = gallery.path(source)
+        if not path.is_file():
+            return "network"
+        with path.open("rb") as f:
+            data = f.read(1 << 22)  # a bigger file is left to the loaders, which refuse it
+        return data.decode("utf-8") if len(data) < 1 << 22 else "network"
+    except (OSError, UnicodeError, ValueError):
+        return "network"  # the loaders say what is wrong with it
 
 
 def _check_network(module, source, args) -> int:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from ctubes.runs.outcome import EXIT_INTERRUPTED, EXIT_OK, EXIT_OPTIMIZATION
+from ctubes.design.statuses import EXIT_INTERRUPTED, EXIT_OK, EXIT_OPTIMIZATION  # numpy-free: `ctubes --help` is quick
 
 __all__ = ["add_arguments", "main"]
 
