@@ -14,13 +14,8 @@ from hypothesis import strategies as st
 
 import ctubes
 from ctubes.errors import CTubeError, InvalidInputError
-from ctubes.explorer.design import (
-    ExplorerDesign,
-    example_design,
-    resample_control_points,
-    with_K,
-    with_M,
-)
+from ctubes.explorer.design import Page, example_design, resample_control_points
+from ctubes.explorer.edits import edit, with_K, with_M
 from ctubes.explorer.flat import flat_view_png, layout, unroll_strip, unrolled_strips
 from ctubes.explorer.live_metrics import live_metrics, metrics_markdown, self_intersections
 from ctubes.explorer.pipeline import build
@@ -32,8 +27,8 @@ GOLDEN = Path(__file__).parent / "golden" / "explorer"
 FAST = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def trefoil(**kw) -> ExplorerDesign:
-    return example_design("trefoil", K=18, M=kw.pop("M", 120), radius=kw.pop("radius", 0.3), **kw)
+def trefoil(**kw) -> Page:
+    return Page(example_design("trefoil", K=18, M=kw.pop("M", 120), radius=kw.pop("radius", 0.3), **kw))
 
 
 # -- design --------------------------------------------------------------------------------------------
@@ -48,16 +43,16 @@ def trefoil(**kw) -> ExplorerDesign:
 ])
 def test_out_of_range_values_name_the_field(field, value, needle):
     with pytest.raises(InvalidInputError) as info:
-        trefoil().replace(**{field: value})
+        edit(trefoil(), **{field: value})
     assert needle in str(info.value)
 
 
 def test_custom_modes_need_arrays_of_the_right_shape():
     d = trefoil()
     with pytest.raises(InvalidInputError, match=r"apex: custom apex mode needs an array of shape \(120,\)"):
-        d.replace(apex_mode="custom")
+        edit(d, apex_mode="custom")
     with pytest.raises(InvalidInputError, match="plane_normals"):
-        d.replace(normal_mode="custom", plane_normals=np.ones((7, 3)))
+        edit(d, normal_mode="custom", plane_normals=np.ones((7, 3)))
 
 
 @given(K=st.integers(4, 30), closed=st.booleans(), seed=st.integers(0, 10_000))
@@ -69,17 +64,17 @@ def test_resampling_to_the_same_K_is_the_identity(K, closed, seed):
 
 def test_changing_K_keeps_the_curve_and_M_resamples_custom_arrays():
     d = trefoil()
-    d2 = with_K(d, 36)
+    d2 = Page(with_K(d.design, 36))
     assert d2.K == 36
     # The denser spline passes through the old curve: its samples stay close to it.
     X, X2 = d.directrix(), d2.directrix()
     dist = np.min(np.linalg.norm(X2[:, None] - X[None], axis=-1), axis=1)
     assert dist.max() < 0.05 * np.linalg.norm(np.ptp(X, axis=0))
-    d3 = d.replace(apex_mode="custom", apex=np.linspace(1.0, 1.1, 120))
-    d4 = with_M(d3, 240)
+    d3 = edit(d, apex_mode="custom", apex=np.linspace(1.0, 1.1, 120))
+    d4 = Page(with_M(d3.design, 240))
     assert d4.apex.shape == (240,) and np.isclose(d4.apex[0], 1.0) and np.isclose(d4.apex[-1], 1.1)
     with pytest.raises(InvalidInputError, match="M"):
-        with_M(d, 2)
+        with_M(d.design, 2)
 
 
 # -- pipeline ------------------------------------------------------------------------------------------
@@ -87,7 +82,7 @@ def test_changing_K_keeps_the_curve_and_M_resamples_custom_arrays():
        apex=st.floats(0.9, 1.1))
 @FAST
 def test_jitted_pipeline_matches_build_tube_and_is_planar(theta, radius, sides, apex):
-    d = trefoil(M=90).replace(theta=theta, radius=radius, sides=sides, apex_mode="constant", apex_value=apex)
+    d = edit(trefoil(M=90), theta=theta, radius=radius, sides=sides, apex_mode="constant", apex_value=apex)
     try:
         ref = ctubes.build_tube(d.directrix(), d.profile(), apex=d.apex_values(), theta=np.radians(theta),
                                 closed_generatrix=d.closed_generatrix)
@@ -100,7 +95,7 @@ def test_jitted_pipeline_matches_build_tube_and_is_planar(theta, radius, sides, 
     assert ctubes.max_quad_nonplanarity(tube.vertices, tube.closed_generatrix) < 1e-10
 
 
-def degenerate_normals(d: ExplorerDesign, j: int = 10) -> np.ndarray:
+def degenerate_normals(d: Page, j: int = 10) -> np.ndarray:
     """Bisector normals with plane ``j`` containing its incoming edge: eq. (3) is undefined (Fig. 7, right)."""
     P = build(d).tube.plane_normals.copy()
     X = d.directrix()
@@ -111,7 +106,7 @@ def degenerate_normals(d: ExplorerDesign, j: int = 10) -> np.ndarray:
 
 def test_pipeline_reports_degenerate_planes_like_construct():
     d = trefoil()
-    d = d.replace(normal_mode="custom", plane_normals=degenerate_normals(d))
+    d = edit(d, normal_mode="custom", plane_normals=degenerate_normals(d))
     with pytest.raises(ctubes.DegenerateConstructionError, match=r"eq\. \(3\) denominator") as info:
         build(d)
     assert info.value.j == 10
@@ -128,7 +123,7 @@ def test_sizes_within_a_bucket_share_one_compiled_kernel():
     before = kernel._cache_size()
     for M, K, sides in [(151, 18, 3), (200, 12, 4), (256, 30, 2)]:
         assert (bucket_M(M), bucket_N(sides)) == (256, 4)
-        d = example_design("trefoil", K=K, M=M, sides=sides, radius=0.3)
+        d = Page(example_design("trefoil", K=K, M=M, sides=sides, radius=0.3))
         tube = build(d).tube
         ref = ctubes.build_tube(d.directrix(), d.profile(), closed_generatrix=d.closed_generatrix)
         assert np.allclose(tube.vertices, ref.vertices, atol=1e-12)
@@ -138,7 +133,7 @@ def test_sizes_within_a_bucket_share_one_compiled_kernel():
 def test_pipeline_custom_normals_reproduce_bisectors():
     d = trefoil()
     tube = build(d).tube
-    custom = build(d.replace(normal_mode="custom", plane_normals=tube.plane_normals * 3.0)).tube
+    custom = build(edit(d, normal_mode="custom", plane_normals=tube.plane_normals * 3.0)).tube
     assert np.allclose(custom.vertices, tube.vertices, atol=1e-12)
 
 
@@ -148,15 +143,15 @@ def test_undo_redo_and_rejected_changes_keep_the_last_good_tube():
     good = s.tube.vertices.copy()
     assert s.apply(radius=0.4)
     after = s.tube.vertices.copy()
-    assert not s.apply(normal_mode="custom", plane_normals=degenerate_normals(s.design))
+    assert not s.apply(normal_mode="custom", plane_normals=degenerate_normals(s.page))
     assert "denominator" in s.error and np.array_equal(s.tube.vertices, after)
     assert not s.apply(M=1)
-    assert s.error.startswith("M:") and s.design.radius == 0.4
+    assert s.error.startswith("M:") and s.page.radius == 0.4
     assert s.apply(theta=30.0) and s.error is None
-    assert s.undo() and s.design.theta == 0.0 and s.design.radius == 0.4
+    assert s.undo() and s.page.theta == 0.0 and s.page.radius == 0.4
     assert s.undo() and np.array_equal(s.tube.vertices, good)
     assert not s.undo()
-    assert s.redo() and s.redo() and s.design.theta == 30.0
+    assert s.redo() and s.redo() and s.page.theta == 30.0
     assert not s.redo()
     s.apply(sides=4)
     assert not s.can_redo  # a new change clears the redo list
@@ -164,7 +159,7 @@ def test_undo_redo_and_rejected_changes_keep_the_last_good_tube():
 
 def test_a_drag_is_one_undo_step():
     s = ExplorerState(trefoil())
-    Q0 = s.design.control_points.copy()
+    Q0 = s.page.control_points.copy()
     seen = []
     s.subscribe(lambda change: seen.append(change.preview))
     for dz in np.linspace(0.0, 0.5, 6):
@@ -173,8 +168,8 @@ def test_a_drag_is_one_undo_step():
         s.preview(control_points=Q)
     s.commit_preview()
     assert seen == [True] * 6 + [False]
-    assert s.design.control_points[3, 2] == pytest.approx(Q0[3, 2] + 0.5)
-    assert s.undo() and np.array_equal(s.design.control_points, Q0)
+    assert s.page.control_points[3, 2] == pytest.approx(Q0[3, 2] + 0.5)
+    assert s.undo() and np.array_equal(s.page.control_points, Q0)
     assert not s.can_undo
 
 
@@ -221,7 +216,7 @@ def test_design_file_symmetry_planes_are_kept():
     j = int(np.argmin(np.linalg.norm(Q - Q[k] * [1, -1, 1], axis=1)))
     assert np.allclose(moved[j], moved[k] * [1, -1, 1], atol=1e-9)
     with pytest.raises(InvalidInputError, match="mirror_normal"):
-        design.replace(mirror_normal=(0.0, 0.0, 0.0))
+        edit(design, mirror_normal=(0.0, 0.0, 0.0))
 
 
 def test_mirror_partner_follows_and_points_on_the_plane_stay_there():
@@ -256,7 +251,7 @@ def test_fat_tube_is_flagged_as_self_intersecting():
 @given(theta=st.floats(-90, 90), sides=st.integers(3, 6), apex=st.floats(0.95, 1.05))
 @FAST
 def test_unrolling_keeps_every_edge_and_diagonal(theta, sides, apex):
-    tube = build(trefoil(M=80).replace(theta=theta, sides=sides, apex_mode="constant", apex_value=apex)).tube
+    tube = build(edit(trefoil(M=80), theta=theta, sides=sides, apex_mode="constant", apex_value=apex)).tube
     V = tube.vertices
     scale = np.ptp(V.reshape(-1, 3), axis=0).max()
     for s, (a2, b2) in enumerate(unrolled_strips(V, True)):
@@ -323,8 +318,8 @@ def explorer(tmp_path_factory):
 
 def test_server_binds_localhost_on_a_free_port(explorer):
     assert re.fullmatch(r"http://127\.0\.0\.1:\d+", explorer.url) and explorer.port > 0
-    assert explorer.state.design.name == "trefoil-lamp" and explorer.state.design.K == 18
-    assert explorer.state.design.symmetry == "rotation" and explorer.state.design.symmetry_order == 3
+    assert explorer.state.page.name == "trefoil-lamp" and explorer.state.page.K == 18
+    assert explorer.state.page.symmetry == "rotation" and explorer.state.page.symmetry_order == 3
 
 
 def test_server_updates_mesh_buffers_in_place(explorer):
@@ -399,14 +394,14 @@ def test_server_shows_errors_and_keeps_the_tube(explorer):
     explorer.state.apply(radius=-1.0)
     assert "radius: expected a number" in explorer.error_html.content
     assert np.array_equal(explorer.state.tube.vertices, vertices)
-    assert explorer.radius.value == explorer.state.design.radius  # the control snaps back
+    assert explorer.radius.value == explorer.state.page.radius  # the control snaps back
     explorer.state.apply(theta=1.0)
     assert "radius" not in explorer.error_html.content
     explorer.state.undo()
 
 
 def test_server_drag_is_symmetric_and_one_undo_step(explorer):
-    d = explorer.state.design
+    d = explorer.state.page
     Q0 = d.control_points.copy()
     explorer._partners = images(Q0, 0, **d.symmetry_args())
     explorer._dragging = 0
@@ -414,10 +409,10 @@ def test_server_drag_is_symmetric_and_one_undo_step(explorer):
         explorer.drag_to(0, Q0[0] + [0, 0, dz])
     explorer._dragging = None
     explorer.state.commit_preview()
-    Q = explorer.state.design.control_points
+    Q = explorer.state.page.control_points
     moved = np.flatnonzero(np.linalg.norm(Q - Q0, axis=1) > 1e-9)
     assert len(moved) == 3 and 0 in moved  # the point and its two images under the 3-fold rotation
-    assert explorer.state.undo() and np.array_equal(explorer.state.design.control_points, Q0)
+    assert explorer.state.undo() and np.array_equal(explorer.state.page.control_points, Q0)
 
 
 def test_server_save_round_trips_through_the_design_loader(explorer, tmp_path):
@@ -538,12 +533,12 @@ def test_irregular_profiles_survive_the_explorer_and_the_design_file(tmp_path):
     design, _ = resolve_design(params)
     assert design.profile_points is not None and design.N == 4
     assert np.allclose(build(design).tube.vertices, params.tube().vertices, atol=1e-12)
-    bigger = design.replace(radius=2 * design.radius)
+    bigger = edit(design, radius=2 * design.radius)
     assert np.allclose(bigger.profile(), 2 * rectangle)
     path = save_design(bigger, tmp_path / "rect.toml")
     rebuilt = design_tube_params(load_design(str(path))).tube()
     assert np.allclose(rebuilt.vertices, build(bigger).tube.vertices, atol=1e-12)
-    assert design.replace(sides=5, profile_points=None).profile().shape == (5, 2)
+    assert edit(design, sides=5).profile().shape == (5, 2)
 
 
 def test_stop_interrupts_a_running_optimization(explorer, monkeypatch):
@@ -594,10 +589,10 @@ def test_any_sequence_of_page_edits_keeps_a_good_tube_and_undoes_to_the_start(ed
             ok = s.apply(**{field: value})
         assert ok == (s.error is None)
         assert ctubes.max_quad_nonplanarity(s.tube.vertices, s.tube.closed_generatrix) < 1e-10
-        assert s.tube.vertices.shape == (s.design.M, s.design.N, 3)
+        assert s.tube.vertices.shape == (s.page.M, s.page.N, 3)
     while s.undo():
         pass
-    assert s.design.equal(start_design) and np.array_equal(s.tube.vertices, start_vertices)
+    assert s.page == start_design and np.array_equal(s.tube.vertices, start_vertices)
 
 
 def test_quick_values_of_one_control_are_one_undo_step(monkeypatch):
@@ -612,7 +607,7 @@ def test_quick_values_of_one_control_are_one_undo_step(monkeypatch):
     assert len(s._undo) == 2
     with s.merging("rotation"):
         assert s.apply(theta=20.0)
-    assert len(s._undo) == 2 and s.undo() and s.design.theta == 0.0 and s.design.radius == 0.3
+    assert len(s._undo) == 2 and s.undo() and s.page.theta == 0.0 and s.page.radius == 0.3
     with s.merging("rotation"):  # an undo in between ends the run of merged values
         assert s.apply(theta=5.0)
     assert len(s._undo) == 2
@@ -708,7 +703,7 @@ def test_save_writes_every_control_the_page_shows(tmp_path):
     page, base = resolve_design(lamp)
     full, _ = stage_weights(base, page.kind, page.stage)
     weights = {**full, "pointwise_fit": 2.5, "gluing_edges": 0.5}
-    page = page.replace(weights=weights, max_iterations=77, sides=5, radius=0.21, theta=12.5, M=151,
+    page = edit(page, weights=weights, max_iterations=77, sides=5, radius=0.21, theta=12.5, M=151,
                         apex_mode="constant", apex_value=1.02, symmetry="rotation", symmetry_order=3)
     saved = load_design(str(save_design(page, tmp_path / "page.toml", base)))
     stage = next(s for s in saved.stages if s.name == page.stage)

@@ -128,7 +128,7 @@ def test_slider_changes_the_tube(page, explorer):
         show_tab(page, "Design")
         before = canvas_pixels(page)
         camera = camera_position(explorer)
-        sides0 = explorer.state.design.sides
+        sides0 = explorer.state.page.sides
         undo_before = len(explorer.state._undo)
         revision = explorer.state.revision
         page.evaluate(probe.RESET)
@@ -137,7 +137,7 @@ def test_slider_changes_the_tube(page, explorer):
         step = root.bounding_box()["width"] / (12 - 2)
         probe.drag_slider(page, thumb, steps=4, pixels=1.2 * step / 4)
         wait_revision(explorer, revision)
-        assert explorer.state.design.sides == sides0 + 1
+        assert explorer.state.page.sides == sides0 + 1
         assert explorer.state.tube.N == sides0 + 1
         wait_drawn(page, explorer.state.tube.M)
         page.wait_for_timeout(500)
@@ -148,7 +148,7 @@ def test_slider_changes_the_tube(page, explorer):
         assert len(explorer.state._undo) == undo_before + 1  # one slider gesture, one undo step
         rows = read_latencies(page, explorer)
         assert rows and all(r.total > 0 for r in rows)
-        print(f"\nsides slider -> new tube drawn in the page (M={explorer.state.design.M}, new strip meshes): "
+        print(f"\nsides slider -> new tube drawn in the page (M={explorer.state.page.M}, new strip meshes): "
               f"{report(rows)}")
         explorer.state.undo()
 
@@ -165,8 +165,8 @@ def test_dragging_a_control_point_moves_the_tube_and_is_one_undo_step(page, expl
         assert moved[2] > 0 and np.allclose(moved[:2], 0.0, atol=1e-6 * explorer._size), moved  # float32 in the page
         assert explorer.state.revision >= revision + 2  # previews while dragging
         assert len(explorer.state._undo) == undo_before + 1  # ... and one undo step
-        Q = explorer.state.design.control_points
-        d = explorer.state.design
+        Q = explorer.state.page.control_points
+        d = explorer.state.page
         if d.symmetry == "rotation":
             from ctubes.explorer.symmetry import images
 
@@ -187,9 +187,9 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
         m_input.fill("2000")
         m_input.press("Enter")
         deadline = time.time() + 60
-        while explorer.state.design.M != 2000 and time.time() < deadline:
+        while explorer.state.page.M != 2000 and time.time() < deadline:
             time.sleep(0.05)
-        assert explorer.state.design.M == 2000
+        assert explorer.state.page.M == 2000
         page.wait_for_timeout(1500)
         page.evaluate(probe.RESET)
         thumb = page.locator("[role=slider][aria-valuemin='-180']").first
@@ -210,7 +210,7 @@ def test_latency_from_the_page_at_M_2000(page, explorer):
         rows = read_latencies(page, explorer, 2000)
         assert len(rows) >= 10
         print(f"M=2000 drag: pointer move -> new tube drawn: {report(rows)}")
-        while explorer.state.design.M == 2000 and explorer.state.undo():
+        while explorer.state.page.M == 2000 and explorer.state.undo():
             pass
 
 
@@ -218,7 +218,7 @@ def test_bad_value_shows_a_message_and_keeps_the_tube(page, explorer):
     with artifact_on_failure(page, "bad_value"):
         show_tab(page, "Design")
         vertices = explorer.state.tube.vertices.copy()
-        radius = explorer.state.design.radius
+        radius = explorer.state.page.radius
         field = page.get_by_label("radius", exact=True)
         field.fill("-1")
         field.press("Enter")
@@ -227,7 +227,7 @@ def test_bad_value_shows_a_message_and_keeps_the_tube(page, explorer):
                                timeout=30_000)
         text = page.locator("#ctubes-error").inner_text()
         assert re.search(r"radius: expected a number in \[1e-06, 1e\+06\], received -1", text), text
-        assert explorer.state.design.radius == radius
+        assert explorer.state.page.radius == radius
         assert np.array_equal(explorer.state.tube.vertices, vertices)
         pixels = canvas_pixels(page)
         assert np.mean(np.any(pixels < 200, axis=-1)) > 0.005  # the tube is still drawn
@@ -321,7 +321,7 @@ def test_line_network_page_draws_the_graph_strips_and_rebuilds_the_preset(browse
                 thumb.focus()
                 page.keyboard.press("ArrowRight")
                 wait_revision(beam, revision)
-                assert beam.state.design.kind == "line_network" and beam.state.tube.num_strips == 15
+                assert beam.state.page.kind == "line_network" and beam.state.tube.num_strips == 15
                 wait_drawn(page, beam.state.tube.M, count=15)
                 page.wait_for_timeout(300)
                 changed = np.mean(np.any(np.abs(canvas_pixels(page) - before) > 24, axis=-1))

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ctubes.design import load_design, tube_params
-from ctubes.explorer.design import TubeNetworkDesignError, with_sides
+from ctubes.explorer.design import TubeNetworkDesignError
+from ctubes.explorer.edits import with_sides
 from ctubes.explorer.live_metrics import live_metrics
 from ctubes.explorer.pipeline import build
 from ctubes.explorer.resolve import resolve_design
@@ -42,7 +43,7 @@ def beam(tmp_path_factory):
 
 def test_beam_page_draws_one_double_sided_mesh_per_graph_edge(beam):
     ref = _main_tube("fig20-hollow-beam")
-    assert beam.state.design.kind == "line_network" and len(beam.state.design.edges) == 12
+    assert beam.state.page.kind == "line_network" and len(beam.state.page.edges) == 12
     assert np.abs(beam.state.tube.vertices - ref.vertices).max() < 1e-12
     drawn = _page_vertices(beam)
     assert len(drawn) == 12 == ref.num_strips
@@ -53,7 +54,7 @@ def test_beam_page_draws_one_double_sided_mesh_per_graph_edge(beam):
 
 def test_beam_drag_updates_buffers_in_place_and_follows_the_network(beam):
     handles = list(beam._strip_handles)
-    Q0 = beam.state.design.control_points.copy()
+    Q0 = beam.state.page.control_points.copy()
     for dz in (0.05, 0.1):
         beam.drag_to(3, Q0[3] + [0.0, 0.0, dz])
     assert beam._strip_handles == handles  # same topology: nodes kept, buffers replaced
@@ -62,18 +63,18 @@ def test_beam_drag_updates_buffers_in_place_and_follows_the_network(beam):
     for page, strip in zip(_page_vertices(beam), _strip_rulings(tube), strict=True):
         assert np.allclose(page, strip, atol=1e-5)
     beam.state.commit_preview()
-    assert beam.state.undo() and np.array_equal(beam.state.design.control_points, Q0)
+    assert beam.state.undo() and np.array_equal(beam.state.page.control_points, Q0)
 
 
 def test_beam_sides_rebuild_the_preset_and_never_make_a_polygon(beam):
     assert not beam.sides.disabled and beam.sides.value == 4
     assert beam.state.apply(lambda d: with_sides(d, 6))
-    d, tube = beam.state.design, beam.state.tube
+    d, tube = beam.state.page, beam.state.tube
     assert d.kind == "line_network" and d.N == 12 and len(d.edges) == 18 and len(beam._strip_handles) == 18
     assert int(tube.degrees().max()) == 3 and tube.metrics()["max_quad_nonplanarity"] < 1e-10
     assert not beam.state.apply(lambda d: with_sides(d, 2))  # a hollow beam needs 3 sides
-    assert "sides" in beam.state.error and beam.state.design.N == 12
-    assert beam.state.undo() and beam.state.design.N == 8
+    assert "sides" in beam.state.error and beam.state.page.N == 12
+    assert beam.state.undo() and beam.state.page.N == 8
 
 
 def test_beam_metrics_use_the_graph(beam):
@@ -100,7 +101,7 @@ def test_beam_flat_view_unrolls_every_graph_edge(beam):
 
 def test_beam_save_rebuilds_the_same_network(beam, tmp_path):
     assert beam.state.apply(radius=0.3)
-    beam.drag_to(5, beam.state.design.control_points[5] + [0.02, 0.0, 0.0])
+    beam.drag_to(5, beam.state.page.control_points[5] + [0.02, 0.0, 0.0])
     beam.state.commit_preview()
     path = beam.save(tmp_path / "beam.toml")
     assert path is not None, beam.files_html.content
@@ -129,11 +130,11 @@ def test_beam_optimize_uses_only_per_vertex_terms_and_keeps_the_network(beam):
 
     assert 'data-kind="line_network"' in beam.feature_html.content
     assert beam.stage.value == "network-fit" and "closure" not in beam.stage.options
-    assert beam.state.apply(weights={**beam.state.design.weights, "orientation": 1.0})
+    assert beam.state.apply(weights={**beam.state.page.weights, "orientation": 1.0})
     assert not beam.start_optimize()  # a strip term would read the graph's vertices as a polygon
     assert "orientation&#x27; measures the strips of a polygon" in beam.optimize_html.content
     beam.state.undo()
-    Q0 = beam.state.design.control_points.copy()
+    Q0 = beam.state.page.control_points.copy()
     beam.drag_to(4, Q0[4] + [0.0, 0.15, 0.0])  # away from the fitting target
     beam.state.commit_preview()
     beam.max_iterations.value = 12
@@ -145,11 +146,11 @@ def test_beam_optimize_uses_only_per_vertex_terms_and_keeps_the_network(beam):
     assert beam.optimize_status in {"converged", "max_iterations"}, beam.optimize_html.content
     history = beam.objective_history
     assert len(history) >= 2 and history[-1] < 0.9 * history[0]
-    d, tube = beam.state.design, beam.state.tube
+    d, tube = beam.state.page, beam.state.tube
     assert d.kind == "line_network" and d.normal_mode == "custom" and tube.num_strips == 12
     assert len(beam._strip_handles) == 12 and tube.metrics()["max_quad_nonplanarity"] < 1e-10
     assert beam.state.undo() and beam.state.undo()
-    assert np.array_equal(beam.state.design.control_points, Q0)
+    assert np.array_equal(beam.state.page.control_points, Q0)
 
 
 def test_network_without_preset_keeps_sides_off_and_round_trips(tmp_path):
@@ -203,20 +204,20 @@ def _assert_conical(tube, apices):
 def test_cone_net_page_shows_the_run_vertices_and_is_conical(cone):
     ref = _main_tube("double-cone-net")
     tube = cone.state.tube
-    assert cone.state.design.kind == "cone_net"
+    assert cone.state.page.kind == "cone_net"
     assert np.abs(tube.vertices - ref.vertices).max() < 1e-12
     assert len(cone._strip_handles) == ref.num_strips == 4
-    _assert_conical(tube, cone.state.design.cone_apices)
+    _assert_conical(tube, cone.state.page.cone_apices)
     metrics = {m.name: m for m in live_metrics(tube)}
     assert metrics["cone_rulings"].ok and metrics["planarity"].ok
 
 
 def test_cone_net_drag_and_radius_rebuild_the_cone_net(cone):
-    Q0 = cone.state.design.control_points.copy()
+    Q0 = cone.state.page.control_points.copy()
     cone.drag_to(4, Q0[4] + [0.1, -0.05, 0.05])
     cone.state.commit_preview()
     assert cone.state.apply(radius=0.3, apex_mode="constant", apex_value=0.9)
-    tube, d = cone.state.tube, cone.state.design
+    tube, d = cone.state.tube, cone.state.page
     assert np.isclose(np.abs(d.cone_net_lengths()).mean(), 0.3)
     _assert_conical(tube, d.cone_apices)
     # an independent build with the core function on the page's directrix
@@ -238,7 +239,7 @@ def test_cone_net_save_round_trips_the_cone_net_table(cone, tmp_path):
     assert path is not None, cone.files_html.content
     design = load_design(str(path))
     c = design.doc["cone_net"]
-    assert len(c["apices"]) == 4 and np.allclose(c["lengths"], cone.state.design.cone_net_lengths(), atol=0)
+    assert len(c["apices"]) == 4 and np.allclose(c["lengths"], cone.state.page.cone_net_lengths(), atol=0)
     rebuilt = features.main_tube(design, tube_params(design))
     assert np.abs(rebuilt.vertices - cone.state.tube.vertices).max() < 1e-12
     again, _ = resolve_design(str(path))

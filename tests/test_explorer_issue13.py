@@ -126,14 +126,14 @@ def error_text(page) -> str:
 
 def test_A_a_huge_K_is_refused_before_any_allocation(browser_context):
     with page_of(browser_context, name="A_huge_K") as (page, explorer):
-        K0 = explorer.state.design.K
+        K0 = explorer.state.page.K
         before = rss_bytes()
         type_into(page, "K", 1000000000)
         page.wait_for_function("() => (document.querySelector('#ctubes-error') || {}).textContent"
                                " && document.querySelector('#ctubes-error').textContent.includes('K:')",
                                timeout=30_000)
         assert "K: expected an integer in [3, 200], received 1000000000" in error_text(page)
-        assert explorer.state.design.K == K0
+        assert explorer.state.page.K == K0
         assert rss_bytes() - before < 200e6  # nothing of size K was allocated
         page.wait_for_function(f"() => {{ const i = [...document.querySelectorAll('input')].filter(e => "
                                f"e.type !== 'hidden' && e.value === '{K0}'); return i.length > 0; }}",
@@ -146,17 +146,17 @@ def test_B_save_writes_the_weights_and_iterations_the_page_shows(browser_context
         show_tab(page, "Optimize")
         revision = explorer.state.revision
         type_into(page, "pointwise_fit", 2.5)
-        wait_for(lambda: explorer.state.design.weights.get("pointwise_fit") == 2.5, what="pointwise_fit")
+        wait_for(lambda: explorer.state.page.weights.get("pointwise_fit") == 2.5, what="pointwise_fit")
         type_into(page, "gluing_edges", 0.5)
-        wait_for(lambda: explorer.state.design.weights.get("gluing_edges") == 0.5, what="gluing_edges")
+        wait_for(lambda: explorer.state.page.weights.get("gluing_edges") == 0.5, what="gluing_edges")
         type_into(page, "max iterations", 77)
-        wait_for(lambda: explorer.state.design.max_iterations == 77, what="max iterations")
+        wait_for(lambda: explorer.state.page.max_iterations == 77, what="max iterations")
         assert explorer.state.revision > revision
         show_tab(page, "Files")
         page.get_by_role("button", name="Save design", exact=True).click()
         page.wait_for_selector("#ctubes-files[data-ok='true']", timeout=30_000)
         doc = tomllib.loads(Path(explorer.last_saved).read_text())
-        stage = next(s for s in doc["stages"] if s["name"] == explorer.state.design.stage)
+        stage = next(s for s in doc["stages"] if s["name"] == explorer.state.page.stage)
         weights = {t["name"]: t["weight"] for t in stage["terms"]}
         assert weights["pointwise_fit"] == 2.5 and weights["gluing_edges"] == 0.5
         assert stage["max_iterations"] == 77
@@ -164,7 +164,7 @@ def test_B_save_writes_the_weights_and_iterations_the_page_shows(browser_context
 
 def test_C_the_design_is_locked_while_optimizing_and_the_box_shows_the_state(browser_context):
     with page_of(browser_context, name="C_edit_while_optimizing") as (page, explorer):
-        r0 = explorer.state.design.radius
+        r0 = explorer.state.page.radius
         show_tab(page, "Optimize")
         page.get_by_role("button", name="Optimize", exact=True).click()
         page.wait_for_selector("#ctubes-optimize[data-status='running']", timeout=30_000)
@@ -179,10 +179,10 @@ def test_C_the_design_is_locked_while_optimizing_and_the_box_shows_the_state(bro
         wait_for(lambda: not explorer.optimizer.running, timeout=240, what="the run to end")
         page.wait_for_selector("#ctubes-locked[data-locked='false']", state="attached", timeout=10_000)
         page.wait_for_timeout(300)
-        assert float(field.input_value()) == pytest.approx(explorer.state.design.radius)
+        assert float(field.input_value()) == pytest.approx(explorer.state.page.radius)
         assert not field.is_disabled()
         type_into(page, "radius", 0.41)
-        wait_for(lambda: explorer.state.design.radius == 0.41, what="the radius after the run")
+        wait_for(lambda: explorer.state.page.radius == 0.41, what="the radius after the run")
         assert r0 != 0.41
 
 
@@ -216,9 +216,9 @@ def test_E_every_term_weight_can_be_used(browser_context):
         for name in needy:
             assert box(page, f"{name} args").input_value().startswith("{")
             type_into(page, name, 0.1)
-            wait_for(lambda name=name: explorer.state.design.weights.get(name) == 0.1, what=name)
+            wait_for(lambda name=name: explorer.state.page.weights.get(name) == 0.1, what=name)
         type_into(page, "max iterations", 2)
-        wait_for(lambda: explorer.state.design.max_iterations == 2, what="max iterations")
+        wait_for(lambda: explorer.state.page.max_iterations == 2, what="max iterations")
         page.get_by_role("button", name="Optimize", exact=True).click()
         done = ", ".join(f"#ctubes-optimize[data-status='{s}']" for s in
                          ("converged", "max_iterations", "interrupted", "failed", "stopped"))
@@ -234,7 +234,7 @@ def test_E_every_term_weight_can_be_used(browser_context):
 def test_F_stop_while_compiling_cancels_at_once(browser_context):
     with page_of(browser_context, name="F_stop") as (page, explorer):
         type_into(page, "M", 173)  # a size no other test optimizes: the run must compile
-        wait_for(lambda: explorer.state.design.M == 173, what="M")
+        wait_for(lambda: explorer.state.page.M == 173, what="M")
         show_tab(page, "Optimize")
         page.get_by_role("button", name="Optimize", exact=True).click()
         page.wait_for_selector("#ctubes-optimize[data-status='running']", timeout=30_000)
@@ -264,12 +264,12 @@ def test_G_one_slow_slider_drag_is_one_undo_step(browser_context, monkeypatch):
     with page_of(browser_context, name="G_slow_drag") as (page, explorer):
         monkeypatch.setattr(state_module, "build", slow_build)
         undo_before = len(explorer.state._undo)
-        K0 = explorer.state.design.K
+        K0 = explorer.state.page.K
         thumb = page.locator(f"[role=slider][aria-valuenow='{K0}']").first
         root = thumb.locator("xpath=ancestor::*[contains(@class, 'Slider-root')][1]")
         step = root.bounding_box()["width"] / (60 - 3)
         probe.drag_slider(page, thumb, steps=4, pixels=1.1 * step)
-        wait_for(lambda: explorer.state.design.K >= K0 + 3, timeout=60, what="the dragged K")
+        wait_for(lambda: explorer.state.page.K >= K0 + 3, timeout=60, what="the dragged K")
         page.wait_for_timeout(2500)
         explorer._edits.submit(lambda: None)
         assert len(explorer.state._undo) == undo_before + 1
@@ -278,7 +278,7 @@ def test_G_one_slow_slider_drag_is_one_undo_step(browser_context, monkeypatch):
 def test_H_metrics_fit_the_panel_and_gluing_edges_read_sensibly(browser_context):
     with page_of(browser_context, name="H_metrics") as (page, explorer):
         type_into(page, "radius", 50000)
-        wait_for(lambda: explorer.state.design.radius == 50000 or explorer.state.error, what="the radius")
+        wait_for(lambda: explorer.state.page.radius == 50000 or explorer.state.error, what="the radius")
         page.wait_for_timeout(800)
         explorer.wait_idle()
         cell = page.locator("[data-metric='min_gluing_edge_length'] td").nth(1)
@@ -391,10 +391,10 @@ def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
             wait_for(lambda: not explorer.optimizer.running, timeout=10, what="the optimizer to stop")
             show_tab(page, "Design")
             revision = explorer.state.revision
-            target = 0.123 if explorer.state.design.radius != 0.123 else 0.124
+            target = 0.123 if explorer.state.page.radius != 0.123 else 0.124
             t0 = time.time()
             type_into(page, "radius", target)
-            wait_for(lambda: explorer.state.design.radius == target, timeout=2.5, what="the final edit")
+            wait_for(lambda: explorer.state.page.radius == target, timeout=2.5, what="the final edit")
             page.wait_for_function(f"() => (document.querySelector('.ctubes-revision') || {{}}).textContent"
                                    f" && Number(document.querySelector('.ctubes-revision').textContent.split(' ')[1])"
                                    f" > {revision}", timeout=10_000)

@@ -4,7 +4,7 @@
 and blocks until Ctrl-C; ``start(design)`` returns an :class:`ExplorerServer`
 (``.url``, ``.state``, ``.stop()``) for scripts and tests. ``design`` is a design
 file, a gallery example name, a built-in curve name, a ``ctubes.design.Design``,
-a ``ctubes.optimize.TubeParams`` or an :class:`ExplorerDesign` (None: the trefoil).
+a ``ctubes.optimize.TubeParams`` or a :class:`ctubes.explorer.design.Page` (None: the trefoil).
 Besides polygon-generatrix tubes the page shows and edits the two other single-tube
 kinds of the gallery: line-network generatrices (Fig. 20, one strip per graph edge) and
 double cone-nets (Appendix D). A network of tubes (a ``[network]`` design, Fig. 21) is
@@ -15,7 +15,7 @@ does the same from a shell.
 :func:`write_html` writes a self-contained HTML snapshot of a tube (no server,
 no network, no WebGL), for the gallery and the README.
 
-Modules: :mod:`.design` (the page's immutable state and its checks),
+Modules: :mod:`.design` (the page's Design and view, read by :class:`Page`), :mod:`.edits` (the controls' edits),
 :mod:`.pipeline` (the jitted per-update construction), :mod:`.state` (undo, redo,
 last good tube), :mod:`.server` (the viser page, wiring the parts below),
 :mod:`.panels` (the controls' layout and messages), :mod:`.scene` (meshes, directrix,
@@ -25,9 +25,9 @@ sheets, Save, Export, downloads), :mod:`.resolve` (what a page starts from),
 :mod:`.live_metrics`, :mod:`.flat` (unrolled strips), :mod:`.symmetry`,
 :mod:`.files` (design and fabrication files), :mod:`.probe` (the page's latency probe).
 
->>> from ctubes.explorer import ExplorerDesign, example_design
+>>> from ctubes.explorer import Page, edit, example_design
 >>> d = example_design("trefoil", K=18, M=199, radius=0.3)
->>> d.replace(radius=0.4).radius
+>>> Page(edit(d, radius=0.4)).radius
 0.4
 """
 
@@ -36,7 +36,7 @@ from __future__ import annotations
 import importlib
 
 # Imported on first use, so that `ctubes --help` (which reads the explorer's arguments) starts without JAX.
-_LAZY = {"ExplorerDesign": "ctubes.explorer.design", "example_design": "ctubes.explorer.design",
+_LAZY = {"Page": "ctubes.explorer.design", "example_design": "ctubes.explorer.design", "edit": "ctubes.explorer.edits",
          "write_html": "ctubes.viz.snapshot"}
 
 
@@ -60,4 +60,4 @@ def serve(*args, **kwargs):
     return _serve(*args, **kwargs)
 
 
-__all__ = ["ExplorerDesign", "example_design", "serve", "start", "write_html"]
+__all__ = ["Page", "edit", "example_design", "serve", "start", "write_html"]

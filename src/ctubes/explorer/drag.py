@@ -58,7 +58,7 @@ class DragController:
             self.edits.submit(self.end)
 
     def begin(self, k: int) -> None:
-        d = self.state.design
+        d = self.state.page
         self.dragging = k
         self.partners = images(d.control_points, k, **d.symmetry_args())
 
@@ -82,6 +82,6 @@ class DragController:
             if item is None:
                 return
             k, pos = item
-            d = self.state.design
+            d = self.state.page
             Q = symmetric_move(d.control_points, k, pos, partners=self.partners, **d.symmetry_args())
             self.state.preview(control_points=Q)

@@ -1,122 +1,54 @@
-"""Save and Export: the explorer's design as a design file, and its fabrication files.
+"""Save and Export: the page's Design as a design file, and its fabrication files.
 
-Save writes the same TOML the CLI reads (``ctubes.design``): the design the page
-started from (or a minimal one built from the page's values), with the page's
-generatrix, sampling, symmetry and weights, and a ``[state]`` table holding the
-exact variables, so loading the file rebuilds the tube on screen bit for bit.
-Export hands the tube to ``ctubes.fabrication.fabricate``.
+Save writes :meth:`ctubes.design.model.Design.to_toml` of the page's Design (the same TOML the CLI
+reads), with a ``[state]`` table holding the exact variables, so loading the file rebuilds the tube
+on screen bit for bit. Export hands the tube to ``ctubes.fabrication.fabricate``.
 """
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import io
 import zipfile
 from pathlib import Path
 
-import numpy as np
-
 from ctubes.errors import CTubeError, FeatureUnavailableError
-from ctubes.explorer.design import ExplorerDesign, from_tube_params, page_params, profile_radius
-from ctubes.explorer.stages import stage_spec
+from ctubes.explorer.design import Page
 from ctubes.io.atomic import atomic_write_text
 
-__all__ = ["FeatureUnavailableError", "design_document", "design_of", "design_text", "export_fabrication",
-           "from_tube_params", "page_params", "save_design", "sheets_png", "zip_files"]
+__all__ = ["FeatureUnavailableError", "design_of", "design_text", "export_fabrication", "page_params",
+           "save_design", "sheets_png", "zip_files"]
 
 
-def _symmetry_table(d: ExplorerDesign) -> dict | None:
-    if d.symmetry == "rotation":
-        return {"kind": "rotation", "order": int(d.symmetry_order), "axis": list(d.symmetry_axis),
-                "center": list(d.symmetry_center)}
-    if d.symmetry == "mirror":
-        return {"kind": "mirror", "plane_normal": list(d.mirror_normal), "center": list(d.symmetry_center)}
-    return None
+def _design(d):
+    return d.design if isinstance(d, Page) else d
 
 
-def design_document(d: ExplorerDesign, base=None) -> dict:
-    """The design-file dict (before the ``[state]`` table) for the page's values.
+def page_params(design):
+    """The :class:`ctubes.optimize.TubeParams` of the page's Design (what Optimize starts from), through the one
+    conversion :func:`ctubes.design.build.tube_params`.
+
+    Raises
+    ------
+    FeatureUnavailableError
+        ``ctubes.optimize`` is missing.
+    """
+    try:
+        from ctubes.design.build import tube_params
+    except ImportError as exc:
+        raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
+    return tube_params(_design(design))
+
+
+def design_of(page, base=None):
+    """The page's Design as a design file holds it: validated as the loader validates a file, with the exact
+    variables in ``state`` and without a stage the page added that has no term (all weights 0).
 
     Parameters
     ----------
-    d : ExplorerDesign
-    base : ctubes.design.Design, optional
-        The design file the page started from; its other keys (stages, fabrication, units) are kept.
-    """
-    doc = copy.deepcopy(base.doc) if base is not None else {}
-    doc.pop("state", None)
-    doc.setdefault("design", {})["name"] = d.name
-    doc["directrix"] = {"points": np.asarray(d.control_points).tolist(), "closed": bool(d.closed), "K": d.K,
-                        "M": int(d.M)}
-    gen = {"kind": "regular", "sides": int(d.sides), "circumradius": float(d.radius), "theta": float(d.theta)}
-    if d.kind == "line_network":
-        gen = _network_table(d)
-    elif d.kind == "cone_net":
-        g0 = (base.doc.get("generatrix") or {}) if base is not None else {}
-        # Only N and closed enter the cone-net; the polygon is what stages (if any) optimize.
-        radius = float(g0["circumradius"]) if g0.get("kind") == "regular" else float(d.radius)
-        gen = {"kind": "regular", "sides": int(d.N), "circumradius": radius, "closed": bool(d.closed_generatrix),
-               "theta": float(d.theta)}
-        doc["cone_net"] = {"apices": np.asarray(d.cone_apices).tolist(), "lengths": d.cone_net_lengths().tolist()}
-    elif d.sides == 2 or d.profile_points is not None:
-        prof = d.profile()
-        gen = {"kind": "offsets" if prof.shape[1] == 3 else "polygon", "points": prof.tolist(),
-               "closed": bool(d.closed_generatrix), "theta": float(d.theta)}
-    doc["generatrix"] = gen
-    tube = dict(doc.get("tube") or {})
-    tube["apex"] = float(d.apex_value) if d.apex_mode == "constant" else 1.0
-    tube["plane_normals"] = "bisector"
-    doc["tube"] = tube
-    sym = _symmetry_table(d)
-    if sym is None:
-        doc.pop("symmetry", None)
-    else:
-        doc["symmetry"] = sym
-    doc["stages"] = _stages_table(d, base, doc.get("stages") or [])
-    return doc
-
-
-def _stages_table(d: ExplorerDesign, base, stages: list) -> list:
-    """The file's stages with the page's stage as the page shows it: every term of weight > 0 (the terms the
-    page's Optimize runs, with the file's arguments) and the page's iteration limit.
-
-    A preset stage the file does not have is added after the file's stages; the page adds no stage to the
-    kinds it cannot optimize (cone-nets) nor one whose weights are all 0.
-    """
-    stages = [dict(s) for s in stages]
-    if d.kind == "cone_net":
-        return stages
-    variables, _, args, _ = stage_spec(base, d.kind, d.stage)
-    args = {name: {**args.get(name, {}), **d.term_args.get(name, {})} for name in d.weights}
-    terms = [{"name": name, "weight": float(w), **({"args": dict(args[name])} if args.get(name) else {})}
-             for name, w in d.weights.items() if w > 0]
-    names = [s.get("name") or f"stage-{n + 1}" for n, s in enumerate(stages)]
-    if not terms:
-        return stages
-    if d.stage in names:
-        stage = stages[names.index(d.stage)]
-        stage.update(terms=terms, max_iterations=int(d.max_iterations))
-    else:
-        stages.append({"name": d.stage, "variables": list(variables), "max_iterations": int(d.max_iterations),
-                       "terms": terms})
-    return stages
-
-
-def _network_table(d: ExplorerDesign) -> dict:
-    """The ``kind = "line_network"`` generatrix table: the preset scaled to ``radius``, or points and edges."""
-    if d.network_preset is not None:
-        p = d.network_preset
-        k = d.radius / profile_radius(d.profile_points)
-        return {"kind": "line_network", "preset": "hollow_beam", "sides": int(d.sides), "outer": float(p["outer"]) * k,
-                "inner": float(p["inner"]) * k, "supports": str(p["supports"]), "phase": float(p["phase"]),
-                "theta": float(d.theta)}
-    return {"kind": "line_network", "points": d.profile().tolist(), "edges": np.asarray(d.edges).tolist(),
-            "theta": float(d.theta)}
-
-
-def design_of(d: ExplorerDesign, base=None):
-    """The typed :class:`ctubes.design.model.Design` of the page (validated as the loader validates a file),
-    with the page's exact variables in ``state``.
+    page : Page or ctubes.design.model.Design
+    base : ctubes.design.model.Design, optional
+        The design file the page started from (relative paths resolve against its folder).
 
     Raises
     ------
@@ -125,23 +57,28 @@ def design_of(d: ExplorerDesign, base=None):
     """
     from ctubes.design.load import design_from_dict
     from ctubes.design.lock import state_of
+    from ctubes.design.model import prune_defaults
+    from ctubes.design.schema import SCHEMA
 
-    doc = {k: v for k, v in design_document(d, base).items() if v is not None}
+    d = _design(page)
+    kept = [s for s in d.stages if s.terms or (base is not None and s in base.stages)]
+    doc = dataclasses.replace(d, stages=tuple(kept)).doc
     doc["state"] = state_of(page_params(d))
-    base_dir = base.base_dir if base is not None else Path(".")
-    return design_from_dict(doc, "explorer", base_dir, d.name)
+    base_dir = base.base_dir if base is not None else d.base_dir
+    return design_from_dict(prune_defaults(doc, SCHEMA), "explorer", base_dir, d.name)
 
 
-def design_text(d: ExplorerDesign, base=None) -> str:
-    """TOML text of the design file for ``d`` (:meth:`ctubes.design.model.Design.to_toml` of :func:`design_of`)."""
+def design_text(page, base=None) -> str:
+    """TOML text of the design file of the page (:meth:`ctubes.design.model.Design.to_toml` of :func:`design_of`)."""
+    d = design_of(page, base)
     head = (f"# Saved from the ctubes explorer: design {d.name!r}, with the exact variables in [state].\n"
             f"# `ctubes run` on this file starts from [state]; `ctubes export` rebuilds the tube from it.\n\n")
-    return design_of(d, base).to_toml(head)
+    return d.to_toml(head)
 
 
-def save_design(d: ExplorerDesign, path, base=None) -> Path:
+def save_design(page, path, base=None) -> Path:
     """Write :func:`design_text` to ``path`` atomically, and check that it loads."""
-    text = design_text(d, base)
+    text = design_text(page, base)
     path = Path(path)
     atomic_write_text(path, text)
     from ctubes.design import load_design

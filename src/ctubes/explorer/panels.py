@@ -74,7 +74,7 @@ class Panels:
     Parameters
     ----------
     gui : viser.GuiApi
-    d : ExplorerDesign
+    d : ctubes.explorer.design.Page
     stage_names : list of str
         The stage dropdown's options (:func:`ctubes.explorer.stages.stage_names`).
     out_dir : Path

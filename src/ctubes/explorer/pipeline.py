@@ -35,7 +35,7 @@ from ctubes.core.mtube import bisector_normals_jax, is_closed
 from ctubes.core.spline import sampling_matrix
 from ctubes.core.tube import Tube
 from ctubes.errors import DegenerateConstructionError
-from ctubes.explorer.design import ExplorerDesign, check_design
+from ctubes.explorer.design import Page, check_design
 from ctubes.variants.line_network import NetworkTube
 
 __all__ = ["bucket_M", "bucket_N", "build", "BuildResult", "ExplorerNetworkTube", "M_BUCKET", "N_BUCKETS", "warm_up"]
@@ -146,12 +146,13 @@ def _pad(X, P, G0, apex, Mb: int, Nb: int):
     return Xp, Gp, Pp, ap, valid
 
 
-def build(design: ExplorerDesign) -> BuildResult:
-    """Construct the tube of ``design`` through the cached jitted kernel.
+def build(design) -> BuildResult:
+    """Construct the tube of the page's Design through the cached jitted kernel.
 
     Parameters
     ----------
-    design : ExplorerDesign
+    design : ctubes.design.model.Design or ctubes.explorer.design.Page
+        In the page's normal form (:func:`ctubes.explorer.design.page_design`).
 
     Returns
     -------
@@ -173,7 +174,8 @@ def build(design: ExplorerDesign) -> BuildResult:
     >>> r.tube.metrics()["max_quad_nonplanarity"] < 1e-10
     True
     """
-    check_design(design)
+    design = design if isinstance(design, Page) else Page(design)
+    check_design(design.design)
     t0 = time.perf_counter()
     M, N = design.M, design.N
     X = sampling_matrix(design.K, M, design.closed) @ design.control_points
@@ -189,7 +191,7 @@ def build(design: ExplorerDesign) -> BuildResult:
         P_full = conical_plane_normals(X, design.cone_apices)
         P = P_full
         G0 = conical_generatrix(X, design.cone_apices, design.cone_net_lengths())
-    elif design.normal_mode == "custom":
+    elif design.plane_normals is not None:
         P = np.asarray(design.plane_normals, dtype=float)
         norms = np.linalg.norm(P, axis=-1, keepdims=True)
         if not norms.min() > 0:

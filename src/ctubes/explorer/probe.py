@@ -185,14 +185,14 @@ def screen_position(server, box: dict, point) -> tuple[float, float]:
 def visible_control_point(page, server) -> int:
     """The control point drawn farthest left in the view (clear of the control panel on the right)."""
     box = page.locator("canvas").first.bounding_box()
-    xs = [screen_position(server, box, q)[0] for q in server.state.design.control_points]
+    xs = [screen_position(server, box, q)[0] for q in server.state.page.control_points]
     return int(np.argmin(xs))
 
 
 def drag_control_point(page, server, k: int, steps: int = 10, pixels: float = 5.0,
                        pause_ms: float = 50.0) -> np.ndarray:
     """Drag the z arrow of control point ``k``'s handle upwards in ``steps`` moves; the point's displacement."""
-    q = server.state.design.control_points[k].copy()
+    q = server.state.page.control_points[k].copy()
     box = page.locator("canvas").first.bounding_box()
     x, y = screen_position(server, box, q + [0.0, 0.0, 0.7 * 0.05 * server.scene.size])  # on the z arrow's shaft
     page.mouse.move(x, y)
@@ -206,7 +206,7 @@ def drag_control_point(page, server, k: int, steps: int = 10, pixels: float = 5.
         if time.time() > deadline:
             raise TimeoutError("the drag did not end within 30 s")
         time.sleep(0.05)
-    return server.state.design.control_points[k] - q
+    return server.state.page.control_points[k] - q
 
 
 def drag_slider(page, thumb, steps: int = 10, pixels: float = 4.0, pause_ms: float = 60.0) -> None:

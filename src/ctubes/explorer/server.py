@@ -29,10 +29,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ctubes.design.model import Design
 from ctubes.errors import CTubeError
-from ctubes.explorer.design import ExplorerDesign, check_limit, number_value, with_K, with_M, with_sides
+from ctubes.explorer.design import Page, number_value
 from ctubes.explorer.drag import DragController
-from ctubes.explorer.files import from_tube_params
+from ctubes.explorer.edits import (
+    select_stage,
+    with_apex_mode,
+    with_K,
+    with_M,
+    with_max_iterations,
+    with_sides,
+    with_symmetry,
+    with_term_args,
+    with_tube_params,
+    with_weight,
+)
 from ctubes.explorer.live_metrics import live_metrics, metrics_markdown
 from ctubes.explorer.outputs import PageOutputs
 from ctubes.explorer.panels import Panels
@@ -46,8 +58,6 @@ from ctubes.explorer.stages import (
     optimize_params,
     parse_term_args,
     stage_names,
-    stage_spec,
-    stage_weights,
 )
 from ctubes.explorer.state import Change, ExplorerState
 from ctubes.explorer.workers import EchoGuard, EditQueue, LatestWorker, OptimizeRun, start_warm_up
@@ -82,7 +92,9 @@ class ExplorerServer:
 
     Parameters
     ----------
-    design : ExplorerDesign
+    design : ctubes.design.model.Design or ctubes.explorer.design.Page
+        The page's Design (:func:`ctubes.explorer.design.page_design`), the single source of truth of what the
+        page shows, what Optimize runs and what Save writes.
     host : str
     port : int
         0 picks a free port.
@@ -104,12 +116,13 @@ class ExplorerServer:
     outputs : PageOutputs
     """
 
-    def __init__(self, design: ExplorerDesign, host: str = "127.0.0.1", port: int = 0, base=None,
+    def __init__(self, design: Design | Page, host: str = "127.0.0.1", port: int = 0, base=None,
                  out_dir=".", verbose: bool = False, warm_up: bool = False):
         import viser
 
         self.state = ExplorerState(design)
-        self.base = base
+        # A Design given without its file is its own file: its stages are the ones the dropdown offers.
+        self.base = base if base is not None or not self.state.design.stages else self.state.design
         self.out_dir = Path(out_dir)
         self.timings: deque[UpdateTiming] = deque(maxlen=1000)
         self.metrics_timings: deque[float] = deque(maxlen=1000)
@@ -128,24 +141,21 @@ class ExplorerServer:
         self.host = host
         self.port = int(self.server.get_port())
         self.url = f"http://{host}:{self.port}"
-        d = self.state.design
+        d = self.state.page
         size = float(np.linalg.norm(np.ptp(d.control_points, axis=0))) or 1.0
         self.scene = TubeScene(self.server.scene, size, self._echo, self.drag.on_gizmo)
         self.scene.set_lighting("fast")
-        self.panels = Panels(self.server.gui, d, stage_names(base, d.kind), self.out_dir, size)
-        self.outputs = PageOutputs(self.state, self.panels, base)
-        if not d.weights:
+        self.panels = Panels(self.server.gui, d, stage_names(self.base, d.kind), self.out_dir, size)
+        self.outputs = PageOutputs(self.state, self.panels, self.base)
+        if d.stage_spec is None or d.stage != self.panels.stage.value or not d.view.term_args:
             self._apply_stage_weights(self.panels.stage.value, record=False)
-        elif not d.term_args:
-            self.state.design = d.replace(term_args=self._stage_args(d.stage))
-            self._sync_gui(self.state.design)
         self._show_inactive_terms()
         status = self.panels.disable_for_kind(d)
         if status is not None:
             self._set_optimize_status(*status)
         self._wire_controls()
         with self.state._lock:
-            self._render(Change(self.state.design, self.state.tube, None, 0, False, self.state.build_s))
+            self._render(Change(self.state.page, self.state.tube, None, 0, False, self.state.build_s))
             self.state.subscribe(self._render)
         self.scene.set_camera_default(self.server.initial_camera, self.state.tube.directrix)
         self._warm_thread = None
@@ -166,7 +176,7 @@ class ExplorerServer:
     # -- lifecycle ---------------------------------------------------------------------------------
     def _start_warm_up(self) -> None:
         if self._warm_thread is None:
-            d = self.state.design
+            d = self.state.page
             self._warm_thread = start_warm_up(d.M, d.N)
 
     def stop(self) -> None:
@@ -225,23 +235,20 @@ class ExplorerServer:
         on(p.theta, lambda v: state.apply(theta=number_value(v)))
         on(p.K, lambda v: state.apply(lambda d: with_K(d, v)))
         on(p.M, lambda v: state.apply(lambda d: with_M(d, v)))
-        on(p.apex_mode, lambda v: state.apply(apex_mode=v))
+        on(p.apex_mode, lambda v: state.apply(lambda d: with_apex_mode(d, v, number_value(p.apex_value.value))))
         on(p.apex_value, lambda v: state.apply(apex_value=number_value(v)))
         on(p.normal_mode, lambda v: state.apply(normal_mode=v))
-        on(p.symmetry, lambda v: state.apply(symmetry=v))
-        on(p.symmetry_order, lambda v: state.apply(lambda d: d.replace(symmetry_order=check_limit("symmetry_order",
-                                                                                                      v))))
+        on(p.symmetry, lambda v: state.apply(lambda d: with_symmetry(d, v, p.symmetry_order.value)))
+        on(p.symmetry_order, lambda v: state.apply(symmetry_order=v))
         on(p.stage, lambda v: self._apply_stage_weights(v))
-        on(p.max_iterations, lambda v: state.apply(lambda d: d.replace(max_iterations=check_limit("max_iterations",
-                                                                                                      v))))
+        on(p.max_iterations, lambda v: state.apply_page(lambda page: with_max_iterations(page, v)))
         on(p.show_handles, lambda v: self.scene.set_handles_visible(bool(v)))
         on(p.lighting, lambda v: self.scene.set_lighting(v))
         for name, handle in p.weights.items():
-            on(handle, lambda v, name=name: state.apply(
-                lambda d: d.replace(weights={**d.weights, name: number_value(v)})))
+            on(handle, lambda v, name=name: state.apply_page(lambda page: with_weight(page, name, number_value(v))))
         for name, handle in p.term_args.items():
-            on(handle, lambda v, name=name: state.apply(
-                lambda d: d.replace(term_args={**d.term_args, name: parse_term_args(name, v)})))
+            on(handle, lambda v, name=name: state.apply_page(
+                lambda page: with_term_args(page, name, parse_term_args(name, v))))
         p.optimize_button.on_click(lambda _: self.start_optimize())
         p.stop_button.on_click(lambda _: self.optimizer.cancel())
         p.flat_refresh.on_click(lambda _: self._flat_worker.submit(self.outputs.update_flat))
@@ -264,32 +271,25 @@ class ExplorerServer:
     def _refuse_locked(self, label: str) -> None:
         """An edit that came in while optimizing: refused, and the control shows the state again (bug C)."""
         self.panels.show_error(f"{label}: the design is locked while the optimization runs; press Stop to edit")
-        self._sync_gui(self.state.design)
-
-    def _stage_args(self, name: str) -> dict:
-        """The args boxes' values for stage ``name``: working defaults, then the stage's own arguments."""
-        _, _, args, _ = stage_spec(self.base, self.state.design.kind, name)
-        defaults = default_term_args(self.state.design, self.state.tube)
-        return {t: {**defaults.get(t, {}), **args.get(t, {})} for t in self.panels.term_args}
+        self._sync_gui(self.state.page)
 
     def _show_inactive_terms(self) -> None:
-        d = self.state.design
-        variables = stage_spec(self.base, d.kind, d.stage)[0] if d.stage in self.panels.stage.options else []
-        self.panels.show_inactive_terms(inactive_terms(variables))
+        spec = self.state.page.stage_spec
+        self.panels.show_inactive_terms(inactive_terms([] if spec is None else spec.variables))
 
     def _apply_stage_weights(self, name: str, record: bool = True) -> None:
-        full, iterations = stage_weights(self.base, self.state.design.kind, name)
-        iterations = int(iterations or self.state.design.max_iterations)
-        changes = {"weights": full, "stage": name, "max_iterations": iterations, "term_args": self._stage_args(name)}
-        self.panels.max_iterations.value = iterations
-        if record:
-            self.state.apply(**changes)
-        else:
-            self.state.design = self.state.design.replace(**changes)
-            self._sync_gui(self.state.design)
+        """Select stage ``name`` (its weights, arguments and iteration limit), as one undo step if ``record``."""
+        with self.state._lock:
+            defaults = default_term_args(self.state.page, self.state.tube)
+            page = select_stage(self.state.page, name, self.base, defaults, boxes=tuple(self.panels.term_args))
+            if record:
+                self.state.apply(page)
+            else:
+                self.state.set_page(page)
+                self._sync_gui(page)
         self._show_inactive_terms()
 
-    def _sync_gui(self, d: ExplorerDesign) -> None:
+    def _sync_gui(self, d: Page) -> None:
         with self._echo:
             self.panels.sync(d, self.state.can_undo, self.state.can_redo)
 
@@ -302,10 +302,10 @@ class ExplorerServer:
         if change.error is not None:
             self.panels.show_error(change.error)
             if not change.preview:
-                self._sync_gui(change.design)  # put the rejected control back to the last good value
+                self._sync_gui(change.page)  # put the rejected control back to the last good value
             return
         self.panels.show_error(None)
-        tube, design = change.tube, change.design
+        tube, design = change.tube, change.page
         with self.server.atomic():
             self.scene.update(tube, design.control_points, self.drag.dragging)
         self.server.flush()  # send now rather than at the end of viser's 1/60 s message window
@@ -335,20 +335,21 @@ class ExplorerServer:
     # -- optimize ----------------------------------------------------------------------------------
     def make_stage(self):
         """The :class:`ctubes.optimize.Stage` for the page's stage, weights, symmetry and iteration limit."""
-        return make_stage(self.state.design, self.state.tube, self.base, int(self.state.design.max_iterations))
+        page = self.state.page
+        return make_stage(page, self.state.tube, self.base, int(page.max_iterations))
 
     def start_optimize(self) -> bool:
         """Run the current stage in the background; False (and a message in the page) if it cannot start."""
         if self.optimizer.running:
             return False
-        kind = self.state.design.kind
+        kind = self.state.page.kind
         if kind in OPTIMIZE_UNAVAILABLE:
             self._set_optimize_status("unavailable", OPTIMIZE_UNAVAILABLE[kind])
             return False
         try:
             from ctubes.optimize import optimize
             stage = self.make_stage()
-            params = optimize_params(self.state.design, self.state.tube, stage)
+            params = optimize_params(self.state.page, self.state.tube, stage)
         except (ImportError, CTubeError) as exc:
             self._set_optimize_status("failed", str(exc))
             return False
@@ -357,7 +358,7 @@ class ExplorerServer:
         self.panels.lock_design(True)
         start = self.state.design
         self.optimizer.start(optimize, params, stage, every=int(self.panels.update_every.value),
-                             to_design=lambda p: from_tube_params(p, start))
+                             to_design=lambda p: with_tube_params(start, p))
         return True
 
     def _optimize_finished(self) -> None:

@@ -16,8 +16,8 @@ import json
 import numpy as np
 
 from ctubes.core.metrics import closure_report
+from ctubes.design.model import thaw
 from ctubes.errors import FeatureUnavailableError, InvalidInputError
-from ctubes.explorer.design import page_params
 
 __all__ = ["TERM_NEEDS", "default_term_args", "inactive_terms", "parse_term_args", "term_args_hint",
            "NETWORK_PRESET_STAGES", "NETWORK_TERMS", "OPTIMIZE_UNAVAILABLE", "PRESET_STAGES", "WEIGHT_TERMS",
@@ -134,7 +134,7 @@ def stage_spec(base, kind: str, name: str) -> tuple[list[str], dict[str, float],
     for stage_name, s in _file_stages(base):
         if stage_name == name:
             weights = {t["name"]: float(t["weight"]) for t in s["terms"]}
-            args = {t["name"]: dict(t.get("args") or {}) for t in s["terms"]}
+            args = {t["name"]: thaw(t.get("args") or {}) for t in s["terms"]}
             return list(s["variables"]), weights, args, int(s.get("max_iterations", 200))
     variables, weights = _presets(kind)[name]
     return list(variables), dict(weights), {}, None
@@ -157,50 +157,54 @@ def check_network_term(name: str, args: dict) -> None:
                                       f"i + shift, which is no symmetry of the graph; expected 0")
 
 
-def make_stage(design, tube, base, max_iterations: int):
-    """The :class:`ctubes.optimize.Stage` for the page's stage, weights, symmetry and iteration limit.
+def make_stage(page, tube, base, max_iterations: int):
+    """The :class:`ctubes.optimize.Stage` of the page's Design: the stage the view selects, its terms of weight
+    > 0 with their arguments, the Design's symmetry and the iteration limit.
 
     Parameters
     ----------
-    design : ExplorerDesign
+    page : ctubes.explorer.design.Page
     tube : ctubes.Tube
         The design's tube (``closure_exact`` without a shift matches its best shift).
     base : ctubes.design.Design or None
-        The design file, whose stages give variables and term args.
+        The design file (kept for the callers; the page's Design holds the stage).
     max_iterations : int
     """
     try:
-        from ctubes.optimize import Stage, Symmetry, Term
+        from ctubes.design.build import symmetry
+        from ctubes.optimize import Stage, Term
     except ImportError as exc:
         raise FeatureUnavailableError(f"optimization is not available: {exc}") from None
-    d = design
-    variables, _, args, _ = stage_spec(base, d.kind, d.stage)
-    network = d.kind == "line_network"
+    spec = page.stage_spec
+    if spec is None:
+        raise FeatureUnavailableError(f"optimize: the design has no stage {page.stage!r}")
+    network = page.kind == "line_network"
     terms = []
-    for name, w in d.weights.items():
-        if w <= 0:
+    for t in spec.terms:
+        if t.weight <= 0:
             continue
-        a = {**args.get(name, {}), **d.term_args.get(name, {})}
+        a = {k: _plain(v) for k, v in t.args.items()}
         if network:
-            check_network_term(name, a)
-        elif name == "closure_exact" and "shift" not in a and tube.closed_directrix:
+            check_network_term(t.name, a)
+        elif t.name == "closure_exact" and "shift" not in a and tube.closed_directrix:
             a["shift"] = int(closure_report(tube.vertices)["best_shift"])
-        terms.append(Term(name, float(w), a))
+        terms.append(Term(t.name, float(t.weight), a))
     if not terms:
         raise FeatureUnavailableError("optimize: every term weight is 0; give at least one term a weight")
-    symmetry = None
-    if d.symmetry == "rotation":
-        symmetry = Symmetry("rotation", order=int(d.symmetry_order), axis=d.symmetry_axis, center=d.symmetry_center)
-    elif d.symmetry == "mirror":
-        symmetry = Symmetry("mirror", plane_normal=d.mirror_normal, center=d.symmetry_center)
-    return Stage(name=d.stage, variables=variables, terms=terms, symmetry=symmetry,
+    return Stage(name=page.stage, variables=list(spec.variables), terms=terms, symmetry=symmetry(page.design),
                  max_iterations=int(max_iterations))
 
 
-def optimize_params(design, tube, stage):
-    """The optimizer's start: the design's parameters, with the tube's plane normals and unit apices filled in
-    when the stage optimizes them and the design leaves them implicit."""
-    params = page_params(design)
+def _plain(value):
+    return thaw(value)
+
+
+def optimize_params(page, tube, stage):
+    """The optimizer's start: the Design's parameters, with the tube's plane normals and unit apices filled in
+    when the stage optimizes them and the Design leaves them implicit."""
+    from ctubes.design.build import tube_params
+
+    params = tube_params(page.design)
     if "plane_normals" in stage.variables and params.plane_normals is None:
         params = params.replace(plane_normals=np.array(tube.plane_normals))
     if "apex" in stage.variables and params.apex is None:

@@ -1,5 +1,8 @@
 """The explorer's state: the current design, the last good tube, the message, undo and redo.
 
+The state is a :class:`ctubes.explorer.design.Page`: the page's typed
+:class:`ctubes.design.model.Design` (what the page shows, Optimize runs and Save
+writes) and its tiny view (the selected stage, the term-args drafts).
 Every change goes through :meth:`ExplorerState.apply`: the new design is built;
 if that fails with a :class:`ctubes.errors.CTubeError` the message is kept for
 the page and the last good design and tube stay, so bad input never loses the
@@ -17,8 +20,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ctubes.core.tube import Tube
+from ctubes.design.model import Design
 from ctubes.errors import CTubeError
-from ctubes.explorer.design import ExplorerDesign
+from ctubes.explorer.design import Page
+from ctubes.explorer.edits import edit
 from ctubes.explorer.pipeline import build
 
 __all__ = ["Change", "ExplorerState", "HISTORY_LIMIT", "UNDO_MERGE_S"]
@@ -35,7 +40,8 @@ class Change:
 
     Attributes
     ----------
-    design : ExplorerDesign
+    page : Page
+        The page's Design and view (``.design`` is the Design).
     tube : ctubes.Tube
     error : str or None
         The message of the last rejected change, None if the last change was accepted.
@@ -47,12 +53,16 @@ class Change:
         Construction time of this tube, seconds.
     """
 
-    design: ExplorerDesign
+    page: Page
     tube: Tube
     error: str | None
     revision: int
     preview: bool
     build_s: float
+
+    @property
+    def design(self) -> Design:
+        return self.page.design
 
 
 class ExplorerState:
@@ -60,34 +70,36 @@ class ExplorerState:
 
     Parameters
     ----------
-    design : ExplorerDesign
-        Must build; the explorer needs one good tube to start from.
+    design : Design or Page
+        In the page's normal form (:func:`ctubes.explorer.design.page_design`); must build, the explorer
+        needs one good tube to start from.
 
     Examples
     --------
     >>> from ctubes.explorer.design import example_design
     >>> s = ExplorerState(example_design("trefoil", M=80))
-    >>> s.apply(radius=0.5), s.apply(radius=-1.0), s.design.radius
+    >>> s.apply(radius=0.5), s.apply(radius=-1.0), s.page.radius
     (True, False, 0.5)
     >>> "radius" in s.error
     True
-    >>> s.undo(), s.design.radius == example_design("trefoil").radius
+    >>> s.undo(), s.design == example_design("trefoil", M=80)
     (True, True)
-    >>> s.redo(), s.design.radius
+    >>> s.redo(), s.design.generatrix.circumradius
     (True, 0.5)
     """
 
-    def __init__(self, design: ExplorerDesign):
-        result = build(design)
+    def __init__(self, design: Design | Page):
+        page = design if isinstance(design, Page) else Page(design)
+        result = build(page)
         self._lock = threading.RLock()
-        self.design = design
+        self.page = page
         self.tube = result.tube
         self.build_s = result.build_s
         self.error: str | None = None
         self.revision = 0
-        self._undo: list[ExplorerDesign] = []
-        self._redo: list[ExplorerDesign] = []
-        self._drag_start: ExplorerDesign | None = None
+        self._undo: list[Page] = []
+        self._redo: list[Page] = []
+        self._drag_start: Page | None = None
         self._listeners: list[Callable[[Change], None]] = []
         self._merge_key: str | None = None
         self._merge_at: float | None = None  # when the merged edit arrived (time.monotonic())
@@ -99,31 +111,42 @@ class ExplorerState:
         self._listeners.append(listener)
 
     def _notify(self, preview: bool) -> None:
-        change = Change(self.design, self.tube, self.error, self.revision, preview, self.build_s)
+        change = Change(self.page, self.tube, self.error, self.revision, preview, self.build_s)
         for listener in list(self._listeners):
             listener(change)
 
     # -- changes -----------------------------------------------------------------------------------
-    def _try(self, new: ExplorerDesign) -> bool:
+    @property
+    def design(self) -> Design:
+        """The page's Design (the single source of truth of the tube on screen)."""
+        return self.page.design
+
+    def set_page(self, page: Page) -> None:
+        """Replace the page without building or recording a step (a setting that does not change the tube)."""
+        with self._lock:
+            self.page = page
+
+    def _try(self, new: Page) -> bool:
         try:
             result = build(new)
         except CTubeError as exc:
             self.error = str(exc)
             return False
-        self.design, self.tube, self.build_s = new, result.tube, result.build_s
+        self.page, self.tube, self.build_s = new, result.tube, result.build_s
         self.error = None
         self.revision += 1
         return True
 
-    def apply(self, design: ExplorerDesign | Callable | None = None, /, **changes) -> bool:
+    def apply(self, design: Design | Page | Callable | None = None, /, **changes) -> bool:
         """Accept a new design (or ``changes`` to the current one) as one undo step.
 
         Parameters
         ----------
-        design : ExplorerDesign or callable, optional
-            The new design, or ``f(current) -> new`` (e.g. :func:`ctubes.explorer.design.with_M`).
+        design : Design, Page or callable, optional
+            The new design, or ``f(current Design) -> new Design or Page`` (e.g.
+            :func:`ctubes.explorer.edits.with_M`).
         **changes
-            Fields to replace, checked by :func:`ctubes.explorer.design.check_design`.
+            Named controls to change, see :func:`ctubes.explorer.edits.edit`.
 
         Returns
         -------
@@ -131,7 +154,7 @@ class ExplorerState:
             False if the change was rejected; :attr:`error` then says why.
         """
         with self._lock:
-            before = self._drag_start or self.design
+            before = self._drag_start or self.page
             self._drag_start = None
             try:
                 new = self._resolve(design, changes)
@@ -140,7 +163,7 @@ class ExplorerState:
                 self._notify(False)
                 return False
             ok = self._try(new)
-            if ok and not new.equal(before):
+            if ok and new != before:
                 now, key = self._merge_at or time.monotonic(), self._merge_key
                 last = self._last_step
                 extends = (key is not None and last is not None and last[0] == key and now - last[1] < UNDO_MERGE_S
@@ -166,7 +189,7 @@ class ExplorerState:
         >>> s = ExplorerState(example_design("circle", K=8, M=40, radius=0.1))
         >>> with s.merging("radius"):
         ...     _ = [s.apply(radius=r) for r in (0.2, 0.25, 0.3)]
-        >>> s.can_undo, s.undo(), s.design.radius, s.can_undo
+        >>> s.can_undo, s.undo(), s.page.radius, s.can_undo
         (True, True, 0.1, False)
         """
         with self._lock:
@@ -177,18 +200,30 @@ class ExplorerState:
             finally:
                 self._merge_key, self._merge_at = previous
 
-    def _resolve(self, design, changes) -> ExplorerDesign:
+    def _resolve(self, design, changes) -> Page:
         if design is None:
-            return self.design.replace(**changes)
-        if callable(design) and not isinstance(design, ExplorerDesign):
+            return edit(self.page, **changes)
+        if callable(design) and not isinstance(design, Design | Page):
             design = design(self.design)
-        return design.replace(**changes) if changes else design
+        page = design if isinstance(design, Page) else Page(design, self.page.view)
+        return edit(page, **changes) if changes else page
 
-    def preview(self, design: ExplorerDesign | Callable | None = None, /, **changes) -> bool:
+    def apply_page(self, fn: Callable[[Page], Page]) -> bool:
+        """:meth:`apply` of ``fn(current page)``: the stage controls, which edit the stage the view selects."""
+        with self._lock:
+            try:
+                page = fn(self.page)
+            except CTubeError as exc:
+                self.error = str(exc)
+                self._notify(False)
+                return False
+            return self.apply(page)
+
+    def preview(self, design: Design | Page | Callable | None = None, /, **changes) -> bool:
         """Show a design without making it an undo step yet (dragging); end with :meth:`commit_preview`."""
         with self._lock:
             if self._drag_start is None:
-                self._drag_start = self.design
+                self._drag_start = self.page
             try:
                 new = self._resolve(design, changes)
             except CTubeError as exc:
@@ -204,7 +239,7 @@ class ExplorerState:
         with self._lock:
             start, self._drag_start = self._drag_start, None
             self._last_step = None
-            if start is not None and not start.equal(self.design):
+            if start is not None and start != self.page:
                 self._undo.append(start)
                 del self._undo[:-HISTORY_LIMIT]
                 self._redo.clear()
@@ -224,7 +259,7 @@ class ExplorerState:
             self._last_step = None
             while source:
                 design = source.pop()
-                current = self.design
+                current = self.page
                 if self._try(design):
                     target.append(current)
                     self._notify(False)
