@@ -1,0 +1,107 @@
+"""Time the stages of a default ``ctubes run`` (issue 17, item 4): optimization, then each output.
+
+    python benchmarks/bench_run.py [DESIGN] [--repeats 3] [--profile]
+
+Each repeat is a fresh process (``ctubes run DESIGN --out <tmp> -q``) after one unmeasured run that warms the
+persistent compilation cache, so the numbers are those of a warm second run. The child wraps the output
+writers with timers (tube.obj, renders, strip files and everything ``fabricate`` writes, history plot, feature
+outputs, report, result.json); ``--profile`` also prints the run's slowest ctubes functions (cProfile,
+cumulative). Targets: the whole run <= 2 s warm on a quiet 2-core machine, outputs <= 1 s. The load average
+is printed: numbers taken on a loaded machine are inflated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: (module, attribute) of the output writers timed in the child.
+WRITERS = (("ctubes.runs.pipeline", "write_obj"), ("ctubes.runs.pipeline", "_render"),
+           ("ctubes.runs.pipeline", "_fabricate"), ("ctubes.runs.report", "write_history_plot"),
+           ("ctubes.runs.features", "write_features"), ("ctubes.runs.report", "write_report"),
+           ("ctubes.runs.report", "view_iframe"), ("ctubes.runs.pipeline", "write_json"))
+
+
+def _child(design: str, out: str, profile: bool) -> int:
+    import importlib
+
+    t_start = time.perf_counter()
+    from ctubes.cli import main
+
+    timings: dict[str, float] = {}
+
+    def wrap(name, fn):
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+        return timed
+
+    for mod, attr in WRITERS:
+        m = importlib.import_module(mod)
+        setattr(m, attr, wrap(attr.lstrip("_"), getattr(m, attr)))
+    t_import = time.perf_counter() - t_start
+    if profile:
+        import cProfile
+        import pstats
+
+        prof = cProfile.Profile()
+        code = prof.runcall(main, ["run", design, "--out", out, "-q"])
+        pstats.Stats(prof, stream=sys.stderr).sort_stats("cumulative").print_stats("ctubes/", 25)
+    else:
+        code = main(["run", design, "--out", out, "-q"])
+    result = json.loads((Path(out) / "result.json").read_text())
+    stages = result.get("stages") or []
+    print(json.dumps({"exit": code, "import_s": t_import, "process_s": time.perf_counter() - t_start,
+                      "total_time_s": result.get("total_time_s"), "output_time_s": result.get("output_time_s"),
+                      "optimize_s": sum(s.get("time_s", 0.0) for s in stages),
+                      "compile_s": sum(s.get("compile_s", 0.0) or 0.0 for s in stages), **timings}))
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("design", nargs="?", default="trefoil-lamp")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--profile", action="store_true", help="print the slowest ctubes functions of one run")
+    ap.add_argument("--child", nargs=2, metavar=("DESIGN", "OUT"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        return _child(*args.child, args.profile)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.repeats + 1):
+            out = str(Path(tmp) / f"run{k}")
+            cmd = [sys.executable, __file__, "--child", args.design, out] + (["--profile"] if args.profile else [])
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if proc.returncode != 0 or not proc.stdout.strip():
+                print(proc.stderr[-3000:], file=sys.stderr)
+                return 1
+            if k == 0:
+                continue  # warms the compilation cache
+            rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+            if args.profile and k == 1:
+                print(proc.stderr[-6000:])
+    print(f"ctubes run {args.design}: median of {args.repeats} warm runs, load average {os.getloadavg()[0]:.1f}")
+    keys = ["process_s", "import_s", "total_time_s", "optimize_s", "compile_s", "output_time_s",
+            *[a.lstrip("_") for _, a in WRITERS]]
+    for key in keys:
+        values = [r[key] for r in rows if r.get(key) is not None]
+        if values:
+            print(f"  {key:22s} {np.median(values):8.3f} s")
+    print("targets: total_time_s <= 2 s warm on a quiet machine, output_time_s <= 1 s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
