@@ -226,3 +226,11 @@ def test_no_function_too_long(limit):
     long = {name: n for m, p in modules().items() for name, n in _functions(ast.parse(p.read_text()), m)
             if n > limit and name not in LONG_FUNCTIONS_ALLOWED}
     assert not long, f"functions over {limit} lines (split them, or allow a GUI layout builder): {long}"
+
+
+def test_the_architecture_picture_is_current():
+    """docs/images/architecture.svg lists today's modules: `python docs/architecture_diagram.py` redraws it."""
+    import runpy
+
+    diagram = runpy.run_path(str(SRC.parents[1] / "docs" / "architecture_diagram.py"))
+    assert diagram["OUT"].read_text() == diagram["render"](), "run python docs/architecture_diagram.py"
