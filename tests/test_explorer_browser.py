@@ -332,9 +332,11 @@ def test_line_network_page_draws_the_graph_strips_and_rebuilds_the_preset(browse
 
 def test_a_tube_drawn_in_a_notebook_cell(browser_context, tmp_path):
     """``Tube._repr_html_`` (what Jupyter shows) draws the tube inside its sandboxed iframe."""
+    import ctubes
     from ctubes.explorer.design import example_design
     from ctubes.explorer.pipeline import build
 
+    assert ctubes.Tube  # a notebook reaches the API through the package root, which installs the display
     tube = build(example_design("trefoil", K=18, M=150, radius=0.3)).tube
     path = tmp_path / "cell.html"
     path.write_text(f"<!doctype html><html><body><div class='output'>{tube._repr_html_()}</div></body></html>")
