@@ -59,7 +59,7 @@ def bench(M: int, sides: int, repeats: int) -> dict:
     rows = {"slider": [], "drag": []}
     try:
         for kind in ("slider", "drag"):
-            Q0 = server.state.design.control_points.copy()
+            Q0 = server.state.page.control_points.copy()
             for r in range(repeats):
                 n0 = len(received)
                 t0 = time.perf_counter()

@@ -44,7 +44,7 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
     server = start("trefoil-lamp", out_dir=tempfile.mkdtemp(prefix="ctubes-bench-"), warm_up=False)
     profile = tempfile.mkdtemp(prefix="ctubes-chromium-")
     try:
-        if server.state.design.M != M:
+        if server.state.page.M != M:
             server.state.apply(M=M)
         with sync_api.sync_playwright() as p:
             ctx = p.chromium.launch_persistent_context(
