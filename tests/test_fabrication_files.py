@@ -396,3 +396,23 @@ def test_self_overlap_reported_and_split(trefoil, written):
     kept = plan(trefoil, FabricationOptions(**{**OPTIONS, "split_overlaps": False}))["result"]
     assert kept.overlaps and not any(o["split"] for o in kept.overlaps)
     assert any("self-overlap" in w for w in kept.warnings)
+
+
+def test_strips_png_is_bounded_in_pixels_whatever_the_units(trefoil, monkeypatch):
+    """Sheets in inches (a 400 x 300 in sheet at 60 dpi would be 430 megapixels; the lamp in inches, 6 GB) still
+    give a picture of at most 16 million pixels."""
+    import io
+
+    from PIL import Image
+
+    from ctubes.fabrication import pdf
+    from ctubes.fabrication.layout import plan
+
+    opts = FabricationOptions(**{**OPTIONS, "nesting": "raster"})
+    drawings = plan(trefoil, opts)["drawings"]
+    colors = {"cut": opts.cut_color, "cut_inner": opts.inner_cut_color, "score": opts.score_color,
+              "engrave": opts.engrave_color}
+    monkeypatch.setattr(pdf, "MAX_PNG_PIXELS", 400_000)  # the rule, at a size that draws quickly
+    data = pdf.png_bytes(drawings, colors, mm_per_unit=25.4)  # model units in inches
+    with Image.open(io.BytesIO(data)) as im:
+        assert im.size[0] * im.size[1] <= pdf.MAX_PNG_PIXELS * 1.01

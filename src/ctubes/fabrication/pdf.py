@@ -24,6 +24,10 @@ def pdf_bytes(sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> byt
     return pdf_document(sheets, colors, mm_per_unit, page)
 
 
+#: Largest strips.png, in pixels (width x height); the resolution is lowered to stay under it.
+MAX_PNG_PIXELS = 16_000_000
+
+
 def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: float = 20.0) -> bytes:
     """Overview picture of every sheet side by side (segment ids only; small labels would not be legible)."""
     import matplotlib  # pyplot takes most of a second to import: only when a PNG is asked for
@@ -36,7 +40,10 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
     total_w = sum(s.width for s in sheets) + gap * (len(sheets) - 1)
     H = max(s.height for s in sheets)
     scale_in = mm_per_unit / 25.4
-    fig = plt.figure(figsize=(max(total_w * scale_in, 1.0), max(H * scale_in, 1.0)), dpi=dpi)
+    size_in = (max(total_w * scale_in, 1.0), max(H * scale_in, 1.0))
+    # bounded in pixels whatever the units and the number of sheets (600 x 400 in at 60 dpi would be 6 GB)
+    dpi = min(float(dpi), (MAX_PNG_PIXELS / (size_in[0] * size_in[1])) ** 0.5)
+    fig = plt.figure(figsize=size_in, dpi=dpi)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(0, total_w)
     ax.set_ylim(0, H)
