@@ -174,6 +174,8 @@ def construct(directrix, generatrix, plane_normals=None, apex=None) -> np.ndarra
     a = np.ones(M) if apex is None else as_float_array("apex", apex, (M,))
     shared = P is None or P.ndim == 2
     closed = is_closed(X) if P is None else None
+    # read-only views of JAX arrays (np.asarray of one) cost 3 ms more at (10001, 8) to pass than owned copies
+    X, G0, P, a = (v if v is None or v.flags.writeable else v.copy() for v in (X, G0, P, a))
     vertices, cosine, flags = _construct_checked(X, G0, P, a, closed=closed, shared=shared)
     vertices = np.asarray(vertices)
     if not np.asarray(flags).all():
