@@ -47,9 +47,13 @@ def _child(design: str, out: str, profile: bool) -> int:
                 timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
         return timed
 
+    pipeline = importlib.import_module("ctubes.runs.pipeline")
     for mod, attr in WRITERS:
         m = importlib.import_module(mod)
-        setattr(m, attr, wrap(attr.lstrip("_"), getattr(m, attr)))
+        fn = wrap(attr.lstrip("_"), getattr(m, attr))
+        setattr(m, attr, fn)
+        if m is not pipeline and getattr(pipeline, attr, None) is not None:
+            setattr(pipeline, attr, fn)  # imported into the pipeline's namespace
     t_import = time.perf_counter() - t_start
     if profile:
         import cProfile
