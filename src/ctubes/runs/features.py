@@ -13,9 +13,26 @@ from pathlib import Path
 
 import numpy as np
 
+from ctubes.core.construction import construct
+from ctubes.core.generatrix import place_generatrix
+from ctubes.core.intersections import self_intersections
+from ctubes.core.tube import Tube
+from ctubes.design.build import network_generatrix
 from ctubes.design.features import is_line_network
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import format_float
+from ctubes.variants.conenets import (
+    conical_plane_normals,
+    double_cone_net,
+    node_axes,
+    ruling_concurrency,
+    second_directrix,
+    support_apex_residual,
+    torsion_residual,
+)
+from ctubes.variants.folding import FoldingMotion, fold_lobes, folding_summary, render_folding
+from ctubes.variants.line_network import build_network_tube, unroll_network
+from ctubes.variants.smooth import discrete_inputs, discrete_tube, solve_smooth_ctube, spline_curve
 
 __all__ = ["main_tube", "network_metrics", "write_features"]
 
@@ -37,15 +54,11 @@ def main_tube(design, params):
     """
     doc = design.doc
     if is_line_network(design):
-        from ctubes.design.build import network_generatrix
-        from ctubes.variants.line_network import build_network_tube
 
         profile, edges = network_generatrix(design)
         return build_network_tube(params.directrix(), profile, edges, params.plane_normals, params.apex,
                                   theta=params.theta, scale=params.scale)
     if doc.get("cone_net") is not None:
-        from ctubes.core.tube import Tube
-        from ctubes.variants.conenets import conical_plane_normals, double_cone_net
 
         c = doc["cone_net"]
         X = params.directrix()
@@ -80,11 +93,7 @@ def _v(p) -> str:
     return "v " + " ".join(format_float(c) for c in p)
 
 
-def _self_intersections(tube) -> int | None:
-    try:
-        from ctubes.core.intersections import self_intersections
-    except ImportError:
-        return None
+def _self_intersections(tube) -> int:
     return len(self_intersections(tube))
 
 
@@ -95,7 +104,6 @@ def write_features(design, params, tube, out_dir: Path, files: dict, notes: list
     if is_line_network(design):
         extra["network"] = _write_network(tube, out_dir, files)
     if doc.get("cone_net") is not None:
-        from ctubes.variants.conenets import ruling_concurrency, support_apex_residual
 
         conc = ruling_concurrency(tube.vertices, tube.closed_generatrix)
         extra["cone_net"] = {
@@ -113,7 +121,6 @@ def write_features(design, params, tube, out_dir: Path, files: dict, notes: list
 
 
 def _write_network(tube, out_dir: Path, files: dict) -> dict:
-    from ctubes.variants.line_network import unroll_network
 
     flat = unroll_network(tube)
     if files.get("obj") != "strips_flat.obj":  # else ctubes.fabrication wrote it, with the same groups and faces
@@ -142,8 +149,6 @@ def _write_flat_network(flat, out_dir: Path, files: dict) -> None:
 
 
 def _write_smooth(design, params, out_dir: Path, files: dict) -> dict:
-    from ctubes.core.generatrix import place_generatrix
-    from ctubes.variants.smooth import discrete_inputs, discrete_tube, solve_smooth_ctube, spline_curve
 
     s = design.doc["smooth"]
     curve = spline_curve(params.control_points, params.closed)
@@ -186,8 +191,6 @@ def _write_curves_obj(path, vertices, directrix, comment: str) -> None:
 
 
 def _write_second_directrix(design, tube, out_dir: Path, files: dict) -> dict:
-    from ctubes.core.construction import construct
-    from ctubes.variants.conenets import node_axes, second_directrix, torsion_residual
 
     X = tube.directrix
     Y, P, b = second_directrix(tube.vertices, X, tube.apex, tube.plane_normals,
@@ -212,7 +215,6 @@ def _write_second_directrix(design, tube, out_dir: Path, files: dict) -> dict:
 
 
 def _write_folding(design, tube, out_dir: Path, files: dict) -> dict:
-    from ctubes.variants.folding import FoldingMotion, fold_lobes, folding_summary, render_folding
 
     f = design.doc["folding"]
     motions = fold_lobes(tube, f["lobes"], np.linspace(1.0, f["end"], f["steps"]))

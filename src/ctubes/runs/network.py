@@ -19,14 +19,18 @@ Run folder::
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ctubes.core.intersections import tube_intersections
+from ctubes.design.lock import toml_dumps
 from ctubes.design.network import load_network_design
-from ctubes.errors import InvalidInputError
+from ctubes.errors import DesignError, InvalidInputError
+from ctubes.fabrication import FabricationOptions, fabricate
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import format_float, tube_mesh
 from ctubes.network.connectors import connector_mesh, rotation_matrix
@@ -34,7 +38,9 @@ from ctubes.network.problem import NetworkState, initial_state, joint_mismatch, 
 from ctubes.network.solver import optimize_network
 from ctubes.network.spec import NetworkSpec
 from ctubes.runs.outcome import RunOutcome, _jsonable
+from ctubes.runs.report import view_iframe, write_history_plot, write_report
 from ctubes.runs.runner import export_kind, run_kind, stage_line
+from ctubes.viz.render import render_tube
 
 __all__ = ["NetworkRun", "connector_meshes", "export_network", "network_lock_text", "run_network",
            "run_network_design", "write_connectors_obj", "write_network_obj", "write_network_outputs"]
@@ -89,9 +95,7 @@ def _joint_summary(spec, state) -> dict:
 
 def network_lock_text(spec: NetworkSpec, state: NetworkState) -> str:
     """``design.lock.toml`` of a network run: the design as read plus ``[network.state]`` (floats exact)."""
-    import copy
 
-    from ctubes.design.lock import toml_dumps
 
     if spec.doc is None:
         raise InvalidInputError(f"network {spec.name!r} was not read from a design document: "
@@ -152,7 +156,6 @@ class NetworkRun:
 
     def check_export(self, lock: Path) -> None:
         if self.spec.state is None:
-            from ctubes.errors import DesignError
 
             raise DesignError(str(lock), [("network.state", "missing: not a run's lock file (nothing to export)")])
 
@@ -229,7 +232,6 @@ def _run(spec, out_dir, *, quiet, max_iterations, fabrication, render_size, stre
 
 def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, render_size, files, notes) -> None:
     """``render.png``, ``render_initial.png`` and ``history.png``."""
-    from ctubes.viz.render import render_tube
 
     render_tube(tubes, out / "render.png", size=render_size, extra_meshes=meshes)
     files["render"] = "render.png"
@@ -238,8 +240,6 @@ def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, re
     files["render_initial"] = "render_initial.png"
     if records and any(r.get("history") for r in records):
         try:
-            from ctubes.runs.report import write_history_plot
-
             write_history_plot(records, out / "history.png")
             files["history"] = "history.png"
         except OSError:  # a full disk or a read-only folder: exit 74, not a note
@@ -250,7 +250,6 @@ def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, re
 
 def _network_fabrication(spec, tubes, out: Path, files, notes, connectors=()) -> dict | None:
     """The fabrication files of every tube on shared sheets; their summary (None when the design has none)."""
-    from ctubes.fabrication import FabricationOptions, fabricate
 
     opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
     try:
@@ -293,7 +292,6 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
     result = _network_result(spec, state, state0, tubes, records, status, fab_summary, joints)
     result.update({"optimization_time_s": optimization_time_s, "total_time_s": time.perf_counter() - t0,
                    "fabrication": fab_summary, "files": files, "notes": notes, "state": state.to_dict()})
-    from ctubes.runs.report import view_iframe, write_report
 
     files["result"] = "result.json"
     files["report"] = "report.html"
@@ -305,12 +303,7 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
 
 def _network_result(spec, state, state0, tubes, records, status, fab_summary, joints) -> dict:
     """The metrics of ``result.json`` (files, notes and times are added by the caller)."""
-    try:
-        from ctubes.core.intersections import tube_intersections
-
-        hits = tube_intersections(tubes)
-    except ImportError:
-        hits = None
+    hits = tube_intersections(tubes)
     return {
         "design": spec.name, "figure": spec.figure, "status": status, "kind": "network",
         "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,

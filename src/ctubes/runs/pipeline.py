@@ -25,19 +25,31 @@ from pathlib import Path
 
 import numpy as np
 
-from ctubes.design import build
+from ctubes.core.intersections import self_intersections
+from ctubes.design import build, load_design
 from ctubes.design.features import is_line_network
 from ctubes.design.lock import lock_text
+from ctubes.design.network import is_network_design
 from ctubes.design.preflight import preflight
+from ctubes.design.schema import DesignError
+from ctubes.fabrication import fabricate, resolve_scale
+from ctubes.fabrication.options import MM_PER_UNIT
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import write_obj
+from ctubes.optimize import optimize
+from ctubes.optimize.params import TubeParams
+from ctubes.runs import features
+from ctubes.runs.network import NetworkRun
 from ctubes.runs.outcome import (
     RunOutcome,
     _jsonable,
     worst_status,
     write_json,
 )
+from ctubes.runs.report import view_iframe, write_history_plot, write_report
 from ctubes.runs.runner import export_kind, optimize_stages, run_kind, stage_line
+from ctubes.variants.line_network import write_network_obj
+from ctubes.viz.render import render_tube
 
 __all__ = ["TubeRun", "export_result", "load_run", "optimize_stages", "run_design", "tube_metrics", "write_outputs"]
 
@@ -61,8 +73,6 @@ def _stage_record(stage_spec, res) -> dict:
 
 def _optimizer():
     """:func:`ctubes.optimize.optimize`, looked up at run time (tests stand in for it)."""
-    from ctubes.optimize import optimize
-
     return optimize
 
 
@@ -90,7 +100,6 @@ class TubeRun:
         return params
 
     def state_from_dict(self, data: dict):
-        from ctubes.optimize.params import TubeParams
 
         return TubeParams.from_dict(data)
 
@@ -133,11 +142,7 @@ def tube_metrics(tube) -> dict:
         "closure_error": None,
         "defect_angle_deg": None,
     }
-    try:
-        from ctubes.core.intersections import self_intersections
-        out["self_intersections"] = len(self_intersections(tube))
-    except ImportError:
-        out["self_intersections"] = None
+    out["self_intersections"] = len(self_intersections(tube))
     if tube.closed_directrix:
         out["closure_error"] = float(m["closure_error"])
         out["closure_shift"] = int(m["best_shift"])
@@ -152,12 +157,10 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     out_dir.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
     notes: list[str] = []
-    from ctubes.runs import features
 
     tube = features.main_tube(design, params)
     network = is_line_network(design)
     if network:
-        from ctubes.variants.line_network import write_network_obj
         write_network_obj(out_dir / "tube.obj", tube, directrix=True)
     else:
         write_obj(out_dir / "tube.obj", tube, directrix=True)
@@ -182,7 +185,6 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
             status = worst_status(status, fab_summary["failed"])
             message = fab_summary["message"]
 
-    from ctubes.runs.report import view_iframe, write_history_plot, write_report
     if records:
         try:
             write_history_plot(records, out_dir / "history.png")
@@ -223,13 +225,6 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
 
 def _render(tube, design, initial_params, out_dir: Path, render_size, files: dict, notes: list) -> None:
     """``render.png`` and, given the initial parameters, ``render_initial.png``; a failure becomes a note."""
-    from ctubes.runs import features
-
-    try:
-        from ctubes.viz.render import render_tube
-    except ImportError:
-        notes.append("render.png skipped: ctubes.viz.render is not available")
-        return
     try:
         render_tube(tube, out_dir / "render.png", size=render_size)
         files["render"] = "render.png"
@@ -251,7 +246,6 @@ def fabrication_options_for(design, tube):
 
     "Across" is the largest side of the tube's bounding box.
     """
-    from ctubes.fabrication.options import MM_PER_UNIT
 
     options = build.fabrication_options(design.doc)
     if options.scale == 0 and options.target_length == 0 and options.tube_radius == 0:
@@ -269,7 +263,6 @@ def narrowest_strip(tube) -> float:
 
 def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:
     """Write the strip files; a failure is ``{"failed": status, "message": ...}`` (no file was asked for in vain)."""
-    from ctubes.fabrication import fabricate, resolve_scale
 
     none = {"segments": None, "sheets": None}
 
@@ -311,13 +304,10 @@ def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> 
 
 def load_run(source, overrides=None, max_iterations: int | None = None):
     """The :class:`ctubes.runs.runner.RunKind` of a design file or example name: a tube or a tube network."""
-    from ctubes.design.network import is_network_design
 
     if is_network_design(source):
-        from ctubes.runs.network import NetworkRun
 
         return NetworkRun.load(source, overrides=overrides, max_iterations=max_iterations)
-    from ctubes.design import load_design
 
     kind = TubeRun(load_design(source, overrides=overrides, max_iterations=max_iterations))
     kind.overrides, kind.max_iterations = list(overrides or ()), max_iterations  # for the --resume hint
@@ -348,7 +338,6 @@ def export_result(result_path, out=None, overrides=None, quiet: bool = False) ->
     overrides : list of str
         ``KEY.PATH=VALUE`` edits, typically ``fabrication.*`` and ``units.*`` (``network.fabrication.*``).
     """
-    from ctubes.design.schema import DesignError
 
     p = Path(result_path)
     lock = p / "design.lock.toml" if p.is_dir() else (p.parent / "design.lock.toml" if p.name == "result.json"
