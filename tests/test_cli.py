@@ -218,6 +218,23 @@ def _fake_optimizer(real, fail_at=None, interrupt_at=None, calls=None):
     return optimize
 
 
+def test_a_broken_stage_checkpoint_is_bad_input_naming_it(tmp_path, monkeypatch, capsys):
+    from ctubes.optimize import optimize as real
+    design = tmp_path / "small.toml"
+    design.write_text(SMALL)
+    calls: list[str] = []
+    monkeypatch.setattr(run_module, "_optimizer", lambda: _fake_optimizer(real, interrupt_at=1, calls=calls))
+    out = tmp_path / "r"
+    assert main(["run", str(design), "--out", str(out), "--quiet"]) == 130
+    ckpt = out / "checkpoint" / "stage-2.json"
+    ckpt.parent.mkdir(exist_ok=True)
+    ckpt.write_text("{half a checkpoint")
+    capsys.readouterr()
+    assert main(["run", str(design), "--out", str(out), "--quiet", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "stage-2.json" in err and "delete it to run stage 2 again" in err
+
+
 def test_interrupt_then_resume(tmp_path, monkeypatch):
     from ctubes.optimize import optimize as real
     design = tmp_path / "small.toml"

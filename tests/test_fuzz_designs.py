@@ -250,3 +250,18 @@ def test_a_given_step_that_does_not_fit_is_refused():
     assert cli("check", "trefoil-lamp", *args, "--set", "symmetry.step=2", "--quiet")[0] == 0
     refused(*cli("check", "trefoil-lamp", *args, "--set", "symmetry.step=1")[::2], "symmetry")
     refused(*cli("check", "trefoil-lamp", *args, "--set", "symmetry.step=5")[::2], "symmetry.step")
+
+
+def test_mirror_symmetry_is_checked_too():
+    """The chair's mirror (y = 0) fits its curve; a mirror it does not have is refused before any work, whether
+    the directrix is fixed (Fig. 15 optimizes normals) or free (a trefoil is chiral: no mirror maps it onto itself)."""
+    code, out, err = cli("check", "fig15-rocking-chair", "--json")
+    assert code == 0, err
+    info = json.loads(out)["symmetry_check"]
+    assert info["mismatch"] < 1e-9
+    refused(*cli("check", "fig15-rocking-chair", "--set", "symmetry.plane_normal=[1.0, 0.0, 0.0]",
+                 "--quiet")[::2], "symmetry")
+    code, _, err = cli("check", "trefoil-lamp", "--set", 'symmetry.kind="mirror"', "--set",
+                       "symmetry.plane_normal=[1.0, 0.0, 0.0]", "--quiet")
+    refused(code, err, "symmetry")
+    assert "mirror" in err

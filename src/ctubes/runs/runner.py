@@ -171,6 +171,8 @@ def optimize_stages(kind: RunKind, out_dir: Path, *, resume: bool = False, quiet
         ckpt = out_dir / "checkpoint" / f"stage-{n + 1}.json"
         ckpt.parent.mkdir(parents=True, exist_ok=True)
         log(kind.stage_line(n, stage))
+        if resume and ckpt.is_file():  # a broken checkpoint is bad input (exit 2), not a failed stage
+            read_record(ckpt, f"delete it to run stage {n + 1} again from its start (the stages before it are kept)")
         try:
             res = kind.optimize(stage, state, ckpt, resume=resume and ckpt.is_file(), quiet=quiet)
         except KeyboardInterrupt:
