@@ -78,6 +78,7 @@ def test_version(capsys):
     assert ctubes.__version__ in capsys.readouterr().out
 
 
+@pytest.mark.sparrow  # the default run as a user gets it
 def test_default_run_end_to_end(tmp_path):
     """`ctubes run` with no argument: the trefoil lamp into ./ctubes-out/trefoil-lamp/."""
     proc = ctubes_cmd("run", "--max-iterations", "3", "--json", cwd=tmp_path)

@@ -101,6 +101,7 @@ def _sheet_check(parts, places, W, H, gap):
 
 
 @pytest.mark.skipif(not available(), reason="spyrrow is not installed")
+@pytest.mark.sparrow
 def test_sparrow_saves_sheets_keeps_gaps_and_repeats_for_a_seed():
     # Eight half rings: bottom-left masks waste their insides, sparrow nests them into each other.
     t = np.linspace(0, np.pi, 24)
@@ -116,6 +117,7 @@ def test_sparrow_saves_sheets_keeps_gaps_and_repeats_for_a_seed():
 
 
 @pytest.mark.skipif(not available(), reason="spyrrow is not installed")
+@pytest.mark.sparrow
 def test_sparrow_grain_keeps_the_chord_along_x():
     rng = np.random.default_rng(5)
     parts = [arc_strip(rng) for _ in range(8)]
@@ -128,6 +130,7 @@ def test_sparrow_grain_keeps_the_chord_along_x():
         assert min(a, np.pi - a) < 1e-12
 
 
+@pytest.mark.sparrow
 def test_without_spyrrow_every_engine_is_the_raster_packer(monkeypatch):
     from ctubes.fabrication import nest as nest_module
 
@@ -139,6 +142,7 @@ def test_without_spyrrow_every_engine_is_the_raster_packer(monkeypatch):
         nest_module.nest([sq], 25, 12, 1, engine="magic")
 
 
+@pytest.mark.sparrow
 def test_sparrow_shapes_contain_the_outline_and_bad_ones_fall_back():
     """A long, thin, nearly collinear outline (a chair strip, Fig. 15) reaches the solver as a simple polygon
     containing it; an outline the solver still refuses gives None (the raster packer takes over), not a crash."""
