@@ -30,7 +30,7 @@ import numpy as np
 
 from ctubes.core.curves import CURVES
 from ctubes.core.spline import sampling_matrix
-from ctubes.design.model import Design, Directrix, StageSpec, TubeInit, freeze
+from ctubes.design.model import Design, Directrix, StageSpec, TubeInit, freeze, thaw
 from ctubes.errors import InvalidInputError, TubeNetworkDesignError
 
 __all__ = [
@@ -306,9 +306,9 @@ class Page:
     @property
     def term_args(self) -> dict:
         """``{term: args}``: the boxes' drafts, then the stage terms' own arguments."""
-        out = {k: dict(v) for k, v in self.view.term_args.items()}
+        out = thaw(self.view.term_args)
         for t in () if self.stage_spec is None else self.stage_spec.terms:
-            out[t.name] = {**out.get(t.name, {}), **dict(t.args)}
+            out[t.name] = {**out.get(t.name, {}), **thaw(t.args)}
         return out
 
     @property
