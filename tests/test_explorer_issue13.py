@@ -162,7 +162,22 @@ def test_B_save_writes_the_weights_and_iterations_the_page_shows(browser_context
         assert stage["max_iterations"] == 77
 
 
-def test_C_the_design_is_locked_while_optimizing_and_the_box_shows_the_state(browser_context):
+def slow_compiles(monkeypatch, seconds: float = 3.0) -> None:
+    """Make every objective's compile take at least ``seconds``, so that a test sees the 'compiling' phase
+    whether or not the persistent compilation cache already holds the program (it does on a second run)."""
+    from ctubes.optimize.objective import Problem
+
+    real = Problem.compile
+
+    def compile_slowly(self):
+        time.sleep(seconds)
+        return real(self) + seconds
+
+    monkeypatch.setattr(Problem, "compile", compile_slowly)
+
+
+def test_C_the_design_is_locked_while_optimizing_and_the_box_shows_the_state(browser_context, monkeypatch):
+    slow_compiles(monkeypatch)
     with page_of(browser_context, name="C_edit_while_optimizing") as (page, explorer):
         r0 = explorer.state.page.radius
         show_tab(page, "Optimize")
@@ -231,7 +246,8 @@ def test_E_every_term_weight_can_be_used(browser_context):
                                timeout=10_000)
 
 
-def test_F_stop_while_compiling_cancels_at_once(browser_context):
+def test_F_stop_while_compiling_cancels_at_once(browser_context, monkeypatch):
+    slow_compiles(monkeypatch)
     with page_of(browser_context, name="F_stop") as (page, explorer):
         type_into(page, "M", 173)  # a size no other test optimizes: the run must compile
         wait_for(lambda: explorer.state.page.M == 173, what="M")
