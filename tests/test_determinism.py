@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from ctubes.cli import main
 from ctubes.design import load_design
@@ -43,6 +44,7 @@ def _same_report(a: str, b: str) -> None:
         assert _NUMBER.sub("#", x) == _NUMBER.sub("#", y)
 
 
+@pytest.mark.sparrow  # the in-process run and the subprocess must nest alike
 def test_two_runs_of_a_design_write_the_same_bytes(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     code = main([*ARGS, "--out", str(a)])
@@ -64,6 +66,7 @@ def test_two_runs_of_a_design_write_the_same_bytes(tmp_path):
                                                                                          ".ctubes.lock")]
 
 
+@pytest.mark.sparrow
 def test_a_second_run_into_the_same_folder_rewrites_the_same_bytes(tmp_path):
     out = tmp_path / "run"
     args = ["run", "fig9-1-chamfer-closure", "--max-iterations", "2", "--quiet", "--set", "fabrication.enabled=false",

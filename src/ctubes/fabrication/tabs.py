@@ -249,6 +249,9 @@ def tab_path_is_clear(base, outer, body, others, body_path=None, edges=None) -> 
     path = np.concatenate([base[:1], outer, base[-1:]])
     p0, p1 = path[:-1], path[1:]
     lo, hi = path.min(axis=0), path.max(axis=0)
+    # The tab must not cross itself: on a sharply bent edge a zipper tab's barb can reach back over its neck.
+    if segments_cross(p0, p1, p0, p1, eps=1e-9 * max(float(np.ptp(path, axis=0).max()), TINY)).any():
+        return False
     probe = np.concatenate([outer, 0.5 * (outer[:-1] + outer[1:])])
     inside = points_in_polygon(probe, body) if body_path is None else body_path.contains_points(probe)
     if inside.any():
