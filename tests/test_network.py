@@ -3,6 +3,7 @@ a small network that closes its joints, and the Fig. 21 design end to end (few i
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 
 from _golden import assert_close
 from ctubes.design import DesignError
+from ctubes.design.lock import toml_dumps
 from ctubes.design.network import fig21_spec, is_network_design, load_network_design
 from ctubes.io.mesh import read_obj_groups
 from ctubes.network import (
@@ -360,3 +362,17 @@ def test_network_stages_are_optimize_stages_of_the_network_kind():
     with pytest.raises(InvalidInputError, match="unknown term"):
         Stage("s", ["control_points"], terms=[{"name": "arm_tangency"}])  # a tube stage knows no network term
     assert OptimizeResult.__name__ == "OptimizeResult"  # one result type: optimize_network returns it too
+
+
+def test_a_network_too_small_to_cut_is_refused_not_noted(tmp_path):
+    """Issue 16: requested strip files that are not written fail the run (too_small, exit 3), networks too."""
+    tiny = copy.deepcopy(SMALL)
+    tiny["network"]["unit_mm"] = 1.0  # strips 0.1 mm wide
+    tiny["network"]["fabrication"] = {"enabled": True}
+    path = tmp_path / "tiny.toml"
+    path.write_text(toml_dumps(tiny))
+    outcome = run_network_design(path, tmp_path / "tiny", quiet=True, render_size=(80, 60),
+                                 overrides=["network.stages.0.max_iterations=1", "network.stages.1.max_iterations=1"])
+    assert outcome.status == "too_small" and outcome.exit_code == 3
+    assert "narrowest strip" in outcome.message or any("narrowest strip" in n for n in outcome.result["notes"])
+    assert not list((tmp_path / "tiny").glob("strips*"))

@@ -141,8 +141,9 @@ def _narrowest(design, tube) -> dict | None:
     """The initial tube's narrowest strip once built at the design's size, against ``min_strip_width``."""
     if not design.doc["fabrication"]["enabled"]:
         return None
+    from ctubes.core.metrics import narrowest_strip
     from ctubes.fabrication import resolve_scale
-    from ctubes.runs.pipeline import fabrication_options_for, narrowest_strip
+    from ctubes.runs.pipeline import fabrication_options_for
     options = fabrication_options_for(design, tube)
     return {"width": narrowest_strip(tube) * resolve_scale(tube, options), "units": options.units,
             "min_strip_width": float(design.doc["fabrication"]["min_strip_width"])}

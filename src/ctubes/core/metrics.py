@@ -16,7 +16,8 @@ from ctubes.tolerances import TINY
 
 __all__ = [
     "bounding_box_diagonal", "chamfer_squared", "closure_chamfer", "closure_error", "closure_exact", "closure_report",
-    "max_quad_nonplanarity", "quad_nonplanarity", "signed_gluing_edge_lengths", "strip_edges", "strip_faces", "strips",
+    "max_quad_nonplanarity", "narrowest_strip", "quad_nonplanarity",
+    "signed_gluing_edge_lengths", "strip_edges", "strip_faces", "strips",
 ]
 
 
@@ -181,3 +182,17 @@ def _vertices(vertices) -> np.ndarray:
     if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] < 2 or V.shape[1] < 2:
         raise InvalidInputError(f"vertices: expected shape (M, N, 3) with M, N >= 2, received {V.shape}")
     return V
+
+
+def narrowest_strip(tube) -> float:
+    """The shortest ruling of ``tube`` (the narrowest place of any of its strips), in model units.
+
+    >>> import ctubes
+    >>> X = ctubes.sample_spline(ctubes.sample_curve("circle", 8), 41, closed=True)
+    >>> side = 0.1 * 2 ** 0.5                      # of the square of circumradius 0.1
+    >>> bool(side <= narrowest_strip(ctubes.build_tube(X, ctubes.regular_polygon(4, 0.1))) < 1.01 * side)
+    True
+    """
+    strips = np.asarray(tube.strips())
+    return float(np.linalg.norm(strips[:, :, 1] - strips[:, :, 0], axis=-1).min())
+

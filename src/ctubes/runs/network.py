@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ctubes.core.intersections import tube_intersections
+from ctubes.core.metrics import narrowest_strip
 from ctubes.design.lock import toml_dumps
 from ctubes.design.network import load_network_design
 from ctubes.errors import DesignError, InvalidInputError
@@ -37,7 +38,7 @@ from ctubes.network.connectors import connector_mesh, rotation_matrix
 from ctubes.network.problem import NetworkState, initial_state, joint_mismatch, network_tubes
 from ctubes.network.solver import optimize_network
 from ctubes.network.spec import NetworkSpec
-from ctubes.runs.outcome import RunOutcome, _jsonable
+from ctubes.runs.outcome import RunOutcome, _jsonable, worst_status
 from ctubes.runs.report import view_iframe, write_history_plot, write_report
 from ctubes.runs.runner import export_kind, run_kind, stage_line
 from ctubes.viz.render import render_tube
@@ -248,15 +249,29 @@ def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, re
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 
 
+#: Narrowest strip (in the network's units) that is cut: ``fabrication.min_strip_width``'s default, which a
+#: network design has no key for.
+NETWORK_MIN_STRIP_WIDTH = 3.0
+
+
 def _network_fabrication(spec, tubes, out: Path, files, notes, connectors=()) -> dict | None:
     """The fabrication files of every tube on shared sheets; their summary (None when the design has none)."""
 
     opts = FabricationOptions.from_dict({"scale": spec.unit_mm, **spec.fabrication})
+    width = min(narrowest_strip(t) for t in tubes) * opts.scale
+    if width < NETWORK_MIN_STRIP_WIDTH:  # the single-tube rule of fabrication.min_strip_width, at its default
+        text = (f"fabrication refused: the narrowest strip would be {width:.3g} {opts.units} wide, under "
+                f"{NETWORK_MIN_STRIP_WIDTH:g} {opts.units}; give the network a larger network.unit_mm")
+        notes.append(text)
+        return {"failed": "too_small", "message": text}
     try:
         fres = fabricate(tubes, opts, out, connectors=connectors)
-    except ValueError as exc:
-        notes.append(f"fabrication failed: {exc}")
-        return None
+    except OSError:  # a full disk or a read-only folder: exit 74, not a note
+        raise
+    except Exception as exc:  # noqa: BLE001  (the tubes and the state are written already; say what failed)
+        text = f"fabrication failed: {type(exc).__name__}: {exc}"
+        notes.append(text)
+        return {"failed": "fabrication_failed", "message": text}
     files.update({f"fabrication_{k}": Path(v).name for k, v in fres.files.items()})
     notes += [f"fabrication: {w}" for w in getattr(fres, "warnings", [])]
     # the same summary as a single tube's result.json: material use, labels skipped, warnings, parts per sheet
@@ -289,6 +304,9 @@ def write_network_outputs(spec: NetworkSpec, state: NetworkState, state0: Networ
         atomic_write_text(out / "design.lock.toml", network_lock_text(spec, state))
         files["lock"] = "design.lock.toml"
     joints = _joint_summary(spec, state)
+    if fab_summary is not None and fab_summary.get("failed"):  # requested files not written: the run has failed
+        status = worst_status(status, fab_summary["failed"])
+        log(f"error: {fab_summary['message']}")
     result = _network_result(spec, state, state0, tubes, records, status, fab_summary, joints)
     result.update({"optimization_time_s": optimization_time_s, "total_time_s": time.perf_counter() - t0,
                    "fabrication": fab_summary, "files": files, "notes": notes, "state": state.to_dict()})
@@ -309,8 +327,8 @@ def _network_result(spec, state, state0, tubes, records, status, fab_summary, jo
         "tubes": spec.num_tubes, "connectors": spec.num_connectors, "K": spec.K, "M": spec.M,
         "N": spec.connector.N, "unit_mm": spec.unit_mm, "strips": sum(t.num_strips for t in tubes),
         "objective": records[-1]["objective"] if records else None,
-        "segments": None if fab_summary is None else fab_summary["segments"],
-        "sheets": None if fab_summary is None else fab_summary["sheets"],
+        "segments": None if fab_summary is None else fab_summary.get("segments"),
+        "sheets": None if fab_summary is None else fab_summary.get("sheets"),
         "stages": records,  # with their per-iteration history, as ctubes run writes it
         "initial_max_mismatch_mm": _joint_summary(spec, state0)["max_mismatch_mm"],
         **joints,

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ctubes.core.intersections import self_intersections
+from ctubes.core.metrics import narrowest_strip
 from ctubes.design import build, load_design
 from ctubes.design.features import is_line_network
 from ctubes.design.lock import lock_text
@@ -253,12 +254,6 @@ def fabrication_options_for(design, tube):
         if extent > 0:
             options = dataclasses.replace(options, scale=DEFAULT_SIZE_MM / MM_PER_UNIT[options.units] / extent)
     return options
-
-
-def narrowest_strip(tube) -> float:
-    """The shortest ruling of the tube (the narrowest place of any strip), in model units."""
-    strips = np.asarray(tube.strips())
-    return float(np.linalg.norm(strips[:, :, 1] - strips[:, :, 0], axis=-1).min())
 
 
 def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:
