@@ -379,20 +379,9 @@ def number_value(value, name: str = "") -> float:
 
 
 def resample_control_points(control_points, closed: bool, K: int) -> np.ndarray:
-    """Sample the spline through ``control_points`` at ``K`` new control-point parameters.
+    """The ``(K, 3)`` samples of the spline through ``control_points (K0, 3)`` at ``K`` new control-point parameters
+    (periodic when ``closed``): the page's K slider keeps the curve while changing its control points.
 
-    Parameters
-    ----------
-    control_points : (K0, 3) float array
-    closed : bool
-    K : int
-
-    Returns
-    -------
-    (K, 3) float array
-
-    Examples
-    --------
     >>> Q = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
     >>> resample_control_points(Q, False, 5)[:, 0].round(6).tolist()
     [0.0, 0.5, 1.0, 1.5, 2.0]
