@@ -87,3 +87,28 @@ def test_tube_obj_holds_the_vertices_at_full_precision(tmp_path):
     # every float reads back exactly, so the planarity of the quads (1e-10) holds in the file too
     assert np.array_equal(points[:n].reshape(tube.M, tube.N, 3), tube.vertices)
     assert tube.metrics()["max_quad_nonplanarity"] < 1e-10
+
+
+def test_flat_strips_and_supports_obj_keep_full_precision(tmp_path):
+    """strips_flat.obj and supports.obj are written like tube.obj: every coordinate reads back exactly, so each
+    flat quad keeps its 3D edges and diagonals to round-off (12 digits left errors of 1e-10 model units)."""
+    from ctubes.fabrication import FabricationOptions, fabricate
+
+    tube = tube_params(load_design("trefoil-lamp")).tube()
+    fabricate(tube, FabricationOptions(tube_radius=12.0, formats=("obj", "supports"), nesting="raster"), tmp_path)
+    points, groups = read_obj_groups(tmp_path / "strips_flat.obj")
+    assert all(repr(float(v)) == v for line in (tmp_path / "strips_flat.obj").read_text().splitlines()
+               if line.startswith("v ") for v in line.split()[1:3])
+    V = tube.vertices
+    worst = 0.0
+    for s in range(tube.num_strips):
+        faces = groups[f"strip_{s}"]
+        A, B = V[:, s], V[:, (s + 1) % tube.N]
+        for j, f in enumerate(faces):
+            P3 = np.array([A[j], B[j], B[j + 1], A[j + 1]])
+            P2 = points[np.asarray(f)]
+            for a, b in ((0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)):
+                worst = max(worst, abs(np.linalg.norm(P3[a] - P3[b]) - np.linalg.norm(P2[a] - P2[b])))
+    assert worst < 1e-13
+    assert all(repr(float(v)) == v for line in (tmp_path / "supports.obj").read_text().splitlines()
+               if line.startswith("v ") for v in line.split()[1:4])

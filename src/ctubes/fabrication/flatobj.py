@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from ctubes.io.atomic import atomic_write
+from ctubes.io.mesh import format_float
 
 __all__ = ["strip_rulings_from_chain", "write_flat_obj"]
 
 
-def write_flat_obj(path, flat_strips, names, precision: int = 12) -> None:
+def write_flat_obj(path, flat_strips, names, precision: int | None = None) -> None:
     """Write flat strips as quads at ``z = 0``.
 
     Parameters
@@ -23,13 +24,12 @@ def write_flat_obj(path, flat_strips, names, precision: int = 12) -> None:
     Face ``j`` of group ``strip_s`` is ``A_j, B_j, B_{j+1}, A_{j+1}``, the flat image of
     the 3D face ``G[j, s], G[j, s+1], G[j+1, s+1], G[j+1, s]``: same order, same corners.
     """
-    fmt = f"%.{precision}g"
     lines = ["# ctubes flat strips (z = 0), model units; face order as in the 3D OBJ's strip groups"]
     body, base = [], 1
     for F, name in zip(flat_strips, names, strict=True):
         M = len(F)
         pts = F.reshape(-1, 2)  # A_0, B_0, A_1, B_1, ...
-        lines += ["v " + fmt % x + " " + fmt % y + " 0" for x, y in pts]
+        lines += ["v " + format_float(x, precision) + " " + format_float(y, precision) + " 0" for x, y in pts]
         body.append(f"g {name}")
         for j in range(M - 1):
             a, b = base + 2 * j, base + 2 * j + 1

@@ -15,6 +15,7 @@ import numpy as np
 from ctubes._validate import as_float_array
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write
+from ctubes.io.mesh import format_float
 from ctubes.tolerances import TINY
 
 __all__ = ["axis_beams", "axis_coplanarity", "edge_beams", "node_axes", "support_strips", "write_supports_obj"]
@@ -103,7 +104,7 @@ _BOX_FACES = ((0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 
 
 
 def write_supports_obj(path, directrix, vertices, beam_width: float, beam_height: float,
-                       precision: int = 12) -> dict:
+                       precision: int | None = None) -> dict:
     """Write node axes, support patches and beams as an OBJ file (model units).
 
     Groups: ``node_axes`` (``l`` segments), ``support_patches`` (planar quads
@@ -119,7 +120,6 @@ def write_supports_obj(path, directrix, vertices, beam_width: float, beam_height
         raise InvalidInputError(f"beam_width, beam_height: expected positive, received {beam_width}, {beam_height}")
     A = node_axes(directrix, vertices)
     M, N = A.shape[:2]
-    fmt = f"%.{precision}g"
     lines = ["# ctubes torsion-free support structure (Appendix C), model units"]
     points: list[np.ndarray] = []
 
@@ -150,7 +150,7 @@ def write_supports_obj(path, directrix, vertices, beam_width: float, beam_height
                 body.append("f " + " ".join(str(b0 + 8 * k + v) for v in f))
         counts[name] = len(flat)
     P = np.concatenate(points)
-    lines += ["v " + " ".join(fmt % c for c in p) for p in P]
+    lines += ["v " + " ".join(format_float(c, precision) for c in p) for p in P]
     with atomic_write(path) as f:
         f.write("\n".join(lines + body) + "\n")
     return counts
