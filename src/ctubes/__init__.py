@@ -13,6 +13,7 @@ True
 """
 
 from ctubes import _compat
+from ctubes._lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
@@ -36,22 +37,13 @@ _API = {
 }
 
 
-def __getattr__(name: str):
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ctubes' has no attribute {name!r}")
-    import importlib
-
+def _install_display() -> None:
     from ctubes.viz.snapshot import install_notebook_display
 
     install_notebook_display()  # tubes show themselves in 3D in Jupyter
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later look-ups skip this function
-    return value
 
 
-def __dir__():
-    return sorted(set(globals()) | set(_API))
+__getattr__, __dir__ = lazy_attributes(globals(), _API, first_use=_install_display)
 
 
 __all__ = [

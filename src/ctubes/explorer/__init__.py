@@ -33,31 +33,12 @@ sheets, Save, Export, downloads), :mod:`.resolve` (what a page starts from),
 
 from __future__ import annotations
 
-import importlib
+from ctubes._lazy import lazy_attributes
 
 # Imported on first use, so that `ctubes --help` (which reads the explorer's arguments) starts without JAX.
 _LAZY = {"Page": "ctubes.explorer.design", "example_design": "ctubes.explorer.design", "edit": "ctubes.explorer.edits",
-         "write_html": "ctubes.viz.snapshot"}
+         "write_html": "ctubes.viz.snapshot", "start": "ctubes.explorer.server", "serve": "ctubes.explorer.server"}
 
-
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module 'ctubes.explorer' has no attribute {name!r}")
-    return getattr(importlib.import_module(_LAZY[name]), name)
-
-
-def start(*args, **kwargs):
-    """Start the explorer without blocking, see :func:`ctubes.explorer.server.start`."""
-    from ctubes.explorer.server import start as _start
-
-    return _start(*args, **kwargs)
-
-
-def serve(*args, **kwargs):
-    """Start the explorer, print its URL and block until Ctrl-C, see :func:`ctubes.explorer.server.serve`."""
-    from ctubes.explorer.server import serve as _serve
-
-    return _serve(*args, **kwargs)
-
+__getattr__, __dir__ = lazy_attributes(globals(), _LAZY)
 
 __all__ = ["Page", "edit", "example_design", "serve", "start", "write_html"]

@@ -40,7 +40,7 @@ Examples
 (3, True, 'strips.svg')
 """
 
-import importlib
+from ctubes._lazy import lazy_attributes
 
 __all__ = ["FabricationOptions", "FabricationResult", "fabricate", "plan", "resolve_scale"]
 
@@ -50,11 +50,4 @@ _LAZY = {"fabricate": "ctubes.fabrication.layout", "plan": "ctubes.fabrication.l
          "FabricationResult": "ctubes.fabrication.result"}
 
 
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module 'ctubes.fabrication' has no attribute {name!r}")
-    return getattr(importlib.import_module(_LAZY[name]), name)
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(globals(), _LAZY)

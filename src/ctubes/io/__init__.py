@@ -4,7 +4,7 @@ The writers are imported on first use (PEP 562), so that modules needing only ``
 ``ctubes`` command's start, say) do not pay for scipy, trimesh or rhino3dm.
 """
 
-import importlib
+from ctubes._lazy import lazy_attributes
 
 __all__ = ["DirectrixNurbs", "MeshPart", "atomic_write", "directrix_nurbs", "strip_meshes", "tube_mesh",
            "write_3dm", "write_glb", "write_obj", "write_ply"]
@@ -17,11 +17,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module 'ctubes.io' has no attribute {name!r}")
-    return getattr(importlib.import_module(_LAZY[name]), name)
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(globals(), _LAZY)
