@@ -142,8 +142,8 @@ def _narrowest(design, tube) -> dict | None:
     if not design.doc["fabrication"]["enabled"]:
         return None
     from ctubes.core.metrics import narrowest_strip
-    from ctubes.fabrication import resolve_scale
-    from ctubes.runs.pipeline import fabrication_options_for
+    from ctubes.design.build import fabrication_options_for
+    from ctubes.fabrication.options import resolve_scale
     options = fabrication_options_for(design, tube)
     return {"width": narrowest_strip(tube) * resolve_scale(tube, options), "units": options.units,
             "min_strip_width": float(design.doc["fabrication"]["min_strip_width"])}

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ctubes.core import gallery_curves
@@ -21,8 +23,10 @@ from ctubes.core.mtube import bisector_normals
 from ctubes.design.model import Design, thaw
 from ctubes.design.schema import UNIT_FIELDS
 from ctubes.errors import InvalidInputError
+from ctubes.fabrication.options import MM_PER_UNIT
 
 __all__ = [
+    "DEFAULT_SIZE_MM", "fabrication_options_for",
     "BUILTIN_SURFACES", "control_points", "fabrication_options", "network_generatrix", "profile", "resample_polyline",
     "stages", "symmetry", "target_directrix", "term_args", "tube_params",
 ]
@@ -254,3 +258,21 @@ def fabrication_options(doc, **changes):
         fab[field] = doc["units"][key]
     fab.update(changes)
     return FabricationOptions.from_dict(fab)
+
+
+#: Largest extent (mm) of a design that gives no physical size (`[units]` scale, target_length, tube_radius all 0).
+DEFAULT_SIZE_MM = 100.0
+
+
+def fabrication_options_for(design, tube):
+    """The design's fabrication options, sized: a design without a size is ``DEFAULT_SIZE_MM`` across.
+
+    "Across" is the largest side of the tube's bounding box.
+    """
+
+    options = fabrication_options(design.doc)
+    if options.scale == 0 and options.target_length == 0 and options.tube_radius == 0:
+        extent = float(np.max(np.ptp(np.asarray(tube.vertices).reshape(-1, 3), axis=0)))
+        if extent > 0:
+            options = dataclasses.replace(options, scale=DEFAULT_SIZE_MM / MM_PER_UNIT[options.units] / extent)
+    return options

@@ -46,7 +46,7 @@ __all__ = ["FabricationOptions", "FabricationResult", "fabricate", "plan", "reso
 
 # Imported on first use (PEP 562): reading FabricationOptions (the design schema does) needs no JAX.
 _LAZY = {"fabricate": "ctubes.fabrication.layout", "plan": "ctubes.fabrication.layout",
-         "resolve_scale": "ctubes.fabrication.layout", "FabricationOptions": "ctubes.fabrication.options",
+         "resolve_scale": "ctubes.fabrication.options", "FabricationOptions": "ctubes.fabrication.options",
          "FabricationResult": "ctubes.fabrication.result"}
 
 

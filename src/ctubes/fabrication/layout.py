@@ -19,7 +19,7 @@ from ctubes.fabrication.glyphs import outline_texts
 from ctubes.fabrication.joints import link_ends, splice_plates
 from ctubes.fabrication.labels import chain_name
 from ctubes.fabrication.nest import default_cell, grow_cells, nest
-from ctubes.fabrication.options import FabricationOptions
+from ctubes.fabrication.options import FabricationOptions, resolve_scale
 from ctubes.fabrication.overlap import first_partner, folded_quads, self_overlaps
 from ctubes.fabrication.pack import pack_rectangles
 from ctubes.fabrication.parts import build_parts, runs_by_key, runs_by_rows
@@ -56,19 +56,6 @@ class FlatChain:
     def rulings(self, scale: float = 1.0) -> np.ndarray:
         """(Q + 1, 2, 2) flat rulings, ``scale`` applied."""
         return scale * np.concatenate([self.flat_near[:1], self.flat_far], axis=0)
-
-
-def resolve_scale(tube, options: FabricationOptions) -> float:
-    """Drawing units per model unit from ``scale``, ``target_length`` or ``tube_radius`` (first non-zero)."""
-    if options.scale > 0:
-        return float(options.scale)
-    if options.target_length > 0:
-        L = float(np.linalg.norm(np.diff(tube.directrix, axis=0), axis=1).sum())
-        return options.target_length / L
-    if options.tube_radius > 0:
-        r = float(np.linalg.norm(tube.vertices - tube.directrix[:, None, :], axis=-1).mean())
-        return options.tube_radius / r
-    return 1.0
 
 
 def unroll_chains(tube, options: FabricationOptions, first_chain: int = 0, tube_index: int | None = None):

@@ -10,10 +10,12 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from ctubes.errors import InvalidInputError
 from ctubes.fabrication.cad import check_cad_formats
 
-__all__ = ["DEFAULT_FORMATS", "FabricationOptions", "FORMATS", "MM_PER_UNIT"]
+__all__ = ["DEFAULT_FORMATS", "FabricationOptions", "FORMATS", "MM_PER_UNIT", "resolve_scale"]
 
 MM_PER_UNIT = {"mm": 1.0, "in": 25.4}
 
@@ -206,3 +208,16 @@ FabricationOptions.FIELDS = {
              "unit": f.metadata["unit"], "choices": f.metadata["choices"]}
     for f in dataclasses.fields(FabricationOptions)
 }
+
+
+def resolve_scale(tube, options: FabricationOptions) -> float:
+    """Drawing units per model unit from ``scale``, ``target_length`` or ``tube_radius`` (first non-zero)."""
+    if options.scale > 0:
+        return float(options.scale)
+    if options.target_length > 0:
+        L = float(np.linalg.norm(np.diff(tube.directrix, axis=0), axis=1).sum())
+        return options.target_length / L
+    if options.tube_radius > 0:
+        r = float(np.linalg.norm(tube.vertices - tube.directrix[:, None, :], axis=-1).mean())
+        return options.tube_radius / r
+    return 1.0

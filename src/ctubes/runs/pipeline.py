@@ -19,22 +19,19 @@ Run folder::
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
-
-import numpy as np
 
 from ctubes.core.intersections import self_intersections
 from ctubes.core.metrics import narrowest_strip
 from ctubes.design import build, load_design
+from ctubes.design.build import fabrication_options_for
 from ctubes.design.features import is_line_network
 from ctubes.design.lock import lock_text
 from ctubes.design.network import is_network_design
 from ctubes.design.preflight import preflight
 from ctubes.design.schema import DesignError
 from ctubes.fabrication import fabricate, resolve_scale
-from ctubes.fabrication.options import MM_PER_UNIT
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import write_obj
 from ctubes.optimize import optimize
@@ -236,24 +233,6 @@ def _render(tube, design, initial_params, out_dir: Path, render_size, files: dic
         raise
     except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
         notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
-
-
-#: Largest extent (mm) of a design that gives no physical size (`[units]` scale, target_length, tube_radius all 0).
-DEFAULT_SIZE_MM = 100.0
-
-
-def fabrication_options_for(design, tube):
-    """The design's fabrication options, sized: a design without a size is ``DEFAULT_SIZE_MM`` across.
-
-    "Across" is the largest side of the tube's bounding box.
-    """
-
-    options = build.fabrication_options(design.doc)
-    if options.scale == 0 and options.target_length == 0 and options.tube_radius == 0:
-        extent = float(np.max(np.ptp(np.asarray(tube.vertices).reshape(-1, 3), axis=0)))
-        if extent > 0:
-            options = dataclasses.replace(options, scale=DEFAULT_SIZE_MM / MM_PER_UNIT[options.units] / extent)
-    return options
 
 
 def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:
