@@ -112,10 +112,14 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
         raise CTubeError(f"nest: engine {engine!r}: expected one of {list(ENGINES)}")
     raster = raster_nest(outlines, width, height, gap, rotation, chord_angles, fit_angles) if engine != "sparrow" \
         else None
-    sheets = None if raster is None else 1 + max((p.sheet for p in raster), default=-1)
-    if engine == "raster" or not available() or sheets == 1 or not len(outlines):
+
+    def fallback():  # the raster packer's layout, computed once
         return raster if raster is not None else raster_nest(outlines, width, height, gap, rotation, chord_angles,
                                                              fit_angles)
+
+    sheets = None if raster is None else 1 + max((p.sheet for p in raster), default=-1)
+    if engine == "raster" or not available() or sheets == 1 or not len(outlines):
+        return fallback()
     if rotation == "grain":
         a0 = [0.0] * len(outlines) if chord_angles is None else [float(a) for a in chord_angles]
         orientations = [[-a, -a + np.pi] for a in a0]
@@ -124,8 +128,7 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     found = sparrow_nest(outlines, width, height, gap, orientations, time_limit, seed,
                          max_sheets=None if sheets is None else sheets - 1)
     if found is None:
-        return raster if raster is not None else raster_nest(outlines, width, height, gap, rotation, chord_angles,
-                                                             fit_angles)
+        return fallback()
     return [Placed(s, a, o) for s, a, o in found]
 
 
