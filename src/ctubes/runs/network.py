@@ -30,6 +30,7 @@ from ctubes.core.intersections import tube_intersections
 from ctubes.core.metrics import narrowest_strip
 from ctubes.design.lock import toml_dumps
 from ctubes.design.network import load_network_design
+from ctubes.design.schema import walk
 from ctubes.errors import DesignError, InvalidInputError
 from ctubes.fabrication import FabricationOptions, fabricate
 from ctubes.io.atomic import atomic_write_text
@@ -249,9 +250,9 @@ def _network_pictures(spec, state, state0, tubes, meshes, records, out: Path, re
             notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
 
 
-#: Narrowest strip (in the network's units) that is cut: ``fabrication.min_strip_width``'s default, which a
-#: network design has no key for.
-NETWORK_MIN_STRIP_WIDTH = 3.0
+#: Narrowest strip (in the network's units) that is cut: the default of a single tube's
+#: ``fabrication.min_strip_width``, read from the schema (a network design has no such key).
+NETWORK_MIN_STRIP_WIDTH = next(key.default for path, key in walk() if path == "fabrication.min_strip_width")
 
 
 def _network_fabrication(spec, tubes, out: Path, files, notes, connectors=()) -> dict | None:
