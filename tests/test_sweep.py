@@ -301,3 +301,19 @@ def test_metric_columns_are_numbers_or_empty(local_sweep):
         assert r["self_intersections"] == 0
     header = Path(local_sweep.out_dir / "sweep.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == [*GRID, "id"] and "material_use" in header and "self_intersections" in header
+
+
+def test_the_python_api_returns_a_dataframe_of_the_rows(local_sweep, tmp_path):
+    import pandas as pd
+
+    out = tmp_path / "frame"
+    shutil.copytree(local_sweep.out_dir, out)  # every design finished: resume reads the rows, runs nothing
+    frame = sweep("trefoil-lamp", GRID, out=out, workers=0, resume=True, **RUN)
+    assert isinstance(frame, pd.DataFrame)
+    assert len(frame) == len(local_sweep.rows) == 6
+    assert {"generatrix.circumradius", "generatrix.sides", "status", "iterations", "closure_error", "sheets"} <= set(
+        frame.columns)
+    assert list(frame["generatrix.circumradius"]) == [r["generatrix.circumradius"] for r in local_sweep.rows]
+    assert frame["iterations"].tolist() == [r["iterations"] for r in local_sweep.rows]
+    rows = sweep("trefoil-lamp", GRID, out=out, workers=0, resume=True, as_frame=False, **RUN)
+    assert isinstance(rows, list) and rows == frame.to_dict("records") == local_sweep.rows
