@@ -16,7 +16,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ctubes"
 # Lowest first. A module may import from its own layer and from any layer below it.
 LAYERS = [
     ("base", ["ctubes.errors", "ctubes.tolerances", "ctubes._jax", "ctubes._validate", "ctubes._threads",
-              "ctubes._compat", "ctubes._lazy"]),
+              "ctubes._compat", "ctubes._lazy", "ctubes._display"]),
     ("core", ["ctubes.core"]),
     ("io", ["ctubes.io"]),
     ("viz", ["ctubes.viz"]),

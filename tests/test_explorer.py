@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -718,3 +720,13 @@ def test_save_writes_every_control_the_page_shows(tmp_path):
     assert again.max_iterations == 77 and again.stage == page.stage
     assert {t: w for t, w in stage_weights(saved, again.kind, again.stage)[0].items() if w} == \
         {t: w for t, w in weights.items() if w and t in WEIGHT_TERMS}
+
+
+def test_a_tube_from_the_core_shows_itself_in_jupyter_without_the_package_root_api():
+    # A fresh process that never touches ctubes.<name>: the display must not depend on a first use of the root.
+    code = ("from ctubes.core.tube import build_tube; from ctubes.core.curves import sample_curve;"
+            "from ctubes.core.generatrix import regular_polygon;"
+            "t = build_tube(sample_curve('trefoil', 80), 0.2 * regular_polygon(4));"
+            "print(t._repr_html_()[:60])")
+    shown = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert shown.startswith("<iframe srcdoc=")

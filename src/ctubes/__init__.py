@@ -13,6 +13,7 @@ True
 """
 
 from ctubes import _compat
+from ctubes._display import register_html
 from ctubes._lazy import lazy_attributes
 
 __version__ = "0.1.0"
@@ -37,13 +38,10 @@ _API = {
 }
 
 
-def _install_display() -> None:
-    from ctubes.viz.snapshot import install_notebook_display
+# Tubes show themselves in 3D in Jupyter, however they were made (ctubes.core.tube.build_tube too).
+register_html("ctubes.viz.snapshot", "notebook_html")
 
-    install_notebook_display()  # tubes show themselves in 3D in Jupyter
-
-
-__getattr__, __dir__ = lazy_attributes(globals(), _API, first_use=_install_display)
+__getattr__, __dir__ = lazy_attributes(globals(), _API)
 
 
 __all__ = [

@@ -10,12 +10,11 @@ start without JAX, scipy or the writers' libraries.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
 
 __all__ = ["lazy_attributes"]
 
 
-def lazy_attributes(namespace: dict, table: dict[str, str], first_use: Callable[[], None] | None = None):
+def lazy_attributes(namespace: dict, table: dict[str, str]):
     """The module-level ``__getattr__`` and ``__dir__`` of a package whose names live in other modules.
 
     Parameters
@@ -25,16 +24,12 @@ def lazy_attributes(namespace: dict, table: dict[str, str], first_use: Callable[
     table : dict
         Public name -> the module that defines it; a name that is the module's own last component (``gallery`` ->
         ``ctubes.design.gallery``) is the module itself.
-    first_use : callable, optional
-        Called before every lazy import (for the package root: Jupyter's display of a tube).
     """
 
     def __getattr__(name: str):
         module = table.get(name)
         if module is None:
             raise AttributeError(f"module {namespace['__name__']!r} has no attribute {name!r}")
-        if first_use is not None:
-            first_use()
         loaded = importlib.import_module(module)
         value = loaded if module.rsplit(".", 1)[-1] == name and not hasattr(loaded, name) else getattr(loaded, name)
         namespace[name] = value

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ctubes._display import html
 from ctubes.core.construction import construct
 from ctubes.core.faces import edge_faces, edge_strips, strip_edges
 from ctubes.core.generatrix import place_generatrix, signed_area
@@ -54,6 +55,10 @@ class SweptShape:
     def faces(self) -> tuple[np.ndarray, np.ndarray]:
         """Quad faces and their strip ids, see :func:`ctubes.core.faces.edge_faces`."""
         return edge_faces(self.M, self.N, self.generatrix_edges)
+
+    def _repr_html_(self) -> str | None:
+        """Jupyter shows the tube in 3D (the snapshot of :mod:`ctubes.viz.snapshot`, see :mod:`ctubes._display`)."""
+        return html(self)
 
 
 @dataclass(frozen=True)

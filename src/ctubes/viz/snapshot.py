@@ -14,12 +14,11 @@ import json
 import numpy as np
 
 from ctubes.core.faces import edge_faces, edges_of
-from ctubes.core.tube import SweptShape
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.viz.palette import PALETTE
 
-__all__ = ["install_notebook_display", "snapshot_html", "snapshot_iframe", "write_html"]
+__all__ = ["notebook_html", "snapshot_html", "snapshot_iframe", "write_html"]
 
 _VIEWER_JS = r"""
 (function () {
@@ -218,19 +217,10 @@ def write_html(tube, path, title: str = "C-tube", caption: str | None = None, ba
                                           extra_meshes=extra_meshes))
 
 
-def _repr_html_(shape) -> str:
-    """Jupyter shows a tube in 3D: the standalone snapshot in a sandboxed iframe.
+def notebook_html(shape) -> str:
+    """What Jupyter shows for a tube (``_repr_html_``): the standalone snapshot in a sandboxed iframe.
 
     Drag to orbit, wheel to zoom; no server, no WebGL, nothing fetched.
     """
     return snapshot_iframe(shape, 'width="100%" height="460" style="border: 1px solid #ddd"',
                            title=type(shape).__name__)
-
-
-def install_notebook_display() -> None:
-    """Give :class:`ctubes.core.tube.SweptShape` (tubes, line-network tubes) their Jupyter display.
-
-    The core does not know about pictures; the package root calls this once on import.
-    """
-    SweptShape._repr_html_ = _repr_html_
-
