@@ -14,6 +14,8 @@ Arrays use the layout ``vertices[j, i] = G_i(t_j)``: shape ``(M, N, 3)``.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -36,24 +38,90 @@ def _normalize(v):
     return v / jnp.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def _step(G, x_prev, x, p, a):
+    """One step of Algorithm 1 for every vertex: ``(G_next, V, V . p)``, eqs. (1)-(3)."""
+    V = a * (G - x_prev) + x - G  # eq. (2)
+    denom = jnp.sum(V * p, axis=-1)
+    d = jnp.sum((x - G) * p, axis=-1) / denom  # eq. (3)
+    return G + d[..., None] * V, V, denom  # eq. (1)
+
+
 def _sweep(directrix, generatrix, plane_normals, apex, unroll: int):
+    """Vertices ``(M, N, 3)`` and eq. (3)'s cosines ``(M - 1, N)`` (autodiff through the scan)."""
     P = _normalize(plane_normals)
 
     def step(G, inputs):
-        x_prev, x, p, a = inputs
-        V = a * (G - x_prev) + x - G  # eq. (2)
-        denom = jnp.sum(V * p, axis=-1)
-        d = jnp.sum((x - G) * p, axis=-1) / denom  # eq. (3)
-        G_next = G + d[:, None] * V  # eq. (1)
-        cosine = denom / jnp.linalg.norm(V, axis=-1)
-        return G_next, (G_next, cosine)
+        G_next, V, denom = _step(G, *inputs)
+        return G_next, (G_next, denom / jnp.linalg.norm(V, axis=-1))
 
     xs = (directrix[:-1], directrix[1:], P[1:], apex[1:])
     _, (G, cosine) = jax.lax.scan(step, generatrix, xs, unroll=unroll)
     return jnp.concatenate([generatrix[None], G], axis=0), cosine
 
 
-def construct_jax(directrix, generatrix, plane_normals, apex, unroll: int = 4):
+def _vertices(X, G0, P, a, unroll: int):
+    """The sweep's vertices alone (unit normals ``P``)."""
+    def step(G, inputs):
+        G_next = _step(G, *inputs)[0]
+        return G_next, G_next
+
+    _, G = jax.lax.scan(step, G0, (X[:-1], X[1:], P[1:], a[1:]), unroll=unroll)
+    return jnp.concatenate([G0[None], G], axis=0)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(4,))
+def _vertices_adjoint(X, G0, P, a, unroll):
+    return _vertices(X, G0, P, a, unroll)
+
+
+def _vertices_fwd(X, G0, P, a, unroll):
+    vertices = _vertices(X, G0, P, a, unroll)
+    return vertices, (X, P, a, vertices)  # the vertices are the only residual: the rest is recomputed
+
+
+def _vertices_bwd(unroll, residuals, g_vertices):
+    """Exact adjoint of eqs. (1)-(3). With ``c = (g . V) / (V . p)`` for the cotangent ``g`` of ``G_next``:
+    ``g_V = d (g - c p)``, ``g_G = g + (a - 1) g_V - c p``, ``g_x = sum_i (c p + g_V)``,
+    ``g_x_prev = -a sum_i g_V``, ``g_p = c (x - G_next)``, ``g_a = sum_i g_V . (G - x_prev)``.
+
+    Only the carried ``g_G`` is sequential: the scan computes it alone (a small loop body is several
+    times faster on CPU than one writing every cotangent) and the rest is evaluated for all steps at once.
+    """
+    X, P, a, vertices = residuals
+    shared = P.ndim == 2
+
+    def step(g, inputs):
+        G, x_prev, x, p, a_j, g_out = inputs
+        _, V, denom = _step(G, x_prev, x, p, a_j)
+        d = jnp.sum((x - G) * p, axis=-1) / denom
+        c = jnp.sum(g * V, axis=-1) / denom
+        g_V = d[:, None] * (g - c[:, None] * p)
+        return g + (a_j - 1.0) * g_V - c[:, None] * p + g_out, g
+
+    xs = (vertices[:-1], X[:-1], X[1:], P[1:], a[1:], g_vertices[:-1])
+    g_G0, g_next = jax.lax.scan(step, g_vertices[-1], xs, reverse=True, unroll=unroll)
+    # every step at once: g_next[j - 1] is the cotangent of vertices[j]
+    G, G_next, x_prev, x = vertices[:-1], vertices[1:], X[:-1, None, :], X[1:, None, :]
+    p = P[1:, None, :] if shared else P[1:]
+    a_j = a[1:, None, None]
+    _, V, denom = _step(G, x_prev, x, p, a_j)
+    d = (jnp.sum((x - G) * p, axis=-1) / denom)[..., None]
+    c = (jnp.sum(g_next * V, axis=-1) / denom)[..., None]
+    g_V = d * (g_next - c * p)
+    g_x = jnp.sum(c * p + g_V, axis=1)
+    g_x_prev = -a[1:, None] * jnp.sum(g_V, axis=1)
+    g_p = c * (x - G_next)
+    g_p = jnp.sum(g_p, axis=1) if shared else g_p
+    g_a = jnp.sum(g_V * (G - x_prev), axis=(1, 2))
+    g_X = jnp.zeros_like(X).at[:-1].add(g_x_prev).at[1:].add(g_x)
+    return (g_X, g_G0, jnp.concatenate([jnp.zeros_like(P[:1]), g_p]),
+            jnp.concatenate([jnp.zeros_like(a[:1]), g_a]))
+
+
+_vertices_adjoint.defvjp(_vertices_fwd, _vertices_bwd)
+
+
+def construct_jax(directrix, generatrix, plane_normals, apex, unroll: int = 1, custom_adjoint: bool = True):
     """Gluing curves of a discrete C-tube (Algorithm 1), pure JAX.
 
     No checks are made: use :func:`construct` for validated input. Differentiable
@@ -70,14 +138,21 @@ def construct_jax(directrix, generatrix, plane_normals, apex, unroll: int = 4):
     apex : (M,) float array
         Apex-locating values; ``apex[j]`` serves the step from ``j-1`` to ``j``.
     unroll : int
-        Scan unrolling, a speed knob only.
+        Scan unrolling, a speed knob only (1 is fastest on CPU: the loop body stays small).
+    custom_adjoint : bool
+        Reverse mode (``jax.grad``, ``jax.vjp``) through the hand-written exact adjoint of the sweep,
+        which stores only the vertices (Fig. 9 (1) at M = 10000: value and gradient of the sweep 13 ->
+        5 ms); forward mode (``jax.jvp``) then is not defined. False: plain autodiff through the scan,
+        both modes.
 
     Returns
     -------
     (M, N, 3) jax array
     """
-    vertices, _ = _sweep(directrix, generatrix, plane_normals, apex, unroll)
-    return vertices
+    P = _normalize(plane_normals)
+    if custom_adjoint:
+        return _vertices_adjoint(directrix, generatrix, P, apex, int(unroll))
+    return _vertices(directrix, generatrix, P, apex, int(unroll))
 
 
 def _checked_sweep(X, G0, P, a, closed: bool | None, shared: bool):

@@ -60,8 +60,9 @@ def _put(value):
     return jax.device_put(np.asarray(value, dtype=float))
 
 
-#: Unrolling of the construction's scan: 2 evaluates as fast as 4 and compiles faster (measured on Fig. 9 (1)).
-SCAN_UNROLL = 2
+#: Unrolling of the construction's scan: 1 (none) keeps the loop body small, which XLA CPU runs several times
+#: faster than an unrolled one (Fig. 9 (1), sweep forward at M = 10000: 0.5 ms against 3-4 ms with 2 or 4).
+SCAN_UNROLL = 1
 
 _EXECUTABLES: OrderedDict = OrderedDict()
 _EXECUTABLES_LOCK = threading.Lock()
