@@ -13,6 +13,7 @@ from PIL import Image
 
 from ctubes.io.atomic import atomic_write_bytes
 from ctubes.tolerances import TINY
+from ctubes.viz.zbuffer import front_triangles
 
 __all__ = ["PALETTE", "Projection", "projection", "rasterize", "render_tube", "tube_triangles", "view_rotation"]
 
@@ -87,37 +88,26 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
     cam = pts @ project.rotation.T
     px, py, depth = project(pts)  # depth: larger is nearer the camera
 
-    shaded = _shade(cam, tris, cols)
-
-    zbuf = np.full((H, W), -np.inf)
-    image = np.empty((H, W, 3))
-    image[:] = background
-    X, Y, Z = px[tris], py[tris], depth[tris]
-    x0 = np.clip(np.floor(X.min(axis=1)).astype(int), 0, W - 1)
-    x1 = np.clip(np.ceil(X.max(axis=1)).astype(int), 0, W - 1)
-    y0 = np.clip(np.floor(Y.min(axis=1)).astype(int), 0, H - 1)
-    y1 = np.clip(np.ceil(Y.max(axis=1)).astype(int), 0, H - 1)
-    area = (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0])
-    for t in np.flatnonzero(np.abs(area) > 1e-12):
-        gx, gy = np.meshgrid(np.arange(x0[t], x1[t] + 1) + 0.5, np.arange(y0[t], y1[t] + 1) + 0.5)
-        w0 = ((X[t, 1] - gx) * (Y[t, 2] - gy) - (X[t, 2] - gx) * (Y[t, 1] - gy)) / area[t]
-        w1 = ((X[t, 2] - gx) * (Y[t, 0] - gy) - (X[t, 0] - gx) * (Y[t, 2] - gy)) / area[t]
-        w2 = 1.0 - w0 - w1
-        inside = (w0 >= -1e-9) & (w1 >= -1e-9) & (w2 >= -1e-9)
-        if not inside.any():
-            continue
-        z = w0 * Z[t, 0] + w1 * Z[t, 1] + w2 * Z[t, 2]
-        sub = zbuf[y0[t]:y1[t] + 1, x0[t]:x1[t] + 1]
-        win = inside & (z > sub)
-        sub[win] = z[win]
-        image[y0[t]:y1[t] + 1, x0[t]:x1[t] + 1][win] = shaded[t]
-    _draw_lines(image, zbuf, lines, project, depth, supersample, line_color)
+    owner, zbuf = front_triangles(px[tris], py[tris], depth[tris], W, H)
+    # the image is one lookup of packed RGBA words: a colour per triangle and the background at 0
+    colours = np.empty((len(tris) + 1, 3))
+    colours[0] = background
+    colours[1:] = _shade(cam, tris, cols)
+    image = _pack(colours)[owner + 1]
+    _draw_lines(image, zbuf, (W, H), lines, project, depth, supersample, _pack(np.asarray([line_color]))[0])
     if depth_out is not None:
-        depth_out.update(zbuf=zbuf, projection=project)
-    img = Image.fromarray(np.round(image).astype(np.uint8), "RGB")
+        depth_out.update(zbuf=zbuf.reshape(H, W), projection=project)
+    img = Image.frombuffer("RGBA", (W, H), image, "raw", "RGBA", 0, 1).convert("RGB")
     if supersample > 1:
-        img = img.resize((int(size[0]), int(size[1])), Image.Resampling.LANCZOS)
+        # the mean of each supersample x supersample block: looks as a Lanczos filter does here, ten times faster
+        img = img.reduce(supersample)
     return img
+
+
+def _pack(rgb) -> np.ndarray:
+    """sRGB 0-255 colours ``(k, 3)`` as opaque little-endian RGBA words ``(k,)`` uint32, rounded."""
+    c = np.round(np.asarray(rgb, dtype=float)).astype(np.uint32)
+    return (c[:, 0] | (c[:, 1] << 8) | (c[:, 2] << 16) | np.uint32(255 << 24)).astype("<u4")  # bytes R, G, B, A
 
 
 def _shade(cam, tris, cols) -> np.ndarray:
@@ -134,9 +124,9 @@ def _shade(cam, tris, cols) -> np.ndarray:
 
 
 
-def _draw_lines(image, zbuf, lines, project, depth, supersample: int, line_color) -> None:
-    """Draw polylines ``(k, 3)`` into ``image`` where they are not hidden by the z-buffer."""
-    H, W = zbuf.shape
+def _draw_lines(image, zbuf, size, lines, project, depth, supersample: int, line_color) -> None:
+    """Draw polylines ``(k, 3)`` into ``image`` (row-major pixels of ``size``) where ``zbuf`` does not hide them."""
+    W, H = size
     R, center, s = project.rotation, project.center, project.scale
     span = float(np.ptp(depth)) if len(depth) else 1.0
     for line in lines:
@@ -154,8 +144,8 @@ def _draw_lines(image, zbuf, lines, project, depth, supersample: int, line_color
         iy = np.clip(sy.astype(int), 0, H - 1)
         for dx in range(supersample):
             jx = np.clip(ix + dx - supersample // 2, 0, W - 1)
-            visible = sz >= zbuf[iy, jx] - 2e-3 * span
-            image[iy[visible], jx[visible]] = line_color
+            pix = iy * W + jx
+            image[pix[sz >= zbuf[pix] - 2e-3 * span]] = line_color
 
 
 def tube_triangles(tube, color_offset: int = 0):
