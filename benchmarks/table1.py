@@ -4,13 +4,17 @@ The designs are TOML files in ``benchmarks/table1/``, read through :func:`ctubes
 other design (they differ from the gallery's Fig. 9-12 examples in their weights and, for Fig. 10-12, their
 curves: they are the rows this benchmark has always measured).
 
-    python benchmarks/table1.py [--json FILE] [--only fig9] [--max-iterations N]
+    python benchmarks/table1.py [--json FILE] [--only fig9] [--max-iterations N] [--no-gallery]
 
-Each row: design, iterations, evaluations, K, M, N, variables, terms (equation
-numbers), wall time of the whole optimization (compilation included), compile
-time, mean value-and-gradient time, final objective, closure error, defect
-angle, and the acceptance checks of issue 3. Numbers taken on a loaded machine
-are inflated; re-run to compare. Run twice to see warm-cache times.
+Each row: design, iterations, the reference implementation's iterations on the same design (issue 17, measured
+with the authors' code on this machine; "*" marks its cap), evaluations, K, M, N, variables, terms (equation
+numbers), wall time of the whole optimization (compilation included), compile time, mean value-and-gradient
+time, final objective, closure error, defect angle, and the acceptance checks of issue 3. After the benchmark's
+own designs come the gallery designs issue 17 compared (Fig. 14, 15, 16, 19), as shipped. Numbers taken on a
+loaded machine are inflated; re-run to compare. Run twice to see warm-cache times.
+
+Iteration counts of the non-convex rows (Fig. 9 (2), Fig. 10) are chaotic: a change of the start in the 12th
+digit moves them by a factor of 2 or more (issue 17), so compare medians over repeated changes, not one run.
 """
 
 from __future__ import annotations
@@ -41,6 +45,16 @@ DESIGNS_DIR = Path(__file__).resolve().parent / "table1"
 ROWS = (("fig9-1", None), ("fig9-2", None), ("fig9-3", None), ("fig9-4", "fig9-3"), ("fig10-planar", None),
         ("fig10-nonplanar", None), ("fig11", None), ("fig12-r0.2", None), ("fig12-r0.205", None),
         ("fig12-r0.25", None))
+#: Gallery designs (ctubes/examples) issue 17 compared with the reference, run as shipped after the rows above.
+GALLERY = ("fig14-klein-bottle", "fig15-rocking-chair", "fig16-bridge-repulsion", "fig16-bridge-tangency",
+           "fig19-accordion")
+#: Iterations of the reference implementation on each design (issue 17's table; "*": stopped at its cap).
+REFERENCE_ITERATIONS = {
+    "fig9-1": "13", "fig9-2": "290", "fig9-3": "214", "fig9-4": "1000*", "fig10-planar": "783",
+    "fig10-nonplanar": "963", "fig11": "397", "fig12-r0.205": "1427", "fig14-klein-bottle": "1000*",
+    "fig15-rocking-chair": "1000*", "fig16-bridge-repulsion": "28", "fig16-bridge-tangency": "134",
+    "fig19-accordion": "3",
+}
 
 
 @dataclass(frozen=True)
@@ -82,12 +96,14 @@ def _term_args(design, name: str) -> dict | None:
 
 
 def make_row(name: str, start_from: str | None, max_iterations: int | None = None) -> Row:
-    """Load ``benchmarks/table1/<name>.toml`` and derive the closure shift and the notes of its checks.
+    """Load ``benchmarks/table1/<name>.toml`` (or the gallery design ``name``) and derive the closure shift and
+    the notes of its checks.
 
     The closure shift is the one the design prescribes: ``closure_exact``'s ``shift``, or for a lobe
     matched by ``end_match`` under an n-fold rotation, n times the lobe's shift.
     """
-    design = load_design(DESIGNS_DIR / f"{name}.toml", max_iterations=max_iterations)
+    source = name if name in GALLERY else DESIGNS_DIR / f"{name}.toml"
+    design = load_design(source, max_iterations=max_iterations)
     mtube = tube_params(design).tube()
     exact, lobe = _term_args(design, "closure_exact"), _term_args(design, "end_match")
     shift, notes = (exact or {}).get("shift"), {}
@@ -104,9 +120,10 @@ def make_row(name: str, start_from: str | None, max_iterations: int | None = Non
     return Row(design, start_from, shift, notes)
 
 
-def all_rows(max_iterations: int | None = None) -> list[Row]:
-    """Every row of the benchmark, in the order of Table 1."""
-    return [make_row(name, start, max_iterations) for name, start in ROWS]
+def all_rows(max_iterations: int | None = None, gallery: bool = True) -> list[Row]:
+    """Every row of the benchmark, in the order of Table 1, then (``gallery``) the gallery designs of issue 17."""
+    rows = ROWS + tuple((name, None) for name in GALLERY) if gallery else ROWS
+    return [make_row(name, start, max_iterations) for name, start in rows]
 
 
 SHORT = {"control_points": "Q", "plane_normals": "P", "apex": "a", "theta": "theta", "scale": "scale"}
@@ -139,6 +156,7 @@ def run_design(row: Row, results: dict) -> dict:
     out = {
         "design": row.name,
         "iterations": sum(r.iterations for r in stage_results),
+        "reference_iterations": REFERENCE_ITERATIONS.get(row.name),
         "evaluations": sum(r.evaluations for r in stage_results),
         "K": final.params.K, "M": final.params.M, "N": final.params.N,
         "variables": ", ".join(SHORT[v] for v in stage.variables),
@@ -244,18 +262,20 @@ def _fmt(v, spec):
 
 
 def print_table(rows, stream=sys.stdout):
-    head = (f"{'design':18s} {'iters':>6s} {'evals':>6s} {'K':>4s} {'M':>4s} {'N':>2s} {'vars':>6s} {'terms':>10s} "
-            f"{'time s':>7s} {'comp s':>7s} {'eval ms':>7s} {'objective':>10s} {'closure':>9s} {'defect':>8s}  checks")
+    head = (f"{'design':22s} {'iters':>6s} {'ref':>6s} {'evals':>6s} {'K':>4s} {'M':>4s} {'N':>2s} {'vars':>6s} "
+            f"{'terms':>10s} {'time s':>7s} {'comp s':>7s} {'eval ms':>7s} {'objective':>10s} {'closure':>9s} "
+            f"{'defect':>8s}  checks")
     print(head, file=stream)
     print("-" * len(head), file=stream)
     for r in rows:
         if "iterations" not in r:
-            print(f"{r['design']:18s} minor radius {r['minor_radius']:.6f} after {r['bisection_steps']} bisection "
+            print(f"{r['design']:22s} minor radius {r['minor_radius']:.6f} after {r['bisection_steps']} bisection "
                   f"steps ({r['time_s']:.2f} s); M-tube closure error there {r['mtube_closure_error']:.2e}",
                   file=stream)
             continue
         checks = " ".join(("ok " if v else "FAIL ") + k for k, v in r["checks"].items())
-        print(f"{r['design']:18s} {r['iterations']:6d} {r['evaluations']:6d} {r['K']:4d} {r['M']:4d} {r['N']:2d} "
+        print(f"{r['design']:22s} {r['iterations']:6d} {r.get('reference_iterations') or '-':>6s} "
+              f"{r['evaluations']:6d} {r['K']:4d} {r['M']:4d} {r['N']:2d} "
               f"{r['variables']:>6s} {r['terms']:>10s} {r['time_s']:7.2f} {r['compile_s']:7.2f} {r['eval_ms']:7.3f} "
               f"{r['objective']:10.3e} {_fmt(r['closure_error'], '9.2e')} {_fmt(r['defect_angle_deg'], '8.2f')}  "
               f"{checks}", file=stream)
@@ -267,10 +287,11 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="design name prefixes to run (e.g. fig9 fig12-r0.2)")
     ap.add_argument("--max-iterations", type=int, default=None, help="cap every stage (quick runs)")
     ap.add_argument("--no-warmup", action="store_true", help="leave JAX's per-process start-up in the first design")
+    ap.add_argument("--no-gallery", action="store_true", help="only the benchmark's own designs (no Fig. 14-19)")
     args = ap.parse_args(argv)
     if not args.no_warmup:
         print(f"JAX start-up (not in the timings): {warm_up_jax():.2f} s", file=sys.stderr)
-    designs = all_rows(args.max_iterations)
+    designs = all_rows(args.max_iterations, gallery=not args.no_gallery)
     wanted = set()
     if args.only:
         for d in designs:

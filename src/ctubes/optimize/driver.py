@@ -17,7 +17,11 @@ from scipy.optimize import minimize
 
 from ctubes._threads import single_threaded_blas
 
-__all__ = ["DriverProblem", "DriverResult", "SolveOptions", "abnormal_status", "minimize_lbfgsb"]
+__all__ = ["DEFAULT_MAXCOR", "DriverProblem", "DriverResult", "SolveOptions", "abnormal_status", "block_scales",
+           "minimize_lbfgsb"]
+
+#: L-BFGS memory (scipy's ``maxcor``): scipy's default, 10 (see :class:`SolveOptions`).
+DEFAULT_MAXCOR = 10
 
 
 class DriverProblem(Protocol):
@@ -70,6 +74,12 @@ class SolveOptions:
     backoff_gradient : {"last", "best"}
         Gradient returned with the back-off value at a non-finite evaluation: the last finite one
         or the best state's.
+    maxcor : int
+        L-BFGS memory: correction pairs kept (scipy's ``maxcor``).
+    blocks : sequence of slice, optional
+        The variable blocks of ``x`` (a tube's control points, plane normals, apex, ...). With two or more,
+        L-BFGS-B runs on scaled variables ``y = x / s`` with one scale per block (:func:`block_scales`),
+        and ``gtol`` applies to the scaled gradient ``s * g``; None (or one block) leaves ``x`` as it is.
     """
 
     max_iterations: int
@@ -82,6 +92,53 @@ class SolveOptions:
     history: list | None = None
     t_start: float | None = None
     backoff_gradient: str = "last"
+    maxcor: int = DEFAULT_MAXCOR
+    blocks: Sequence[slice] | None = None
+
+
+def block_scales(gradient, blocks: Sequence[slice] | None, limit: float = 1e3) -> np.ndarray:
+    """One scale per variable block that equalizes the blocks' initial gradient RMS (a diagonal preconditioner).
+
+    L-BFGS-B is not invariant to scaling the variables: its first step has unit length and its initial
+    Hessian is one multiple of the identity for every variable. When blocks differ in how strongly the
+    objective depends on them (plane normals next to apex values, control points next to an angle), a step
+    sized for one is far too long or too short for the other. Scaling block ``b`` by ``s_b = r / rms(g_b)``,
+    with ``r`` the geometric mean of the blocks' gradient RMS, makes the scaled gradient ``s * g`` equally
+    large in every block; the scales' geometric mean is 1, so one block alone keeps ``s = 1``.
+
+    Parameters
+    ----------
+    gradient : (n,) float array
+        Gradient at the start.
+    blocks : sequence of slice or None
+        The blocks; entries of no block keep scale 1.
+    limit : float
+        Scales are clipped to ``[1 / limit, limit]``; a block with a zero or non-finite gradient keeps 1.
+
+    Returns
+    -------
+    (n,) float array
+
+    Examples
+    --------
+    >>> block_scales(np.array([1.0, 1.0, 100.0]), [slice(0, 2), slice(2, 3)])
+    array([10. , 10. ,  0.1])
+    >>> block_scales(np.array([3.0, 4.0]), [slice(0, 2)])
+    array([1., 1.])
+    """
+    g = np.asarray(gradient, dtype=float)
+    scale = np.ones_like(g)
+    rms = {}
+    for b in blocks or ():
+        r = float(np.sqrt(np.mean(g[b] ** 2))) if g[b].size else 0.0
+        if np.isfinite(r) and r > 0:
+            rms[(b.start, b.stop)] = (b, r)
+    if len(rms) < 2:
+        return scale
+    ref = float(np.exp(np.mean([np.log(r) for _, r in rms.values()])))
+    for b, r in rms.values():
+        scale[b] = np.clip(ref / r, 1.0 / limit, limit)
+    return scale
 
 
 @dataclass
@@ -251,12 +308,15 @@ class _Run:
         self.x0 = np.asarray(x0, dtype=float)
         self.f0, g0, self.v0 = problem.value_and_grad(self.x0)
         self.best = {"f": self.f0, "x": self.x0.copy(), "v": self.v0, "g": g0}
+        # L-BFGS-B sees y = x / scale (all ones unless the blocks' gradients differ, see block_scales)
+        self.scale = block_scales(g0, options.blocks) if np.isfinite(g0).all() else np.ones_like(self.x0)
         self.evals, self.eval_time, self.nonfinite = 1, 0.0, 0
         self.k, self.stopped = options.first_iteration, None
         self.last_g = np.zeros_like(self.x0)
         self.cache: dict = {}
 
-    def fun(self, x):
+    def fun(self, y):
+        x = y * self.scale
         t0 = time.perf_counter()
         f, g, values = self.problem.value_and_grad(x)
         self.eval_time += time.perf_counter() - t0
@@ -265,20 +325,21 @@ class _Run:
             # back off: a huge value makes the line search shrink the step; keep a sane gradient
             self.nonfinite += 1
             big = abs(self.best["f"]) * 1e6 + 1e10 if np.isfinite(self.best["f"]) else 1e30
-            return big, (self.last_g if self.options.backoff_gradient == "last" else self.best["g"])
+            return big, (self.last_g if self.options.backoff_gradient == "last" else self.best["g"]) * self.scale
         self.last_g = g
         # the iteration callback asks for the accepted point, almost always among the last few evaluated
-        self.cache[x.tobytes()] = (f, g, values)
+        self.cache[y.tobytes()] = (f, g, values)
         while len(self.cache) > 4:
             del self.cache[next(iter(self.cache))]
         if f < self.best["f"]:
             self.best.update(f=f, x=x.copy(), v=values, g=g)
-        return f, g
+        return f, g * self.scale
 
     def callback(self, intermediate_result):
         opts = self.options
-        x = np.asarray(intermediate_result.x)
-        hit = self.cache.get(x.tobytes())
+        y = np.asarray(intermediate_result.x)
+        x = y * self.scale
+        hit = self.cache.get(y.tobytes())
         f, g, values = hit if hit is not None else self.problem.value_and_grad(x)
         self.k += 1
         k = self.k
@@ -299,10 +360,10 @@ class _Run:
         opts = self.options
         try:
             with single_threaded_blas():
-                res = minimizer(self.fun, self.x0, jac=True, method="L-BFGS-B", callback=self.callback,
+                res = minimizer(self.fun, self.x0 / self.scale, jac=True, method="L-BFGS-B", callback=self.callback,
                                 options={"maxiter": opts.max_iterations,
                                          "maxfun": max(15000, 20 * opts.max_iterations),
-                                         "gtol": opts.gtol, "ftol": opts.ftol, "maxcor": 10})
+                                         "gtol": opts.gtol, "ftol": opts.ftol, "maxcor": opts.maxcor})
         except KeyboardInterrupt:
             return "interrupted", "interrupted (Ctrl-C); keeping the best state"
         message = str(res.message)
@@ -314,5 +375,5 @@ class _Run:
             return "max_iterations", message
         if "ABNORMAL" in message.upper():
             # the line search found no lower point: judge the best state by its gradient
-            return abnormal_status(float(self.best["f"]), self.best["g"], opts.gtol)
+            return abnormal_status(float(self.best["f"]), self.best["g"] * self.scale, opts.gtol)
         return "failed", message

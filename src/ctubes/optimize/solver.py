@@ -20,6 +20,7 @@ from scipy.optimize import minimize
 from ctubes.errors import InvalidInputError
 from ctubes.io.atomic import atomic_write_text
 from ctubes.optimize.driver import (
+    DEFAULT_MAXCOR,
     SolveOptions,
     abnormal_status,  # noqa: F401  (public here, as before the driver existed)
     minimize_lbfgsb,
@@ -35,6 +36,10 @@ CHECKPOINT_VERSION = 1
 #: Seconds between two checkpoints of a running stage: a ``kill -9`` loses at most this much work (plus the
 #: iteration under way); ``--resume`` continues from the last one. Read at each call, so it can be changed.
 CHECKPOINT_EVERY = 5.0
+#: Tube stages run on block-scaled variables (:func:`ctubes.optimize.driver.block_scales`); read at each call.
+PRECONDITION = True
+#: L-BFGS memory of every stage (scipy's ``maxcor``); read at each call.
+MAXCOR = DEFAULT_MAXCOR
 
 
 @dataclass
@@ -200,9 +205,15 @@ def _resume(path: Path | None, resume: bool, initial, stage) -> _Resumed:
                     int(data["iteration"]), int(data["evaluations"]), list(data["history"]))
 
 
+def _blocks(problem) -> list[slice]:
+    """The slices of ``x`` that hold each free variable of a tube problem."""
+    return [slice(b.offset, b.offset + b.size) for b in problem.blocks if b.size]
+
+
 def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | None = None, progress: bool = True,
                 checkpoint_path=None, resume: bool = False, checkpoint_every: float | None = None, stream=None,
-                backoff_gradient: str = "last", minimizer: Callable = minimize) -> OptimizeResult:
+                backoff_gradient: str = "last", minimizer: Callable = minimize, precondition: bool = False
+                ) -> OptimizeResult:
     """Minimize one stage of any problem (Algorithm 2): compile, drive L-BFGS-B, checkpoint, report.
 
     Parameters
@@ -219,6 +230,9 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
         Where progress lines go (stderr).
     backoff_gradient : {"last", "best"}
         See :class:`ctubes.optimize.driver.SolveOptions`.
+    precondition : bool
+        Scale the problem's variable blocks (``problem.blocks``, each with ``offset`` and ``size``) to equal
+        initial gradient RMS (:func:`ctubes.optimize.driver.block_scales`).
 
     Returns
     -------
@@ -249,7 +263,8 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
         max_iterations=max(stage.max_iterations - start.iterations, 0), gtol=stage.gtol, ftol=stage.ftol,
         on_iteration=save_checkpoint, progress=lambda k, f, gnorm, values, terms: bar.update(k, f, gnorm, values),
         should_stop=lambda k, x, info: callback is not None and callback(k, problem.params_from(x), info),
-        first_iteration=start.iterations, history=start.history, t_start=t_start, backoff_gradient=backoff_gradient)
+        first_iteration=start.iterations, history=start.history, t_start=t_start, backoff_gradient=backoff_gradient,
+        maxcor=MAXCOR, blocks=_blocks(problem) if precondition else None)
     run = minimize_lbfgsb(problem, options, x0, minimizer=minimizer)
     bar.update(run.iterations, run.f_best, float(np.linalg.norm(run.last_g)), run.values_best, force=True)
     result = OptimizeResult(
@@ -296,7 +311,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         raise InvalidInputError(f"stage: expected Stage, received {type(stage).__name__}")
     return solve_stage(lambda initial: Problem(initial, stage), params, stage, callback=callback, progress=progress,
                        checkpoint_path=checkpoint_path, resume=resume, checkpoint_every=checkpoint_every,
-                       minimizer=minimize)  # looked up here so tests can patch solver.minimize
+                       minimizer=minimize, precondition=PRECONDITION)  # looked up here so tests can patch them
 
 
 def _stage_checkpoint(path, index: int):
