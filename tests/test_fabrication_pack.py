@@ -102,15 +102,19 @@ def _sheet_check(parts, places, W, H, gap):
 
 @pytest.mark.skipif(not available(), reason="spyrrow is not installed")
 @pytest.mark.sparrow
-def test_sparrow_saves_sheets_keeps_gaps_and_repeats_for_a_seed():
+def test_sparrow_saves_sheets_keeps_gaps_and_repeats_for_a_seed(monkeypatch):
+    from ctubes.fabrication import nestcache
+
+    monkeypatch.setattr(nestcache, "folder", lambda: None)  # the second nesting is computed, not read back
     # Eight half rings: bottom-left masks waste their insides, sparrow nests them into each other.
     t = np.linspace(0, np.pi, 24)
     ring = np.concatenate([np.c_[40 * np.cos(t), 40 * np.sin(t)], np.c_[30 * np.cos(t), 30 * np.sin(t)][::-1]])
     parts = [ring.copy() for _ in range(8)]
     W, H, gap = 200.0, 120.0, 2.0
     raster = raster_nest(parts, W, H, gap)
-    first = nest(parts, W, H, gap, engine="sparrow", time_limit=4, seed=3)
-    again = nest(parts, W, H, gap, engine="sparrow", time_limit=4, seed=3)
+    # A limit far above what the evaluation budget takes: the budget, not the clock, ends the solve (repeatable).
+    first = nest(parts, W, H, gap, engine="sparrow", time_limit=60, seed=3)
+    again = nest(parts, W, H, gap, engine="sparrow", time_limit=60, seed=3)
     assert max(p.sheet for p in first) < max(p.sheet for p in raster)
     assert first == again
     _sheet_check(parts, first, W, H, gap)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,7 @@ from ctubes.fabrication.geometry import extent, min_area_angle, polygon_area
 from ctubes.fabrication.glyphs import outline_texts
 from ctubes.fabrication.joints import link_ends, splice_plates
 from ctubes.fabrication.labels import chain_name
-from ctubes.fabrication.nest import default_cell, grow_cells, nest
+from ctubes.fabrication.nest import default_cell, grow_cells, nest, uses_sparrow
 from ctubes.fabrication.options import FabricationOptions, resolve_scale
 from ctubes.fabrication.overlap import first_partner, folded_quads, self_overlaps
 from ctubes.fabrication.pack import pack_rectangles
@@ -455,6 +455,61 @@ def _as_tubes(tube) -> list:
     return tubes
 
 
+def _lay_out(flat_chains, tubes, options: FabricationOptions, scale: float, cut):
+    """The segments ``cut = segment_chains(flat_chains, ...)`` joined, labelled and nested.
+
+    Returns the segments, the overlap report, the labels placed and skipped, and the number of sheets.
+    """
+    segments, overlaps = cut
+    link_ends(segments, flat_chains)
+    if options.end_joint == "splice":
+        W, H, _ = _usable(options)
+        segments += splice_plates(segments, flat_chains, tubes, scale, options.splice_length, options.label_side,
+                                  (W - 2 * _pad(options), H - 2 * _pad(options)), options.rotation)
+    placed = skipped = 0
+    for t, tb in enumerate(tubes):
+        p, k = build_parts(segments, tb, options, scale, t)
+        placed, skipped = placed + p, skipped + k
+    return segments, overlaps, placed, skipped, pack_segments(segments, options)
+
+
+def _nested_rows(flat_chains, tubes, options: FabricationOptions, scale: float):
+    """:func:`segment_chains` and :func:`_lay_out`, with the rows of the cuts checked by nesting where it matters.
+
+    :func:`segment_chains` picks the rows of its cuts by packing the segments' bounding boxes, which
+    cannot see curved parts nest into each other: a C-shaped arc leaves most of its box empty, and
+    cut shorter it nests with the others. So where the segmenter chose the rows itself (no
+    ``segment_rows``, ``segments`` or ``max_segment_length``), sparrow nests, and the sheets exceed
+    what the parts' area needs, every other row count (1 to 4) is cut and nested too; the fewest
+    sheets win, the segmenter's choice on ties. Returns the chains (re-cut loops replaced, as by
+    :func:`segment_chains`) and :func:`_lay_out`'s values.
+    """
+    original = list(flat_chains)
+    cut = segment_chains(flat_chains, options, scale)
+    best = (flat_chains, *_lay_out(flat_chains, tubes, options, scale, cut))
+    if options.segment_rows or options.segments or options.max_segment_length or not uses_sparrow(options.nesting):
+        return best
+    W, H, _ = _usable(options)
+    tried = {tuple((seg.chain, seg.q0, seg.q1) for seg in cut[0])}
+    for rows in (1, 2, 3, 4):
+        least = np.ceil(sum(abs(polygon_area(seg.outline)) for seg in best[1]) / (W * H) - 1e-9)
+        if best[-1] <= max(least, 1):
+            break
+        chains, rowed = list(original), replace(options, segment_rows=rows)
+        try:
+            cut = segment_chains(chains, rowed, scale)
+        except SheetTooSmallError:
+            continue
+        key = tuple((seg.chain, seg.q0, seg.q1) for seg in cut[0])
+        if key in tried:
+            continue
+        tried.add(key)
+        found = (chains, *_lay_out(chains, tubes, rowed, scale, cut))
+        if found[-1] < best[-1]:
+            best = found
+    return best
+
+
 def plan(tube, options: FabricationOptions) -> dict:
     """Everything :func:`fabricate` computes before writing: chains, segments, sheet drawings, result.
 
@@ -483,17 +538,7 @@ def plan(tube, options: FabricationOptions) -> dict:
             warnings.append(f"{f'tube {t + 1}: ' if many else ''}closed directrix but the ends do not match "
                             f"(closure error {error:.3g} > {options.closure_tolerance:g}): strips not chained "
                             "across the seam")
-    segments, overlaps = segment_chains(flat_chains, options, scale)
-    link_ends(segments, flat_chains)
-    if options.end_joint == "splice":
-        W, H, _ = _usable(options)
-        segments += splice_plates(segments, flat_chains, tubes, scale, options.splice_length, options.label_side,
-                                  (W - 2 * _pad(options), H - 2 * _pad(options)), options.rotation)
-    placed = skipped = 0
-    for t, tb in enumerate(tubes):
-        p, k = build_parts(segments, tb, options, scale, t)
-        placed, skipped = placed + p, skipped + k
-    num_sheets = pack_segments(segments, options)
+    flat_chains, segments, overlaps, placed, skipped, num_sheets = _nested_rows(flat_chains, tubes, options, scale)
     drawings = draw_sheets(segments, num_sheets, options, scale)
     crossings = [o for o in overlaps if o["kind"] == "overlap"]
     if crossings and not options.split_overlaps:

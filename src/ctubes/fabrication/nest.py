@@ -1,8 +1,9 @@
 """Nesting parts on sheets: irregular nesting with sparrow, or bottom-left placement of raster masks.
 
-:func:`nest` tries the raster packer below and, when that needs more than one sheet and spyrrow is
-installed, the sparrow heuristic (:mod:`ctubes.fabrication.sparrow`), keeping whichever needs fewer
-sheets. The raster packer is the fallback where spyrrow is missing and the first guess elsewhere:
+:func:`nest` tries the raster packer below and, when that needs more sheets than the parts' area
+proves necessary and spyrrow is installed, the sparrow heuristic (:mod:`ctubes.fabrication.sparrow`),
+keeping whichever needs fewer sheets; the result is cached (:mod:`ctubes.fabrication.nestcache`).
+The raster packer is the fallback where spyrrow is missing and the first guess elsewhere:
 
 Each part, in each allowed orientation, is rasterized onto a grid of cells and
 grown by half the part spacing (plus a cell, for safety); two parts whose grown
@@ -24,9 +25,10 @@ from scipy.ndimage import binary_dilation
 from ctubes.errors import CTubeError
 from ctubes.fabrication.drawing import transform
 from ctubes.fabrication.geometry import min_area_angle, polygon_area
+from ctubes.fabrication.nestcache import cached, nesting_key
 from ctubes.fabrication.sparrow import available, sparrow_nest
 
-__all__ = ["default_cell", "ENGINES", "grow_cells", "nest", "part_mask", "Placed", "raster_nest"]
+__all__ = ["default_cell", "ENGINES", "grow_cells", "nest", "part_mask", "Placed", "raster_nest", "uses_sparrow"]
 
 #: Nesting engines: ``auto`` (sparrow where it saves a sheet, else raster), ``sparrow`` or ``raster``.
 ENGINES = ("auto", "sparrow", "raster")
@@ -80,18 +82,26 @@ def grow_cells(gap: float, cell: float) -> int:
     return int(np.ceil(0.5 * gap / cell)) + 1
 
 
+def uses_sparrow(engine: str) -> bool:
+    """Whether :func:`nest` with ``engine`` may run sparrow: spyrrow is installed and the engine is not ``raster``."""
+    return engine != "raster" and available()
+
+
 def nest(outlines, width: float, height: float, gap: float, rotation: str = "free", chord_angles=None,
          fit_angles=None, engine: str = "auto", time_limit: float = 10.0, seed: int = 0) -> list[Placed]:
     """Place every outline on sheets of ``width x height``: the fewest sheets of the engines tried.
+
+    A nesting is kept in the user's cache (:mod:`ctubes.fabrication.nestcache`): the same parts on the
+    same sheets with the same settings are read back, not nested again.
 
     Parameters
     ----------
     outlines, width, height, gap, rotation, chord_angles, fit_angles
         As for :func:`raster_nest`.
     engine : {"auto", "sparrow", "raster"}
-        ``auto`` runs sparrow only when the raster packer needs more than one sheet, and keeps it
-        only when it needs fewer; ``sparrow`` prefers it whenever it succeeds. Without spyrrow both
-        fall back to the raster packer.
+        ``auto`` runs sparrow only when the raster packer needs more sheets than the parts' area
+        proves necessary, and keeps it only when it needs fewer; ``sparrow`` prefers it whenever it
+        succeeds. Without spyrrow both fall back to the raster packer.
     time_limit : float
         Seconds for sparrow, all sheets together.
     seed : int
@@ -110,6 +120,16 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
     """
     if engine not in ENGINES:
         raise CTubeError(f"nest: engine {engine!r}: expected one of {list(ENGINES)}")
+    solver = f"{sparrow_nest.__module__}.{sparrow_nest.__qualname__}" if available() else None
+    key = nesting_key(outlines, width, height, gap, rotation, chord_angles, fit_angles, engine, time_limit, seed,
+                      solver=solver)
+    rows = cached(key, len(outlines), lambda: [(p.sheet, p.angle, p.offset) for p in _nest(
+        outlines, width, height, gap, rotation, chord_angles, fit_angles, engine, time_limit, seed)])
+    return [Placed(s, a, o) for s, a, o in rows]
+
+
+def _nest(outlines, width, height, gap, rotation, chord_angles, fit_angles, engine, time_limit, seed):
+    """:func:`nest` without the cache."""
     raster = raster_nest(outlines, width, height, gap, rotation, chord_angles, fit_angles) if engine != "sparrow" \
         else None
 
@@ -118,15 +138,24 @@ def nest(outlines, width: float, height: float, gap: float, rotation: str = "fre
                                                              fit_angles)
 
     sheets = None if raster is None else 1 + max((p.sheet for p in raster), default=-1)
-    if engine == "raster" or not available() or sheets == 1 or not len(outlines):
+    # No packing uses fewer sheets than the parts' area fills: where the raster packer reaches that, it stays.
+    least = int(np.ceil(sum(abs(polygon_area(P)) for P in outlines) / (width * height) - 1e-9))
+    if engine == "raster" or not available() or not len(outlines) or (sheets is not None and sheets <= max(least, 1)):
         return fallback()
     if rotation == "grain":
         a0 = [0.0] * len(outlines) if chord_angles is None else [float(a) for a in chord_angles]
         orientations = [[-a, -a + np.pi] for a in a0]
     else:
         orientations = [None] * len(outlines)
+
+    def one_sheet(keys):  # the raster packer on the parts sparrow has left, if it needs a single sheet for them
+        sub = raster_nest([outlines[k] for k in keys], width, height, gap, rotation,
+                          None if chord_angles is None else [chord_angles[k] for k in keys],
+                          None if fit_angles is None else [fit_angles[k] for k in keys])
+        return None if any(p.sheet for p in sub) else [(p.angle, p.offset) for p in sub]
+
     found = sparrow_nest(outlines, width, height, gap, orientations, time_limit, seed,
-                         max_sheets=None if sheets is None else sheets - 1)
+                         max_sheets=None if sheets is None else sheets - 1, last_sheet=one_sheet)
     if found is None:
         return fallback()
     return [Placed(s, a, o) for s, a, o in found]

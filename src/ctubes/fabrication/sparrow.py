@@ -3,7 +3,9 @@
 sparrow packs parts into one strip of fixed height and shortest length. Sheets come out of it one
 at a time: the parts of the remaining set are strip-packed at the usable height, the window of the
 usable width that holds the most part area becomes a sheet (a subset of a valid packing is a valid
-packing), and the parts left outside it are packed again, until the strip itself fits a sheet.
+packing; a window that leaves the other parts within one window is preferred, since they are a sheet
+as they lie), and the parts left outside it are packed again (first by a cheaper packer, when the
+caller gives one and it needs a single sheet for them), until the strip itself fits a sheet.
 
 Every placement is checked afterwards with shapely (inside the area, ``gap`` from every other part
 on its sheet); a placement that fails the check is not returned. The solver runs on one thread with
@@ -57,7 +59,7 @@ def _shape(P) -> np.ndarray:
 
 
 def _solve(shapes, keys, height, gap, orientations, seconds: int, seed: int):
-    """One strip packing of ``shapes[keys]``: ``{key: (angle_rad, (tx, ty))}`` and the strip length."""
+    """One strip packing of ``shapes[keys]``: ``{key: (angle_rad, (tx, ty))}``, or None if the solver refuses."""
     items = [spyrrow.Item(str(k), [tuple(p) for p in shapes[k].tolist()], demand=1,
                           allowed_orientations=orientations[k]) for k in keys]
     instance = spyrrow.StripPackingInstance("ctubes", strip_height=float(height), items=items)
@@ -66,21 +68,42 @@ def _solve(shapes, keys, height, gap, orientations, seconds: int, seed: int):
                                         max_evaluations=EVALUATIONS_PER_PART * len(keys))
     try:
         solution = instance.solve(config)
-    except ValueError:  # an outline the solver cannot take: the caller falls back to the raster packer
-        return None, None
-    return {int(p.id): (np.radians(p.rotation), tuple(p.translation)) for p in solution.placed_items}, solution.width
+    except (ValueError, RuntimeError):  # an outline it cannot take, or cannot place: the raster packer takes over
+        return None
+    return {int(p.id): (np.radians(p.rotation), tuple(p.translation)) for p in solution.placed_items}
 
 
-def _best_window(polys: dict, width: float):
-    """The x-range ``[x0, x0 + width]`` holding the most part area and the keys of the parts inside it."""
+def _best_window(polys: dict, width: float, eps: float):
+    """Where the next sheet is cut from a strip: its left end ``x0`` and the keys of the parts in it.
+
+    The strip is ``[eps, length + eps]``; a sheet is ``[x0, x0 + width]`` with ``eps`` of room at both
+    ends. A strip that fits is one sheet. Otherwise the window holding the most part area, preferring
+    one that leaves the other parts within a single window (then the strip gives two sheets and the
+    solver is not run again).
+    """
     bounds = {k: g.bounds for k, g in polys.items()}
-    best = (-1.0, 0.0, [])
-    for x0 in sorted({b[0] for b in bounds.values()}):
-        inside = [k for k, b in bounds.items() if b[0] >= x0 - 1e-9 and b[2] <= x0 + width + 1e-9]
-        area = sum(polys[k].area for k in inside)
-        if area > best[0]:
-            best = (area, x0, inside)
-    return best[1], best[2]
+    if max(b[2] for b in bounds.values()) <= width - eps:
+        return 0.0, list(polys)
+    best = (False, -1.0, 0.0, [])
+    for left in sorted({b[0] for b in bounds.values()}):
+        inside = [k for k, b in bounds.items() if b[0] >= left - 1e-9 and b[2] <= left + width - 2 * eps + 1e-9]
+        rest = [bounds[k] for k in bounds if k not in set(inside)]
+        closing = not rest or max(b[2] for b in rest) - min(b[0] for b in rest) <= width - 2 * eps
+        score = (closing, sum(polys[k].area for k in inside), left - eps, inside)
+        if score[:2] > best[:2]:
+            best = score
+    return best[2], best[3]
+
+
+def _one_window(placed: dict, shapes, width: float, eps: float):
+    """``placed`` moved along x to start at ``eps`` if its parts span at most ``width - 2 eps``, else None."""
+    lo, hi = np.inf, -np.inf
+    for k, (a, t) in placed.items():
+        x = transform(shapes[k], a, t)[:, 0]
+        lo, hi = min(lo, float(x.min())), max(hi, float(x.max()))
+    if hi - lo > width - 2 * eps:
+        return None
+    return {k: (a, (tx - lo + eps, ty)) for k, (a, (tx, ty)) in placed.items()}
 
 
 def _valid(polys: list, width: float, height: float, gap: float) -> bool:
@@ -104,7 +127,7 @@ def _snap(angle: float, allowed) -> float:
 
 
 def sparrow_nest(outlines, width: float, height: float, gap: float, orientations, time_limit: float = 10.0,
-                 seed: int = 0, max_sheets: int | None = None):
+                 seed: int = 0, max_sheets: int | None = None, last_sheet=None):
     """Sheets of ``width x height`` for ``outlines``, or None when spyrrow is missing or gives up.
 
     Parameters
@@ -121,6 +144,10 @@ def sparrow_nest(outlines, width: float, height: float, gap: float, orientations
     seed : int
     max_sheets : int, optional
         Give up (return None) once this many sheets would be needed.
+    last_sheet : callable, optional
+        ``last_sheet(keys)``: a cheaper packer's placements ``[(angle, (ox, oy)), ...]`` of the parts
+        ``keys`` on one sheet, or None when it needs more. Tried on the parts left after a sheet, before
+        the solver is run on them again.
 
     Returns
     -------
@@ -138,21 +165,32 @@ def sparrow_nest(outlines, width: float, height: float, gap: float, orientations
     # its placements inside the area and ``gap`` apart in double precision.
     eps = 1e-4 * max(width, height)
     out: list = [None] * len(outlines)
-    remaining, sheet, spent = list(range(len(outlines))), 0, 0.0
+    remaining, sheet, spent, placed = list(range(len(outlines))), 0, 0.0, None
     while remaining:
         if max_sheets is not None and sheet >= max_sheets:
             return None
-        seconds = max(time_limit - spent, 1.0)  # past the limit, each further sheet gets a second
-        t0 = time.perf_counter()
-        placed, length = _solve(shapes, remaining, height - 2 * eps, gap + eps, degs, int(np.ceil(seconds)),
-                                seed + sheet)
-        spent += time.perf_counter() - t0
-        if placed is None or set(placed) != set(remaining):
-            return None
-        placed = {k: (_snap(a, orientations[k]), (tx + eps, ty + eps)) for k, (a, (tx, ty)) in placed.items()}
+        # What the last strip left is a sheet as it lies if it spans one window; else the cheaper packer may
+        # put it on one sheet; else the solver packs it again.
+        placed = None if placed is None else _one_window({k: placed[k] for k in remaining}, shapes, width, eps)
+        if placed is None and sheet > 0 and last_sheet is not None:
+            found = last_sheet(remaining)
+            if found is not None:
+                for k, (a, o) in zip(remaining, found, strict=True):
+                    out[k] = (sheet, float(a), (float(o[0]), float(o[1])))
+                return out
+        if placed is None:
+            seconds = max(time_limit - spent, 1.0)  # past the limit, each further sheet gets a second
+            t0 = time.perf_counter()
+            # The solver keeps parts the separation away from the strip's edges too, where the sheet's margin
+            # already is: the strip is that much higher, and its placements move back by it.
+            placed = _solve(shapes, remaining, height - 2 * eps + 2 * (gap + eps), gap + eps, degs,
+                            int(np.ceil(seconds)), seed + sheet)
+            spent += time.perf_counter() - t0
+            if placed is None or set(placed) != set(remaining):
+                return None
+            placed = {k: (_snap(a, orientations[k]), (tx - gap, ty - gap)) for k, (a, (tx, ty)) in placed.items()}
         polys = {k: shapely.Polygon(transform(shapes[k], a, t)) for k, (a, t) in placed.items()}
-        x0, keys = (0.0, list(remaining)) if length <= width - 2 * eps else _best_window(polys, width - 2 * eps)
-        x0 -= eps if length > width - 2 * eps else 0.0
+        x0, keys = _best_window(polys, width, eps)
         if not keys:
             return None
         moved = [shapely.Polygon(transform(outlines[k] - centres[k], placed[k][0],
