@@ -30,11 +30,10 @@ MAX_PNG_PIXELS = 16_000_000
 
 def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: float = 20.0) -> bytes:
     """Overview picture of every sheet side by side (segment ids only; small labels would not be legible)."""
-    import matplotlib  # pyplot takes most of a second to import: only when a PNG is asked for
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # the Agg canvas of this figure alone, without pyplot (a tenth of a second more to import), only when asked for
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection, PatchCollection
+    from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Polygon
 
     total_w = sum(s.width for s in sheets) + gap * (len(sheets) - 1)
@@ -43,7 +42,8 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
     size_in = (max(total_w * scale_in, 1.0), max(H * scale_in, 1.0))
     # bounded in pixels whatever the units and the number of sheets (600 x 400 in at 60 dpi would be 6 GB)
     dpi = min(float(dpi), (MAX_PNG_PIXELS / (size_in[0] * size_in[1])) ** 0.5)
-    fig = plt.figure(figsize=size_in, dpi=dpi)
+    fig = Figure(figsize=size_in, dpi=dpi)
+    FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(0, total_w)
     ax.set_ylim(0, H)
@@ -76,7 +76,6 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
         x0 += s.width + gap
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
     return buf.getvalue()
 
 

@@ -20,6 +20,7 @@ Run folder::
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 from ctubes.core.intersections import self_intersections
@@ -166,31 +167,27 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
     files["lock"] = "design.lock.toml"
 
-    _render(tube, design, initial_params if records else None, out_dir, render_size, files, notes)
-
-    metrics = features.network_metrics(tube) if network else tube_metrics(tube)
-    fab_summary = {"segments": None, "sheets": None}
-    if metrics.get("self_intersections"):
-        warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
-                   "(ctubes.core.intersections): check the design before cutting")
-        notes.append(warning)
-        log(f"warning: {warning}")
-        if worst_status(status, "self_intersecting") == "self_intersecting":
-            status, message = "self_intersecting", warning
-    if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
-        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics)
-        if fab_summary.get("failed"):
-            status = worst_status(status, fab_summary["failed"])
-            message = fab_summary["message"]
-
-    if records:
+    # The pictures are drawn on a second thread while this one writes the rest: nesting (spyrrow), numpy, Pillow and
+    # zlib let go of the GIL, so on two cores they overlap. matplotlib and ezdxf are imported there too, early.
+    pictures: dict = {"files": {}, "notes": []}
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-pictures") as pool:
+        drawing = pool.submit(_render, tube, design, initial_params if records else None, out_dir, render_size,
+                              pictures["files"], pictures["notes"])
+        history = pool.submit(_history, records, out_dir, fabrication and design.doc["fabrication"]["enabled"])
         try:
-            write_history_plot(records, out_dir / "history.png")
-            files["history"] = "history.png"
-        except OSError:  # a full disk or a read-only folder: exit 74, not a note
-            raise
-        except Exception as exc:  # noqa: BLE001
-            notes.append(f"history.png skipped: {type(exc).__name__}: {exc}")
+            status, message, metrics, fab_summary, fab_files = _check_and_fabricate(
+                design, params, tube, network, out_dir, notes, log, status, message, fabrication)
+        finally:
+            wait([drawing, history])  # nothing writes into the folder once this returns, even on an error
+        drawing.result()  # an OSError (a full disk) is raised here
+        history_file, history_note = history.result()
+    files.update(pictures["files"])  # in the order of the folder listing: renders, fabrication files, history
+    files.update(fab_files)
+    notes[:0] = pictures["notes"]
+    if history_file:
+        files["history"] = history_file
+    if history_note:
+        notes.append(history_note)
 
     extra = features.write_features(design, params, tube, out_dir, files, notes, log)
     objective = records[-1]["objective"] if records else None
@@ -233,6 +230,44 @@ def _render(tube, design, initial_params, out_dir: Path, render_size, files: dic
         raise
     except Exception as exc:  # noqa: BLE001  (an optional picture must not lose the run)
         notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
+
+
+def _history(records, out_dir: Path, warm_fabrication: bool) -> tuple[str | None, str | None]:
+    """``history.png`` if there are records: ``(file name or None, note or None)``; an OSError is raised.
+
+    Also imports, ahead of their use on the other thread, what the strip files need (``warm_fabrication``).
+    """
+    if warm_fabrication:
+        import ctubes.fabrication.dxf  # noqa: F401  (ezdxf: a quarter of a second)
+    if not records:
+        return None, None
+    try:
+        write_history_plot(records, out_dir / "history.png")
+        return "history.png", None
+    except OSError:  # a full disk or a read-only folder: exit 74, not a note
+        raise
+    except Exception as exc:  # noqa: BLE001
+        return None, f"history.png skipped: {type(exc).__name__}: {exc}"
+
+
+def _check_and_fabricate(design, params, tube, network, out_dir, notes, log, status, message, fabrication):
+    """The tube's metrics (a warning for intersecting quads) and the strip files: ``(status, message, metrics,
+    fabrication summary, files)``."""
+    metrics = features.network_metrics(tube) if network else tube_metrics(tube)
+    fab_summary, files = {"segments": None, "sheets": None}, {}
+    if metrics.get("self_intersections"):
+        warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
+                   "(ctubes.core.intersections): check the design before cutting")
+        notes.append(warning)
+        log(f"warning: {warning}")
+        if worst_status(status, "self_intersecting") == "self_intersecting":
+            status, message = "self_intersecting", warning
+    if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
+        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics)
+        if fab_summary.get("failed"):
+            status = worst_status(status, fab_summary["failed"])
+            message = fab_summary["message"]
+    return status, message, metrics, fab_summary, files
 
 
 def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:

@@ -63,13 +63,13 @@ def history_series(records: list[dict]) -> tuple[list[int], dict[str, list[float
 
 def write_history_plot(records: list[dict], path, size=(7.0, 4.2)) -> None:
     """Plot every term (weighted values as recorded) and the objective on a log scale; PNG, atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # the Agg canvas of this figure alone: no pyplot, no process-wide backend switch (it may run on a second thread)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     x, series, boundaries = history_series(records)
     fig = Figure(figsize=size, dpi=110)
+    FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     for name, values in series.items():
         positive = [v if v > 0 else float("nan") for v in values]

@@ -196,6 +196,6 @@ def render_tube(tubes, path=None, size=(800, 600), azimuth: float = 35.0, elevat
                     azimuth, elevation, lines=lines)
     if path is not None:
         buf = io.BytesIO()
-        img.save(buf, format="PNG", optimize=True)
+        img.save(buf, format="PNG", compress_level=6)  # optimize=True: 5 times the time for 2 % less
         atomic_write_bytes(path, buf.getvalue())
     return img
