@@ -6,6 +6,26 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 
 import pytest  # noqa: E402
 
+#: Workers of the whole test run (``addopts = -n auto`` in pyproject.toml). Each JAX-bound test keeps one core busy,
+#: so one worker per core, at most two: a third worker on a 2-core machine only adds a collection and compilations.
+MAX_WORKERS = 2
+
+
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist (the test extra)
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: parallel for the whole suite (``python -m pytest``, ``-m slow``), in-process for targeted runs.
+
+    A run that names its tests (``pytest tests/test_x.py -k y``) is usually a few seconds of work: two workers would
+    only add a second collection and a second compilation of every jitted function, and print less readably. An
+    explicit ``-n 2`` still parallelizes it; ``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides the count.
+    """
+    if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
+        return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
+    if config.args_source is not pytest.Config.ArgsSource.TESTPATHS:
+        return 0
+    workers = min(MAX_WORKERS, os.cpu_count() or 1)
+    return workers if workers > 1 else 0
+
 
 @pytest.fixture(autouse=True)
 def _raster_nesting_unless_the_test_is_about_sparrow(request, monkeypatch):

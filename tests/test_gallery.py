@@ -63,7 +63,24 @@ def quick_run(name: str, out):
     return run_design(design, out, quiet=True, render_size=(160, 120), fabrication=False)
 
 
-@pytest.mark.parametrize("name", gallery.names())
+# The quick runs kept in the default test run: one per kind of design (the default lamp, integer closure, non-planar
+# cross-sections, a C-tube at its golden values, a surface and self-intersection design, a repulsion design, the
+# second directrix, a line network, a double cone net), the cheaper of each pair. The other designs' quick runs
+# repeat the same pipeline at more cost (their features have unit tests: test_smooth, test_folding, test_network);
+# they run under ``-m slow`` with the full-size runs.
+DEFAULT_RUN = ("trefoil-lamp", "fig9-2-integer-closure", "fig10-nonplanar", "fig12-ctube", "fig15-rocking-chair",
+               "fig16-bridge-repulsion", "fig18-supports", "fig20-hollow-beam", "double-cone-net")
+
+
+def quick_params():
+    return [pytest.param(name, marks=() if name in DEFAULT_RUN else pytest.mark.slow) for name in gallery.names()]
+
+
+def test_the_default_runs_quick_set_names_gallery_designs():
+    assert set(DEFAULT_RUN) <= set(gallery.names())
+
+
+@pytest.mark.parametrize("name", quick_params())
 def test_gallery_design_runs(name, tmp_path):
     outcome = quick_run(name, tmp_path / name)
     assert outcome.exit_code == 0, outcome.message
