@@ -29,7 +29,8 @@ def test_two_triangles_through_each_other_are_split_along_their_intersection():
     X = np.array([[2.0, 60, 30], [2, 60, 31]])
     Y = np.array([[2.0, 2, 60], [20, 20, 40]])
     Z = np.array([[0.0, 0, 0], [-1, 1, 0]])
-    owner, zbuf = front_triangles(X, Y, Z, 64, 64)
+    owner, depth_at = front_triangles(X, Y, Z, 64, 64)
+    zbuf = depth_at(np.arange(64 * 64))
     assert list(depth_conflicts(X, Y, Z)) == [0, 1]
     left, right = 30 * 64 + 20, 30 * 64 + 40
     assert owner[left] == 0 and owner[right] == 1  # behind the flat one on the left, in front on the right
@@ -43,7 +44,8 @@ def test_a_random_soup_matches_a_plain_z_buffer_away_from_edges():
     X, Y = corners[..., 0], corners[..., 1]
     Z = rng.normal(size=(30, 1)) + rng.normal(scale=0.8, size=(30, 3))  # tilted: many cross each other
     assert len(depth_conflicts(X, Y, Z)) > 10
-    owner, zbuf = front_triangles(X, Y, Z, 120, 120)
+    owner, depth_at = front_triangles(X, Y, Z, 120, 120)
+    zbuf = depth_at(np.arange(120 * 120))
     ref_owner, ref_z = _reference(X, Y, Z, 120, 120)
     # Pillow also fills the pixels an edge grazes: compare where the reference has one owner 2 pixels around
     grid = np.pad(ref_owner.reshape(120, 120), 2, constant_values=-2)

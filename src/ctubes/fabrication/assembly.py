@@ -89,8 +89,8 @@ def _scene(tubes, segments, explode: float = 0.0, connectors=()):
 
 def _label_view(image, seen: dict, P, centre_of: dict, segments, skip: set, font, size) -> set:
     """Write the ids of the parts in ``centre_of`` but not in ``skip`` that are in sight; returns those labelled."""
-    zbuf, project = seen["zbuf"], seen["projection"]
-    ss = zbuf.shape[1] / size[0]
+    depth_at, (W, H), project = seen["depth_at"], seen["size"], seen["projection"]
+    ss = W / size[0]
     span = float(np.ptp(project(P)[2])) or 1.0
     draw = ImageDraw.Draw(image)
     placed: list[tuple[float, float, float, float]] = []
@@ -102,9 +102,9 @@ def _label_view(image, seen: dict, P, centre_of: dict, segments, skip: set, font
         box = draw.textbbox((0, 0), text, font=font)
         w, h = box[2] - box[0] + 6, box[3] - box[1] + 6
         x, y, depth = project(centres)
-        ix = np.clip(x.astype(int), 0, zbuf.shape[1] - 1)
-        iy = np.clip(y.astype(int), 0, zbuf.shape[0] - 1)
-        visible = depth >= zbuf[iy, ix] - 2e-3 * span
+        ix = np.clip(x.astype(int), 0, W - 1)
+        iy = np.clip(y.astype(int), 0, H - 1)
+        visible = depth >= depth_at(iy * W + ix) - 2e-3 * span
         # From the middle of the part outwards: the first quad in sight whose label overlaps no other label.
         order = np.argsort(np.abs(np.arange(len(centres)) - (len(centres) - 1) / 2), kind="stable")
         spot = None

@@ -73,8 +73,9 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
         Camera direction in degrees (orthographic camera, z up).
 
     depth_out : dict, optional
-        Receives ``zbuf`` (the depth buffer, ``supersample`` times the size, larger nearer; -inf where
-        nothing is drawn) and ``projection`` (its :class:`Projection`), to test what is in sight.
+        Receives ``depth_at`` (flat pixel indices of the supersampled image to the depth of the surface there,
+        larger nearer; -inf where nothing is drawn), ``size`` (that image's width and height, ``supersample``
+        times ``size``) and ``projection`` (its :class:`Projection`), to test what is in sight.
 
     Returns
     -------
@@ -88,15 +89,15 @@ def rasterize(points, triangles, face_colors, size=(800, 600), azimuth: float = 
     cam = pts @ project.rotation.T
     px, py, depth = project(pts)  # depth: larger is nearer the camera
 
-    owner, zbuf = front_triangles(px[tris], py[tris], depth[tris], W, H)
+    owner, depth_at = front_triangles(px[tris], py[tris], depth[tris], W, H)
     # the image is one lookup of packed RGBA words: a colour per triangle and the background at 0
     colours = np.empty((len(tris) + 1, 3))
     colours[0] = background
     colours[1:] = _shade(cam, tris, cols)
     image = _pack(colours)[owner + 1]
-    _draw_lines(image, zbuf, (W, H), lines, project, depth, supersample, _pack(np.asarray([line_color]))[0])
+    _draw_lines(image, depth_at, (W, H), lines, project, depth, supersample, _pack(np.asarray([line_color]))[0])
     if depth_out is not None:
-        depth_out.update(zbuf=zbuf.reshape(H, W), projection=project)
+        depth_out.update(depth_at=depth_at, size=(W, H), projection=project)
     img = Image.frombuffer("RGBA", (W, H), image, "raw", "RGBA", 0, 1).convert("RGB")
     if supersample > 1:
         # the mean of each supersample x supersample block: looks as a Lanczos filter does here, ten times faster
@@ -124,8 +125,9 @@ def _shade(cam, tris, cols) -> np.ndarray:
 
 
 
-def _draw_lines(image, zbuf, size, lines, project, depth, supersample: int, line_color) -> None:
-    """Draw polylines ``(k, 3)`` into ``image`` (row-major pixels of ``size``) where ``zbuf`` does not hide them."""
+def _draw_lines(image, depth_at, size, lines, project, depth, supersample: int, line_color) -> None:
+    """Draw polylines ``(k, 3)`` into ``image`` (row-major pixels of ``size``) where the surface (``depth_at`` flat
+    pixel indices) does not hide them."""
     W, H = size
     R, center, s = project.rotation, project.center, project.scale
     span = float(np.ptp(depth)) if len(depth) else 1.0
@@ -145,7 +147,7 @@ def _draw_lines(image, zbuf, size, lines, project, depth, supersample: int, line
         for dx in range(supersample):
             jx = np.clip(ix + dx - supersample // 2, 0, W - 1)
             pix = iy * W + jx
-            image[pix[sz >= zbuf[pix] - 2e-3 * span]] = line_color
+            image[pix[sz >= depth_at(pix) - 2e-3 * span]] = line_color
 
 
 def tube_triangles(tube, color_offset: int = 0):

@@ -24,8 +24,8 @@ _CHUNK = 1 << 16
 _INSIDE = -1e-9
 
 
-def front_triangles(X, Y, Z, W: int, H: int) -> tuple[np.ndarray, np.ndarray]:
-    """The triangle in front at every pixel of a ``W x H`` image, and its depth.
+def front_triangles(X, Y, Z, W: int, H: int):
+    """The triangle in front at every pixel of a ``W x H`` image, and a function giving its depth.
 
     Parameters
     ----------
@@ -38,14 +38,15 @@ def front_triangles(X, Y, Z, W: int, H: int) -> tuple[np.ndarray, np.ndarray]:
     -------
     owner : (H * W,) int32
         Index of the front triangle at each pixel (row-major), -1 where there is none.
-    zbuf : (H * W,) float
-        Its depth at the pixel's centre, -inf where there is none.
+    depth_at : callable
+        Flat pixel indices ``(k,)`` int to the depth of their front triangle at their centres ``(k,)``, -inf
+        where there is none. Computed on demand: most pictures need it at a few thousand pixels.
 
     Examples
     --------
     >>> X = np.array([[0.0, 8, 0], [0, 8, 8]]); Y = np.array([[0.0, 0, 8], [0, 0, 8]])
-    >>> owner, zbuf = front_triangles(X, Y, np.array([[0.0, 0, 0], [1, 1, 1]]), 8, 8)
-    >>> int(owner[8 * 1 + 6]), float(zbuf[8 * 1 + 6]), int(owner[8 * 6 + 1])  # the nearer one where both are
+    >>> owner, depth_at = front_triangles(X, Y, np.array([[0.0, 0, 0], [1, 1, 1]]), 8, 8)
+    >>> int(owner[8 * 1 + 6]), float(depth_at([8 * 1 + 6])[0]), int(owner[8 * 6 + 1])  # the nearer where both are
     (1, 1.0, 0)
     """
     X, Y, Z = (np.asarray(A, dtype=float) for A in (X, Y, Z))
@@ -57,25 +58,23 @@ def front_triangles(X, Y, Z, W: int, H: int) -> tuple[np.ndarray, np.ndarray]:
     for t in tri[np.argsort(Z[tri].mean(axis=1), kind="stable")].tolist():
         draw.polygon([tuple(c) for c in corners[t]], fill=t)
     owner = np.array(index, dtype=np.int32).ravel()
-    zbuf = _plane_depth(X, Y, Z, area, owner, W, H)
-    doubt = depth_conflicts(X[tri], Y[tri], Z[tri])
-    if len(doubt):
-        _depth_test(X, Y, Z, area, tri[doubt], zbuf, owner, W, H)
-    return owner, zbuf
-
-
-def _plane_depth(X, Y, Z, area, owner, W: int, H: int) -> np.ndarray:
-    """Depth at every pixel centre on the plane of its ``owner``, clamped to the owner's corners' depths (Pillow
-    also fills pixels an edge only grazes); -inf where the owner is -1."""
+    # per triangle, z = z0 + bx x + by y on its plane, clamped to its corners' depths (Pillow also fills pixels an
+    # edge only grazes); entry 0 stands for no triangle
     safe = np.where(area != 0, area, 1.0)
-    # per triangle, z = z0 + bx x + by y; row 0 stands for no triangle
     bx = np.r_[0.0, ((Z[:, 1] - Z[:, 0]) * (Y[:, 2] - Y[:, 0]) - (Z[:, 2] - Z[:, 0]) * (Y[:, 1] - Y[:, 0])) / safe]
     by = np.r_[0.0, ((X[:, 1] - X[:, 0]) * (Z[:, 2] - Z[:, 0]) - (X[:, 2] - X[:, 0]) * (Z[:, 1] - Z[:, 0])) / safe]
     z0 = np.r_[-np.inf, Z[:, 0] - bx[1:] * X[:, 0] - by[1:] * Y[:, 0]]
     zlo, zhi = np.r_[-np.inf, Z.min(axis=1)], np.r_[-np.inf, Z.max(axis=1)]
-    k = (owner + 1).reshape(H, W)
-    z = z0[k] + bx[k] * (np.arange(W) + 0.5) + by[k] * (np.arange(H) + 0.5)[:, None]
-    return np.clip(z, zlo[k], zhi[k]).ravel()
+
+    def depth_at(pix):
+        pix = np.asarray(pix, dtype=np.int64)
+        k = owner[pix] + 1
+        return np.clip(z0[k] + bx[k] * (pix % W + 0.5) + by[k] * (pix // W + 0.5), zlo[k], zhi[k])
+
+    doubt = depth_conflicts(X[tri], Y[tri], Z[tri])
+    if len(doubt):
+        _depth_test(X, Y, Z, area, tri[doubt], depth_at, owner, W, H)
+    return owner, depth_at
 
 
 def depth_conflicts(X, Y, Z, tile: float = TILE) -> np.ndarray:
@@ -153,9 +152,9 @@ def _overlap_2d(Xa, Ya, Xb, Yb) -> np.ndarray:
     return ~apart
 
 
-def _depth_test(X, Y, Z, area, tri, zbuf, owner, W: int, H: int) -> None:
+def _depth_test(X, Y, Z, area, tri, depth_at, owner, W: int, H: int) -> None:
     """Let triangles ``tri`` take every pixel whose centre they cover (barycentric coordinates >= -1e-9) nearer
-    than ``zbuf`` says; ``zbuf`` and ``owner`` are updated in place, the first of equally near ones winning."""
+    than ``depth_at`` says; ``owner`` is updated in place, the first of equally near ones winning."""
     x0 = np.clip(np.floor(X[tri].min(axis=1)).astype(int), 0, W - 1)
     x1 = np.clip(np.ceil(X[tri].max(axis=1)).astype(int), 0, W - 1)
     y0 = np.clip(np.floor(Y[tri].min(axis=1)).astype(int), 0, H - 1)
@@ -171,6 +170,7 @@ def _depth_test(X, Y, Z, area, tri, zbuf, owner, W: int, H: int) -> None:
     # per row: the corners, their heights over the row's pixel centres, the area and the depths
     Xr, Zr, Ar, ar = X[rt], Z[rt], Y[rt] - (ry + 0.5)[:, None], area[rt]
     ends = np.cumsum(count)
+    nearest = np.full(H * W, -np.inf)  # the chunk's nearest depth at each pixel, put back to -inf after it
     first = 0
     while first < len(rt):
         last = max(int(np.searchsorted(ends, ends[first] - count[first] + _CHUNK, side="right")), first + 1)
@@ -188,9 +188,9 @@ def _depth_test(X, Y, Z, area, tri, zbuf, owner, W: int, H: int) -> None:
         z = w0[inside] * Zr[r, 0] + w1[inside] * Zr[r, 1] + w2[inside] * Zr[r, 2]
         pix = col[inside] + ry[r] * W
         t = rt[r]
-        before = zbuf[pix]
-        np.maximum.at(zbuf, pix, z)
-        win = (z > before) & (z == zbuf[pix])
+        np.maximum.at(nearest, pix, z)
+        win = (z == nearest[pix]) & (z > depth_at(pix))
+        nearest[pix] = -np.inf
         owner[pix[win]] = np.iinfo(np.int32).max  # nearer triangles came in this chunk: the first of them wins
         np.minimum.at(owner, pix[win], t[win].astype(np.int32))
         first = last
