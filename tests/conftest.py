@@ -32,9 +32,13 @@ def _raster_nesting_unless_the_test_is_about_sparrow(request, monkeypatch):
     """Sparrow's irregular nesting costs one to two seconds per sheet. Tests that are not about nesting get the
     raster packer, which is what ``nesting = "auto"`` falls back to whenever sparrow gives up: the layouts are
     as valid, only less tight. Tests marked ``sparrow`` (the nesting tests, the default run end to end) keep it.
+    No test reads or writes the user's nesting cache (:mod:`ctubes.fabrication.nestcache`).
     """
+    from ctubes.fabrication import nest, nestcache
+
+    # Each test nests for itself: a layout cached by an earlier run would hide what it checks.
+    monkeypatch.setattr(nestcache, "folder", lambda: None)
     if request.node.get_closest_marker("sparrow"):
         return
-    from ctubes.fabrication import nest
-
     monkeypatch.setattr(nest, "sparrow_nest", lambda *args, **kwargs: None)
+    monkeypatch.setattr(nest, "available", lambda: False)  # nor are the segments' rows re-checked by nesting
