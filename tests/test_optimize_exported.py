@@ -49,3 +49,27 @@ def test_a_damaged_export_file_is_replaced(tmp_path, monkeypatch):
 def test_the_file_name_changes_with_the_structure():
     a, b = exported_module._file_name(("a", 1)), exported_module._file_name(("a", 2))
     assert a != b and a.endswith(".jaxexport")
+
+
+@pytest.mark.slow  # three programs compiled; the default run checks the split against the dense distance matrix
+def test_host_terms_in_a_second_program_give_the_same_numbers(monkeypatch):
+    """With the target fit's closest points from the host, the other terms run in a program dispatched first
+    (overlapping the k-d tree queries): same value, gradient and term values as one program
+    (tests/test_optimize_terms.py compares the split with the dense distance matrix in one program)."""
+    from ctubes.optimize import chamfer_distance
+
+    monkeypatch.setattr(chamfer_distance, "DENSE_CHAMFER_MAX", 0)
+    monkeypatch.setattr(objective_module, "_EXECUTABLES", type(objective_module._EXECUTABLES)())
+    monkeypatch.setenv("CTUBES_CACHE_DIR", "off")
+    split = _problem()
+    x = split.x0 + 0.01 * np.random.default_rng(5).normal(size=split.x0.size)
+    J, g, values = split.value_and_grad(x)
+    assert split._main is not None and split.term_names[0] == "target_fit"
+    monkeypatch.setattr(objective_module.Problem, "_split_terms", lambda self: None)
+    monkeypatch.setattr(objective_module, "_EXECUTABLES", type(objective_module._EXECUTABLES)())
+    one = _problem()
+    J1, g1, values1 = one.value_and_grad(x)
+    assert one._main is None
+    assert J == pytest.approx(J1, rel=1e-13) and J > 0
+    np.testing.assert_allclose(values, values1, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(g, g1, rtol=1e-12, atol=1e-14 * np.abs(g1).max())

@@ -183,7 +183,7 @@ def _checked_sweep(X, G0, P, a, closed: bool | None, shared: bool):
     off = jnp.abs(jnp.sum((G0 - X[0]) * Pb[0], axis=-1)) / size
     on_plane_ok = jnp.all(off <= OFF_PLANE_RTOL)
     P_full = jnp.broadcast_to(Pb, (X.shape[0], G0.shape[0], 3))
-    vertices, cosine = _sweep(X, G0, P_full, a, unroll=4)
+    vertices, cosine = _sweep(X, G0, P_full, a, unroll=1)  # unrolled loops run slower on CPU (10001, 8): 5.1 -> 3.7 ms
     sweep_ok = jnp.all(jnp.abs(cosine) >= DENOMINATOR_RTOL) & jnp.all(jnp.isfinite(vertices))
     flags = jnp.stack([edges_ok, reversal_ok, normals_ok, planes_ok, on_plane_ok, sweep_ok])
     return vertices, cosine, flags

@@ -203,6 +203,7 @@ class Problem:
         self._prepare_terms(params, stage, a0)
         self._compiled = None
         self._forward = None
+        self._main = None
         self.compile_s = 0.0
 
     def _variables(self, params: TubeParams, stage: Stage, free: set) -> tuple[list, np.ndarray]:
@@ -336,20 +337,22 @@ class Problem:
         V = construct_jax(X, G0, P, a, unroll=SCAN_UNROLL)
         return {"Q": Q, "X": X, "P_raw": P_raw, "P": P, "a": a, "theta": theta, "scale": scale, "G0": G0, "V": V}
 
-    def term_values(self, x, dyn=(), consts=None):
-        """(T,) unweighted term values (JAX)."""
+    def term_values(self, x, dyn=(), consts=None, only=None):
+        """(T,) unweighted term values (JAX); ``only``: the indices of the terms to evaluate (default all)."""
         c = self.consts if consts is None else consts
         st = self.state(x, c)
-        dyn = dict(zip((k for k, _, _ in self._host), dyn, strict=True))
+        dyn = dict(zip((k for k, _, _ in self._host), dyn, strict=True)) if dyn else {}
         out = []
         for k, (t, static, data) in enumerate(zip(self.terms, self._static, c["terms"], strict=True)):
-            out.append(TERMS[t.name].evaluate(st, {**static, **data}, dyn.get(k)))
+            if only is None or k in only:
+                out.append(TERMS[t.name].evaluate(st, {**static, **data}, dyn.get(k)))
         return jnp.stack(out)
 
-    def objective(self, x, consts, dyn=()):
-        """``(J, term values)``: J is the weighted sum."""
-        values = self.term_values(x, dyn, consts)
-        return jnp.dot(consts["weights"], values), values
+    def objective(self, x, consts, dyn=(), only=None):
+        """``(J, term values)``: J is the weighted sum (of the terms ``only``, by default all)."""
+        values = self.term_values(x, dyn, consts, only)
+        weights = consts["weights"] if only is None else consts["weights"][np.asarray(only)]
+        return jnp.dot(weights, values), values
 
     # -- compiled evaluation ---------------------------------------------------------------------------------
     def structure_key(self) -> tuple:
@@ -376,27 +379,54 @@ class Problem:
                 if hit is not None:
                     _EXECUTABLES.move_to_end(key)
             if hit is None:
-                T = len(self.terms)
-
-                def flat(x, consts, dyn):
-                    # one output array: a single device-to-host copy per evaluation
-                    (J, values), g = jax.value_and_grad(self.objective, has_aux=True)(x, consts, dyn)
-                    return jnp.concatenate([J[None], values, g])
-
-                self._forward = None
-                if any(n == "V" for _, _, n in self._host):
-                    self._forward = load_or_export(key + ("forward",), self._host_arrays, self.x0, self.consts)
-                dyn = self.host_data(self.x0)
-                compiled = load_or_export(key, flat, self.x0, self.consts, dyn)
-                compiled(self.x0, self.consts, dyn).block_until_ready()  # compile (or load), run once
-                hit = (compiled, self._forward, T)
+                hit = self._compile_new(key)
                 with _EXECUTABLES_LOCK:
                     _EXECUTABLES[key] = hit
                     while len(_EXECUTABLES) > _MAX_EXECUTABLES:
                         _EXECUTABLES.popitem(last=False)
-            self._compiled, self._forward, _ = hit
+            self._compiled, self._forward, self._main = hit
             self.compile_s = time.perf_counter() - t0
         return self.compile_s
+
+    def _split_terms(self) -> tuple[tuple, tuple] | None:
+        """``(host terms, other terms)`` when the objective is evaluated in two programs, else None.
+
+        With host hooks that read only the directrix (the target fit's k-d trees at large M), the terms
+        that need no host data go to a program dispatched first: XLA runs it (the sweep and its adjoint)
+        while the host finds the closest points, and the host terms' program follows (Fig. 9 (1) at
+        M = 10000: the two overlap on two cores). A hook that reads the vertices needs the sweep first.
+        """
+        host = tuple(k for k, _, _ in self._host)
+        rest = tuple(k for k in range(len(self.terms)) if k not in host)
+        if not host or not rest or any(n == "V" for _, _, n in self._host):
+            return None
+        return host, rest
+
+    def _compile_new(self, key: tuple) -> tuple:
+        """Export (or load) and run once the programs of this structure: ``(compiled, forward, main)``."""
+
+        def flat(only):
+            def fn(x, consts, dyn):
+                # one output array: a single device-to-host copy per evaluation
+                (J, values), g = jax.value_and_grad(self.objective, has_aux=True)(x, consts, dyn, only)
+                return jnp.concatenate([J[None], values, g])
+            return fn
+
+        forward = main = None
+        if any(n == "V" for _, _, n in self._host):
+            forward = load_or_export(key + ("forward",), self._host_arrays, self.x0, self.consts)
+        self._forward = forward
+        split = self._split_terms()
+        dyn = self.host_data(self.x0)
+        if split is None:
+            compiled = load_or_export(key, flat(None), self.x0, self.consts, dyn)
+        else:
+            host, rest = split
+            compiled = load_or_export(key + ("host terms",), flat(host), self.x0, self.consts, dyn)
+            main = (load_or_export(key + ("other terms",), flat(rest), self.x0, self.consts, ()), host, rest)
+            main[0](self.x0, self.consts, ()).block_until_ready()
+        compiled(self.x0, self.consts, dyn).block_until_ready()  # compile (or load), run once
+        return compiled, forward, main
 
     def _host_arrays(self, x, consts) -> dict:
         """The gluing-curve vertices and directrix the host hooks read (JAX)."""
@@ -420,9 +450,18 @@ class Problem:
         """``(J, grad (n,), term values (T,))`` as numpy, from the compiled function."""
         self.compile()
         x = np.asarray(x, dtype=float)
-        out = np.asarray(self._compiled(x, self.consts, self.host_data(x)))
         T = len(self.terms)
-        return float(out[0]), out[1 + T:], out[1:1 + T]
+        if self._main is None:
+            out = np.asarray(self._compiled(x, self.consts, self.host_data(x)))
+            return float(out[0]), out[1 + T:], out[1:1 + T]
+        main, host, rest = self._main
+        pending = main(x, self.consts, ())  # asynchronous: runs while the host computes its data
+        second = np.asarray(self._compiled(x, self.consts, self.host_data(x)))
+        first = np.asarray(pending)
+        values = np.empty(T)
+        values[list(rest)] = first[1:1 + len(rest)]
+        values[list(host)] = second[1:1 + len(host)]
+        return float(first[0] + second[0]), first[1 + len(rest):] + second[1 + len(host):], values
 
     def values(self, x) -> dict:
         """Term values by name at ``x`` (a term used twice gets ``name#2``)."""
