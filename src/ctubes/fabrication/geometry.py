@@ -1,9 +1,9 @@
 """Small planar geometry helpers on plain arrays: areas, containment, intersections, hulls, offsets.
 
-Areas, containment and hulls go through shapely 2's vectorized functions. Segment crossings and the
-separating-axis overlap of many triangle pairs stay numpy broadcasts: they are called on thousands of
-pairs at once (label boxes against cut lines, quads of a strip), where building a shapely geometry
-per segment would cost more than the test itself.
+Everything polygonal goes through shapely 2's vectorized functions (GEOS): arrays in, arrays out,
+one shapely call per batch rather than one per polygon. Many-against-many tests (label boxes
+against cut lines, tab paths against a part's edges) take their candidate pairs from an
+``STRtree``, so they cost what the pairs that meet cost, not the product of the counts.
 """
 
 from __future__ import annotations
@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from ctubes.tolerances import TINY
-
 __all__ = [
-    "box_corners", "box_inside", "convex_hull", "extent", "extents", "hull_angles", "min_area_angle", "offset_polygon",
-    "points_in_polygon", "polygon_area", "polygon_edges", "segments_cross", "triangles_overlap",
+    "box_corners", "box_inside", "boxes_inside", "convex_hull", "extent", "extents", "hull_angles", "min_area_angle",
+    "offset_polygon", "points_in_polygon", "polygon_area", "prepared_polygon", "segments_cross",
 ]
+
+#: Below this many segment pairs :func:`segments_cross` tests every pair; above it, the pairs an STRtree finds.
+_TREE_PAIRS = 256
 
 
 def polygon_area(poly) -> float:
@@ -32,56 +33,63 @@ def polygon_area(poly) -> float:
     return float(shapely.area(shapely.polygons(ring))) * (1.0 if shapely.is_ccw(ring) else -1.0)
 
 
+def prepared_polygon(poly) -> shapely.Polygon:
+    """The closed polygon ``poly (n, 2)`` as a prepared shapely polygon, for many containment tests."""
+    g = shapely.polygons(np.asarray(poly, dtype=float))
+    shapely.prepare(g)
+    return g
+
+
 def points_in_polygon(points, poly) -> np.ndarray:
-    """Even-odd containment of ``points (K, 2)`` in the closed polygon ``poly (n, 2)``.
+    """Which of ``points (K, 2)`` lie inside the closed polygon ``poly`` (``(n, 2)``, or a shapely polygon).
+
+    Points on the boundary are outside.
 
     >>> points_in_polygon([[0.5, 0.5], [2, 0]], [[0, 0], [1, 0], [1, 1], [0, 1]]).tolist()
     [True, False]
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return np.asarray(shapely.contains_xy(shapely.polygons(np.asarray(poly, dtype=float)), pts[:, 0], pts[:, 1]))
+    g = poly if isinstance(poly, shapely.Geometry) else shapely.polygons(np.asarray(poly, dtype=float))
+    return np.asarray(shapely.contains_xy(g, pts[:, 0], pts[:, 1]))
+
+
+def _segments(a, b) -> np.ndarray:
+    """Line strings ``a[k] -> b[k]`` for ``a, b (K, 2)``; a point where ``a[k] == b[k]``."""
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    dot = (a == b).all(axis=1)
+    if dot.any():  # GEOS takes a zero-length line string for invalid and meets nothing
+        lines[dot] = shapely.points(a[dot])
+    return lines
 
 
 def segments_cross(p0, p1, q0, q1, eps: float = 0.0) -> np.ndarray:
     """Whether segments ``p0 p1 (K, 2)`` and ``q0 q1 (L, 2)`` cross: ``(K, L)`` bool.
 
-    Touching within ``eps`` (a length) does not count as crossing when ``eps > 0``;
-    with ``eps = 0`` touching counts.
+    With ``eps = 0`` touching counts. With ``eps > 0`` (a length) it does not: two segments
+    that meet where an end point of one lies within ``eps`` of the other (a shared vertex, a
+    T, collinear overlap) only touch.
 
-    >>> segments_cross([[0, 0]], [[1, 1]], [[0, 1]], [[1, 0]]).tolist()
-    [[True]]
+    >>> segments_cross([[0, 0]], [[1, 1]], [[0, 1], [1, 1]], [[1, 0], [2, 0]]).tolist()
+    [[True, True]]
+    >>> segments_cross([[0, 0]], [[1, 1]], [[0, 1], [1, 1]], [[1, 0], [2, 0]], eps=1e-9).tolist()
+    [[True, False]]
     """
     p0, p1, q0, q1 = (np.asarray(v, dtype=float).reshape(-1, 2) for v in (p0, p1, q0, q1))
-    r = (p1 - p0)[:, None, :]
-    s = (q1 - q0)[None, :, :]
-    qp = q0[None, :, :] - p0[:, None, :]
-
-    def cross(u, v):
-        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-    d1 = cross(r, qp)  # side of q0 relative to p
-    d2 = cross(r, qp + s)  # side of q1
-    d3 = cross(s, -qp)  # side of p0 relative to q (sign flipped consistently with d4)
-    d4 = cross(s, p1[:, None, :] - q0[None, :, :])
-    lr = np.linalg.norm(r, axis=-1)
-    ls = np.linalg.norm(s, axis=-1)
-    tol_p = eps * lr
-    tol_q = eps * ls
-    return ((d1 > tol_p) & (d2 < -tol_p) | (d1 < -tol_p) & (d2 > tol_p)) & (
-        (d3 > tol_q) & (d4 < -tol_q) | (d3 < -tol_q) & (d4 > tol_q)) if eps > 0 else (
-        (np.sign(d1) * np.sign(d2) <= 0) & (np.sign(d3) * np.sign(d4) <= 0) & _overlap_1d(p0, p1, q0, q1))
-
-
-def _overlap_1d(p0, p1, q0, q1):
-    lo_p, hi_p = np.minimum(p0, p1), np.maximum(p0, p1)
-    lo_q, hi_q = np.minimum(q0, q1), np.maximum(q0, q1)
-    return np.all((lo_p[:, None, :] <= hi_q[None, :, :]) & (lo_q[None, :, :] <= hi_p[:, None, :]), axis=-1)
-
-
-def polygon_edges(poly) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end points of the edges of a closed polygon ``(n, 2)``."""
-    a = np.asarray(poly, dtype=float)
-    return a, np.roll(a, -1, axis=0)
+    out = np.zeros((len(p0), len(q0)), dtype=bool)
+    if not out.size:
+        return out
+    a, b = _segments(p0, p1), _segments(q0, q1)
+    if out.size <= _TREE_PAIRS:
+        i, j = np.nonzero(shapely.intersects(a[:, None], b[None, :]))
+    else:
+        i, j = shapely.STRtree(b).query(a, predicate="intersects")
+    if eps > 0 and len(i):
+        # An end point within eps of the other segment: the pair touches there rather than crossing.
+        ends = shapely.points(np.concatenate([p0[i], p1[i], q0[j], q1[j]]))
+        touch = shapely.dwithin(ends, np.concatenate([b[j], b[j], a[i], a[i]]), eps).reshape(4, -1).any(axis=0)
+        i, j = i[~touch], j[~touch]
+    out[i, j] = True
+    return out
 
 
 def box_corners(center, angle: float, width: float, height: float) -> np.ndarray:
@@ -93,39 +101,36 @@ def box_corners(center, angle: float, width: float, height: float) -> np.ndarray
     return np.array([c - hw * u - hh * v, c + hw * u - hh * v, c + hw * u + hh * v, c - hw * u + hh * v])
 
 
+def boxes_inside(corners, poly, edges=None) -> np.ndarray:
+    """Which rectangles ``corners (T, 4, 2)`` lie inside the polygon ``poly (n, 2)``, touching none of its edges.
+
+    Nor may a rectangle's sides touch the extra cut segments ``edges`` (a pair of ``(E, 2)`` arrays).
+
+    Returns
+    -------
+    (T,) bool array
+
+    >>> sq = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
+    >>> boxes_inside(np.array([sq * 0.5 + 1, sq * 0.5 + 3]), sq).tolist()
+    [True, False]
+    """
+    c = np.asarray(corners, dtype=float).reshape(-1, 4, 2)
+    ok = shapely.contains_properly(shapely.polygons(np.asarray(poly, dtype=float)), shapely.polygons(c))
+    if edges is not None and len(edges[0]) and ok.any():
+        sides = shapely.linearrings(c[ok])
+        hit = shapely.STRtree(_segments(*edges)).query(sides, predicate="intersects")[0]
+        ok[np.flatnonzero(ok)[np.unique(hit)]] = False
+    return ok
+
+
 def box_inside(corners, poly, edges=None) -> bool:
-    """A rectangle lies inside a simple polygon, touching none of its edges (nor extra ``edges``).
-
-    For a simple polygon this holds exactly when the four corners are inside and
-    no polygon vertex lies in the rectangle: an edge crossing the rectangle's
-    boundary with both corners inside would need a notch, hence a vertex, within it.
-
-    Parameters
-    ----------
-    corners : (4, 2) float array
-        Rectangle corners in order.
-    poly : (n, 2) float array
-    edges : tuple of two (E, 2) arrays, optional
-        Extra cut segments the box must not touch.
+    """:func:`boxes_inside` for one rectangle ``corners (4, 2)``.
 
     >>> sq = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
     >>> box_inside(sq * 0.5 + 1, sq), box_inside(sq * 0.5 + 3, sq)
     (True, False)
     """
-    c = np.asarray(corners, dtype=float)
-    p = np.asarray(poly, dtype=float)
-    if not points_in_polygon(c, p).all():
-        return False
-    u, v = c[1] - c[0], c[3] - c[0]
-    d = p - c[0]
-    a, b = d @ u / (u @ u), d @ v / (v @ v)
-    if np.any((a >= 0) & (a <= 1) & (b >= 0) & (b <= 1)):
-        return False
-    if edges is not None and len(edges[0]):
-        c0, c1 = polygon_edges(c)
-        if segments_cross(c0, c1, edges[0], edges[1]).any():
-            return False
-    return True
+    return bool(boxes_inside(np.asarray(corners, dtype=float)[None], poly, edges)[0])
 
 
 def convex_hull(points) -> np.ndarray:
@@ -138,11 +143,19 @@ def convex_hull(points) -> np.ndarray:
     hull = shapely.convex_hull(shapely.multipoints(pts))
     if hull.geom_type != "Polygon":  # fewer than three points off one line
         return np.unique(pts, axis=0)
-    ring = hull.exterior
+    return _ccw_ring(hull.exterior, None)
+
+
+def _ccw_ring(ring, near) -> np.ndarray:
+    """The vertices of ``ring`` counter-clockwise (not repeating the first).
+
+    Starting at the one nearest ``near (2,)``, or without it at the lowest-x (then lowest-y) one.
+    """
     v = np.asarray(shapely.get_coordinates(ring))[:-1]
     if not ring.is_ccw:
         v = v[::-1]
-    start = np.lexsort((v[:, 1], v[:, 0]))[0]
+    start = int(np.argmin(np.sum((v - near) ** 2, axis=1))) if near is not None else \
+        int(np.lexsort((v[:, 1], v[:, 0]))[0])
     return np.roll(v, -start, axis=0)
 
 
@@ -188,9 +201,12 @@ def min_area_angle(points) -> float:
 
 
 def offset_polygon(poly, distance: float, limit: float = 4.0) -> np.ndarray:
-    """Offset a simple closed polygon outward by ``distance`` (inward if negative), mitred joins.
+    """Offset a simple closed polygon ``(n, 2)`` outward by ``distance`` (inward if negative), mitred joins.
 
-    Miters longer than ``limit * |distance|`` are clipped to that length.
+    A corner whose mitre would reach further than ``limit * |distance|`` is bevelled there
+    (shapely's ``buffer``, ``join_style="mitre"``). The result keeps the polygon's orientation
+    and starts at the corner nearest the first vertex; it has no vertex where the input has
+    collinear ones, and where an inward offset splits the polygon only its largest piece is kept.
 
     >>> np.round(offset_polygon([[0, 0], [1, 0], [1, 1], [0, 1]], 0.5), 6).tolist()
     [[-0.5, -0.5], [1.5, -0.5], [1.5, 1.5], [-0.5, 1.5]]
@@ -198,32 +214,13 @@ def offset_polygon(poly, distance: float, limit: float = 4.0) -> np.ndarray:
     p = np.asarray(poly, dtype=float)
     if distance == 0:
         return p.copy()
-    sign = 1.0 if polygon_area(p) > 0 else -1.0
-    e_in = p - np.roll(p, 1, axis=0)
-    e_out = np.roll(p, -1, axis=0) - p
-    e_in /= np.maximum(np.linalg.norm(e_in, axis=1, keepdims=True), TINY)
-    e_out /= np.maximum(np.linalg.norm(e_out, axis=1, keepdims=True), TINY)
-    # Outward normal of a counter-clockwise polygon's edge (x, y) is (y, -x).
-    n_in = sign * np.stack([e_in[:, 1], -e_in[:, 0]], axis=1)
-    n_out = sign * np.stack([e_out[:, 1], -e_out[:, 0]], axis=1)
-    bis = n_in + n_out
-    norm = np.linalg.norm(bis, axis=1, keepdims=True)
-    bis = np.where(norm > 1e-12, bis / np.maximum(norm, TINY), n_out)
-    cos_half = np.clip(np.sum(bis * n_out, axis=1, keepdims=True), 1.0 / limit, 1.0)
-    return p + distance * bis / cos_half
-
-
-def triangles_overlap(A, B, eps: float = 0.0) -> np.ndarray:
-    """Whether triangles ``A (K, 3, 2)`` and ``B (K, 3, 2)`` overlap by more than ``eps`` (separating axes)."""
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    separated = np.zeros(len(A), dtype=bool)
-    for T in (A, B):
-        for k in range(3):
-            e = T[:, (k + 1) % 3] - T[:, k]
-            n = np.stack([-e[:, 1], e[:, 0]], axis=1)
-            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), TINY)
-            pa = np.einsum("kvd,kd->kv", A, n)
-            pb = np.einsum("kvd,kd->kv", B, n)
-            separated |= (pa.max(axis=1) <= pb.min(axis=1) + eps) | (pb.max(axis=1) <= pa.min(axis=1) + eps)
-    return ~separated
+    grown = shapely.buffer(shapely.polygons(p), distance, join_style="mitre", mitre_limit=limit)
+    if grown.is_empty:
+        return np.zeros((0, 2))
+    if grown.geom_type != "Polygon":
+        pieces = shapely.get_parts(grown)
+        grown = pieces[int(np.argmax(shapely.area(pieces)))]
+    v = _ccw_ring(grown.exterior, p[0])
+    if polygon_area(p) < 0:
+        v = np.roll(v[::-1], 1, axis=0)
+    return v

@@ -12,9 +12,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.path import Path
 
-from ctubes.fabrication.geometry import box_corners, box_inside, segments_cross
+from ctubes.fabrication.geometry import box_corners, box_inside, boxes_inside
 from ctubes.tolerances import TINY
 
 __all__ = [
@@ -120,13 +119,7 @@ class LabelPlacer:
         corners = label.box() if corners is None else corners
         half = 0.5 * np.hypot(CHAR_WIDTH * label.height * len(label.text), label.height) + label.height
         poly = _window(self.R, self.s, r, half)
-        edges = None
-        if len(self.cuts[0]):
-            lo, hi = corners.min(axis=0), corners.max(axis=0)
-            a, b = self.cuts
-            near = ~((np.maximum(a, b) < lo).any(axis=1) | (np.minimum(a, b) > hi).any(axis=1))
-            edges = (a[near], b[near])
-        return box_inside(corners, poly, edges) and _clear_of_holes(corners, self.holes, 0.25 * label.height)
+        return box_inside(corners, poly, self.cuts) and _clear_of_holes(corners, self.holes, 0.25 * label.height)
 
     def place(self, text: str, r: int, where, angle: float, kind: str, max_height: float | None = None,
               tries=(0,)) -> Label | None:
@@ -170,24 +163,12 @@ class LabelPlacer:
         hw, hh = 0.5 * width[:, None], 0.5 * height
         corners = np.stack([xy - hw * u - hh * v, xy + hw * u - hh * v, xy + hw * u + hh * v, xy - hw * u + hh * v],
                            axis=1)
-        body = np.concatenate([self.R[:, 1], self.R[::-1, 0]])
-        ok = Path(body).contains_points(corners.reshape(-1, 2)).reshape(-1, 4).all(axis=1)
-        # No body vertex inside a box (see geometry.box_inside).
-        d = body[None, :, :] - corners[:, :1, :]
-        e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 3] - corners[:, 0]
-        a = np.einsum("tpk,tk->tp", d, e1) / np.sum(e1 * e1, axis=1)[:, None]
-        b = np.einsum("tpk,tk->tp", d, e2) / np.sum(e2 * e2, axis=1)[:, None]
-        ok &= ~np.any((a >= 0) & (a <= 1) & (b >= 0) & (b <= 1), axis=1)
+        ok = boxes_inside(corners, np.concatenate([self.R[:, 1], self.R[::-1, 0]]), self.cuts)
         if len(self.holes):
             du = np.abs(np.einsum("thk,tk->th", self.holes[None, :, :2] - xy[:, None], u)) - hw
             dv = np.abs(np.einsum("thk,tk->th", self.holes[None, :, :2] - xy[:, None], v)) - hh
             dist = np.hypot(np.clip(du, 0, None), np.clip(dv, 0, None))
             ok &= np.all(dist > self.holes[None, :, 2] + 0.25 * height, axis=1)
-        if len(self.cuts[0]):
-            c0 = corners.reshape(-1, 2)
-            c1 = np.roll(corners, -1, axis=1).reshape(-1, 2)
-            hit = segments_cross(c0, c1, self.cuts[0], self.cuts[1]).reshape(len(items), -1)
-            ok &= ~hit.any(axis=1)
         # Collisions with the boxes placed before and among the batch, all at once; then the same
         # sequential rule as _collides (each against every box placed before it).
         prev = list(self._boxes)  # a copy: the loop below appends to self._boxes

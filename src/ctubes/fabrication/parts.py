@@ -10,10 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.path import Path as MplPath
 
 from ctubes.fabrication.folds import fold_angles, thin_folds
-from ctubes.fabrication.geometry import offset_polygon, points_in_polygon, polygon_area, segments_cross
+from ctubes.fabrication.geometry import (
+    offset_polygon,
+    points_in_polygon,
+    polygon_area,
+    prepared_polygon,
+    segments_cross,
+)
 from ctubes.fabrication.joints import end_tab, label_ends
 from ctubes.fabrication.labels import SHRINK, LabelPlacer, directions, side_frame
 from ctubes.fabrication.options import FabricationOptions
@@ -152,7 +157,7 @@ def _tabs_and_slits(seg: Segment, ctx: _TubeSides, options: FabricationOptions, 
     tabs, slits = {0: [], 1: []}, []
     zipper = options.joining == "zipper"
     tab_polys = []
-    body_path = MplPath(seg.body)
+    body_path = prepared_polygon(seg.body)
     body_info = body_edges(seg.body)
     tq = options.tab_quads
     for side in (0, 1):

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import shapely
 
-from ctubes.fabrication.geometry import points_in_polygon, segments_cross
+from ctubes.fabrication.geometry import points_in_polygon
 from ctubes.tolerances import TINY
 
 __all__ = [
@@ -211,21 +212,20 @@ def tab_is_clear(base, o0, o1, body, others, body_path=None) -> bool:
     return tab_path_is_clear(base, np.array([o0, o1]), body, others, body_path)
 
 
-def body_edges(body) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """Edges of a part's body outline for :func:`tab_path_is_clear`, computed once per part.
+def body_edges(body) -> tuple:
+    """A part's body outline for :func:`tab_path_is_clear`, prepared once per part.
 
     Returns
     -------
-    a, b : (P, 2) float arrays
-        Edge start and end points.
-    lo, hi : (P, 2) float arrays
-        Their bounding boxes.
+    ring : shapely.LinearRing
+        The outline (prepared).
     size : float
         The body's largest extent.
     """
     a = np.asarray(body, dtype=float)
-    b = np.concatenate([a[1:], a[:1]])
-    return a, b, np.minimum(a, b), np.maximum(a, b), max(float(np.ptp(a, axis=0).max()), TINY)
+    ring = shapely.linearrings(a)
+    shapely.prepare(ring)
+    return ring, max(float(np.ptp(a, axis=0).max()), TINY)
 
 
 def tab_path_is_clear(base, outer, body, others, body_path=None, edges=None) -> bool:
@@ -240,38 +240,34 @@ def tab_path_is_clear(base, outer, body, others, body_path=None, edges=None) -> 
         The part's strip outline.
     others : list of (Q, 2) float arrays
         Tabs already on the part.
-    body_path : matplotlib.path.Path, optional
-        ``Path(body)``, to skip rebuilding it for every tab.
+    body_path : shapely.Polygon, optional
+        ``prepared_polygon(body)`` (:mod:`ctubes.fabrication.geometry`), to skip rebuilding it for every tab.
     edges : tuple, optional
         ``body_edges(body)``, likewise.
     """
     outer = np.asarray(outer, dtype=float)
     path = np.concatenate([base[:1], outer, base[-1:]])
-    p0, p1 = path[:-1], path[1:]
-    lo, hi = path.min(axis=0), path.max(axis=0)
     # The tab must not cross itself: on a sharply bent edge a zipper tab's barb can reach back over its neck.
-    if segments_cross(p0, p1, p0, p1, eps=1e-9 * max(float(np.ptp(path, axis=0).max()), TINY)).any():
+    if not shapely.is_simple(shapely.linestrings(path)):
         return False
     probe = np.concatenate([outer, 0.5 * (outer[:-1] + outer[1:])])
-    inside = points_in_polygon(probe, body) if body_path is None else body_path.contains_points(probe)
-    if inside.any():
+    if points_in_polygon(probe, body if body_path is None else body_path).any():
         return False
-    a, b, elo, ehi, size = body_edges(body) if edges is None else edges
-    # Only body edges near the tab can cross it.
-    near = ~((ehi < lo).any(axis=1) | (elo > hi).any(axis=1))
-    a, b = a[near], b[near]
-    # Only the base's own end points may touch the body.
-    if segments_cross(p0, p1, a, b, eps=1e-9 * size).any():
+    ring, size = body_edges(body) if edges is None else edges
+    # Only the base's own end points may touch the body: the two legs from there stop eps short of them.
+    eps = 1e-9 * size
+    legs = np.array([path[:2], path[-1:-3:-1]])
+    d = legs[:, 1] - legs[:, 0]
+    legs[:, 0] += eps * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), TINY)
+    parts = list(shapely.linestrings(legs)) + ([shapely.linestrings(outer)] if len(outer) > 1 else [])
+    if shapely.intersects(ring, parts).any():
         return False
-    if len(p0) > 2 and segments_cross(p0[1:-1], p1[1:-1], a, b).any():
-        return False
-    for poly in others:
-        q = np.asarray(poly)
-        if (q.max(axis=0) < lo).any() or (q.min(axis=0) > hi).any():
-            continue
-        if points_in_polygon(path, q).any() or points_in_polygon(q, np.concatenate([path, base[::-1][1:-1]])).any():
-            return False
-        if segments_cross(p0, p1, q, np.concatenate([q[1:], q[:1]]), eps=1e-9 * size).any():
+    lo, hi = path.min(axis=0), path.max(axis=0)
+    near = [q for q in map(np.asarray, others) if not ((q.max(axis=0) < lo).any() or (q.min(axis=0) > hi).any())]
+    if near:
+        # Tabs may share a corner with another (at a common base end) but not overlap it.
+        tab = shapely.polygons(np.concatenate([path, base[::-1][1:-1]]))
+        if shapely.relate_pattern(tab, [shapely.polygons(q) for q in near], "T********").any():
             return False
     return True
 
