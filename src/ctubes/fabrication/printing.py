@@ -67,10 +67,25 @@ def assembly_order(parts) -> list[str]:
 
 
 class _Pen:
-    """Draws a sheet drawing onto the page: sheet point ``(x, y)`` -> page ``(ox + k x, oy - k y)``."""
+    """Draws a sheet drawing onto the page: sheet point ``(x, y)`` -> page ``(ox + k x, oy - k y)``.
 
-    def __init__(self, pdf: FPDF, colors: dict, k: float, ox: float, oy: float, detail: bool = True):
+    Given a ``window`` ``(xmin, ymin, xmax, ymax)`` in sheet units (a tile, clipped), what lies wholly outside it
+    is left out: a sheet tiled onto many pages draws each path once, not once per page.
+    """
+
+    def __init__(self, pdf: FPDF, colors: dict, k: float, ox: float, oy: float, detail: bool = True,
+                 window=None):
         self.pdf, self.colors, self.k, self.ox, self.oy, self.detail = pdf, colors, k, ox, oy, detail
+        self.window = window
+
+    def _seen(self, P, pad: float = 0.0) -> bool:
+        """Whether points ``P (n, 2)`` grown by ``pad`` (sheet units) reach into the window."""
+        if self.window is None:
+            return True
+        P = np.asarray(P, dtype=float).reshape(-1, 2)
+        x0, y0, x1, y1 = self.window
+        lo, hi = P.min(axis=0) - pad, P.max(axis=0) + pad
+        return bool(lo[0] <= x1 and hi[0] >= x0 and lo[1] <= y1 and hi[1] >= y0)
 
     def xy(self, P):
         P = np.asarray(P, dtype=float).reshape(-1, 2)
@@ -82,32 +97,40 @@ class _Pen:
     def sheet(self, s) -> None:
         pdf = self.pdf
         pdf.set_line_width(_LINE)
+        pad = 1.0 / self.k  # a millimetre on the page: more than a line's width
         self.color("cut")
         for P in s.outlines:
-            pdf.polyline(self.xy(P), polygon=True)
+            if self._seen(P, pad):
+                pdf.polyline(self.xy(P), polygon=True)
         self.color("cut_inner" if "cut_inner" in self.colors else "cut")
         for P in s.cut_lines:
-            pdf.polyline(self.xy(P))
+            if self._seen(P, pad):
+                pdf.polyline(self.xy(P))
         for x, y, r in s.circles:
-            (cx, cy), = self.xy([x, y])
-            pdf.circle(cx, cy, self.k * r)
+            if self._seen([x, y], r + pad):
+                (cx, cy), = self.xy([x, y])
+                pdf.circle(cx, cy, self.k * r)
         if not self.detail:
             return
         self.color("score")
         kinds = list(getattr(s, "score_kinds", [])) or ["valley"] * len(s.score)
         for P, kind in zip(s.score, kinds + ["valley"] * (len(s.score) - len(kinds)), strict=False):
-            pdf.set_dash_pattern(*((3.0, 1.0) if kind == "mountain" else (1.5, 1.5)))
-            pdf.polyline(self.xy(P))
+            if self._seen(P, pad):
+                pdf.set_dash_pattern(*((3.0, 1.0) if kind == "mountain" else (1.5, 1.5)))
+                pdf.polyline(self.xy(P))
         pdf.set_dash_pattern()
         self.color("engrave")
         for P in s.engrave:
-            pdf.polyline(self.xy(P))
+            if self._seen(P, pad):
+                pdf.polyline(self.xy(P))
         self.texts(s.texts)
 
     def texts(self, texts) -> None:
         pdf = self.pdf
         pdf.set_text_color(*hex_to_rgb(self.colors.get("engrave", "#000000")))
         for t in texts:
+            if not self._seen([t.x, t.y], 0.6 * t.height * len(t.text) + t.height):  # the whole text, turned
+                continue
             h = self.k * t.height
             a = math.radians(upright(t.angle_deg))
             ca, sa = math.cos(a), math.sin(a)
@@ -161,7 +184,8 @@ def _tiles(pdf: FPDF, s, colors: dict, mm: float, page: str, count: int, first_p
             pdf.add_page(format=(pw, ph))
             left, top = i * (tw - OVERLAP), H - j * (th - OVERLAP)
             with pdf.rect_clip(_MARGIN, _MARGIN, tw, th):
-                _Pen(pdf, colors, mm, _MARGIN - left, _MARGIN + top).sheet(s)
+                window = (left / mm, (top - th) / mm, (left + tw) / mm, top / mm)
+                _Pen(pdf, colors, mm, _MARGIN - left, _MARGIN + top, window=window).sheet(s)
             _tile_marks(pdf, _MARGIN, _MARGIN, tw, th, i, j, nx, ny)
             n += 1
             _footer(pdf, pw, ph, f"sheet {s.index + 1}/{count}, tile {chr(65 + j)}{i + 1} (row {j + 1} of {ny}, "
