@@ -17,7 +17,7 @@ from PIL import Image, ImageDraw
 __all__ = ["depth_conflicts", "front_triangles"]
 
 #: Side of the screen tiles in which :func:`depth_conflicts` looks for overlapping triangles, in pixels.
-TILE = 48
+TILE = 96
 #: Candidate pixels tested at once by the exact pass (bounds its memory to about 10 MB).
 _CHUNK = 1 << 16
 #: Barycentric tolerance of the exact inside test: a pixel centre on an edge is inside.
@@ -170,7 +170,6 @@ def _depth_test(X, Y, Z, area, tri, depth_at, owner, W: int, H: int) -> None:
     # per row: the corners, their heights over the row's pixel centres, the area and the depths
     Xr, Zr, Ar, ar = X[rt], Z[rt], Y[rt] - (ry + 0.5)[:, None], area[rt]
     ends = np.cumsum(count)
-    nearest = np.full(H * W, -np.inf)  # the chunk's nearest depth at each pixel, put back to -inf after it
     first = 0
     while first < len(rt):
         last = max(int(np.searchsorted(ends, ends[first] - count[first] + _CHUNK, side="right")), first + 1)
@@ -188,9 +187,14 @@ def _depth_test(X, Y, Z, area, tri, depth_at, owner, W: int, H: int) -> None:
         z = w0[inside] * Zr[r, 0] + w1[inside] * Zr[r, 1] + w2[inside] * Zr[r, 2]
         pix = col[inside] + ry[r] * W
         t = rt[r]
-        np.maximum.at(nearest, pix, z)
-        win = (z == nearest[pix]) & (z > depth_at(pix))
-        nearest[pix] = -np.inf
+        if not len(pix):
+            first = last
+            continue
+        # the chunk's nearest depth at each pixel it touches (a few rows of the image)
+        base = int(pix.min())
+        nearest = np.full(int(pix.max()) - base + 1, -np.inf)
+        np.maximum.at(nearest, pix - base, z)
+        win = (z == nearest[pix - base]) & (z > depth_at(pix))
         owner[pix[win]] = np.iinfo(np.int32).max  # nearer triangles came in this chunk: the first of them wins
         np.minimum.at(owner, pix[win], t[win].astype(np.int32))
         first = last
