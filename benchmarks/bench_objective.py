@@ -84,7 +84,8 @@ def main(argv=None) -> int:
             base = cpu if M == 1000 else base
             ratio = f"{cpu / base:12.1f}" if base else f"{'':12s}"
             print(f"{M:6d} {compile_s:9.2f} {wall:8.3f}/{cpu:8.3f} {ratio}")
-    print("(median of", args.repeats, "calls; measured under whatever load the machine has)", file=sys.stderr)
+    print(f"(median of {args.repeats} calls; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)",
+          file=sys.stderr)
     return 0
 
 

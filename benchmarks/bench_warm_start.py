@@ -84,6 +84,7 @@ def main(argv=None) -> int:
                 rows.append(run_once(name, None))
         med = {p: 1e3 * statistics.median(r[p] for r in rows) for p in phases}
         print(f"{name:16s} " + " ".join(f"{med[p]:17.1f}" for p in phases))
+    print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     return 0
 
 
