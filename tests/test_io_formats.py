@@ -74,7 +74,7 @@ def test_3dm_reads_back(tmp_path, trefoil, drawings):
     layers = [layer.FullPath for layer in model.Layers]
     assert layers == ["directrix", "gluing curves", "strips", "supports", "strips::strip 0", "strips::strip 1",
                       "strips::strip 2", "flat", "flat::sheets", "flat::cut", "flat::score", "flat::engrave",
-                      "flat::labels"]
+                      "flat::labels", "flat::score::mountain", "flat::score::valley"]
     assert counts["layers"] == len(layers)
     for s in range(3):
         assert tuple(model.Layers[layers.index(f"strips::strip {s}")].Color)[:3] == strip_color(s)
@@ -100,7 +100,9 @@ def test_3dm_reads_back(tmp_path, trefoil, drawings):
     assert sum(o.Geometry.IsClosed and isinstance(o.Geometry, rhino3dm.PolylineCurve) for o in cut) == outlines
     assert len(cut) == outlines + sum(len(d.circles) + len(d.cut_lines) for d in drawings)
     assert sum(len(d.cut_lines) for d in drawings) > 0  # zipper slits are there
-    assert len(on["flat::score"]) == sum(len(d.score) for d in drawings) > 0
+    # fold lines on a child layer per kind (tests/test_fabrication_scores.py checks the counts per kind)
+    assert "flat::score" not in on
+    assert len(on["flat::score::mountain"]) + len(on["flat::score::valley"]) == sum(len(d.score) for d in drawings) > 0
     assert len(on["flat::engrave"]) == sum(len(d.engrave) for d in drawings)
     dots = on["flat::labels"]
     assert all(isinstance(o.Geometry, rhino3dm.TextDot) for o in dots)

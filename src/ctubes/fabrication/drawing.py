@@ -13,10 +13,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["hex_to_rgb", "is_closed", "LAYERS", "layer_color", "SheetDrawing", "Text", "transform", "upright"]
+__all__ = ["hex_to_rgb", "is_closed", "LAYERS", "layer_color", "SCORE_DASHES", "SCORE_KINDS", "SCORE_LABELS",
+           "score_lines", "SheetDrawing", "Text", "transform", "upright"]
 
 #: The layers in file (and cutting) order.
 LAYERS = ("engrave", "score_mountain", "score_valley", "cut_inner", "cut")
+#: The kinds of fold line, as seen on the drawn face.
+SCORE_KINDS = ("mountain", "valley")
+#: Dash pattern of each kind of fold line in millimetres on the sheet (dash, gap, dash, gap ...), the same in
+#: SVG, PDF and PNG (DXF uses its standard DASHDOT and DASHED linetypes): mountains dash-dotted, valleys
+#: dashed, as in paper craft.
+SCORE_DASHES = {"mountain": (2.0, 1.0, 0.4, 1.0), "valley": (2.0, 1.5)}
+#: Legend text of each kind (PDF overview page, PNG).
+SCORE_LABELS = {"mountain": "mountain fold (dash-dot)", "valley": "valley fold (dashed)"}
 
 
 def is_closed(P) -> bool:
@@ -27,6 +36,19 @@ def is_closed(P) -> bool:
 def layer_color(colors: dict, layer: str) -> str:
     """Stroke colour of ``layer``: its own entry in ``colors``, else its operation's (``score_valley``: ``score``)."""
     return colors.get(layer) or colors.get(layer.split("_")[0], "#000000")
+
+
+def score_lines(sheet, kind: str) -> list:
+    """The score lines ``(k, 2)`` of ``sheet`` (a :class:`SheetDrawing`) that are of ``kind``.
+
+    A line without a kind in ``score_kinds`` counts as a valley fold.
+
+    >>> s = SheetDrawing(0, 10, 10, score=[np.zeros((2, 2)), np.ones((2, 2))], score_kinds=["mountain"])
+    >>> len(score_lines(s, "mountain")), len(score_lines(s, "valley"))
+    (1, 1)
+    """
+    kinds = list(sheet.score_kinds) + ["valley"] * (len(sheet.score) - len(sheet.score_kinds))
+    return [P for P, k in zip(sheet.score, kinds, strict=True) if k == kind]
 
 
 @dataclass(frozen=True)

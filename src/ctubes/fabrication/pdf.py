@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import io
 
-from ctubes.fabrication.drawing import upright
+from ctubes.fabrication.drawing import SCORE_DASHES, SCORE_KINDS, SCORE_LABELS, layer_color, score_lines, upright
 from ctubes.fabrication.printing import pdf_document
 from ctubes.io.atomic import atomic_write_bytes
 
-__all__ = ["pdf_bytes", "png_bytes", "POINTS_PER_INCH", "write_pdf", "write_png"]
+__all__ = ["pdf_bytes", "png_bytes", "png_figure", "POINTS_PER_INCH", "write_pdf", "write_png"]
 
 POINTS_PER_INCH = 72.0
 
@@ -30,10 +30,23 @@ MAX_PNG_PIXELS = 16_000_000
 
 def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: float = 20.0) -> bytes:
     """Overview picture of every sheet side by side (segment ids only; small labels would not be legible)."""
+    fig, dpi = png_figure(sheets, colors, mm_per_unit, dpi, gap)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def png_figure(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: float = 20.0):
+    """The matplotlib figure of :func:`png_bytes` and the resolution to save it at.
+
+    Fold lines are one ``LineCollection`` per kind, its ``gid`` the SVG layer's (``score_mountain``,
+    ``score_valley``), dashed as in every sheet format, with a legend.
+    """
     # the Agg canvas of this figure alone, without pyplot (a tenth of a second more to import), only when asked for
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection, PatchCollection
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Polygon
 
     total_w = sum(s.width for s in sheets) + gap * (len(sheets) - 1)
@@ -50,6 +63,11 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
     ax.set_aspect("equal")
     ax.axis("off")
     unit_pt = POINTS_PER_INCH * scale_in
+
+    def fold_style(kind, lw):
+        # As long on the picture as on the sheet (the figure is the sheets' size); matplotlib scales dashes by lw.
+        return 0.0, [d * POINTS_PER_INCH / 25.4 / lw for d in SCORE_DASHES[kind]]
+
     x0 = 0.0
     for s in sheets:
         def sh(P, x0=x0):
@@ -64,8 +82,11 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
         if s.circles:
             ax.add_collection(PatchCollection([Circle((x + x0, y), r) for x, y, r in s.circles], facecolor="none",
                                               edgecolor=colors["cut"], lw=0.3))
-        if s.score:
-            ax.add_collection(LineCollection([sh(P) for P in s.score], colors=colors["score"], lw=0.3))
+        for kind in SCORE_KINDS:
+            lines = score_lines(s, kind)
+            if lines:
+                ax.add_collection(LineCollection([sh(P) for P in lines], colors=layer_color(colors, f"score_{kind}"),
+                                                 lw=0.3, linestyles=[fold_style(kind, 0.3)], gid=f"score_{kind}"))
         if s.engrave:
             ax.add_collection(LineCollection([sh(P) for P in s.engrave], colors=colors["engrave"], lw=0.3))
         for t in s.texts:
@@ -74,9 +95,11 @@ def png_bytes(sheets, colors: dict, mm_per_unit: float, dpi: float = 60.0, gap: 
                         va="center", family="monospace", fontsize=max(t.height * unit_pt, 0.5),
                         color=colors["engrave"])
         x0 += s.width + gap
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
+    handles = [Line2D([], [], color=layer_color(colors, f"score_{kind}"), lw=1.0, linestyle=fold_style(kind, 1.0))
+               for kind in SCORE_KINDS]
+    fig.legend(handles, [SCORE_LABELS[kind] for kind in SCORE_KINDS], loc="upper right", fontsize=12,
+               framealpha=0.85, handlelength=4)
+    return fig, dpi
 
 
 def write_pdf(path, sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> None:

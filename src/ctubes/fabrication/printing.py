@@ -21,7 +21,15 @@ from datetime import UTC, datetime
 import numpy as np
 from fpdf import FPDF
 
-from ctubes.fabrication.drawing import hex_to_rgb, upright
+from ctubes.fabrication.drawing import (
+    SCORE_DASHES,
+    SCORE_KINDS,
+    SCORE_LABELS,
+    hex_to_rgb,
+    layer_color,
+    score_lines,
+    upright,
+)
 
 __all__ = ["CHECK_MM", "OVERLAP", "PAGES", "assembly_order", "pdf_document", "tile_grid"]
 
@@ -112,18 +120,30 @@ class _Pen:
                 pdf.circle(cx, cy, self.k * r)
         if not self.detail:
             return
-        self.color("score")
-        kinds = list(getattr(s, "score_kinds", [])) or ["valley"] * len(s.score)
-        for P, kind in zip(s.score, kinds + ["valley"] * (len(s.score) - len(kinds)), strict=False):
-            if self._seen(P, pad):
-                pdf.set_dash_pattern(*((3.0, 1.0) if kind == "mountain" else (1.5, 1.5)))
-                pdf.polyline(self.xy(P))
-        pdf.set_dash_pattern()
+        for kind in SCORE_KINDS:
+            self.folds([P for P in score_lines(s, kind) if self._seen(P, pad)], kind)
         self.color("engrave")
         for P in s.engrave:
             if self._seen(P, pad):
                 pdf.polyline(self.xy(P))
         self.texts(s.texts)
+
+    def folds(self, lines, kind: str) -> None:
+        """Fold lines of ``kind`` as one stroked path in the style of every sheet format (``SCORE_DASHES``)."""
+        if not lines:
+            return
+        # fpdf2's set_dash_pattern takes one dash and one gap; a path's style takes the dash-dot pattern.
+        with self.pdf.new_path() as path:
+            path.style.stroke_color = layer_color(self.colors, f"score_{kind}")
+            path.style.stroke_width = _LINE
+            path.style.stroke_dash_pattern = list(SCORE_DASHES[kind])
+            path.style.fill_color = None
+            path.style.auto_close = False
+            for P in lines:
+                (x, y), *rest = self.xy(P)
+                path.move_to(x, y)
+                for x, y in rest:
+                    path.line_to(x, y)
 
     def texts(self, texts) -> None:
         pdf = self.pdf
@@ -210,6 +230,7 @@ def _overview(pdf: FPDF, sheets, colors: dict, mm: float, page: str, total: int)
     pdf.set_font("Helvetica", "B", 14)
     pdf.set_text_color(0, 0, 0)
     pdf.text(_MARGIN, _MARGIN + 6, f"ctubes strips: {len(sheets)} sheet(s), {total} page(s)")
+    _legend(pdf, colors, pw - _MARGIN - 110.0, _MARGIN + 4.5)
     cols = min(len(sheets), 3)
     rows = math.ceil(len(sheets) / cols)
     cw, ch = (pw - 2 * _MARGIN) / cols, (ph - _MARGIN - 14 - 34) / rows
@@ -241,6 +262,17 @@ def _overview(pdf: FPDF, sheets, colors: dict, mm: float, page: str, total: int)
                    "where every part goes. Print at 100 % (actual size); the square on every page measures "
                    f"{CHECK_MM:g} mm.")
     _footer(pdf, pw, ph, f"overview - page 1 of {total}")
+
+
+def _legend(pdf: FPDF, colors: dict, x: float, y: float) -> None:
+    """The fold styles, side by side from ``(x, y)`` (mm, y down): a short line of each and its name."""
+    pen = _Pen(pdf, colors, 1.0, 0.0, 0.0)
+    pdf.set_font("Helvetica", size=7.5)
+    pdf.set_text_color(0, 0, 0)
+    for kind in SCORE_KINDS:
+        pen.folds([[(x, -y), (x + 12.0, -y)]], kind)
+        pdf.text(x + 14.0, y + 1.0, SCORE_LABELS[kind])
+        x += 55.0
 
 
 #: The creation date written into strips.pdf: fixed, so that two runs give the same file.

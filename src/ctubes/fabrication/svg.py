@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from ctubes.fabrication.drawing import LAYERS, is_closed, layer_color, upright
+from ctubes.fabrication.drawing import LAYERS, SCORE_DASHES, SCORE_KINDS, is_closed, layer_color, score_lines, upright
 from ctubes.io.atomic import atomic_write_bytes
 
 __all__ = ["DASHES", "INKSCAPE_NS", "svg_document", "SVG_NS", "TEXT_ADVANCE", "write_svg"]
@@ -14,8 +14,8 @@ INKSCAPE_NS = "http://www.inkscape.org/namespaces/inkscape"
 #: Rendered advance per character over the font size, forced with ``textLength`` so the text stays inside the
 #: label box that :mod:`ctubes.fabrication.labels` checked (``CHAR_WIDTH`` per character).
 TEXT_ADVANCE = 0.6
-#: Dash patterns of the score layers in millimetres: valleys dashed, mountains dash-dotted (as in paper craft).
-DASHES = {"score_valley": (2.0, 1.5), "score_mountain": (2.0, 1.0, 0.4, 1.0)}
+#: Dash patterns of the score layers in millimetres (:data:`ctubes.fabrication.drawing.SCORE_DASHES`).
+DASHES = {f"score_{kind}": dashes for kind, dashes in SCORE_DASHES.items()}
 
 
 def _fmt(v: float) -> str:
@@ -83,9 +83,9 @@ def _sheet(groups: dict, s, top: float, colors: dict, borders: bool) -> None:
         el.text = t.text
     for P in s.engrave:
         path("engrave", P, is_closed(P))
-    kinds = list(s.score_kinds) + ["valley"] * (len(s.score) - len(s.score_kinds))
-    for P, kind in zip(s.score, kinds, strict=True):
-        path(f"score_{kind}", P, False)
+    for kind in SCORE_KINDS:
+        for P in score_lines(s, kind):
+            path(f"score_{kind}", P, False)
     for P in s.cut_lines:
         path("cut_inner", P, is_closed(P))
     for x, y_, r in s.circles:

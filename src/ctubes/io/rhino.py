@@ -9,9 +9,9 @@ The file holds, in millimetres:
   colour (the callers pass :func:`ctubes.viz.palette.strip_color`), each holding that strip as a quad mesh;
 - layer ``supports``: the support meshes handed in (Appendix C);
 - layer ``flat`` with the child layers ``sheets`` (sheet borders), ``cut`` (closed polylines of
-  the part outlines, circles for holes, open polylines for zipper slits), ``score`` (fold lines),
-  ``engrave`` (ticks) and ``labels`` (text dots): the sheets laid side by side in the plane
-  z = 0, below the tube;
+  the part outlines, circles for holes, open polylines for zipper slits), ``score`` (fold lines, in
+  its child layers ``mountain`` and ``valley``), ``engrave`` (ticks) and ``labels`` (text dots): the
+  sheets laid side by side in the plane z = 0, below the tube;
 - document user strings: ``ctubes.name``, ``ctubes.units``, ``ctubes.metrics`` (JSON) and
   ``ctubes.metric.<key>`` for every scalar metric.
 
@@ -32,12 +32,15 @@ from ctubes.io.atomic import atomic_write_bytes
 from ctubes.io.nurbs import DirectrixNurbs, directrix_nurbs
 from ctubes.io.scene import as_mesh_parts, as_tubes, strip_colors_of, strip_meshes
 
-__all__ = ["FLAT_LAYERS", "RHINO_FILE_VERSION", "write_3dm"]
+__all__ = ["FLAT_LAYERS", "FOLD_KINDS", "RHINO_FILE_VERSION", "write_3dm"]
 
 #: 3dm archive version written: Rhino 7 and every later Rhino read it.
 RHINO_FILE_VERSION = 7
 #: Child layers of ``flat``, in order.
 FLAT_LAYERS = ("sheets", "cut", "score", "engrave", "labels")
+#: Child layers of ``flat::score``: the fold lines of each kind, as seen on the drawn face (the sheet drawings'
+#: ``score_kinds``; the SVG's ``score_mountain`` and ``score_valley`` layers).
+FOLD_KINDS = ("mountain", "valley")
 _LAYER_COLORS = {"directrix": (20, 20, 20), "gluing curves": (60, 60, 60), "supports": (150, 150, 150),
                  "flat": (0, 0, 0), "sheets": (170, 170, 170), "cut": (255, 0, 0), "score": (0, 0, 255),
                  "engrave": (0, 0, 0), "labels": (0, 0, 0), "strips": (90, 150, 205)}
@@ -202,6 +205,8 @@ def _write_tube(doc: _Doc, tube, spline: DirectrixNurbs | None, supports, scale:
 def _write_sheets(doc: _Doc, sheets, sheet_scale: float, origin) -> None:
     top = doc.layer("flat", _LAYER_COLORS["flat"])
     lay = {k: doc.layer(k, _LAYER_COLORS[k], top) for k in FLAT_LAYERS}
+    # A child layer per kind of fold, as the SVG's score_mountain / score_valley layers (DXF's SCORE_*).
+    lay.update({kind: doc.layer(kind, _LAYER_COLORS["score"], lay["score"]) for kind in FOLD_KINDS})
     gap = 0.1 * max((sh.height for sh in sheets), default=0.0) * sheet_scale
     x0, y_top = float(origin[0]), float(origin[1]) - gap
     for sh in sheets:
@@ -220,8 +225,9 @@ def _write_sheets(doc: _Doc, sheets, sheet_scale: float, origin) -> None:
             doc.circle(float(cx), float(cy), sheet_scale * float(radius), lay["cut"])
         for P in sh.cut_lines:
             doc.polyline(place(P), lay["cut"])
-        for P in sh.score:
-            doc.polyline(place(P), lay["score"])
+        kinds = list(sh.score_kinds) + ["valley"] * (len(sh.score) - len(sh.score_kinds))  # as drawing.score_lines
+        for P, kind in zip(sh.score, kinds, strict=True):
+            doc.polyline(place(P), lay[kind], f"{kind} fold")
         for P in sh.engrave:
             doc.polyline(place(P), lay["engrave"])
         for t in sh.texts:
