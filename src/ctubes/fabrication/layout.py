@@ -171,7 +171,7 @@ def _cyclic_start(fc: FlatChain, options: FabricationOptions, scale: float, W: f
     return _restart(fc, best[1])
 
 
-def segment_chains(flat_chains, options: FabricationOptions, scale: float):
+def segment_chains(flat_chains, options: FabricationOptions, scale: float, cuts: dict | None = None):
     """Split every chain into segments; returns the segments and the self-overlap report.
 
     Segments as large as a sheet are curved arcs that leave most of their sheet
@@ -183,6 +183,8 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
     parts, one cut of which lies where the chain was opened, chosen by
     :func:`_cyclic_start`. Such a chain is replaced in ``flat_chains`` (in place) by
     its re-unrolled copy starting at that cut, so the segments' quad ranges index it.
+
+    ``cuts``, if given, receives the cuts of every row count tried: ``{rows: ((chain, q0, q1), ...)}``.
     """
     W, H, _ = _usable(options)
     pad = _pad(options)
@@ -220,6 +222,8 @@ def segment_chains(flat_chains, options: FabricationOptions, scale: float):
             if best is None:
                 raise
             break
+        if cuts is not None:
+            cuts[rows] = tuple((c, q0, q1) for c, rr in enumerate(ranges) for q0, q1 in rr)
         sizes = []
         for (_, R, _, _, _), rr in zip(prepared, ranges, strict=True):
             for q0, q1 in rr:
@@ -484,8 +488,8 @@ def _nested_rows(flat_chains, tubes, options: FabricationOptions, scale: float):
     sheets win, the segmenter's choice on ties. Returns the chains (re-cut loops replaced, as by
     :func:`segment_chains`) and :func:`_lay_out`'s values.
     """
-    original = list(flat_chains)
-    cut = segment_chains(flat_chains, options, scale)
+    original, cuts = list(flat_chains), {}
+    cut = segment_chains(flat_chains, options, scale, cuts)
     best = (flat_chains, *_lay_out(flat_chains, tubes, options, scale, cut))
     if options.segment_rows or options.segments or options.max_segment_length or not uses_sparrow(options.nesting):
         return best
@@ -495,6 +499,8 @@ def _nested_rows(flat_chains, tubes, options: FabricationOptions, scale: float):
         least = np.ceil(sum(abs(polygon_area(seg.outline)) for seg in best[1]) / (W * H) - 1e-9)
         if best[-1] <= max(least, 1):
             break
+        if cuts.get(rows) in tried:
+            continue  # the segmenter cut these rows as it chose: nothing new to nest
         chains, rowed = list(original), replace(options, segment_rows=rows)
         try:
             cut = segment_chains(chains, rowed, scale)
