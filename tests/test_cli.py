@@ -365,6 +365,33 @@ def test_self_intersecting_tube_is_flagged_before_cutting(tmp_path, capsys):
     assert "check the design before cutting" in capsys.readouterr().err
 
 
+def test_small_network_run_export_and_check_of_its_lock_file(tmp_path, capsys):
+    """The command's network path in-process on a 2-tube network: run, re-export on wider sheets, check the lock
+    (Fig. 21 itself, from the shell, is the slow test below)."""
+    import copy
+
+    from ctubes.design.lock import toml_dumps
+    from test_network import SMALL as SMALL_NETWORK
+
+    doc = copy.deepcopy(SMALL_NETWORK)
+    doc["network"]["fabrication"] = {"enabled": True, "sheet_width": 120.0, "sheet_height": 120.0}
+    design = tmp_path / "net.toml"
+    design.write_text(toml_dumps(doc))
+    out = tmp_path / "net"
+    assert main(["run", str(design), "--out", str(out), "--max-iterations", "2", "--quiet"]) == 0
+    first = json.loads((out / "result.json").read_text())
+    assert [s["iterations"] for s in first["stages"]] == [2, 2] and first["sheets"] >= 2
+    capsys.readouterr()
+    assert main(["export", str(out), "--out", str(tmp_path / "wide"), "--set", "network.fabrication.sheet_width=900",
+                 "--set", "network.fabrication.sheet_height=600", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["sheets"] < first["sheets"]  # wider sheets, fewer of them
+    assert summary["max_mismatch_mm"] == first["max_mismatch_mm"]  # same tubes, not optimized again
+    assert main(["check", str(out / "design.lock.toml"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["saved_state"] is True
+
+
+@pytest.mark.slow  # three processes of about 30 s of CPU; the in-process test above is the cheap one
 def test_network_run_export_and_check_of_its_lock_file(tmp_path):
     """A tube network (Fig. 21) end to end from the shell: run, re-export with other sheets, check the lock."""
     out = tmp_path / "net"

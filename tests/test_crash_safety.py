@@ -94,7 +94,9 @@ def _wait_for(path: Path, proc, timeout=120.0) -> None:
         time.sleep(0.02)
 
 
-@pytest.mark.parametrize("attempt", range(5))
+# Attempt 0 kills the run as it starts, attempt 1 once its optimization is under way; the other random moments
+# (about 4 s of CPU each: a child process and a resumed run) are under ``-m slow``.
+@pytest.mark.parametrize("attempt", [0, 1, *(pytest.param(a, marks=pytest.mark.slow) for a in range(2, 5))])
 def test_kill_9_at_a_random_moment_then_resume(tmp_path, attempt):
     design, out = _design(tmp_path), tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-c", CHILD, "run", str(design), "--out", str(out), "--quiet"],
