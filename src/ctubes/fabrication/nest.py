@@ -18,9 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.path import Path
-from scipy.fft import irfft2, next_fast_len, rfft2
-from scipy.ndimage import binary_dilation
 
 from ctubes.errors import CTubeError
 from ctubes.fabrication.drawing import transform
@@ -52,6 +49,9 @@ def part_mask(outline, angle: float, cell: float, grow: int):
     lo : (2,) float array
         Position of the mask's corner in the rotated part's coordinates.
     """
+    from matplotlib.path import Path  # the raster packer's imports (0.5 s) wait until it runs: a cached nesting
+    from scipy.ndimage import binary_dilation  # needs none of them
+
     P = transform(outline, angle, (0.0, 0.0))
     lo = P.min(axis=0) - grow * cell
     hi = P.max(axis=0) + grow * cell
@@ -194,6 +194,8 @@ def raster_nest(outlines, width: float, height: float, gap: float, rotation: str
     >>> [p.sheet for p in out]
     [0, 0, 1]
     """
+    from scipy.fft import next_fast_len
+
     c = default_cell(width, height) if cell is None else float(cell)
     grow = grow_cells(gap, c)
     gx, gy = int(np.floor(width / c)), int(np.floor(height / c))
@@ -235,6 +237,8 @@ def _orientations(P, k: int, rotation: str, chord_angles, fit_angles) -> tuple[l
 def _place(masks, sheets: list, spectra: list, lookback: int, gx: int, gy: int, shape, c: float) -> Placed | None:
     """Put one part (its rasterized orientations ``masks``) bottom-left on the first of the last ``lookback``
     sheets where it fits, opening a new sheet if none has room; updates ``sheets`` and their ``spectra``."""
+    from scipy.fft import irfft2, rfft2
+
     first = max(len(sheets) - lookback, 0)
     for s in range(first, len(sheets) + 1):
         if s == len(sheets):
@@ -268,6 +272,8 @@ def _place(masks, sheets: list, spectra: list, lookback: int, gx: int, gy: int, 
 
 
 def _masks(P, angles, c, grow, gx, gy, shape):
+    from scipy.fft import rfft2
+
     out = []
     for ang in angles:
         m, lo = part_mask(P, ang, c, grow)
