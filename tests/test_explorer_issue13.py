@@ -65,6 +65,7 @@ def browser_context():
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
                                                    viewport={"width": 960, "height": 720}, accept_downloads=True)
         ctx.add_init_script(probe.PAGE_PROBE)
+        ctx.add_init_script(PAGE_GUI)
         yield ctx
         ctx.close()
     shutil.rmtree(profile, ignore_errors=True)
@@ -299,12 +300,25 @@ def test_H_metrics_fit_the_panel_and_gluing_edges_read_sensibly(browser_context)
         explorer.wait_idle()
         cell = page.locator("[data-metric='min_gluing_edge_length'] td").nth(1)
         assert "e+0" not in cell.inner_text()
-        panel = page.get_by_role("tablist").first.bounding_box()
-        right = max(box_["x"] + box_["width"] for box_ in
-                    (page.locator("table.ctubes-metrics td").nth(i).bounding_box()
-                     for i in range(page.locator("table.ctubes-metrics td").count())) if box_)
-        overflow = right - (panel["x"] + panel["width"])
-        assert overflow <= 1.0, f"the metrics table runs {overflow:.1f} px past the panel"
+        # A narrow panel: the box that clips the metrics (the panel's first overflow-hidden ancestor) made 150 px
+        # wide. Every cell, the bound column included, must then lie inside it; an unwrapped table keeps its
+        # min-content width and runs past the clip, where the bounds are cut off.
+        clip = page.evaluate("""() => {
+          let n = document.querySelector('table.ctubes-metrics');
+          while (n && getComputedStyle(n).overflow === 'visible') n = n.parentElement;
+          n.style.width = '150px';
+          const r = n.getBoundingClientRect();
+          return {left: r.left, right: r.right};
+        }""")
+        page.wait_for_timeout(100)  # one layout
+        cells = page.evaluate("""() => [...document.querySelectorAll('table.ctubes-metrics tr')].map(tr =>
+          [...tr.querySelectorAll('td')].map(td => { const r = td.getBoundingClientRect();
+            return {left: r.left, right: r.right, text: td.textContent}; }))""")
+        assert len(cells) >= 4 and all(len(row) == 3 for row in cells)
+        for row in cells:
+            for c in row:
+                assert clip["left"] - 1 <= c["left"] and c["right"] <= clip["right"] + 1, \
+                    f"cell {c['text']!r} ends at {c['right']:.0f} px, past the panel's {clip['right']:.0f} px"
 
 
 def test_H_sheets_show_progress_and_can_be_cancelled(browser_context, monkeypatch):
@@ -332,88 +346,251 @@ def test_H_sheets_show_progress_and_can_be_cancelled(browser_context, monkeypatc
         assert page.locator("#ctubes-sheets").get_attribute("data-state") == "cancelled"  # the late result is dropped
 
 
+#: The page's buttons, with their tabs: the random session clicks every one of them.
 BUTTONS = [("Design", "Undo"), ("Design", "Redo"), ("Optimize", "Optimize"), ("Optimize", "Stop"),
            ("Flat", "Refresh flat view"), ("Flat", "Lay out on sheets (fabrication)"), ("Flat", "Cancel layout"),
            ("Files", "Save design"), ("Files", "Export fabrication files"), ("Files", "Download design file"),
-           ("Files", "Download HTML snapshot")]
+           ("Files", "Download fabrication files (zip)"), ("Files", "Download HTML snapshot")]
+#: Number boxes: (tab, label, values a user may type, in range or not). In-range M and sides stay in two
+#: kernel buckets each (the construction compiles per bucket), and in-range iteration limits are small so an
+#: Optimize ends in a moment; every other value is out of range or not a number, refused before any allocation.
+NUMBERS = {
+    "radius": ("Design", [0.05, 0.2, 0.45, 0.6, 1.5, -1, 0, 1e7, 1e12, "nan", "inf", "", "abc"]),
+    "M": ("Design", [40, 64, 300, -5, 3, 7, 5001, 10 ** 9, 2.5, "nan", "", "abc"]),
+    "K": ("Design", [5, 8, 13, 40, -5, 2, 201, 10 ** 9, 7.5, "nan", ""]),
+    "sides": ("Design", [2, 3, 5, 8, 1, 25, 10 ** 6, "abc"]),
+    "rotation (deg)": ("Design", [-90, 0, 12.5, 170, 100000, -1e9, "nan", "abc"]),
+    "apex value": ("Design", [0.5, 1.0, 1.7, -10.5, 11, 1e9, "nan"]),
+    "symmetry order": ("Design", [2, 3, 6, 1, 25, 1000, "abc"]),
+    "max iterations": ("Optimize", [1, 2, 3, 5, -5, 10 ** 7, 1.5, "nan", "abc"]),
+}
+SLIDERS = ["sides", "rotation (deg)", "K", "apex value", "symmetry order"]
+WEIGHTS = ["target_fit", "closure", "pointwise_fit", "self_repulsion", "diameter", "gluing_edges"]
+
+#: Init script: drives the controls from inside the page, one call per user action and no waiting for
+#: "actionability" (playwright's fill and click wait two animation frames for a stable box, and a frame costs
+#: 25-80 ms in software WebGL here). A locked (disabled) control is reported and skipped at once, as a user sees
+#: it greyed out. Typing sets the box's text as the keyboard does (the native setter, an input event) and presses
+#: Enter; a burst types many values into one box back to back.
+PAGE_GUI = """
+(() => {
+  const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, 'value').set;
+  const labelled = (label) => [...document.querySelectorAll('label')].find(l => l.textContent.trim() === label);
+  const near = (label, selector) => {
+    let node = labelled(label);
+    while (node && !node.querySelector(selector)) node = node.parentElement;
+    return node ? node.querySelectorAll(selector) : [];
+  };
+  const field = (label) => {
+    const lab = labelled(label);
+    const own = lab && document.getElementById(lab.htmlFor);
+    if (own && own.tagName === 'INPUT' && own.type !== 'hidden') return own;
+    const inputs = near(label, 'input:not([type=hidden])');
+    return inputs[inputs.length - 1];
+  };
+  const soon = async (find) => {  // a tab's controls are rendered a moment after it is selected
+    for (let t = 0; t < 200; t++) {
+      const found = find();
+      if (found) return found;
+      await new Promise(r => setTimeout(r, 10));
+    }
+    return null;
+  };
+  const key = (el, k) => {
+    for (const type of ['keydown', 'keyup'])
+      el.dispatchEvent(new KeyboardEvent(type, {key: k, code: k, bubbles: true, cancelable: true}));
+  };
+  window.__ctubesGui = {
+    tab(name) {
+      const tab = [...document.querySelectorAll('[role=tab]')].find(t => t.textContent.trim() === name);
+      if (!tab) return 'missing';
+      if (tab.getAttribute('aria-selected') !== 'true') {
+        for (const type of ['pointerdown', 'mousedown', 'pointerup', 'mouseup'])
+          tab.dispatchEvent(new MouseEvent(type, {bubbles: true, cancelable: true, button: 0}));
+        tab.click();
+      }
+      return 'done';
+    },
+    async type(label, values) {
+      const out = [];
+      for (const value of values) {
+        const el = await soon(() => field(label));
+        if (!el) { out.push('missing'); continue; }
+        if (el.disabled || el.readOnly) { out.push('disabled'); continue; }
+        el.focus();
+        setter.call(el, String(value));
+        el.dispatchEvent(new Event('input', {bubbles: true}));
+        key(el, 'Enter');
+        out.push('done');
+      }
+      return out.join(',');
+    },
+    async drag(label, fractions) {  // press the thumb, move to each fraction of the track, let go
+      const thumb = await soon(() => near(label, '[role=slider]')[0]);
+      if (!thumb) return 'missing';
+      if (thumb.getAttribute('aria-disabled') === 'true') return 'disabled';
+      const root = thumb.closest('.mantine-Slider-root');
+      const track = root.querySelector('.mantine-Slider-track') || root;
+      const b = track.getBoundingClientRect(), t = thumb.getBoundingClientRect();
+      const at = (x, buttons) => ({bubbles: true, cancelable: true, clientX: x, clientY: b.y + b.height / 2,
+                                   button: 0, buttons, pointerId: 1, isPrimary: true, pointerType: 'mouse'});
+      const send = (target, type, x, buttons) => target.dispatchEvent(
+        new (type.startsWith('pointer') ? PointerEvent : MouseEvent)(type, at(x, buttons)));
+      let x = t.x + t.width / 2;
+      send(track, 'pointerdown', x, 1);
+      send(track, 'mousedown', x, 1);
+      for (const f of fractions) {
+        x = b.x + f * b.width;
+        send(window, 'pointermove', x, 1);
+        send(window, 'mousemove', x, 1);
+        await new Promise(r => setTimeout(r, 5));  // a fast hand: a move every few ms
+      }
+      send(window, 'pointerup', x, 0);
+      send(window, 'mouseup', x, 0);
+      return 'done';
+    },
+    async click(name) {
+      const b = await soon(() => [...document.querySelectorAll('button')].find(e => e.textContent.trim() === name));
+      if (!b) return 'missing';
+      if (b.disabled) return 'disabled';
+      b.click();
+      return 'done';
+    },
+    enabled(name) {
+      const b = [...document.querySelectorAll('button')].find(e => e.textContent.trim() === name);
+      return !!b && !b.disabled;
+    },
+  };
+})();
+"""
 
 
-def _random_event(rng, page, explorer):
-    """One random user action; returns its name."""
-    kind = rng.choice(["number", "number", "slider", "button", "burst", "tab", "weight"])
-    if kind == "number":
-        label = rng.choice(["radius", "M", "K", "sides", "max iterations", "apex value", "rotation (deg)",
-                            "symmetry order"])
-        value = rng.choice([rng.uniform(-2, 2), rng.randint(-5, 3000), 10 ** rng.randint(3, 12), "nan", "", "abc",
-                            rng.uniform(0.05, 0.5), rng.randint(3, 40)])
-        show_tab(page, "Optimize" if label == "max iterations" else "Design")
-        with contextlib.suppress(Exception):
-            type_into(page, label, value)
-        return f"{label}={value}"
-    if kind == "slider":
-        show_tab(page, "Design")
-        thumbs = page.locator("[role=slider]")
-        with contextlib.suppress(Exception):
-            thumb = thumbs.nth(rng.randrange(thumbs.count()))
-            thumb.focus()
-            for _ in range(rng.randint(1, 6)):
-                page.keyboard.press(rng.choice(["ArrowRight", "ArrowLeft"]))
-        return "slider"
-    if kind == "burst":
-        show_tab(page, "Design")
-        with contextlib.suppress(Exception):
-            for _ in range(rng.randint(5, 15)):
-                type_into(page, "radius", round(rng.uniform(0.1, 0.6), 3))
-        return "burst"
-    if kind == "weight":
-        show_tab(page, "Optimize")
-        name = rng.choice(["target_fit", "closure", "pointwise_fit", "self_repulsion", "diameter"])
-        with contextlib.suppress(Exception):
-            if not box(page, name).is_visible():
-                    type_into(page, name, rng.choice([0, 0.5, 1, -1, 1e300]))
-        return f"weight {name}"
+def gui(page, action: str, *args) -> str:
+    """Call ``window.__ctubesGui.<action>(*args)`` (see :data:`PAGE_GUI`); its status ('done', 'disabled', ...)."""
+    return page.evaluate(f"(a) => window.__ctubesGui.{action}(...a)", list(args))
+
+
+def random_plan(rng: random.Random, n: int) -> list[tuple]:
+    """``n`` user actions drawn from ``rng`` alone (not from the page's state), so a seed is one session.
+
+    Every button is clicked at least once (at a random place in the session), whatever the seed.
+    """
+    plan = []
+    for _ in range(n - len(BUTTONS)):
+        kind = rng.choice(["number", "number", "slider", "button", "burst", "slider burst", "tab", "weight", "then"])
+        if kind == "number":
+            label = rng.choice(sorted(NUMBERS))
+            plan.append(("type", NUMBERS[label][0], label, [rng.choice(NUMBERS[label][1])]))
+        elif kind == "burst":  # rapid values into one box
+            plan.append(("type", "Design", "radius", [round(rng.uniform(0.1, 0.6), 3)
+                                                      for _ in range(rng.randint(5, 15))]))
+        elif kind in ("slider", "slider burst"):  # a slow drag over a few values, or a fast one over many
+            moves = rng.randint(1, 6) if kind == "slider" else rng.randint(10, 30)
+            plan.append(("drag", "Design", rng.choice(SLIDERS), [round(rng.random(), 3) for _ in range(moves)]))
+        elif kind == "weight":
+            plan.append(("type", "Optimize", rng.choice(WEIGHTS), [rng.choice([0, 0.5, 1, 2.5, -1, 1e300, "nan"])]))
+        elif kind == "tab":
+            plan.append(("tab", rng.choice(["Design", "Optimize", "Flat", "Files"])))
+        elif kind == "then":  # a button that a first one enables: Stop a starting run, Redo an Undo
+            pairs = [("then", "Optimize", "Optimize", "Stop")] + 3 * [("then", "Design", "Undo", "Redo")]
+            plan.append(rng.choice(pairs))
+        else:
+            plan.append(("click", *rng.choice(BUTTONS)))
+    for button in BUTTONS:
+        plan.insert(rng.randrange(len(plan) + 1), ("click", *button))
+    return plan
+
+
+def run_action(page, explorer, action: tuple) -> str:
+    """Do one planned action in the page; its status ('done', or why it was skipped)."""
+    kind, tab, *rest = action
+    if gui(page, "tab", tab) != "done":
+        return "missing"
     if kind == "tab":
-        show_tab(page, rng.choice(["Design", "Optimize", "Flat", "Files"]))
-        return "tab"
-    tab, button = rng.choice(BUTTONS)
-    show_tab(page, tab)
-    with contextlib.suppress(Exception):
-        page.get_by_role("button", name=button, exact=True).click(timeout=1000)
-    return button
+        return "done"
+    if kind == "type":
+        label, values = rest
+        return gui(page, "type", label, values).split(",")[-1]
+    if kind == "drag":
+        label, fractions = rest
+        return gui(page, "drag", label, fractions)
+    if kind == "click":
+        return gui(page, "click", rest[0])
+    first, second = rest
+    status = gui(page, "click", first)
+    if status != "done":
+        return status
+    # The server enables the second button (a run that did start, an undo that did happen): wait for it to say
+    # so, not for a timeout; later edits may have taken the chance away (a queued edit clears the redo stack).
+    explorer.wait_idle(10)
+    if (explorer.optimizer.running if second == "Stop" else explorer.state.can_redo):
+        with contextlib.suppress(sync_api.TimeoutError):
+            page.wait_for_function(f"() => window.__ctubesGui.enabled({second!r})", timeout=5_000)
+    return gui(page, "click", second)
 
 
-@pytest.mark.slow  # 7-9 min under a load of 10-13 here, not yet the issue's 60 s; see the H11 report
+def drained(explorer, quiet_s: float = 0.3, timeout: float = 60.0) -> None:
+    """Wait until the server has applied every edit the page sent and its background threads are idle."""
+    deadline = time.time() + timeout
+    while True:
+        revision = explorer.state.revision
+        assert explorer.wait_idle(max(deadline - time.time(), 0.1)), "the server did not become idle"
+        time.sleep(quiet_s)  # messages still on their way from the page's websocket worker
+        if explorer.state.revision == revision and explorer.wait_idle(0.1):
+            return
+        assert time.time() < deadline, "the server kept applying edits"
+
+
+def test_random_plan_is_one_session_per_seed_and_clicks_every_button():
+    plan = random_plan(random.Random(13), 300)
+    assert plan == random_plan(random.Random(13), 300)
+    clicked = {a[2] for a in plan if a[0] == "click"} | {b for a in plan if a[0] == "then" for b in a[2:]}
+    assert clicked == {name for _, name in BUTTONS}
+    typed = [(a[2], v) for a in plan if a[0] == "type" for v in a[3]]
+    assert {label for label, _ in typed} >= set(NUMBERS)
+    assert any(v in ("nan", "", "abc") or (isinstance(v, (int, float)) and abs(v) >= 1e7) for _, v in typed)
+    assert any(a[0] == "type" and len(a[3]) >= 5 for a in plan)  # rapid bursts
+    assert any(a[0] == "drag" and len(a[3]) >= 10 for a in plan)
+
+
 def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
-    rng = random.Random(13)
+    from ctubes.explorer.design import example_design
+
+    plan = random_plan(random.Random(13), 300)
     log = Log(sys.stdout)
+    design = example_design("trefoil", K=8, M=40, sides=3, radius=0.3)
     with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        with page_of(browser_context, out_dir=tmp_path, name="random_gui") as (page, explorer):
+        with page_of(browser_context, design, out_dir=tmp_path, name="random_gui") as (page, explorer):
             page.on("dialog", lambda d: d.dismiss())
-            page.set_default_timeout(1000)  # a locked (disabled) box is skipped, not waited for
+            assert run_action(page, explorer, ("type", "Optimize", "max iterations", [2])) == "done"
             t0 = time.time()
-            done = []
-            for _ in range(300):
-                try:  # a control that is locked, hidden or slow to answer is skipped, as a user would move on
-                    done.append(_random_event(rng, page, explorer))
-                except sync_api.Error:
-                    done.append("skipped")
-            assert len(done) == 300
-            print(f"\n300 random events in {time.time() - t0:.0f} s")
+            status = [run_action(page, explorer, action) for action in plan]
+            elapsed = time.time() - t0
             explorer.optimizer.cancel()
-            page.set_default_timeout(30_000)
+            drained(explorer)
+            print(f"\n300 random events in {elapsed:.1f} s ({status.count('done')} done, "
+                  f"{status.count('disabled')} on locked controls), drained after {time.time() - t0:.1f} s")
+            assert status.count("missing") == 0, [a for a, s in zip(plan, status, strict=True) if s == "missing"]
             assert rss_bytes() <= 2 * 1024 ** 3
-            # Alive: a final edit reaches the page.
-            explorer._edits.submit(lambda: None)
-            wait_for(lambda: not explorer.optimizer.running, timeout=10, what="the optimizer to stop")
-            show_tab(page, "Design")
+            # Alive: a final edit reaches the page within 2 s: the server has built it and sent the new mesh, and
+            # the page's main thread has received that message batch.
             revision = explorer.state.revision
             target = 0.123 if explorer.state.page.radius != 0.123 else 0.124
-            t0 = time.time()
-            type_into(page, "radius", target)
-            wait_for(lambda: explorer.state.page.radius == target, timeout=2.5, what="the final edit")
+            page.evaluate(probe.RESET)
+            t1 = time.time()
+            assert run_action(page, explorer, ("type", "Design", "radius", [target])) == "done"
+            wait_for(lambda: any(t.revision > revision for t in list(explorer.timings)), timeout=10,
+                     what="the final edit's mesh to be sent")
+            sent = next(t.sent_at for t in list(explorer.timings) if t.revision > revision)
+            page.wait_for_function(f"() => window.__ctubesProbe.batches.some(t => performance.timeOrigin + t >= "
+                                   f"{1e3 * sent})", timeout=10_000)
+            shown = time.time() - t1
+            assert explorer.state.page.radius == target
             page.wait_for_function(f"() => (document.querySelector('.ctubes-revision') || {{}}).textContent"
                                    f" && Number(document.querySelector('.ctubes-revision').textContent.split(' ')[1])"
-                                   f" > {revision}", timeout=10_000)
-            print(f"\nfinal edit shown after {time.time() - t0:.2f} s; RSS {rss_bytes() / 1e6:.0f} MB")
+                                   f" > {revision}", timeout=10_000)  # and its metrics
+            print(f"final edit in the page after {shown:.2f} s (sent after {sent - t1:.2f} s); "
+                  f"RSS {rss_bytes() / 1e6:.0f} MB")
+            assert shown <= 2.0
     text = "".join(log.text) + capfd.readouterr().err
     assert "Traceback" not in text, text[-3000:]

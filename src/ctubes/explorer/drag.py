@@ -7,6 +7,7 @@ view never lags behind the mouse by more than one update. Symmetric partners (:m
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
@@ -25,6 +26,9 @@ class DragController:
         Start, motion and end of a drag run there in arrival order.
     ignore : callable returning bool
         True while gizmo events are to be ignored (the server's own writes, an optimization).
+    on_input : callable ``(received)``, optional
+        Called on the edit queue just before a position is built, with the ``time.monotonic()`` at which
+        that position reached the server (the server times its updates from there).
 
     Attributes
     ----------
@@ -34,10 +38,11 @@ class DragController:
         Its symmetric images, fixed for the drag.
     """
 
-    def __init__(self, state, edits, ignore):
+    def __init__(self, state, edits, ignore, on_input=None):
         self.state = state
         self.edits = edits
         self.ignore = ignore
+        self.on_input = on_input
         self.dragging: int | None = None
         self.partners = None
         self._pending = None
@@ -52,7 +57,7 @@ class DragController:
             self.edits.submit(self.begin, k)
         elif event.phase == "update":
             with self._pending_lock:
-                self._pending = (k, np.array(event.target.position, dtype=float))
+                self._pending = (k, np.array(event.target.position, dtype=float), time.monotonic())
             self.edits.submit(self.drain)
         elif event.phase == "end":
             self.edits.submit(self.end)
@@ -71,7 +76,7 @@ class DragController:
     def move(self, k: int, position) -> None:
         """Move control point ``k`` as a drag does (a preview; :meth:`ExplorerState.commit_preview` ends it)."""
         with self._pending_lock:
-            self._pending = (int(k), np.asarray(position, dtype=float))
+            self._pending = (int(k), np.asarray(position, dtype=float), time.monotonic())
         self.drain()
 
     def drain(self) -> None:
@@ -81,7 +86,9 @@ class DragController:
                 item, self._pending = self._pending, None
             if item is None:
                 return
-            k, pos = item
+            k, pos, received = item
+            if self.on_input is not None:
+                self.on_input(received)
             d = self.state.page
             Q = symmetric_move(d.control_points, k, pos, partners=self.partners, **d.symmetry_args())
             self.state.preview(control_points=Q)

@@ -77,7 +77,9 @@ METRICS_INTERVAL = 0.25
 class UpdateTiming:
     """Server-side cost of one update, seconds: construction and scene update (mesh buffers sent).
 
-    ``sent_at`` is the wall-clock time (``time.time()``) the mesh messages were flushed to the page.
+    ``sent_at`` is the wall-clock time (``time.time()``) the mesh messages were flushed to the page;
+    ``server_s`` the time from the page's input reaching the server (its handler running) to that flush,
+    the server leg of issue 13's latency target (None for an update no input of the page caused).
     """
 
     revision: int
@@ -85,6 +87,7 @@ class UpdateTiming:
     scene_s: float
     preview: bool
     sent_at: float = 0.0
+    server_s: float | None = None
 
 
 class ExplorerServer:
@@ -134,8 +137,10 @@ class ExplorerServer:
         self._metrics_worker = LatestWorker("ctubes-explorer-metrics", min_interval=METRICS_INTERVAL)
         self._flat_worker = LatestWorker("ctubes-explorer-flat")
         self.optimizer = OptimizeRun(self.state, self._set_optimize_status, self._optimize_finished)
+        self._received: float | None = None  # when the input being applied reached the server (monotonic)
         self.drag = DragController(self.state, self._edits,
-                                   ignore=lambda: self._echo.active or self.optimizer.running)
+                                   ignore=lambda: self._echo.active or self.optimizer.running,
+                                   on_input=self._input_received)
         with self._quiet():  # viser prints a banner; serve() prints the one line the user needs
             self.server = viser.ViserServer(host=host, port=port, label="ctubes explorer", verbose=verbose)
         self.host = host
@@ -265,8 +270,15 @@ class ExplorerServer:
     def _merged(self, key: str, fn, value, arrived: float | None = None) -> None:
         # viser sends a slider's every value while it is dragged and no "end": quick successive values of one
         # control make one undo step (ExplorerState.merging), timed by their arrival, not by when they applied.
-        with self.state.merging(key, at=arrived):
-            fn(value)
+        self._input_received(arrived)
+        try:
+            with self.state.merging(key, at=arrived):
+                fn(value)
+        finally:
+            self._received = None
+
+    def _input_received(self, received: float | None) -> None:
+        self._received = received
 
     def _refuse_locked(self, label: str) -> None:
         """An edit that came in while optimizing: refused, and the control shows the state again (bug C)."""
@@ -310,7 +322,10 @@ class ExplorerServer:
             self.scene.update(tube, design.control_points, self.drag.dragging)
         self.server.flush()  # send now rather than at the end of viser's 1/60 s message window
         scene_s = time.perf_counter() - t0
-        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, change.preview, time.time()))
+        received, self._received = self._received, None
+        server_s = None if received is None else time.monotonic() - received
+        self.timings.append(UpdateTiming(change.revision, change.build_s, scene_s, change.preview, time.time(),
+                                         server_s))
         # Metrics and the flat view run on their own threads, newest tube only: they never hold up the next edit.
         self._metrics_worker.submit(lambda: self._update_metrics(tube, change.revision, exact=not change.preview))
         if not change.preview:
@@ -325,8 +340,10 @@ class ExplorerServer:
         self.metrics_revision = revision
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Wait until the metrics and flat-view threads have caught up (tests, scripts)."""
-        return self._metrics_worker.wait_idle(timeout) and self._flat_worker.wait_idle(timeout)
+        """Wait until the edits received so far have been applied and the metrics and flat-view threads have
+        caught up (tests, scripts); False if one of them is still busy after ``timeout`` seconds."""
+        return (self._edits.wait_idle(timeout) and self._metrics_worker.wait_idle(timeout)
+                and self._flat_worker.wait_idle(timeout))
 
     def drag_to(self, k: int, position) -> None:
         """Move control point ``k`` as a drag does (a preview; :meth:`ExplorerState.commit_preview` ends it)."""

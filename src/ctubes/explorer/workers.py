@@ -111,6 +111,17 @@ class EditQueue:
         """Queue ``fn(value)``; a failure is printed and the queue goes on."""
         self._pool.submit(_guarded, fn, value)
 
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Wait until every edit queued so far has run; False after ``timeout`` seconds (or once shut down).
+
+        Not from the edit thread itself (it would wait for its own marker).
+        """
+        try:
+            self._pool.submit(lambda: None).result(timeout)
+        except (TimeoutError, RuntimeError):
+            return False
+        return True
+
     def shutdown(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
