@@ -20,9 +20,10 @@ Pipeline (each step a small module with pure functions):
 5. ``tabs`` and ``labels``: glue tabs, zipper tabs (with slits in the partner) or
    stitching holes; segment ids, neighbour ids along glued edges, index ticks
    every ``tick_every`` quads; every label inside its part, clear of any cut.
-6. ``nest``: parts placed on as many sheets as needed (raster masks, FFT
-   correlation, bottom-left), at least ``spacing + kerf`` apart, with a
-   calibration square per sheet.
+6. ``nest``: parts placed on as few sheets as the sparrow heuristic finds
+   (``sparrow``; raster masks, FFT correlation and bottom-left placement as
+   the fallback), at least ``spacing + kerf`` apart, with a calibration square
+   per sheet; each nesting is cached for the next run (``nestcache``).
 7. Writers: ``strips.svg`` (mm, layers cut / score / engrave), ``strips.dxf``
    (ezdxf, units set, closed polylines, R2010 or R12), ``strips.pdf`` (one page
    per sheet at 1:1), ``strips.png``, ``strips_flat.obj`` (z = 0, strip groups and
