@@ -2,8 +2,8 @@
 
 Everything polygonal goes through shapely 2's vectorized functions (GEOS): arrays in, arrays out,
 one shapely call per batch rather than one per polygon. Many-against-many tests (label boxes
-against cut lines, tab paths against a part's edges) take their candidate pairs from an
-``STRtree``, so they cost what the pairs that meet cost, not the product of the counts.
+against cut lines, long lists of segments) take their candidate pairs from an ``STRtree``, so
+they cost what the pairs that meet cost, not the product of the counts.
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ def points_in_polygon(points, poly) -> np.ndarray:
 
 def _segments(a, b) -> np.ndarray:
     """Line strings ``a[k] -> b[k]`` for ``a, b (K, 2)``; a point where ``a[k] == b[k]``."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     lines = shapely.linestrings(np.stack([a, b], axis=1))
     dot = (a == b).all(axis=1)
     if dot.any():  # GEOS takes a zero-length line string for invalid and meets nothing
