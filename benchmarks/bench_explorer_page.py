@@ -18,20 +18,27 @@ composites with SwiftShader's Vulkan (``--enable-unsafe-swiftshader --use-angle=
 closer to a browser with a GPU. Both rasterize WebGL in software on this machine's 2 cores.
 
 Run: ``python benchmarks/bench_explorer_page.py [--sizes 199,2000] [--viewports 960x640,480x320]
-[--compositors software,gpu-swiftshader]``. The target is 50 ms for M up to 2000.
+[--compositors software,gpu-swiftshader]``. Issue 13's target is the page leg without the draw (input -> new
+vertex buffer uploaded): median <= 40 ms at M = 199 and <= 80 ms at M = 2000; the draw is reported as
+information (it is the browser's GPU's cost, and there is no GPU here).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 CHROMIUM = "/usr/bin/chromium"
 BASE_ARGS = ["--headless", "--no-sandbox", "--disable-quic", "--no-first-run", "--disable-background-networking",
              "--disable-component-update", "--disable-sync"]
+#: Issue 13's page-leg targets (input -> new vertex buffer uploaded to WebGL, median), ms, by M.
+TARGET_MS = {199: 40.0, 2000: 80.0}
 COMPOSITORS = {
     "software": ["--disable-gpu"],
     "gpu-swiftshader": ["--enable-unsafe-swiftshader", "--use-angle=swiftshader"],
@@ -73,9 +80,9 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
                 record["inputs"] = []
             drag = probe.summary(probe.latencies(record, M, [t.sent_at for t in server.timings]))
             ctx.close()
-        builds = [1e3 * (t.build_s + t.scene_s) for t in list(server.timings)[-20:]]
+        legs = [1e3 * t.server_s for t in list(server.timings) if t.server_s is not None]
         return {"slider": slider, "drag": drag, "frame": probe.frame_interval(record),
-                "server": sorted(builds)[len(builds) // 2]}
+                "server": float(np.median(legs)) if legs else float("nan")}
     finally:
         server.stop()
         shutil.rmtree(profile, ignore_errors=True)
@@ -102,20 +109,25 @@ def main(argv=None) -> int:
     for c in compositors:
         if c not in COMPOSITORS:
             parser.error(f"--compositors: expected names from {sorted(COMPOSITORS)}, received {c!r}")
-    print("input -> new tube drawn in the page, ms (median; p90 for the total); legs are medians\n")
-    print("| M | viewport | compositor | frame | slider | (server / to page / drawn) | drag | drag p90 "
-          "| (server / to page / drawn) | server build+scene |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    load = os.getloadavg()
+    print(f"page leg: input event -> new strip vertex buffer uploaded to WebGL, ms (median / p90); then the draw: "
+          f"-> the frame after the upload (total), and one frame's interval; server leg: input received -> mesh "
+          f"sent (median). Load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} cores\n")
+    print("| M | viewport | compositor | page leg, slider | page leg, drag | target | met | drawn, slider "
+          "| drawn, drag | frame | server leg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for M in sizes:
         for vw, vh in viewports:
             for c in compositors:
                 r = measure(sync_api, M, (vw, vh), c)
                 s, d = r["slider"], r["drag"]
-                print(f"| {M} | {vw}×{vh} | {c} | {_ms(r['frame'])} | {_ms(s['median'])} "
-                      f"| {_ms(s['to_server_sent'])} / {_ms(s['to_page'])} / {_ms(s['to_screen'])} "
-                      f"| {_ms(d['median'])} | {_ms(d['p90'])} "
-                      f"| {_ms(d['to_server_sent'])} / {_ms(d['to_page'])} / {_ms(d['to_screen'])} "
-                      f"| {r['server']:.1f} |", flush=True)
+                target = TARGET_MS.get(M)
+                legs = [v for v in (s["upload"], d["upload"]) if v == v]
+                met = "–" if target is None or not legs else ("yes" if max(legs) <= target else "no")
+                print(f"| {M} | {vw}×{vh} | {c} | {_ms(s['upload'])} / {_ms(s['upload_p90'])} "
+                      f"| {_ms(d['upload'])} / {_ms(d['upload_p90'])} | {'–' if target is None else f'<= {target:g}'} "
+                      f"| {met} | {_ms(s['median'])} | {_ms(d['median'])} | {_ms(r['frame'])} "
+                      f"| {_ms(r['server'])} |", flush=True)
     return 0
 
 

@@ -79,6 +79,9 @@ class Latency:
     ----------
     total : float
         Input event -> the frame holding the new tube has been handed on.
+    to_upload : float
+        Input event -> the new strip vertex buffer uploaded to WebGL (the page leg without the draw, issue 13's
+        target).
     to_server_sent : float or None
         Input -> the server has built the tube and flushed the mesh messages (browser -> server transfer,
         event handling, construction, mesh update). None without server send times.
@@ -89,6 +92,7 @@ class Latency:
     """
 
     total: float
+    to_upload: float
     to_server_sent: float | None
     to_page: float | None
     to_screen: float | None
@@ -130,6 +134,7 @@ def latencies(record: dict, M: int, sent_at=()) -> list[Latency]:
         arrival = next((tb for tb in batches if s is not None and tb >= s), None)
         out.append(Latency(
             total=upload[1] - t,
+            to_upload=upload[0] - t,
             to_server_sent=None if s is None else s - t,
             to_page=None if arrival is None else arrival - s,
             to_screen=None if arrival is None else upload[1] - arrival,
@@ -138,7 +143,7 @@ def latencies(record: dict, M: int, sent_at=()) -> list[Latency]:
 
 
 def summary(rows: list[Latency]) -> dict:
-    """Medians of each leg and the 90th percentile of the total, milliseconds (NaN where unknown)."""
+    """Medians of each leg and the 90th percentiles of the total and of the upload, milliseconds (NaN where unknown)."""
     def med(values):
         values = [v for v in values if v is not None]
         return float(np.median(values)) if values else float("nan")
@@ -148,6 +153,8 @@ def summary(rows: list[Latency]) -> dict:
         "n": len(rows),
         "median": med(totals),
         "p90": float(np.percentile(totals, 90)) if totals else float("nan"),
+        "upload": med(r.to_upload for r in rows),
+        "upload_p90": float(np.percentile([r.to_upload for r in rows], 90)) if rows else float("nan"),
         "to_server_sent": med(r.to_server_sent for r in rows),
         "to_page": med(r.to_page for r in rows),
         "to_screen": med(r.to_screen for r in rows),

@@ -48,6 +48,7 @@ from ctubes.explorer.edits import (
 from ctubes.explorer.live_metrics import live_metrics, metrics_markdown
 from ctubes.explorer.outputs import PageOutputs
 from ctubes.explorer.panels import Panels
+from ctubes.explorer.pipeline import build
 from ctubes.explorer.resolve import resolve_design
 from ctubes.explorer.scene import TubeScene
 from ctubes.explorer.stages import (
@@ -62,7 +63,7 @@ from ctubes.explorer.stages import (
 from ctubes.explorer.state import Change, ExplorerState
 from ctubes.explorer.workers import EchoGuard, EditQueue, LatestWorker, OptimizeRun, start_warm_up
 
-__all__ = ["ExplorerServer", "UpdateTiming", "resolve_design", "serve", "start"]
+__all__ = ["ExplorerServer", "UpdateTiming", "WARM_SIDES", "resolve_design", "serve", "start", "warm_sides"]
 
 #: The flat view is redrawn once a control has rested this long, s (at M = 2000 it costs ~110 ms of CPU, which a
 #: dragged slider would otherwise spend on every value while the browser needs the cores to draw).
@@ -182,7 +183,7 @@ class ExplorerServer:
     def _start_warm_up(self) -> None:
         if self._warm_thread is None:
             d = self.state.page
-            self._warm_thread = start_warm_up(d.M, d.N)
+            self._warm_thread = start_warm_up(d.M, d.N, then=lambda: warm_sides(self.state.design))
 
     def stop(self) -> None:
         """Stop a running optimization and the server."""
@@ -458,6 +459,26 @@ class ExplorerServer:
     @_partners.setter
     def _partners(self, partners) -> None:
         self.drag.partners = partners
+
+
+#: Generatrix sides warmed when a page opens (issue 13): a change among them compiles nothing afterwards.
+WARM_SIDES = range(3, 9)
+
+
+def warm_sides(design: Design, sides=WARM_SIDES) -> None:
+    """Build ``design`` with each side count and compute its live metrics once, off the page's threads.
+
+    The kernel is bucketed (``pipeline.warm_up``), but the metrics run jnp operations eagerly, each compiled
+    for the exact number of generatrix vertices on first use: without this a first change to 5 sides cost
+    a few dozen compilations on the metrics thread.
+    """
+    if Page(design).kind != "tube":
+        return
+    for n in sides:
+        with contextlib.suppress(CTubeError):
+            tube = build(with_sides(design, n)).tube
+            live_metrics(tube, exact=True)
+            live_metrics(tube, exact=False)
 
 
 def start(design=None, host: str = "127.0.0.1", port: int = 0, open_browser: bool = False, out_dir=".",

@@ -263,15 +263,18 @@ class OptimizeRun:
             self._finish(run)
 
 
-def start_warm_up(M: int, N: int) -> threading.Thread:
-    """Compile the construction kernel for neighbouring sizes on a daemon thread (see ``pipeline.warm_up``)."""
-    thread = threading.Thread(target=_warm_up, args=(M, N), name="ctubes-explorer-warm-up", daemon=True)
+def start_warm_up(M: int, N: int, then=None) -> threading.Thread:
+    """Compile the construction kernel for neighbouring sizes on a daemon thread (see ``pipeline.warm_up``),
+    then run ``then()`` there (the server's warm-up of the page's other per-shape work)."""
+    thread = threading.Thread(target=_warm_up, args=(M, N, then), name="ctubes-explorer-warm-up", daemon=True)
     thread.start()
     return thread
 
 
-def _warm_up(M: int, N: int) -> None:
+def _warm_up(M: int, N: int, then=None) -> None:
     from ctubes.explorer.pipeline import warm_up
 
     with contextlib.suppress(Exception):  # only a speed-up; a failure here must not reach the user
         warm_up(M, N)
+        if then is not None:
+            then()
