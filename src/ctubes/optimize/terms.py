@@ -286,15 +286,15 @@ def _eval_unit(state, data, dyn):
 
 # -- D: diameter, eq. (12) --------------------------------------------------------------------------------------
 
-def _diameters(V, X, closed: bool):
-    B = bisector_normals_jax(X, closed)
+def _diameters(V, X, closed: bool, xp=jnp):
+    B = bisector_normals_jax(X, closed, xp=xp)
     rel = V - X[:, None, :]
-    perp = rel - jnp.sum(rel * B[:, None, :], axis=-1, keepdims=True) * B[:, None, :]
+    perp = rel - xp.sum(rel * B[:, None, :], axis=-1, keepdims=True) * B[:, None, :]
     diff = perp[:, :, None, :] - perp[:, None, :, :]
-    d2 = jnp.sum(diff**2, axis=-1)
+    d2 = xp.sum(diff**2, axis=-1)
     N = V.shape[1]
     iu, ju = np.triu_indices(N, 1)
-    return jnp.sqrt(jnp.max(d2[:, iu, ju], axis=-1))
+    return xp.sqrt(xp.max(d2[:, iu, ju], axis=-1))
 
 
 def cross_section_diameters(vertices, directrix, closed: bool) -> np.ndarray:
@@ -310,7 +310,8 @@ def cross_section_diameters(vertices, directrix, closed: bool) -> np.ndarray:
     -------
     (M,) float array
     """
-    return np.asarray(_diameters(jnp.asarray(vertices), jnp.asarray(directrix), closed))
+    # numpy: eager JAX would compile some thirty small programs the first time (0.5 s CPU)
+    return _diameters(np.asarray(vertices, dtype=float), np.asarray(directrix, dtype=float), closed, xp=np)
 
 
 def _prep_diameter(ctx, args):
