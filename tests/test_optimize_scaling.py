@@ -73,6 +73,24 @@ def test_scaled_blocks_reach_the_same_minimum_and_report_unscaled_values():
     assert r.history[-1]["objective"] == pytest.approx(r.f_best, abs=1e-12)
 
 
+def test_scaled_blocks_stop_on_the_gradient_over_x_not_the_scaled_one():
+    # quartic bowls, the second block 1e4 times stiffer: the scales are 1e2 and 1e-2, and scipy's own test on
+    # max|s * g| <= 1e-6 alone stops with max|g| = 5.9e-5 (measured)
+    c, m = np.array([1.0, 1.0, 1e4, 1e4]), np.array([1.0, 0.5, 1.0, -0.5])
+
+    class Quartic(Bowl):
+        def value_and_grad(self, x):
+            d = x - self.m
+            f = float(self.c @ d**4)
+            return f, 4 * self.c * d**3, np.array([f])
+
+    problem = Quartic(c, m, np.zeros(4))
+    r = minimize_lbfgsb(problem, SolveOptions(max_iterations=500, gtol=1e-6, ftol=0.0,
+                                              blocks=[slice(0, 2), slice(2, 4)]))
+    assert r.status == "converged" and "PGTOL" in r.message
+    assert np.abs(r.g_best).max() <= 1e-6
+
+
 def test_maxcor_reaches_scipy():
     captured = {}
 

@@ -78,8 +78,8 @@ class SolveOptions:
         L-BFGS memory: correction pairs kept (scipy's ``maxcor``).
     blocks : sequence of slice, optional
         The variable blocks of ``x`` (a tube's control points, plane normals, apex, ...). With two or more,
-        L-BFGS-B runs on scaled variables ``y = x / s`` with one scale per block (:func:`block_scales`),
-        and ``gtol`` applies to the scaled gradient ``s * g``; None (or one block) leaves ``x`` as it is.
+        L-BFGS-B runs on scaled variables ``y = x / s`` with one scale per block (:func:`block_scales`);
+        None (or one block) leaves ``x`` as it is. ``gtol`` still applies to the gradient over ``x``.
     """
 
     max_iterations: int
@@ -310,8 +310,9 @@ class _Run:
         self.best = {"f": self.f0, "x": self.x0.copy(), "v": self.v0, "g": g0}
         # L-BFGS-B sees y = x / scale (all ones unless the blocks' gradients differ, see block_scales)
         self.scale = block_scales(g0, options.blocks) if np.isfinite(g0).all() else np.ones_like(self.x0)
+        self.scaled = bool(np.any(self.scale != 1.0))
         self.evals, self.eval_time, self.nonfinite = 1, 0.0, 0
-        self.k, self.stopped = options.first_iteration, None
+        self.k, self.stopped, self.gtol_reached = options.first_iteration, None, False
         self.last_g = np.zeros_like(self.x0)
         self.cache: dict = {}
 
@@ -355,6 +356,10 @@ class _Run:
                                                                     "terms": terms}):
             self.stopped = "stopped by the callback"
             raise StopIteration
+        if self.scaled and float(np.max(np.abs(g), initial=0.0)) <= opts.gtol:
+            # scipy tests the scaled gradient s * g; the stage's rule is on g itself
+            self.gtol_reached = True
+            raise StopIteration
 
     def solve(self, minimizer) -> tuple[str, str]:
         opts = self.options
@@ -363,17 +368,20 @@ class _Run:
                 res = minimizer(self.fun, self.x0 / self.scale, jac=True, method="L-BFGS-B", callback=self.callback,
                                 options={"maxiter": opts.max_iterations,
                                          "maxfun": max(15000, 20 * opts.max_iterations),
-                                         "gtol": opts.gtol, "ftol": opts.ftol, "maxcor": opts.maxcor})
+                                         "gtol": opts.gtol * float(self.scale.min()), "ftol": opts.ftol,
+                                         "maxcor": opts.maxcor})
         except KeyboardInterrupt:
             return "interrupted", "interrupted (Ctrl-C); keeping the best state"
         message = str(res.message)
         if self.stopped:
             return "interrupted", self.stopped
+        if self.gtol_reached:
+            return "converged", "CONVERGENCE: NORM OF PROJECTED GRADIENT <= PGTOL"
         if res.status == 0:
             return "converged", message
         if res.status == 1:
             return "max_iterations", message
         if "ABNORMAL" in message.upper():
             # the line search found no lower point: judge the best state by its gradient
-            return abnormal_status(float(self.best["f"]), self.best["g"] * self.scale, opts.gtol)
+            return abnormal_status(float(self.best["f"]), self.best["g"], opts.gtol)
         return "failed", message
