@@ -7,11 +7,11 @@ Each run is a new Python process that imports ctubes, loads the design, builds t
 each phase: ``problem`` (building the Problem: spline matrix, term data, k-d trees, device
 arrays), ``load`` (``Problem.compile()``: the exported program deserialized and XLA's
 executable read from the persistent cache, or traced and compiled when cold), ``first``
-(the first value-and-gradient after it) and ``to first value`` = problem + load + first,
-the target of issue 17 (<= 50 ms for fig9-1 with warm caches). ``--cold`` runs each
-process with an empty cache folder instead (target: a cold compile <= 2 s for any
-gallery design); ``--all`` runs every Table 1 design. Timings under load are inflated:
-note ``uptime``.
+(the first value-and-gradient after it) and ``to first value`` = problem + load + first
+(wall; also as CPU time of all threads, less inflated by load), the target of issue 17
+(<= 50 ms for fig9-1 with warm caches). ``--cold`` runs each process with an empty cache
+folder instead (target: a cold compile <= 2 s for any gallery design); ``--all`` runs every
+Table 1 design. Wall times under load are inflated: the load average is printed.
 """
 
 from __future__ import annotations
@@ -38,14 +38,16 @@ t1 = time.perf_counter()
 d = load_design(DESIGNS_DIR / ({name!r} + ".toml"))
 params, stage = tube_params(d), stages(d)[0]
 t2 = time.perf_counter()
+c2 = time.process_time()
 prob = Problem(params, stage)
 t3 = time.perf_counter()
 prob.compile()
 t4 = time.perf_counter()
 prob.value_and_grad(prob.x0)
 t5 = time.perf_counter()
+c5 = time.process_time()
 print(json.dumps({{"import": t1 - t0, "design": t2 - t1, "problem": t3 - t2, "load": t4 - t3, "first": t5 - t4,
-                  "to first value": t5 - t2}}))
+                  "to first value": t5 - t2, "CPU to first value": c5 - c2}}))
 """
 
 
@@ -69,7 +71,7 @@ def main(argv=None) -> int:
     from table1 import ROWS
 
     names = [n for n, _ in ROWS] if args.all else [args.design]
-    phases = ["import", "design", "problem", "load", "first", "to first value"]
+    phases = ["import", "design", "problem", "load", "first", "to first value", "CPU to first value"]
     print(f"{'design':16s} " + " ".join(f"{p + ' ms':>17s}" for p in phases) + f"   ({'cold' if args.cold else 'warm'},"
           f" median of {args.runs} processes)")
     for name in names:
