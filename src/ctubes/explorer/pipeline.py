@@ -80,16 +80,20 @@ def _kernel():
     return jax.jit(_sweep_checked)
 
 
-def warm_up(M: int, N: int) -> None:
+def warm_up(M: int, N: int, pause=None) -> None:
     """Compile the kernel for the buckets around ``(M, N)`` (the neighbouring M bucket and N buckets).
 
     Run on a background thread by the server so the first move of the K, M or sides controls into a
     new bucket does not stall; with the persistent compilation cache later sessions start warm.
+    ``pause()``, if given, is called before each compilation (the server waits there while the page is
+    being edited, so that compiling does not take the cores from an edit).
     """
     shapes = {(bucket_M(M), bucket_N(N)), (bucket_M(M) + M_BUCKET, bucket_N(N)),
               (max(M_BUCKET, bucket_M(M) - M_BUCKET), bucket_N(N))}
     shapes |= {(bucket_M(M), b) for b in N_BUCKETS[:2]}
     for Mb, Nb in sorted(shapes):
+        if pause is not None:
+            pause()
         X = np.c_[np.zeros(Mb), np.zeros(Mb), np.linspace(0.0, 1.0, Mb)]
         angles = 2 * np.pi * np.arange(Nb) / Nb
         G0 = np.c_[np.cos(angles), np.sin(angles), np.zeros(Nb)]

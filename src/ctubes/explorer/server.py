@@ -69,6 +69,9 @@ __all__ = ["ExplorerServer", "UpdateTiming", "WARM_SIDES", "resolve_design", "se
 #: dragged slider would otherwise spend on every value while the browser needs the cores to draw).
 FLAT_VIEW_QUIET_S = 0.25
 
+#: The warm-up compiles only once the page has sent no input for this long, s (see ExplorerServer._quiet_pause).
+WARM_UP_QUIET_S = 0.5
+
 #: Shortest interval between live-metric refreshes, seconds: each one re-renders the page's panel. The newest
 #: tube's metrics always follow (at the end of the interval).
 METRICS_INTERVAL = 0.25
@@ -139,6 +142,7 @@ class ExplorerServer:
         self._flat_worker = LatestWorker("ctubes-explorer-flat")
         self.optimizer = OptimizeRun(self.state, self._set_optimize_status, self._optimize_finished)
         self._received: float | None = None  # when the input being applied reached the server (monotonic)
+        self._last_input = -np.inf  # the latest of them
         self.drag = DragController(self.state, self._edits,
                                    ignore=lambda: self._echo.active or self.optimizer.running,
                                    on_input=self._input_received)
@@ -183,7 +187,16 @@ class ExplorerServer:
     def _start_warm_up(self) -> None:
         if self._warm_thread is None:
             d = self.state.page
-            self._warm_thread = start_warm_up(d.M, d.N, then=lambda: warm_sides(self.state.design))
+            pause = self._quiet_pause
+            self._warm_thread = start_warm_up(d.M, d.N, then=lambda: warm_sides(self.state.design, pause=pause),
+                                              pause=pause)
+
+    def _quiet_pause(self, quiet_s: float = WARM_UP_QUIET_S, longest_s: float = 30.0) -> None:
+        # The warm-up gives way to the page: it compiles only once no input has arrived for quiet_s seconds
+        # (compiling holds a core, and the GIL while tracing), or after longest_s of continuous editing.
+        deadline = time.monotonic() + longest_s
+        while time.monotonic() - self._last_input < quiet_s and time.monotonic() < deadline:
+            time.sleep(quiet_s / 4)
 
     def stop(self) -> None:
         """Stop a running optimization and the server."""
@@ -280,6 +293,8 @@ class ExplorerServer:
 
     def _input_received(self, received: float | None) -> None:
         self._received = received
+        if received is not None:
+            self._last_input = max(self._last_input, received)
 
     def _refuse_locked(self, label: str) -> None:
         """An edit that came in while optimizing: refused, and the control shows the state again (bug C)."""
@@ -465,16 +480,18 @@ class ExplorerServer:
 WARM_SIDES = range(3, 9)
 
 
-def warm_sides(design: Design, sides=WARM_SIDES) -> None:
+def warm_sides(design: Design, sides=WARM_SIDES, pause=None) -> None:
     """Build ``design`` with each side count and compute its live metrics once, off the page's threads.
 
     The kernel is bucketed (``pipeline.warm_up``), but the metrics run jnp operations eagerly, each compiled
     for the exact number of generatrix vertices on first use: without this a first change to 5 sides cost
-    a few dozen compilations on the metrics thread.
+    a few dozen compilations on the metrics thread. ``pause()``, if given, is called before each side count.
     """
     if Page(design).kind != "tube":
         return
     for n in sides:
+        if pause is not None:
+            pause()
         with contextlib.suppress(CTubeError):
             tube = build(with_sides(design, n)).tube
             live_metrics(tube, exact=True)

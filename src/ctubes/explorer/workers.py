@@ -263,18 +263,20 @@ class OptimizeRun:
             self._finish(run)
 
 
-def start_warm_up(M: int, N: int, then=None) -> threading.Thread:
+def start_warm_up(M: int, N: int, then=None, pause=None) -> threading.Thread:
     """Compile the construction kernel for neighbouring sizes on a daemon thread (see ``pipeline.warm_up``),
-    then run ``then()`` there (the server's warm-up of the page's other per-shape work)."""
-    thread = threading.Thread(target=_warm_up, args=(M, N, then), name="ctubes-explorer-warm-up", daemon=True)
+    then run ``then()`` there (the server's warm-up of the page's other per-shape work); ``pause()`` is called
+    before each compilation."""
+    thread = threading.Thread(target=_warm_up, args=(M, N, then, pause), name="ctubes-explorer-warm-up",
+                              daemon=True)
     thread.start()
     return thread
 
 
-def _warm_up(M: int, N: int, then=None) -> None:
+def _warm_up(M: int, N: int, then=None, pause=None) -> None:
     from ctubes.explorer.pipeline import warm_up
 
     with contextlib.suppress(Exception):  # only a speed-up; a failure here must not reach the user
-        warm_up(M, N)
+        warm_up(M, N, pause=pause)
         if then is not None:
             then()
