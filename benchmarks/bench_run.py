@@ -6,8 +6,10 @@ Each repeat is a fresh process (``ctubes run DESIGN --out <tmp> -q``) after one 
 persistent compilation cache, so the numbers are those of a warm second run. The child wraps the output
 writers with timers (tube.obj, renders, strip files and everything ``fabricate`` writes, history plot, feature
 outputs, report, result.json); ``--profile`` also prints the run's slowest ctubes functions (cProfile,
-cumulative). Targets: the whole run <= 2 s warm on a quiet 2-core machine, outputs <= 1 s. The load average
-is printed: numbers taken on a loaded machine are inflated.
+cumulative). The renders and history.png are drawn on a second thread while the rest is written, so the writers'
+times add up to more than ``output_time_s``; ``output_without_nesting_s`` leaves out the sheet nesting (benchmarks/
+bench_nesting.py times it). Targets: the whole run <= 2 s warm on a quiet 2-core machine, outputs <= 1 s. The load
+average is printed: numbers taken on a loaded machine are inflated.
 """
 
 from __future__ import annotations
@@ -23,17 +25,22 @@ from pathlib import Path
 
 import numpy as np
 
-#: (module, attribute) of the output writers timed in the child.
+#: (module, attribute) of the output writers timed in the child. ``render`` and ``write_history_plot`` run on the
+#: pictures thread (:func:`ctubes.runs.pipeline.write_outputs`), alongside ``tube_metrics`` and ``fabricate`` (whose
+#: parts follow it: nesting, the sheet files, the assembly map, supports.obj).
 WRITERS = (("ctubes.runs.pipeline", "write_obj"), ("ctubes.runs.pipeline", "_render"),
-           ("ctubes.runs.pipeline", "_fabricate"), ("ctubes.runs.report", "write_history_plot"),
-           ("ctubes.runs.features", "write_features"), ("ctubes.runs.report", "write_report"),
-           ("ctubes.runs.report", "view_iframe"), ("ctubes.runs.pipeline", "write_json"))
+           ("ctubes.runs.report", "write_history_plot"), ("ctubes.runs.pipeline", "tube_metrics"),
+           ("ctubes.runs.pipeline", "_fabricate"), ("ctubes.fabrication.layout", "nest"),
+           ("ctubes.fabrication.layout", "_write_sheets"), ("ctubes.fabrication.layout", "write_assembly_png"),
+           ("ctubes.fabrication.layout", "write_supports_obj"), ("ctubes.runs.features", "write_features"),
+           ("ctubes.runs.report", "write_report"), ("ctubes.runs.report", "view_iframe"),
+           ("ctubes.runs.pipeline", "write_json"))
 
 
 def _child(design: str, out: str, profile: bool) -> int:
     import importlib
 
-    t_start = time.perf_counter()
+    t_start, c_start = time.perf_counter(), time.process_time()
     from ctubes.cli import main
 
     timings: dict[str, float] = {}
@@ -66,8 +73,11 @@ def _child(design: str, out: str, profile: bool) -> int:
         code = main(["run", design, "--out", out, "-q"])
     result = json.loads((Path(out) / "result.json").read_text())
     stages = result.get("stages") or []
+    out_s = result.get("output_time_s")
     print(json.dumps({"exit": code, "import_s": t_import, "process_s": time.perf_counter() - t_start,
-                      "total_time_s": result.get("total_time_s"), "output_time_s": result.get("output_time_s"),
+                      "process_cpu_s": time.process_time() - c_start,  # every thread: less inflated by the load
+                      "total_time_s": result.get("total_time_s"), "output_time_s": out_s,
+                      "output_without_nesting_s": None if out_s is None else out_s - timings.get("nest", 0.0),
                       "optimize_s": sum(s.get("time_s", 0.0) for s in stages),
                       "compile_s": sum(s.get("compile_s", 0.0) or 0.0 for s in stages), **timings}))
     return 0
@@ -97,13 +107,14 @@ def main(argv=None) -> int:
             if args.profile and k == 1:
                 print(proc.stderr[-6000:])
     print(f"ctubes run {args.design}: median of {args.repeats} warm runs, load average {os.getloadavg()[0]:.1f}")
-    keys = ["process_s", "import_s", "total_time_s", "optimize_s", "compile_s", "output_time_s",
-            *[a.lstrip("_") for _, a in WRITERS]]
+    keys = ["process_s", "process_cpu_s", "import_s", "total_time_s", "optimize_s", "compile_s", "output_time_s",
+            "output_without_nesting_s", *[a.lstrip("_") for _, a in WRITERS]]
     for key in keys:
         values = [r[key] for r in rows if r.get(key) is not None]
         if values:
             print(f"  {key:22s} {np.median(values):8.3f} s")
-    print("targets: total_time_s <= 2 s warm on a quiet machine, output_time_s <= 1 s")
+    print("targets: total_time_s <= 2 s warm on a quiet machine, output_time_s <= 1 s (nesting: benchmarks/"
+          "bench_nesting.py)")
     return 0
 
 
