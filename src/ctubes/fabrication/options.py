@@ -94,8 +94,10 @@ class FabricationOptions:
                                  "left out and counted", "units")
     tick_every: int = _f(5, "index tick every this many quads along glued edges; 0 = no ticks", "quads")
     tick_length: float = _f(2.0, "length of an index tick, inward from the edge", "units")
-    fold_lines: bool = _f(True, "score the rulings between quads: mountain folds (dash-dot, layer SCORE_MOUNTAIN) "
-                          "and valley folds (dashed, layer SCORE_VALLEY), as seen on the drawn side")
+    fold_lines: bool = _f(True, "score the rulings between quads: mountain folds dash-dotted and valley folds "
+                          "dashed, as seen on the drawn side, alike in every sheet file (SVG and DXF layers "
+                          "SCORE_MOUNTAIN and SCORE_VALLEY, the PDF and PNG with a legend, Rhino layers "
+                          "flat::score::mountain and ::valley)")
     min_fold_angle: float = _f(1.0, "folds bent less than this are left unscored; score lines closer than two "
                                "kerfs to a stronger one are dropped so they do not burn through", "degrees")
     label_side: str = _f("inside", "which face of the parts is drawn (labels, ticks, scores): the tube's inside, "
