@@ -6,12 +6,28 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 
 import pytest  # noqa: E402
 
-#: Workers of the whole test run (``addopts = -n auto`` in pyproject.toml). Each JAX-bound test keeps one core busy,
-#: so one worker per core, at most two: a third worker on a 2-core machine only adds a collection and compilations.
-MAX_WORKERS = 2
+#: Workers of the whole test run. Each JAX-bound test keeps one core busy, so one worker per core; more than four
+#: would mostly add collections (about 5 s of CPU each) and compilations of the same functions.
+MAX_WORKERS = 4
 
 
-@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist (the test extra)
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config):
+    """With pytest-xdist installed and no ``-n`` given: ``-n auto --dist worksteal``.
+
+    Here rather than in ``addopts`` so that ``-p no:xdist`` and an install without the test extra still run.
+    worksteal hands each worker a contiguous half of the tests (a module's fixtures and compilations stay on one
+    worker) and lets an idle worker take the end of the other's queue.
+    """
+    if not config.pluginmanager.hasplugin("xdist") or config.option.collectonly:
+        return
+    if config.option.numprocesses is None:
+        config.option.numprocesses = "auto"
+    if config.option.dist == "no" and config.option.numprocesses != 0:
+        config.option.dist = "worksteal"
+
+
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: parallel for the whole suite (``python -m pytest``, ``-m slow``), in-process for targeted runs.
 
@@ -23,7 +39,7 @@ def pytest_xdist_auto_num_workers(config):
         return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
     if config.args_source is not pytest.Config.ArgsSource.TESTPATHS:
         return 0
-    workers = min(MAX_WORKERS, os.cpu_count() or 1)
+    workers = min(MAX_WORKERS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
     return workers if workers > 1 else 0
 
 
