@@ -508,12 +508,15 @@ def run_action(page, explorer, action: tuple) -> str:
         return "missing"
     if kind == "tab":
         return "done"
-    if kind == "type":
+    if kind in ("type", "drag"):
         label, values = rest
-        return gui(page, "type", label, values).split(",")[-1]
-    if kind == "drag":
-        label, fractions = rest
-        return gui(page, "drag", label, fractions)
+        status = gui(page, kind, label, values).split(",")[-1]
+        if status == "disabled" and explorer.optimizer.running:
+            # Locked while optimizing: the user does what the lock note says, presses Stop to edit (else most of
+            # the session would be spent on a locked page while runs compile).
+            gui(page, "tab", "Optimize")
+            gui(page, "click", "Stop")
+        return status
     if kind == "click":
         return gui(page, "click", rest[0])
     first, second = rest
@@ -522,7 +525,7 @@ def run_action(page, explorer, action: tuple) -> str:
         return status
     # The server enables the second button (a run that did start, an undo that did happen): wait for it to say
     # so, not for a timeout; later edits may have taken the chance away (a queued edit clears the redo stack).
-    explorer.wait_idle(10)
+    explorer._edits.wait_idle(10)  # the first click has been handled
     if (explorer.optimizer.running if second == "Stop" else explorer.state.can_redo):
         with contextlib.suppress(sync_api.TimeoutError):
             page.wait_for_function(f"() => window.__ctubesGui.enabled({second!r})", timeout=5_000)
@@ -593,4 +596,7 @@ def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
                   f"RSS {rss_bytes() / 1e6:.0f} MB")
             assert shown <= 2.0
     text = "".join(log.text) + capfd.readouterr().err
+    with capfd.disabled():  # the session's numbers, shown with -s
+        print("".join(line for line in "".join(log.text).splitlines(True) if "random events" in line or
+                      "final edit" in line), end="")
     assert "Traceback" not in text, text[-3000:]
