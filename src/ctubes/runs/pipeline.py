@@ -23,6 +23,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
+from PIL import Image
+
 from ctubes.core.intersections import self_intersections
 from ctubes.core.metrics import narrowest_strip
 from ctubes.design import build, load_design
@@ -167,23 +169,24 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
     files["lock"] = "design.lock.toml"
 
-    # The pictures are drawn on a second thread while this one writes the rest: nesting (spyrrow), numpy, Pillow and
-    # zlib let go of the GIL, so on two cores they overlap. matplotlib and ezdxf are imported there too, early.
+    # The renders are drawn on a second thread while this one writes the strip files: nesting (spyrrow), numpy,
+    # Pillow and zlib let go of the GIL, so on two cores they overlap. That thread imports nothing (two threads
+    # importing matplotlib at once can find it half initialized): Pillow's file formats are loaded here first.
+    Image.preinit()
     pictures: dict = {"files": {}, "notes": []}
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-pictures") as pool:
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-renders") as pool:
         drawing = pool.submit(_render, tube, design, initial_params if records else None, out_dir, render_size,
                               pictures["files"], pictures["notes"])
-        history = pool.submit(_history, records, out_dir, fabrication and design.doc["fabrication"]["enabled"])
         try:
             status, message, metrics, fab_summary, fab_files = _check_and_fabricate(
                 design, params, tube, network, out_dir, notes, log, status, message, fabrication)
         finally:
-            wait([drawing, history])  # nothing writes into the folder once this returns, even on an error
+            wait([drawing])  # nothing writes into the folder once this returns, even on an error
         drawing.result()  # an OSError (a full disk) is raised here
-        history_file, history_note = history.result()
-    files.update(pictures["files"])  # in the order of the folder listing: renders, fabrication files, history
+    files.update(pictures["files"])  # in the order of the folder listing: renders, then the fabrication files
     files.update(fab_files)
     notes[:0] = pictures["notes"]
+    history_file, history_note = _history(records, out_dir)
     if history_file:
         files["history"] = history_file
     if history_note:
@@ -232,13 +235,8 @@ def _render(tube, design, initial_params, out_dir: Path, render_size, files: dic
         notes.append(f"render.png skipped: {type(exc).__name__}: {exc}")
 
 
-def _history(records, out_dir: Path, warm_fabrication: bool) -> tuple[str | None, str | None]:
-    """``history.png`` if there are records: ``(file name or None, note or None)``; an OSError is raised.
-
-    Also imports, ahead of their use on the other thread, what the strip files need (``warm_fabrication``).
-    """
-    if warm_fabrication:
-        import ctubes.fabrication.dxf  # noqa: F401  (ezdxf: a quarter of a second)
+def _history(records, out_dir: Path) -> tuple[str | None, str | None]:
+    """``history.png`` if there are records: ``(file name or None, note or None)``; an OSError is raised."""
     if not records:
         return None, None
     try:

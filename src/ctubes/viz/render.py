@@ -1,4 +1,5 @@
-"""Shaded PNG renders of tubes: a small z-buffer rasterizer in numpy.
+"""Shaded PNG renders of tubes: Pillow fills the triangles, numpy shades them and settles what is in front
+(:mod:`ctubes.viz.zbuffer`).
 
 Each strip gets its own colour, like the paper's figures. No OpenGL or display
 is needed, so renders work in CI and on headless machines.
