@@ -569,8 +569,12 @@ def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
             t0 = time.time()
             status = [run_action(page, explorer, action) for action in plan]
             elapsed = time.time() - t0
-            explorer.optimizer.cancel()
-            drained(explorer)
+            for _ in range(5):  # an Optimize click still on its way (its handler is not on the edit queue) may start
+                explorer.optimizer.cancel()  # one more run after a first cancel
+                drained(explorer)
+                if not explorer.optimizer.running:
+                    break
+            assert not explorer.optimizer.running
             print(f"\n300 random events in {elapsed:.1f} s ({status.count('done')} done, "
                   f"{status.count('disabled')} on locked controls), drained after {time.time() - t0:.1f} s")
             assert status.count("missing") == 0, [a for a, s in zip(plan, status, strict=True) if s == "missing"]
@@ -583,7 +587,8 @@ def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
             t1 = time.time()
             assert run_action(page, explorer, ("type", "Design", "radius", [target])) == "done"
             wait_for(lambda: any(t.revision > revision for t in list(explorer.timings)), timeout=10,
-                     what="the final edit's mesh to be sent")
+                     what=f"the final edit's mesh to be sent (state error: {explorer.state.error!r}, optimizing: "
+                          f"{explorer.optimizer.running}, radius {explorer.state.page.radius})")
             sent = next(t.sent_at for t in list(explorer.timings) if t.revision > revision)
             page.wait_for_function(f"() => window.__ctubesProbe.batches.some(t => performance.timeOrigin + t >= "
                                    f"{1e3 * sent})", timeout=10_000)
