@@ -133,6 +133,12 @@ def _guarded(fn, value) -> None:
         print(f"ctubes explorer: edit failed: {type(exc).__name__}: {exc}", flush=True)
 
 
+#: One optimization compiles or iterates at a time in this process: a run started while an abandoned one still
+#: compiles waits for it (its thread ends at its first iteration), so that quick Optimize/Stop clicks do not pile
+#: up concurrent compilations, each holding a core and hundreds of MB.
+_OPTIMIZE_SLOT = threading.Lock()
+
+
 class _Run:
     """One optimization's flags: ``stop`` asks its thread to end, ``abandoned`` means its results are ignored.
 
@@ -241,7 +247,20 @@ class OptimizeRun:
             return run.stop.is_set()
 
         try:
-            result = optimize(params, stage, callback=callback, progress=False)
+            if not _OPTIMIZE_SLOT.acquire(blocking=False):
+                with run.lock:
+                    if not run.abandoned:
+                        self.set_status("running", f"stage {stage.name}: waiting for a stopped run's compilation "
+                                                   f"to end ...")
+                _OPTIMIZE_SLOT.acquire()
+            try:
+                with run.lock:
+                    if run.abandoned:
+                        return
+                    self.set_status("running", f"stage {stage.name}: compiling ...")
+                result = optimize(params, stage, callback=callback, progress=False)
+            finally:
+                _OPTIMIZE_SLOT.release()
             with run.lock:
                 if run.abandoned:
                     return
