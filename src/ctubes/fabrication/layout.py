@@ -174,17 +174,14 @@ def _cyclic_start(fc: FlatChain, options: FabricationOptions, scale: float, W: f
 def segment_chains(flat_chains, options: FabricationOptions, scale: float, cuts: dict | None = None):
     """Split every chain into segments; returns the segments and the self-overlap report.
 
-    Segments as large as a sheet are curved arcs that leave most of their sheet
-    empty, so the cut positions are chosen for rows too: segments limited to a
-    ``W x H / k`` box for ``k = 1 .. 4``, keeping the ``k`` whose rectangle packing
-    needs the fewest sheets (then the fewest segments).
-
-    A closed chain (``chain.loop``) is cut cyclically: ``segments = n`` gives ``n``
-    parts, one cut of which lies where the chain was opened, chosen by
-    :func:`_cyclic_start`. Such a chain is replaced in ``flat_chains`` (in place) by
-    its re-unrolled copy starting at that cut, so the segments' quad ranges index it.
-
-    ``cuts``, if given, receives the cuts of every row count tried: ``{rows: ((chain, q0, q1), ...)}``.
+    Segments as large as a sheet are curved arcs that leave most of their sheet empty, so the
+    cut positions are chosen for rows too: segments limited to a ``W x H / k`` box for ``k = 1 .. 4``,
+    keeping the ``k`` whose rectangle packing needs the fewest sheets (then the fewest segments);
+    ``cuts``, if given, receives the cuts of every ``k`` tried: ``{k: ((chain, q0, q1), ...)}``.
+    A closed chain (``chain.loop``) is cut cyclically: ``segments = n`` gives ``n`` parts, one cut
+    of which lies where the chain was opened, chosen by :func:`_cyclic_start`. Such a chain is
+    replaced in ``flat_chains`` (in place) by its re-unrolled copy starting at that cut, so the
+    segments' quad ranges index it.
     """
     W, H, _ = _usable(options)
     pad = _pad(options)
