@@ -19,7 +19,9 @@ def pytest_cmdline_main(config):
     worksteal hands each worker a contiguous half of the tests (a module's fixtures and compilations stay on one
     worker) and lets an idle worker take the end of the other's queue.
     """
-    if not config.pluginmanager.hasplugin("xdist") or config.option.collectonly:
+    # A worker runs this hook too (xdist calls pytest_cmdline_main in it after clearing -n): giving it workers of
+    # its own would make every worker start two more, recursively, until the machine runs out of processes.
+    if hasattr(config, "workerinput") or not config.pluginmanager.hasplugin("xdist") or config.option.collectonly:
         return
     if config.option.numprocesses is None:
         config.option.numprocesses = "auto"
