@@ -47,30 +47,6 @@ def dxf_document(sheets, units: str, colors: dict, version: str = "R2010", gap: 
     cut); on every sheet the entities come in that order. Outlines are closed LWPOLYLINEs, or
     closed POLYLINEs in R12. ``$EXTMIN``/``$EXTMAX`` bound the drawing.
     """
-    doc = _new_document(units, colors, version)
-    msp = doc.modelspace()
-    r12 = version == "R12"
-    for kind, layer, args in _entities(sheets, gap, borders):
-        if kind == "text":
-            text, x, y, height, rotation = args
-            e = msp.add_text(text, height=height, rotation=rotation,
-                             dxfattribs={"layer": layer, "width": WIDTH_FACTOR, "style": "Standard"})
-            e.set_placement((x, y), align=TextEntityAlignment.MIDDLE_CENTER)
-        elif kind == "circle":
-            x, y, r = args
-            msp.add_circle((x, y), r, dxfattribs={"layer": layer})
-        else:
-            pts, closed = args
-            if r12:
-                msp.add_polyline2d(pts, close=closed, dxfattribs={"layer": layer})
-            else:
-                msp.add_lwpolyline(pts, close=closed, dxfattribs={"layer": layer})
-    _set_extents(doc, sheets, gap)
-    return doc
-
-
-def _new_document(units: str, colors: dict, version: str):
-    """An empty ezdxf document with the header and layers of :func:`dxf_document`."""
     with _fixed_metadata():  # ezdxf stamps the creation time into a new document
         doc = ezdxf.new("R12" if version == "R12" else "R2010", setup=True)
     if version != "R12":
@@ -86,75 +62,47 @@ def _new_document(units: str, colors: dict, version: str):
             attrs["linetype"] = LINETYPES[name]
         doc.layers.add(name.upper(), **attrs)
     doc.layers.add("SHEET", color=8)
-    return doc
-
-
-def _entities(sheets, gap: float, borders: bool):
-    """The entities of :func:`dxf_document` in file order: ``(kind, layer, args)`` with kind ``poly`` (points as
-    float pairs, closed), ``text`` (text, x, y, height, rotation) or ``circle`` (x, y, r)."""
+    msp = doc.modelspace()
+    r12 = version == "R12"
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     x0 = 0.0
 
     def poly(P, layer, closed):
         P = np.asarray(P, dtype=float)
         if closed and is_closed(P):
             P = P[:-1]
-        return "poly", layer, ([(float(x + x0), float(y)) for x, y in P], closed)
+        pts = [(float(x + x0), float(y)) for x, y in P]
+        if r12:
+            msp.add_polyline2d(pts, close=closed, dxfattribs={"layer": layer})
+        else:
+            msp.add_lwpolyline(pts, close=closed, dxfattribs={"layer": layer})
 
     for s in sheets:
         if borders:
-            yield poly([(0, 0), (s.width, 0), (s.width, s.height), (0, s.height)], "SHEET", True)
+            poly([(0, 0), (s.width, 0), (s.width, s.height), (0, s.height)], "SHEET", True)
         for t in s.texts:
-            yield "text", "ENGRAVE", (t.text, t.x + x0, t.y, CAP_HEIGHT * t.height, upright(t.angle_deg))
+            e = msp.add_text(t.text, height=CAP_HEIGHT * t.height, rotation=upright(t.angle_deg),
+                             dxfattribs={"layer": "ENGRAVE", "width": WIDTH_FACTOR, "style": "Standard"})
+            e.set_placement((t.x + x0, t.y), align=TextEntityAlignment.MIDDLE_CENTER)
         for P in s.engrave:
-            yield poly(P, "ENGRAVE", is_closed(P))
+            poly(P, "ENGRAVE", is_closed(P))
         kinds = list(s.score_kinds) + ["valley"] * (len(s.score) - len(s.score_kinds))
         for P, kind in zip(s.score, kinds, strict=True):
-            yield poly(P, f"SCORE_{kind.upper()}", False)
+            poly(P, f"SCORE_{kind.upper()}", False)
         for P in s.cut_lines:
-            yield poly(P, "CUT_INNER", is_closed(P))
+            poly(P, "CUT_INNER", is_closed(P))
         for x, y, r in s.circles:
-            yield "circle", "CUT_INNER", (x + x0, y, r)
+            msp.add_circle((x + x0, y), r, dxfattribs={"layer": "CUT_INNER"})
         for P in s.outlines:
-            yield poly(P, "CUT", True)
+            poly(P, "CUT", True)
+        lo = np.minimum(lo, [x0, 0.0])
+        hi = np.maximum(hi, [x0 + s.width, s.height])
         x0 += s.width + gap
-
-
-def _set_extents(doc, sheets, gap: float) -> None:
-    """``$EXTMIN``/``$EXTMAX``: the sheets side by side, ``gap`` apart."""
-    if not sheets:
-        return
-    x0, lo, hi = 0.0, (0.0, 0.0), (0.0, 0.0)
-    for s in sheets:
-        hi = (max(hi[0], x0 + s.width), max(hi[1], s.height))
-        x0 += s.width + gap
-    doc.header["$EXTMIN"] = (lo[0], lo[1], 0.0)
-    doc.header["$EXTMAX"] = (hi[0], hi[1], 0.0)
-    doc.ctubes_extents = (np.array(lo), np.array(hi))  # ezdxf resets the two on writing: dxf_text puts them back
-
-
-def _entities_text(doc, sheets, gap: float, borders: bool) -> str:
-    """The ENTITIES section's body as ezdxf writes it for R2000 and later (LWPOLYLINE, TEXT, CIRCLE), with the
-    handles it would give, taken from the document's handle generator in the same order: the same bytes at a
-    fraction of the cost (ezdxf's generic tag export is most of a DXF file's time)."""
-    owner = doc.modelspace().layout_key
-    handles = doc.entitydb.handles
-    out = []
-    for kind, layer, args in _entities(sheets, gap, borders):
-        head = f"  5\n{handles.next()}\n330\n{owner}\n100\nAcDbEntity\n  8\n{layer}\n"
-        if kind == "poly":
-            pts, closed = args
-            xy = "".join(f" 10\n{x}\n 20\n{y}\n" for x, y in pts)
-            out.append(f"  0\nLWPOLYLINE\n{head}100\nAcDbPolyline\n 90\n{len(pts)}\n 70\n{int(bool(closed))}\n{xy}")
-        elif kind == "text":
-            text, x, y, height, rotation = args
-            x, y, height, rotation = float(x), float(y), float(height), float(rotation)
-            turn = f" 50\n{rotation}\n" if rotation != 0 else ""  # an optional tag at its default is left out
-            out.append(f"  0\nTEXT\n{head}100\nAcDbText\n 10\n{x}\n 20\n{y}\n 30\n0.0\n 40\n{height}\n  1\n{text}\n"
-                       f"{turn} 41\n{WIDTH_FACTOR}\n 72\n1\n 11\n{x}\n 21\n{y}\n 31\n0.0\n100\nAcDbText\n 73\n2\n")
-        else:
-            x, y, r = (float(v) for v in args)
-            out.append(f"  0\nCIRCLE\n{head}100\nAcDbCircle\n 10\n{x}\n 20\n{y}\n 30\n0.0\n 40\n{r}\n")
-    return "".join(out)
+    if np.isfinite(lo).all():
+        doc.header["$EXTMIN"] = (float(lo[0]), float(lo[1]), 0.0)
+        doc.header["$EXTMAX"] = (float(hi[0]), float(hi[1]), 0.0)
+        doc.ctubes_extents = (lo, hi)  # ezdxf resets the two on writing: dxf_text puts them back
+    return doc
 
 
 def dxf_text(doc, units: str) -> str:
@@ -180,20 +128,10 @@ def dxf_text(doc, units: str) -> str:
     return text
 
 
-def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010", borders: bool = True,
-              gap: float = 20.0) -> None:
-    """Write :func:`dxf_document` atomically (R2000 and later: its entities written here, the same bytes)."""
-    if version == "R12":
-        doc = dxf_document(sheets, units, colors, version, gap=gap, borders=borders)
-        text = dxf_text(doc, units)
-    else:
-        doc = _new_document(units, colors, version)
-        _set_extents(doc, sheets, gap)
-        body = _entities_text(doc, sheets, gap, borders)  # first: it takes the entities' handles
-        text = dxf_text(doc, units)
-        at = text.index("  2\nENTITIES\n") + len("  2\nENTITIES\n")
-        text = text[:at] + body + text[at:]
-    atomic_write_bytes(path, text.encode(doc.output_encoding, errors="replace"))
+def write_dxf(path, sheets, units: str, colors: dict, version: str = "R2010", borders: bool = True) -> None:
+    """Write :func:`dxf_document` atomically."""
+    doc = dxf_document(sheets, units, colors, version, borders=borders)
+    atomic_write_bytes(path, dxf_text(doc, units).encode(doc.output_encoding, errors="replace"))
 
 
 @contextlib.contextmanager
