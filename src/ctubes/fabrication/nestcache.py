@@ -6,7 +6,7 @@ each nesting in ``<cache>/nesting/`` (``<cache>`` as for the compilation cache, 
 on: the outlines (rounded to :data:`DECIMALS` decimals, so that round-off between two runs of one design
 still hits), the sheet, the gap, the rotation rule and its angles, the engine, its time limit and seed,
 the sparrow adapter in effect (none without spyrrow; the tests put the raster packer in its place) and
-spyrrow's version, and the source of the nesting modules, so that a changed packer never reads a stale
+spyrrow's version, and the source of the fabrication package, so that a changed packer never reads a stale
 layout.
 """
 
@@ -39,12 +39,17 @@ def folder() -> Path | None:
 
 @functools.cache
 def _source_digest() -> str:
-    """Hash of the modules a nesting is computed by."""
+    """Hash of the whole fabrication package's source.
+
+    A list of "the nesting modules" went stale once already: the raster packer (pack.py) finishes sparrow's last
+    sheet, and a run read a layout nested by the code of an hour before (same outlines, other bytes than a fresh
+    solve). Any change to the package costs one more solve per design; a stale layout costs reproducibility.
+    """
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for name in ("nest.py", "sparrow.py", "geometry.py", "drawing.py"):
-        h.update(name.encode())
-        h.update((here / name).read_bytes())
+    for path in sorted(here.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
