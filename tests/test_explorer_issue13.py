@@ -562,6 +562,9 @@ def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
     plan = random_plan(random.Random(13), 300)
     log = Log(sys.stdout)
     design = example_design("trefoil", K=8, M=40, sides=3, radius=0.3)
+    # The server shares this process with the tests run before it (hundreds under pytest-xdist), so the session
+    # is answerable for what it adds: alone, the whole process ends near 0.9 GB, within the 2 GB.
+    rss_before = rss_bytes()
     with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
         with page_of(browser_context, design, out_dir=tmp_path, name="random_gui") as (page, explorer):
             page.on("dialog", lambda d: d.dismiss())
@@ -578,7 +581,9 @@ def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
             print(f"\n300 random events in {elapsed:.1f} s ({status.count('done')} done, "
                   f"{status.count('disabled')} on locked controls), drained after {time.time() - t0:.1f} s")
             assert status.count("missing") == 0, [a for a, s in zip(plan, status, strict=True) if s == "missing"]
-            assert rss_bytes() <= 2 * 1024 ** 3
+            grown = rss_bytes() - rss_before
+            print(f"memory: {rss_before / 2 ** 30:.2f} GB before the session, {grown / 2 ** 30:+.2f} GB during it")
+            assert grown <= 1024 ** 3
             # Alive: a final edit reaches the page within 2 s: the server has built it and sent the new mesh, and
             # the page's main thread has received that message batch.
             revision = explorer.state.revision

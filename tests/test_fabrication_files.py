@@ -162,11 +162,12 @@ def test_dxf_reads_back(written, tmp_path, trefoil):
         assert any(points_in_polygon(p, P)[0] for P in polys) or "square" in t.dxf.text
     assert len(msp.query("LWPOLYLINE[layer=='SCORE_MOUNTAIN' | layer=='SCORE_VALLEY']")) > 0
     # The older R12 format: closed POLYLINE entities.
-    fabricate(trefoil, FabricationOptions(**{**OPTIONS, "dxf_version": "R12", "formats": ("dxf",)}), tmp_path)
+    # (Counted against its own result: the module's fixture may have nested with another engine than this call.)
+    res12 = fabricate(trefoil, FabricationOptions(**{**OPTIONS, "dxf_version": "R12", "formats": ("dxf",)}), tmp_path)
     old = ezdxf.readfile(tmp_path / "strips.dxf")
     assert old.dxfversion == "AC1009"
     polys = old.modelspace().query("POLYLINE[layer=='CUT']")
-    assert len(polys) == res.segments + res.sheets and all(p.is_closed for p in polys)
+    assert len(polys) == res12.segments + res12.sheets and all(p.is_closed for p in polys)
 
 
 def test_pdf_overview_then_sheets_tiled_on_a4_at_true_size(written):
