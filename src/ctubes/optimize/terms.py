@@ -211,7 +211,8 @@ def _eval_pointwise(state, data, dyn):
 
 def _prep_closure(ctx, args):
     if not ctx.closed:
-        raise InvalidInputError("closure: the directrix is open; closure terms need a closed directrix")
+        raise InvalidInputError("closure: the directrix is open; closure terms need a closed directrix (a curve "
+                                "from points or a file is open unless directrix.closed = true)")
     return {"D2": ctx.D**2}
 
 
