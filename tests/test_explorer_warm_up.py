@@ -99,3 +99,30 @@ def test_opening_a_page_warms_sides_3_to_8_in_the_background_and_side_changes_th
             assert len(compiles.events) >= 1
         finally:
             ws.close()
+
+
+def test_stopping_the_server_abandons_the_warm_up_before_its_next_compilation(monkeypatch):
+    """Ctrl-C on `ctubes explore` waits for one compilation at most, not for every size and side count left
+    (CI once killed a server after 30 s of waiting for its warm-up)."""
+    from ctubes.explorer import pipeline, start
+
+    done, first = [], threading.Event()
+
+    def warm_up(M, N, pause=None):  # a warm-up of many slow compilations, each announced by pause()
+        for k in range(1000):
+            pause()
+            done.append(k)
+            first.set()
+            threading.Event().wait(0.01)
+
+    monkeypatch.setattr(pipeline, "warm_up", warm_up)
+    with start(example_design("trefoil", K=8, M=60, sides=3, radius=0.3), warm_up=True) as explorer:
+        ws = open_page(explorer.url)
+        try:
+            assert first.wait(30), "the warm-up did not start when the page opened"
+        finally:
+            ws.close()
+        warm = explorer._warm_thread
+        explorer.stop()
+        assert not warm.is_alive()
+        assert len(done) < 1000

@@ -169,6 +169,7 @@ class ExplorerServer:
             self.state.subscribe(self._render)
         self.scene.set_camera_default(self.server.initial_camera, self.state.tube.directrix)
         self._warm_thread = None
+        self._stopping = threading.Event()  # stop(): the warm-up ends before its next compilation
         if warm_up:
             # Warm the kernels of the common shapes (sides 3-8 at this M) once a page has opened.
             self.server.on_client_connect(lambda _client: self._start_warm_up())
@@ -194,12 +195,19 @@ class ExplorerServer:
     def _quiet_pause(self, quiet_s: float = WARM_UP_QUIET_S, longest_s: float = 30.0) -> None:
         # The warm-up gives way to the page: it compiles only once no input has arrived for quiet_s seconds
         # (compiling holds a core, and the GIL while tracing), or after longest_s of continuous editing.
+        # Once the server stops it ends instead (start_warm_up's thread swallows the error): stop() then waits for
+        # one compilation at most, not for the rest of the sizes and side counts.
         deadline = time.monotonic() + longest_s
         while time.monotonic() - self._last_input < quiet_s and time.monotonic() < deadline:
+            if self._stopping.is_set():
+                break
             time.sleep(quiet_s / 4)
+        if self._stopping.is_set():
+            raise RuntimeError("explorer stopping: warm-up abandoned")
 
     def stop(self) -> None:
         """Stop a running optimization and the server."""
+        self._stopping.set()
         self.optimizer.stop(timeout=10)
         if self._warm_thread is not None:
             self._warm_thread.join(timeout=120)  # XLA aborts the process if it exits mid-compilation
