@@ -214,8 +214,13 @@ class ExplorerServer:
         self._edits.shutdown()
         self._metrics_worker.stop()
         self._flat_worker.stop()
+        # viser's stop() waits up to 6 s for its event loop to tear down the connections a browser left open, every
+        # time a page has been connected (Ctrl-C on `ctubes explore` took 6 s to return): nothing of ours runs there
+        # any more, so give it a second and let its daemon threads finish on their own.
         with self._quiet():
-            self.server.stop()
+            stopper = threading.Thread(target=self.server.stop, name="ctubes-explorer-viser-stop", daemon=True)
+            stopper.start()
+            stopper.join(timeout=1.5)
 
     def _quiet(self):
         import io
