@@ -482,12 +482,12 @@ def test_module_entry_point_prints_the_url_and_serves_the_page(tmp_path):
             assert response.status == 200 and b"<html" in response.read().lower()
     finally:
         proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
+        try:  # communicate, not wait: a server blocked on writing into a full, unread pipe never exits
+            _, err = proc.communicate(timeout=60)
         except subprocess.TimeoutExpired:
             proc.kill()
-            proc.wait()
-    assert proc.returncode == 0
+            _, err = proc.communicate()
+    assert proc.returncode == 0, err[-3000:]
 
 
 def test_module_entry_point_writes_a_snapshot_and_reports_bad_designs(tmp_path, capsys):
