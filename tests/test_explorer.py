@@ -644,11 +644,11 @@ def test_delayed_jobs_run_once_the_control_rests():
     try:
         t0 = time.monotonic()
         for k in range(5):  # a slider dragged through five values, 20 ms apart (well within the 0.5 s rest)
+            last_submit = time.monotonic() - t0  # taken before submit: the job is due 0.5 s after a later moment
             worker.submit(lambda k=k: ran.append((k, time.monotonic() - t0)), delay=0.5)
             time.sleep(0.02)
-        last_submit = time.monotonic() - t0
         assert worker.wait_idle(5.0)
-        assert [k for k, _ in ran] == [4] and ran[0][1] >= last_submit - 0.02 + 0.5  # only the newest, after the rest
+        assert [k for k, _ in ran] == [4] and ran[0][1] >= last_submit + 0.5  # only the newest, after the rest
         worker.submit(lambda: ran.append(("now", 0.0)))
         assert worker.wait_idle(5.0) and ran[-1][0] == "now"
     finally:

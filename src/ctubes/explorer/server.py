@@ -208,12 +208,17 @@ class ExplorerServer:
     def stop(self) -> None:
         """Stop a running optimization and the server."""
         self._stopping.set()
-        self.optimizer.stop(timeout=10)
+        deadline = time.monotonic() + 10.0  # one budget for the workers below, not ten seconds each
+
+        def left() -> float:
+            return max(0.1, deadline - time.monotonic())
+
+        self.optimizer.stop(timeout=left())
         if self._warm_thread is not None:
             self._warm_thread.join(timeout=120)  # XLA aborts the process if it exits mid-compilation
         self._edits.shutdown()
-        self._metrics_worker.stop()
-        self._flat_worker.stop()
+        self._metrics_worker.stop(timeout=left())
+        self._flat_worker.stop(timeout=left())
         # viser's stop() waits up to 6 s for its event loop to tear down the connections a browser left open, every
         # time a page has been connected (Ctrl-C on `ctubes explore` took 6 s to return): nothing of ours runs there
         # any more, so give it a second and let its daemon threads finish on their own.

@@ -90,11 +90,11 @@ class LatestWorker:
         with self._cv:
             return self._cv.wait_for(lambda: self._job is None and not self._busy, timeout)
 
-    def stop(self) -> None:
+    def stop(self, timeout: float = 10.0) -> None:
         with self._cv:
             self._stopped = True
             self._cv.notify_all()
-        self._thread.join(timeout=10)
+        self._thread.join(timeout=timeout)
 
 
 class EditQueue:
