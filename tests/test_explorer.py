@@ -472,8 +472,11 @@ def test_module_entry_point_prints_the_url_and_serves_the_page(tmp_path):
     import sys
     import urllib.request
 
+    # SIGINT back to its default in the child: a test run started in the background of a non-interactive shell
+    # (`.ci/run &`) ignores SIGINT, every child inherits that, and the server would never see the Ctrl-C.
     proc = subprocess.Popen([sys.executable, "-m", "ctubes.explorer", "trefoil", "--out", str(tmp_path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = proc.stdout.readline()
         match = re.search(r"http://127\.0\.0\.1:(\d+)", line)

@@ -8,7 +8,6 @@ connectors as designed, or as a run's ``design.lock.toml`` saved them).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 
@@ -50,12 +49,6 @@ def run(args: argparse.Namespace) -> int:
         from ctubes.explorer.server import serve
 
         serve(args.design, host=args.host, port=args.port, open_browser=args.open, out_dir=args.out)
-        # The server is stopped and every file it wrote was written atomically, but its background threads may still
-        # be compiling (live metrics, warm-up): interpreter shutdown would wait for them or abort mid-compilation,
-        # and under load CI saw Ctrl-C never end the process. Leave at once.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
     except CTubeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
