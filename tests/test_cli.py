@@ -219,13 +219,20 @@ def _fake_optimizer(real, fail_at=None, interrupt_at=None, calls=None):
     return optimize
 
 
-def test_a_broken_stage_checkpoint_is_bad_input_naming_it(tmp_path, monkeypatch, capsys):
+def _small_design_with_fake_optimizer(tmp_path, monkeypatch, **when):
+    """The small design written out, and `ctubes run` optimizing through :func:`_fake_optimizer` (``when``: its
+    interrupt_at / fail_at); returns the design file, the run folder and the list of stages it was called for."""
     from ctubes.optimize import optimize as real
+
     design = tmp_path / "small.toml"
     design.write_text(SMALL)
     calls: list[str] = []
-    monkeypatch.setattr(run_module, "_optimizer", lambda: _fake_optimizer(real, interrupt_at=1, calls=calls))
-    out = tmp_path / "r"
+    monkeypatch.setattr(run_module, "_optimizer", lambda: _fake_optimizer(real, calls=calls, **when))
+    return design, tmp_path / "r", calls
+
+
+def test_a_broken_stage_checkpoint_is_bad_input_naming_it(tmp_path, monkeypatch, capsys):
+    design, out, calls = _small_design_with_fake_optimizer(tmp_path, monkeypatch, interrupt_at=1)
     assert main(["run", str(design), "--out", str(out), "--quiet"]) == 130
     ckpt = out / "checkpoint" / "stage-2.json"
     ckpt.parent.mkdir(exist_ok=True)
@@ -237,18 +244,12 @@ def test_a_broken_stage_checkpoint_is_bad_input_naming_it(tmp_path, monkeypatch,
 
 
 def test_interrupt_then_resume(tmp_path, monkeypatch):
-    from ctubes.optimize import optimize as real
-    design = tmp_path / "small.toml"
-    design.write_text(SMALL)
-    calls: list[str] = []
-    monkeypatch.setattr(run_module, "_optimizer", lambda: _fake_optimizer(real, interrupt_at=1, calls=calls))
-    out = tmp_path / "r"
+    design, out, calls = _small_design_with_fake_optimizer(tmp_path, monkeypatch, interrupt_at=1)
     assert main(["run", str(design), "--out", str(out), "--quiet"]) == 130
     progress = json.loads((out / "progress.json").read_text())
     assert [s["name"] for s in progress["stages"]] == ["first"]
     assert (out / "design.lock.toml").is_file() and not (out / "result.json").exists()
-    calls.clear()
-    monkeypatch.setattr(run_module, "_optimizer", lambda: _fake_optimizer(real, calls=calls))
+    _, _, calls = _small_design_with_fake_optimizer(tmp_path, monkeypatch)  # no interruption now, same design
     assert main(["run", str(design), "--out", str(out), "--quiet", "--resume"]) == 0
     assert calls == ["second"]  # the finished stage is not run again
     result = json.loads((out / "result.json").read_text())
@@ -256,12 +257,7 @@ def test_interrupt_then_resume(tmp_path, monkeypatch):
 
 
 def test_failed_optimization_exit_3_keeps_last_good_state(tmp_path, monkeypatch, capsys):
-    from ctubes.optimize import optimize as real
-    design = tmp_path / "small.toml"
-    design.write_text(SMALL)
-    calls: list[str] = []
-    monkeypatch.setattr(run_module, "_optimizer", lambda: _fake_optimizer(real, fail_at=1, calls=calls))
-    out = tmp_path / "r"
+    design, out, calls = _small_design_with_fake_optimizer(tmp_path, monkeypatch, fail_at=1)
     assert main(["run", str(design), "--out", str(out)]) == 3
     err = capsys.readouterr().err
     assert "objective is NaN" in err and "design.lock.toml" in err
