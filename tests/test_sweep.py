@@ -24,7 +24,7 @@ BASE = ["directrix.M=61", "fabrication.enabled=false"]
 GRID = {"generatrix.circumradius": [0.2, 0.25, 0.3], "generatrix.sides": [3, 4]}
 RUN = {"overrides": BASE, "max_iterations": 10, "render_size": (240, 180), "quiet": True}
 # Columns that differ between two runs of the same design: wall-clock times and where it ran.
-VOLATILE = {"time_s", "compile_s", "host", "pid"}
+VOLATILE = {"time_s", "compile_s", "cpu_s", "host", "pid"}
 
 
 def _same_rows(a, b):

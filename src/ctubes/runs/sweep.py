@@ -203,7 +203,8 @@ def _row(task, row: dict, out_dir: Path) -> dict:
         if not (run_dir / name).is_file():
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / name).write_bytes(data)
-    row = {**task["point"], **{c: row.get(c) for c in COLUMNS}, "host": row.get("host"), "pid": row.get("pid")}
+    row = {**task["point"], **{c: row.get(c) for c in COLUMNS}, "host": row.get("host"), "pid": row.get("pid"),
+           "cpu_s": row.get("cpu_s")}
     row["id"], row["run"] = task["id"], f"runs/{task['id']}"
     return row
 

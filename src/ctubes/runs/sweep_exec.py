@@ -2,20 +2,25 @@
 
 One task is one design: :func:`run_point` runs it with :func:`ctubes.runs.pipeline.run_design`
 and returns its row. Both backends take the same tasks and yield ``(task id, outcome)`` as tasks
-finish; neither schedules anything itself.
+finish.
 
-- :class:`LocalPool`: ``concurrent.futures.ProcessPoolExecutor`` on the *spawn* context (JAX does
-  not survive ``fork``), one process per design at a time, one thread each (XLA, BLAS); every
-  process shares the persistent compilation cache (:mod:`ctubes._jax`), so only the first design
-  of a shape compiles. A worker that dies breaks a process pool; the pool is then made again and
-  the designs that had not finished are submitted again.
-- :class:`DaskBackend`: ``distributed.Client.submit``; the scheduler reschedules the tasks of a lost
-  worker. Dask is imported only here, and only when used.
+- :class:`LocalPool`: one single-process ``concurrent.futures.ProcessPoolExecutor`` per worker, on
+  the *spawn* context (JAX does not survive ``fork``), one design per process at a time, one thread
+  each (XLA, BLAS); every process shares the persistent compilation cache (:mod:`ctubes._jax`).
+  Which free worker runs which design is :func:`pick_task`: a shape (:func:`shape_of`) the worker
+  has run before, then the first design of a shape no one has started, then a shape another worker
+  has finished; never a second design of a shape whose first is still compiling. A worker that dies
+  is made again and its design submitted again; the other workers go on.
+- :class:`DaskBackend`: ``distributed.Client.submit``; the first design of each shape is submitted
+  first (and at a higher priority), the others of that shape once it has finished. The scheduler
+  places them and reschedules the tasks of a lost worker. Dask is imported only here, and only when
+  used.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import time
@@ -27,12 +32,13 @@ from pathlib import Path
 
 from ctubes.runs.outcome import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OPTIMIZATION
 
-__all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "row_ok",
-           "run_point"]
+__all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "pick_task",
+           "row_ok", "run_point", "shape_of"]
 
 # One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process.
+# (XLA reads only ``--flags`` here: a bare ``intra_op_parallelism_threads=1``, as this once had, is ignored.)
 WORKER_ENV = {
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
@@ -108,7 +114,8 @@ def run_point(task: dict) -> dict:
     dict
         ``id``, ``status`` (the run's status, or ``interrupted``, ``bad_input``, ``error`` for a crash),
         ``exit_code`` (that of `ctubes run`), ``error`` (the run's message when the exit code is not 0),
-        the :func:`metrics_row` columns, ``host`` and ``pid``, and ``artifacts``: the bytes of
+        the :func:`metrics_row` columns, ``host``, ``pid``, ``cpu_s`` (the worker process's CPU seconds for
+        this design, all threads: on a busy machine a truer cost than ``time_s``), and ``artifacts``: the bytes of
         ``result.json`` and ``render.png``, for a client that does not share the workers' disk.
     """
     from ctubes.errors import CTubeError
@@ -116,7 +123,7 @@ def run_point(task: dict) -> dict:
     from ctubes.runs.runner import run_kind
     from ctubes.runs.sweep_load import load_recipe
 
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     out = Path(task["out"])
     row = {"id": task["id"], "status": "error", "exit_code": EXIT_OPTIMIZATION, "error": "",
            "host": os.uname().nodename, "pid": os.getpid()}
@@ -141,6 +148,7 @@ def run_point(task: dict) -> dict:
         row.update(status="error", error=f"{type(exc).__name__}: {exc}\n{tail}")
     if row.get("time_s") is None:
         row["time_s"] = time.perf_counter() - started
+    row["cpu_s"] = time.process_time() - cpu_started
     row["artifacts"] = {name: (out / name).read_bytes() for name in ("result.json", "render.png")
                         if (out / name).is_file()}
     return row
@@ -186,14 +194,69 @@ class InProcess:
         pass
 
 
+def shape_of(task: dict) -> str:
+    """What decides a design's compiled programs, as far as the sweep can tell without building them.
+
+    The swept values that are not floats (``K``, ``M``, ``sides``, a term's name...) change array shapes
+    or the program; a float (a radius, a weight) changes only the numbers fed to it. Designs of one shape
+    share the first one's compilation; the guess only orders the work, it never changes a result.
+
+    >>> shape_of({"point": {"generatrix.circumradius": 0.2, "generatrix.sides": 4}})
+    '{"generatrix.sides": 4}'
+    """
+    point = task.get("point") or {}
+    return json.dumps({k: v for k, v in point.items() if not isinstance(v, float)}, sort_keys=True, default=str)
+
+
+def pick_task(queue: list, mine: set, finished: set, compiling: set) -> int | None:
+    """Index in ``queue`` of the task a free worker runs next, or None to wait.
+
+    Parameters
+    ----------
+    queue : list of dict
+        The tasks not started, in point order.
+    mine : set of str
+        The shapes (:func:`shape_of`) this worker process has run: their programs are in its memory.
+    finished : set of str
+        The shapes of which some design has finished: their programs are in the persistent cache.
+    compiling : set of str
+        The shapes of the designs running now on other workers.
+
+    Returns
+    -------
+    int or None
+        A shape of ``mine`` first (nothing to compile), then the first design of a shape nobody has started
+        (its compile runs while the others work), then a shape finished elsewhere (read from the disk cache).
+        None when every task left is of a shape whose first design is still running elsewhere: starting one
+        would compile the same programs twice at once.
+
+    >>> q = [{"point": {"K": 12}}, {"point": {"K": 18}}, {"point": {"K": 12}}]
+    >>> pick_task(q, mine=set(), finished=set(), compiling={shape_of(q[0])})
+    1
+    >>> pick_task(q[2:], mine=set(), finished=set(), compiling={shape_of(q[0])}) is None
+    True
+    """
+    shapes = [shape_of(t) for t in queue]
+    for rule in (lambda s: s in mine, lambda s: s not in finished and s not in compiling, lambda s: s in finished):
+        k = next((i for i, s in enumerate(shapes) if rule(s)), None)
+        if k is not None:
+            return k
+    return None
+
+
 class LocalPool:
-    """A spawn-context process pool of ``workers`` processes, one thread each.
+    """``workers`` spawn-context worker processes, one thread each, one design each at a time.
+
+    Each worker is a one-process ``ProcessPoolExecutor`` so that the sweep chooses which worker runs which
+    design (:func:`pick_task`): a design of a shape a worker has already run costs it no compilation at all,
+    where another process would still load the programs from the disk cache and trace the eager operations
+    of that shape again.
 
     Parameters
     ----------
     workers : int
     max_attempts : int
-        A design in flight when a worker died is submitted again at most this many times in all.
+        A design in flight when its worker died is submitted again at most this many times in all.
     """
 
     name = "local"
@@ -203,48 +266,68 @@ class LocalPool:
             raise ValueError(f"workers: expected at least 1, got {workers}")
         self.workers = workers
         self.max_attempts = max_attempts
-        self._pool = None
+        self._pools = [None] * workers
+        self._shapes = [set() for _ in range(workers)]  # the shapes each live worker process has run
+        self._finished: set = set()
         self._env = worker_env()
 
-    def _new_pool(self):
-        with _environment(self._env):
-            return ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"), initializer=_init_worker)
+    def _pool(self, w: int) -> ProcessPoolExecutor:
+        if self._pools[w] is None:
+            with _environment(self._env):
+                self._pools[w] = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_init_worker)
+            self._shapes[w] = set()
+        return self._pools[w]
+
+    def _submit(self, w: int, task: dict):
+        with _environment(self._env):  # the executor starts its process on demand, at submit
+            return self._pool(w).submit(run_point, task)
+
+    def _start(self, queue: list, running: dict, attempts: dict) -> None:
+        """Give every free worker the task :func:`pick_task` chooses for it."""
+        for w in range(self.workers):
+            if not queue or any(rw == w for rw, _ in running.values()):
+                continue
+            k = pick_task(queue, self._shapes[w], self._finished, {shape_of(t) for _, t in running.values()})
+            if k is None:
+                continue
+            task = queue.pop(k)
+            try:
+                future = self._submit(w, task)
+            except BrokenProcessPool:  # its process died between two designs
+                self._pools[w] = None
+                future = self._submit(w, task)
+            attempts[task["id"]] += 1
+            running[future] = (w, task)
+            self._shapes[w].add(shape_of(task))
 
     def run(self, tasks):
         """Yield ``(task, row)`` as tasks finish; every task is yielded once. The processes stay for the next call."""
         attempts = {t["id"]: 0 for t in tasks}
-        todo = list(tasks)
-        while todo:
-            if self._pool is None:
-                self._pool = self._new_pool()
-            with _environment(self._env):  # the pool starts its processes on demand, at submit
-                futures = {self._pool.submit(run_point, t): t for t in todo}
-            for t in todo:
-                attempts[t["id"]] += 1
-            todo = []
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    task = futures[f]
-                    try:
-                        row = f.result()
-                    except BrokenProcessPool:
-                        if attempts[task["id"]] < self.max_attempts:
-                            todo.append(task)
-                            continue
-                        row = _lost(task, f"its worker process died {attempts[task['id']]} times")
-                    except Exception as exc:  # noqa: BLE001  (e.g. a row that does not unpickle: the design's row)
-                        row = _lost(task, f"{type(exc).__name__}: {exc}")
-                    yield task, row
-            if todo:  # a worker died: every unfinished design of the broken pool goes to a new one
-                self._pool.shutdown(wait=True)
-                self._pool = None
+        queue, running = list(tasks), {}
+        while queue or running:
+            self._start(queue, running, attempts)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for f in done:
+                w, task = running.pop(f)
+                try:
+                    row = f.result()
+                except BrokenProcessPool:  # its process died: a new one for this worker, the design again
+                    self._pools[w].shutdown(wait=True)
+                    self._pools[w] = None
+                    if attempts[task["id"]] < self.max_attempts:
+                        queue.insert(0, task)
+                        continue
+                    row = _lost(task, f"its worker process died {attempts[task['id']]} times")
+                except Exception as exc:  # noqa: BLE001  (e.g. a row that does not unpickle: the design's row)
+                    row = _lost(task, f"{type(exc).__name__}: {exc}")
+                self._finished.add(shape_of(task))
+                yield task, row
 
     def close(self, cancel: bool = False) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=cancel)
-            self._pool = None
+        for w, pool in enumerate(self._pools):
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=cancel)
+                self._pools[w] = None
 
 
 def _lost(task, why: str) -> dict:
@@ -287,15 +370,30 @@ class DaskBackend:
         self._futures = []
 
     def run(self, tasks):
-        """Yield ``(task, row)`` as tasks finish; a task whose worker died is run again by the scheduler."""
+        """Yield ``(task, row)`` as tasks finish; a task whose worker died is run again by the scheduler.
+
+        The first design of each shape (:func:`shape_of`) goes first, at priority 1; the others of a shape are
+        submitted when its first has finished, so that two workers never compile the same programs at once.
+        """
         from distributed import as_completed
 
         stamp = f"{os.getpid()}-{time.time_ns()}"
-        futures = {self.client.submit(run_point, t, key=f"ctubes-sweep-{t['id']}-{stamp}", pure=False): t
-                   for t in tasks}
-        self._futures = list(futures)
-        for f in as_completed(futures):
+        futures, waiting = {}, {}
+        for t in tasks:
+            waiting.setdefault(shape_of(t), []).append(t)
+
+        def submit(t, priority):
+            f = self.client.submit(run_point, t, key=f"ctubes-sweep-{t['id']}-{stamp}", pure=False, priority=priority)
+            futures[f] = t
+            self._futures.append(f)
+            return f
+
+        self._futures = []
+        pending = as_completed([submit(ts[0], 1) for ts in waiting.values()])
+        for f in pending:
             task = futures[f]
+            for t in waiting.pop(shape_of(task), [None])[1:]:
+                pending.add(submit(t, 0))
             try:
                 yield task, f.result()
             except Exception as exc:  # noqa: BLE001  (KilledWorker and the like: the design is a failed row)
