@@ -138,7 +138,17 @@ def rotation_matrix(omega) -> np.ndarray:
     >>> rotation_matrix([0, 0, np.pi / 2]).round(12).tolist()
     [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
     """
-    return np.asarray(rotation_matrix_jax(jnp.asarray(np.asarray(omega, dtype=float))))
+    # numpy, not the JAX version: eager JAX dispatches (and compiles) each small op, 70 ms a call
+    omega = np.asarray(omega, dtype=float)
+    t2 = float(omega @ omega)
+    if t2 < 1e-12:
+        A, B = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = np.sqrt(t2)
+        A, B = np.sin(t) / t, (1.0 - np.cos(t)) / t2
+    wx, wy, wz = omega
+    K = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    return np.eye(3) + A * K + B * (K @ K)
 
 
 def rotation_matrix_jax(omega):
