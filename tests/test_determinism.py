@@ -44,12 +44,11 @@ def _same_report(a: str, b: str) -> None:
         assert _NUMBER.sub("#", x) == _NUMBER.sub("#", y)
 
 
-@pytest.mark.sparrow  # the in-process run and the subprocess must nest alike
-def test_two_runs_of_a_design_write_the_same_bytes(tmp_path):
+def _two_runs_write_the_same_bytes(tmp_path, args):
     a, b = tmp_path / "a", tmp_path / "b"
-    code = main([*ARGS, "--out", str(a)])
+    code = main([*args, "--out", str(a)])
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
-    other = subprocess.run([sys.executable, "-m", "ctubes", *ARGS, "--out", str(b)], env=env, capture_output=True,
+    other = subprocess.run([sys.executable, "-m", "ctubes", *args, "--out", str(b)], env=env, capture_output=True,
                            text=True, timeout=600)
     assert other.returncode == code, other.stderr
     names = _files(a)
@@ -64,6 +63,18 @@ def test_two_runs_of_a_design_write_the_same_bytes(tmp_path):
     _same_report((a / "report.html").read_text(), (b / "report.html").read_text())
     assert json.loads((a / ".ctubes-files").read_text()) == [n for n in names if n not in (".ctubes-files",
                                                                                          ".ctubes.lock")]
+
+
+def test_two_runs_of_a_design_write_the_same_bytes(tmp_path):
+    # Raster nesting in both processes (the in-process run's sparrow is replaced by conftest, the subprocess's is
+    # not): the two must nest alike. Sparrow's own repeatability for a seed is tested in test_fabrication_pack.
+    _two_runs_write_the_same_bytes(tmp_path, [*ARGS, "--set", "fabrication.nesting=raster"])
+
+
+@pytest.mark.slow
+@pytest.mark.sparrow  # the default run as a user gets it, sparrow nesting in both processes (cold: ~7 s each)
+def test_two_runs_of_the_default_design_with_sparrow_write_the_same_bytes(tmp_path):
+    _two_runs_write_the_same_bytes(tmp_path, ARGS)
 
 
 @pytest.mark.sparrow
