@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import random
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -44,22 +46,9 @@ def rss_bytes(pid: int | None = None) -> int:
     return 0
 
 
-class Log(io.TextIOBase):
-    """stdout and stderr of the server while a test runs (the explorer prints failed edits and jobs there)."""
-
-    def __init__(self, stream):
-        self.stream, self.text = stream, []
-
-    def write(self, s):
-        self.text.append(s)
-        return self.stream.write(s)
-
-    def flush(self):
-        self.stream.flush()
-
-
-@pytest.fixture(scope="module")
-def browser_context():
+@contextlib.contextmanager
+def chromium_context():
+    """Headless Chromium with the page probe and the GUI driver (:data:`PAGE_GUI`) in every page."""
     profile = tempfile.mkdtemp(prefix="ctubes-chromium-")
     with sync_api.sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
@@ -69,6 +58,12 @@ def browser_context():
         yield ctx
         ctx.close()
     shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def browser_context():
+    with chromium_context() as ctx:
+        yield ctx
 
 
 @contextlib.contextmanager
@@ -456,6 +451,10 @@ PAGE_GUI = """
       b.click();
       return 'done';
     },
+    async act(tab, kind, args) {  // select the tab, then one action: one round trip to the page per user action
+      if (this.tab(tab) !== 'done') return 'missing';
+      return kind === 'tab' ? 'done' : this[kind](...args);
+    },
     enabled(name) {
       const b = [...document.querySelectorAll('button')].find(e => e.textContent.trim() === name);
       return !!b && !b.disabled;
@@ -504,23 +503,20 @@ def random_plan(rng: random.Random, n: int) -> list[tuple]:
 def run_action(page, explorer, action: tuple) -> str:
     """Do one planned action in the page; its status ('done', or why it was skipped)."""
     kind, tab, *rest = action
-    if gui(page, "tab", tab) != "done":
-        return "missing"
     if kind == "tab":
-        return "done"
+        return gui(page, "act", tab, "tab", [])
     if kind in ("type", "drag"):
         label, values = rest
-        status = gui(page, kind, label, values).split(",")[-1]
+        status = gui(page, "act", tab, kind, [label, values]).split(",")[-1]
         if status == "disabled" and explorer.optimizer.running:
             # Locked while optimizing: the user does what the lock note says, presses Stop to edit (else most of
             # the session would be spent on a locked page while runs compile).
-            gui(page, "tab", "Optimize")
-            gui(page, "click", "Stop")
+            gui(page, "act", "Optimize", "click", ["Stop"])
         return status
     if kind == "click":
-        return gui(page, "click", rest[0])
+        return gui(page, "act", tab, "click", [rest[0]])
     first, second = rest
-    status = gui(page, "click", first)
+    status = gui(page, "act", tab, "click", [first])
     if status != "done":
         return status
     # The server enables the second button (a run that did start, an undo that did happen): wait for it to say
@@ -556,57 +552,90 @@ def test_random_plan_is_one_session_per_seed_and_clicks_every_button():
     assert any(a[0] == "drag" and len(a[3]) >= 10 for a in plan)
 
 
-def test_random_gui_session_of_300_events(browser_context, tmp_path, capfd):
+def gui_session(browser_context, out_dir) -> dict:
+    """The 300-event session of :func:`test_random_gui_session_of_300_events`, then a final edit; what it found.
+
+    Runs in a process of its own (``python tests/test_explorer_issue13.py --gui-session ...``), so that its
+    memory is the server's alone. Raises if the server does not become idle or the final edit is not sent.
+    """
     from ctubes.explorer.design import example_design
 
     plan = random_plan(random.Random(13), 300)
-    log = Log(sys.stdout)
     design = example_design("trefoil", K=8, M=40, sides=3, radius=0.3)
-    # The server shares this process with the tests run before it (hundreds under pytest-xdist), so the session
-    # is answerable for what it adds: alone, the whole process ends near 0.9 GB, within the issue's 2 GB.
-    rss_before = rss_bytes()
-    with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        with page_of(browser_context, design, out_dir=tmp_path, name="random_gui") as (page, explorer):
-            page.on("dialog", lambda d: d.dismiss())
-            assert run_action(page, explorer, ("type", "Optimize", "max iterations", [2])) == "done"
-            t0 = time.time()
-            status = [run_action(page, explorer, action) for action in plan]
-            elapsed = time.time() - t0
-            for _ in range(5):  # an Optimize click still on its way (its handler is not on the edit queue) may start
-                explorer.optimizer.cancel()  # one more run after a first cancel
-                drained(explorer)
-                if not explorer.optimizer.running:
-                    break
-            assert not explorer.optimizer.running
-            print(f"\n300 random events in {elapsed:.1f} s ({status.count('done')} done, "
-                  f"{status.count('disabled')} on locked controls), drained after {time.time() - t0:.1f} s")
-            assert status.count("missing") == 0, [a for a, s in zip(plan, status, strict=True) if s == "missing"]
-            grown = rss_bytes() - rss_before
-            print(f"memory: {rss_before / 2 ** 30:.2f} GB before the session, {grown / 2 ** 30:+.2f} GB during it")
-            assert grown <= 1024 ** 3
-            # Alive: a final edit reaches the page within 2 s: the server has built it and sent the new mesh, and
-            # the page's main thread has received that message batch.
-            revision = explorer.state.revision
-            target = 0.123 if explorer.state.page.radius != 0.123 else 0.124
-            page.evaluate(probe.RESET)
-            t1 = time.time()
-            assert run_action(page, explorer, ("type", "Design", "radius", [target])) == "done"
-            wait_for(lambda: any(t.revision > revision for t in list(explorer.timings)), timeout=10,
-                     what=f"the final edit's mesh to be sent (state error: {explorer.state.error!r}, optimizing: "
-                          f"{explorer.optimizer.running}, radius {explorer.state.page.radius})")
-            sent = next(t.sent_at for t in list(explorer.timings) if t.revision > revision)
-            page.wait_for_function(f"() => window.__ctubesProbe.batches.some(t => performance.timeOrigin + t >= "
-                                   f"{1e3 * sent})", timeout=10_000)
-            shown = time.time() - t1
-            assert explorer.state.page.radius == target
-            page.wait_for_function(f"() => (document.querySelector('.ctubes-revision') || {{}}).textContent"
-                                   f" && Number(document.querySelector('.ctubes-revision').textContent.split(' ')[1])"
-                                   f" > {revision}", timeout=10_000)  # and its metrics
-            print(f"final edit in the page after {shown:.2f} s (sent after {sent - t1:.2f} s); "
-                  f"RSS {rss_bytes() / 1e6:.0f} MB")
-            assert shown <= 2.0
-    text = "".join(log.text) + capfd.readouterr().err
-    with capfd.disabled():  # the session's numbers, shown with -s
-        print("".join(line for line in "".join(log.text).splitlines(True) if "random events" in line or
-                      "final edit" in line), end="")
-    assert "Traceback" not in text, text[-3000:]
+    with page_of(browser_context, design, out_dir=out_dir, name="random_gui") as (page, explorer):
+        page.on("dialog", lambda d: d.dismiss())
+        assert run_action(page, explorer, ("type", "Optimize", "max iterations", [2])) == "done"
+        t0 = time.time()
+        status = [run_action(page, explorer, action) for action in plan]
+        elapsed = time.time() - t0
+        for _ in range(5):  # an Optimize click still on its way (its handler is not on the edit queue) may start
+            explorer.optimizer.cancel()  # one more run after a first cancel
+            drained(explorer)
+            if not explorer.optimizer.running:
+                break
+        found = {"elapsed": elapsed, "drained": time.time() - t0, "status": status,
+                 "optimizing": explorer.optimizer.running, "rss_session": rss_bytes()}
+        # Alive: a final edit reaches the page: the server has built it and sent the new mesh, and the page's main
+        # thread has received that message batch.
+        revision = explorer.state.revision
+        target = 0.123 if explorer.state.page.radius != 0.123 else 0.124
+        page.evaluate(probe.RESET)
+        t1 = time.time()
+        assert run_action(page, explorer, ("type", "Design", "radius", [target])) == "done"
+        wait_for(lambda: any(t.revision > revision for t in list(explorer.timings)), timeout=10,
+                 what=f"the final edit's mesh to be sent (state error: {explorer.state.error!r}, optimizing: "
+                      f"{explorer.optimizer.running}, radius {explorer.state.page.radius})")
+        sent = next(t.sent_at for t in list(explorer.timings) if t.revision > revision)
+        page.wait_for_function(f"() => window.__ctubesProbe.batches.some(t => performance.timeOrigin + t >= "
+                               f"{1e3 * sent})", timeout=10_000)
+        found.update(shown=time.time() - t1, sent=sent - t1, radius=explorer.state.page.radius, target=target)
+        page.wait_for_function(f"() => (document.querySelector('.ctubes-revision') || {{}}).textContent"
+                               f" && Number(document.querySelector('.ctubes-revision').textContent.split(' ')[1])"
+                               f" > {revision}", timeout=10_000)  # and its metrics
+        found["rss"] = rss_bytes()
+    return found
+
+
+def test_random_gui_session_of_300_events(tmp_path):
+    """Issue 13's acceptance session: 300 random events (seed 13); afterwards the server is alive, its memory is
+    <= 2 GB, its log has no traceback, and a final edit reaches the page within 2 s.
+
+    The server (and the session driving it) runs in a fresh process: under pytest-xdist this one also holds every
+    test run before it, 2.8 GB of which the server owns nothing.
+    """
+    out = tmp_path / "session.json"
+    proc = subprocess.run([sys.executable, __file__, "--gui-session", str(tmp_path / "out"), str(out)],
+                          capture_output=True, text=True, timeout=900)
+    log = proc.stdout + proc.stderr
+    assert proc.returncode == 0, log[-5000:]
+    found = json.loads(out.read_text())
+    status = found["status"]
+    print(f"\n300 random events in {found['elapsed']:.1f} s ({status.count('done')} done, "
+          f"{status.count('disabled')} on locked controls), drained after {found['drained']:.1f} s; final edit in "
+          f"the page after {found['shown']:.2f} s (sent after {found['sent']:.2f} s); server process RSS "
+          f"{found['rss_session'] / 2 ** 30:.2f} GB after the session, {found['rss'] / 2 ** 30:.2f} GB at the end")
+    plan = random_plan(random.Random(13), 300)
+    assert status.count("missing") == 0, [a for a, s in zip(plan, status, strict=True) if s == "missing"]
+    assert not found["optimizing"]
+    assert found["rss"] <= 2 * 1024 ** 3  # the issue's bound, on the server's own process
+    assert found["radius"] == found["target"]
+    assert found["shown"] <= 2.0
+    assert "Traceback" not in log, log[-3000:]
+
+
+@contextlib.contextmanager
+def _raster_nesting():
+    """What tests/conftest.py's autouse fixture does for every test, for the session's own process."""
+    from ctubes.fabrication import nest, nestcache
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(nestcache, "folder", lambda: None)
+        mp.setattr(nest, "sparrow_nest", lambda *args, **kwargs: None)
+        mp.setattr(nest, "available", lambda: False)
+        yield
+
+
+if __name__ == "__main__" and sys.argv[1:2] == ["--gui-session"]:  # the session's own process (see the test)
+    with _raster_nesting(), chromium_context() as _context:
+        _found = gui_session(_context, sys.argv[2])
+    Path(sys.argv[3]).write_text(json.dumps(_found))
