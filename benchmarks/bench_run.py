@@ -6,8 +6,10 @@ Each repeat is a fresh process (``ctubes run DESIGN --out <tmp> -q``) after one 
 persistent compilation cache, so the numbers are those of a warm second run. The child wraps the output
 writers with timers (tube.obj, renders, strip files and everything ``fabricate`` writes, history plot, feature
 outputs, report, result.json); ``--profile`` also prints the run's slowest ctubes functions (cProfile,
-cumulative). The renders and history.png are drawn on a second thread while the rest is written, so the writers'
-times add up to more than ``output_time_s``; ``output_without_nesting_s`` leaves out the sheet nesting (benchmarks/
+cumulative). The renders are drawn on a second thread while the rest is written, and in a fresh process the sheet
+files and history.png by a second process (:mod:`ctubes.runs.sidecar`; ``collect`` is the wait for it,
+``sidecar_cpu_s`` its CPU time; ``CTUBES_SIDECAR=0`` writes them in-process), so the writers' times add up to
+more than ``output_time_s``; ``output_without_nesting_s`` leaves out the sheet nesting (benchmarks/
 bench_nesting.py times it). Targets: the whole run <= 2 s warm on a quiet 2-core machine, outputs <= 1 s. The load
 average is printed: numbers taken on a loaded machine are inflated.
 """
@@ -34,7 +36,7 @@ WRITERS = (("ctubes.runs.pipeline", "write_obj"), ("ctubes.runs.pipeline", "_ren
            ("ctubes.fabrication.layout", "_write_sheets"), ("ctubes.fabrication.layout", "write_assembly_png"),
            ("ctubes.fabrication.layout", "write_supports_obj"), ("ctubes.runs.features", "write_features"),
            ("ctubes.runs.report", "write_report"), ("ctubes.runs.report", "view_iframe"),
-           ("ctubes.runs.pipeline", "write_json"))
+           ("ctubes.runs.pipeline", "write_json"), ("ctubes.runs.pipeline", "_collect"))
 
 
 def _child(design: str, out: str, profile: bool) -> int:
@@ -74,8 +76,12 @@ def _child(design: str, out: str, profile: bool) -> int:
     result = json.loads((Path(out) / "result.json").read_text())
     stages = result.get("stages") or []
     out_s = result.get("output_time_s")
+    import resource
+
+    sidecar_cpu = resource.getrusage(resource.RUSAGE_CHILDREN)
     print(json.dumps({"exit": code, "import_s": t_import, "process_s": time.perf_counter() - t_start,
                       "process_cpu_s": time.process_time() - c_start,  # every thread: less inflated by the load
+                      "sidecar_cpu_s": sidecar_cpu.ru_utime + sidecar_cpu.ru_stime,
                       "total_time_s": result.get("total_time_s"), "output_time_s": out_s,
                       "output_without_nesting_s": None if out_s is None else out_s - timings.get("nest", 0.0),
                       "optimize_s": sum(s.get("time_s", 0.0) for s in stages),
@@ -107,8 +113,8 @@ def main(argv=None) -> int:
             if args.profile and k == 1:
                 print(proc.stderr[-6000:])
     print(f"ctubes run {args.design}: median of {args.repeats} warm runs, load average {os.getloadavg()[0]:.1f}")
-    keys = ["process_s", "process_cpu_s", "import_s", "total_time_s", "optimize_s", "compile_s", "output_time_s",
-            "output_without_nesting_s", *[a.lstrip("_") for _, a in WRITERS]]
+    keys = ["process_s", "process_cpu_s", "sidecar_cpu_s", "import_s", "total_time_s", "optimize_s", "compile_s",
+            "output_time_s", "output_without_nesting_s", *[a.lstrip("_") for _, a in WRITERS]]
     for key in keys:
         values = [r[key] for r in rows if r.get(key) is not None]
         if values:

@@ -238,6 +238,8 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
+    from ctubes.runs.sidecar import prestart
+    prestart()  # the process that writes the sheet files imports its libraries while this one imports JAX
     from ctubes.design import gallery
     from ctubes.runs.pipeline import load_run
     from ctubes.runs.runner import run_kind

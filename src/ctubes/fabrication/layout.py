@@ -34,7 +34,7 @@ from ctubes.fabrication.topology import is_line_network
 
 __all__ = [
     "build_parts", "draw_sheets", "fabricate", "FlatChain", "pack_segments", "plan", "resolve_scale", "runs_by_key",
-    "runs_by_rows", "segment_chains", "unroll_chains",
+    "runs_by_rows", "segment_chains", "sheet_jobs", "SHEET_WRITERS", "unroll_chains",
 ]
 
 
@@ -329,7 +329,8 @@ def draw_sheets(segments, num_sheets: int, options: FabricationOptions, scale: f
 
 
 def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, directrix_splines=None,
-              name: str = "ctubes", metrics: dict | None = None, connectors=()) -> FabricationResult:
+              name: str = "ctubes", metrics: dict | None = None, connectors=(), sheet_writer=None
+              ) -> FabricationResult:
     """Write cutting files for ``tube`` into ``out_dir``.
 
     Writes ``strips.svg``, ``strips.dxf``, ``strips.pdf``, ``strips_flat.obj``,
@@ -357,6 +358,10 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
         Stored in ``tube.3dm``'s user strings.
     connectors : list of (V (n, 3), F (f, 3 or 4)), optional
         A network's connector meshes, drawn grey in ``assembly.png``.
+    sheet_writer : callable, optional
+        Given the jobs of :func:`sheet_jobs`, has them done (``ctubes.runs.sidecar`` does them in a second process
+        while this one writes the rest) instead of writing the sheet files here. Their files are in the result
+        either way; whether they were written is then the caller's to check.
 
     Returns
     -------
@@ -380,7 +385,12 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
     many = len(tubes) > 1
     res: FabricationResult = result.pop("result")
     fmts = set(options.formats)
-    res.files.update(_write_sheets(sheets, options, out))
+    if sheet_writer is None:
+        res.files.update(_write_sheets(sheets, options, out))
+    else:
+        jobs = sheet_jobs(sheets, options, out)
+        sheet_writer(jobs)
+        res.files.update({key: args[0] for key, _, args, _ in jobs})
     if "obj" in fmts:
         res.files["obj"] = out / "strips_flat.obj"
         _write_flat_chains(res.files["obj"], flat_chains, many)
@@ -399,35 +409,49 @@ def fabricate(tube, options: FabricationOptions | None = None, out_dir=".", *, d
     return res
 
 
-def _write_sheets(sheets, options: FabricationOptions, out: Path) -> dict:
-    """The sheet drawings as SVG, DXF (also one file per sheet), PDF and PNG, as ``options.formats`` says."""
+def sheet_jobs(sheets, options: FabricationOptions, out: Path) -> list[tuple[str, str, tuple, dict]]:
+    """The writes of the sheet drawings as SVG, DXF (also one file per sheet), PDF and PNG that ``options.formats``
+    asks for, in that order: ``(key, writer, args, kwargs)`` with ``key`` the file's kind in
+    ``FabricationResult.files``, ``writer`` one of :data:`SHEET_WRITERS` and ``args[0]`` the file's path."""
     colors = {"cut": options.cut_color, "cut_inner": options.inner_cut_color, "score": options.score_color,
               "engrave": options.engrave_color}
-    fmts, files = set(options.formats), {}
-    if "dxf" in fmts:
-        from ctubes.fabrication.dxf import write_dxf  # ezdxf takes a quarter of a second to import: only if asked
+    fmts, jobs = set(options.formats), []
     if "svg" in fmts:
-        files["svg"] = out / "strips.svg"
-        write_svg(files["svg"], sheets, options.units, colors, options.stroke_width, options.mm_per_unit)
+        jobs.append(("svg", "svg", (out / "strips.svg", sheets, options.units, colors, options.stroke_width,
+                                    options.mm_per_unit), {}))
     if "dxf" in fmts:
-        files["dxf"] = out / "strips.dxf"
-        write_dxf(files["dxf"], sheets, options.units, colors, options.dxf_version)
+        jobs.append(("dxf", "dxf", (out / "strips.dxf", sheets, options.units, colors, options.dxf_version), {}))
     if options.per_sheet_files and len(sheets) > 1 and fmts & {"svg", "dxf"}:
         for k, sheet in enumerate(sheets, start=1):
             if "svg" in fmts:
-                files[f"svg_sheet{k}"] = out / f"strips_sheet{k}.svg"
-                write_svg(files[f"svg_sheet{k}"], [sheet], options.units, colors, options.stroke_width,
-                          options.mm_per_unit, borders=False)
+                jobs.append((f"svg_sheet{k}", "svg", (out / f"strips_sheet{k}.svg", [sheet], options.units, colors,
+                                                      options.stroke_width, options.mm_per_unit), {"borders": False}))
             if "dxf" in fmts:
-                files[f"dxf_sheet{k}"] = out / f"strips_sheet{k}.dxf"
-                write_dxf(files[f"dxf_sheet{k}"], [sheet], options.units, colors, options.dxf_version,
-                          borders=False)
+                jobs.append((f"dxf_sheet{k}", "dxf", (out / f"strips_sheet{k}.dxf", [sheet], options.units, colors,
+                                                      options.dxf_version), {"borders": False}))
     if "pdf" in fmts:
-        files["pdf"] = out / "strips.pdf"
-        write_pdf(files["pdf"], sheets, colors, options.mm_per_unit, options.print_page)
+        jobs.append(("pdf", "pdf", (out / "strips.pdf", sheets, colors, options.mm_per_unit, options.print_page), {}))
     if "png" in fmts:
-        files["png"] = out / "strips.png"
-        write_png(files["png"], sheets, colors, options.mm_per_unit, options.png_dpi)
+        jobs.append(("png", "png", (out / "strips.png", sheets, colors, options.mm_per_unit, options.png_dpi), {}))
+    return jobs
+
+
+def _write_dxf(*args, **kwargs) -> None:
+    from ctubes.fabrication.dxf import write_dxf  # ezdxf takes a quarter of a second to import: only if asked
+
+    write_dxf(*args, **kwargs)
+
+
+#: The writer of each kind of sheet job (:func:`sheet_jobs`); ``ctubes.runs.sidecar.WRITERS`` names the same.
+SHEET_WRITERS = {"svg": write_svg, "dxf": _write_dxf, "pdf": write_pdf, "png": write_png}
+
+
+def _write_sheets(sheets, options: FabricationOptions, out: Path) -> dict:
+    """Write the sheet drawings (:func:`sheet_jobs`) in this process; returns ``{kind: path}``."""
+    files = {}
+    for key, writer, args, kwargs in sheet_jobs(sheets, options, out):
+        SHEET_WRITERS[writer](*args, **kwargs)
+        files[key] = args[0]
     return files
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import io
 
 from ctubes.fabrication.drawing import SCORE_DASHES, SCORE_KINDS, SCORE_LABELS, layer_color, score_lines, upright
-from ctubes.fabrication.printing import pdf_document
 from ctubes.io.atomic import atomic_write_bytes
 
 __all__ = ["pdf_bytes", "png_bytes", "png_figure", "POINTS_PER_INCH", "write_pdf", "write_png"]
@@ -21,6 +20,8 @@ POINTS_PER_INCH = 72.0
 
 def pdf_bytes(sheets, colors: dict, mm_per_unit: float, page: str = "A4") -> bytes:
     """The PDF of :func:`ctubes.fabrication.printing.pdf_document`."""
+    from ctubes.fabrication.printing import pdf_document  # fpdf2 takes a quarter of a second to import: when asked
+
     return pdf_document(sheets, colors, mm_per_unit, page)
 
 

@@ -49,6 +49,7 @@ from ctubes.runs.outcome import (
 )
 from ctubes.runs.report import view_iframe, write_history_plot, write_report
 from ctubes.runs.runner import export_kind, optimize_stages, run_kind, stage_line
+from ctubes.runs.sidecar import take
 from ctubes.variants.line_network import write_network_obj
 from ctubes.viz.render import render_tube
 
@@ -152,9 +153,26 @@ def tube_metrics(tube) -> dict:
 
 
 def write_outputs(design, params, records, out_dir: Path, *, log, status: str = "ok", message: str = "",
-                  fabrication=True, initial_params=None, started=None, render_size=(900, 700)) -> dict:
-    """Write every output file of a run; return the result dict (also written to ``result.json``)."""
+                  fabrication=True, initial_params=None, started=None, render_size=(900, 700),
+                  sidecar=None) -> dict:
+    """Write every output file of a run; return the result dict (also written to ``result.json``).
+
+    ``sidecar`` (a :class:`ctubes.runs.sidecar.Sidecar`) writes the sheet files and ``history.png`` in a second
+    process; None takes one (:func:`ctubes.runs.sidecar.take`), False writes everything here.
+    """
     t0 = time.perf_counter()
+    fabricating = fabrication and design.doc["fabrication"]["enabled"]
+    side = sidecar or (take() if sidecar is None and (records or fabricating) else None)
+    try:
+        return _write_outputs(design, params, records, out_dir, log, status, message, fabrication, initial_params,
+                              started, render_size, side, t0)
+    finally:
+        if side is not None:
+            side.close()
+
+
+def _write_outputs(design, params, records, out_dir: Path, log, status, message, fabrication, initial_params,
+                   started, render_size, side, t0) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
     notes: list[str] = []
@@ -173,20 +191,26 @@ def write_outputs(design, params, records, out_dir: Path, *, log, status: str = 
     # Pillow and zlib let go of the GIL, so on two cores they overlap. That thread imports nothing (two threads
     # importing matplotlib at once can find it half initialized): Pillow's file formats are loaded here first.
     Image.preinit()
+    if side is not None and records:
+        side.submit([("history", "history", (records, out_dir / "history.png"), {})])
     pictures: dict = {"files": {}, "notes": []}
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-renders") as pool:
         drawing = pool.submit(_render, tube, design, initial_params if records else None, out_dir, render_size,
                               pictures["files"], pictures["notes"])
         try:
             status, message, metrics, fab_summary, fab_files = _check_and_fabricate(
-                design, params, tube, network, out_dir, notes, log, status, message, fabrication)
+                design, params, tube, network, out_dir, notes, log, status, message, fabrication, side)
         finally:
             wait([drawing])  # nothing writes into the folder once this returns, even on an error
         drawing.result()  # an OSError (a full disk) is raised here
     files.update(pictures["files"])  # in the order of the folder listing: renders, then the fabrication files
+    if side is not None:
+        status, message, fab_summary, history_file, history_note = _collect(side, records, fab_files, fab_summary,
+                                                                            notes, log, status, message)
+    else:
+        history_file, history_note = _history(records, out_dir)
     files.update(fab_files)
     notes[:0] = pictures["notes"]
-    history_file, history_note = _history(records, out_dir)
     if history_file:
         files["history"] = history_file
     if history_note:
@@ -248,7 +272,33 @@ def _history(records, out_dir: Path) -> tuple[str | None, str | None]:
         return None, f"history.png skipped: {type(exc).__name__}: {exc}"
 
 
-def _check_and_fabricate(design, params, tube, network, out_dir, notes, log, status, message, fabrication):
+def _collect(side, records, fab_files: dict, fab_summary: dict, notes, log, status, message):
+    """Wait for the sidecar's files: ``(status, message, fabrication summary, history file, history note)``.
+
+    What failed there counts as it would have here: an OSError is raised (exit 74), a sheet file that failed fails
+    the fabrication (no strip file is listed), a history.png that failed is a note.
+    """
+    answer = side.wait()
+    for exc in answer.values():
+        if isinstance(exc, OSError):
+            raise exc
+    history = answer.pop("history", None)
+    history_file, history_note = ("history.png", None) if records else (None, None)
+    if history is not None:
+        history_file, history_note = None, f"history.png skipped: {type(history).__name__}: {history}"
+    exc = next((e for e in answer.values() if e is not None), None)
+    if exc is not None:
+        text = f"fabrication failed: {type(exc).__name__}: {exc}"
+        notes.append(text)
+        log(f"error: {text}")
+        fab_files.clear()
+        fab_summary = {"segments": None, "sheets": None, "failed": "fabrication_failed", "message": text}
+        status, message = worst_status(status, "fabrication_failed"), text
+    return status, message, fab_summary, history_file, history_note
+
+
+def _check_and_fabricate(design, params, tube, network, out_dir, notes, log, status, message, fabrication,
+                         side=None):
     """The tube's metrics (a warning for intersecting quads) and the strip files: ``(status, message, metrics,
     fabrication summary, files)``."""
     metrics = features.network_metrics(tube) if network else tube_metrics(tube)
@@ -261,14 +311,15 @@ def _check_and_fabricate(design, params, tube, network, out_dir, notes, log, sta
         if worst_status(status, "self_intersecting") == "self_intersecting":
             status, message = "self_intersecting", warning
     if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
-        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics)
+        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics,
+                                 sheet_writer=None if side is None else side.submit)
         if fab_summary.get("failed"):
             status = worst_status(status, fab_summary["failed"])
             message = fab_summary["message"]
     return status, message, metrics, fab_summary, files
 
 
-def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> dict:
+def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics, sheet_writer=None) -> dict:
     """Write the strip files; a failure is ``{"failed": status, "message": ...}`` (no file was asked for in vain)."""
 
     none = {"segments": None, "sheets": None}
@@ -292,7 +343,7 @@ def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics) -> 
     try:
         # the spline, name and metrics go into tube.3dm when fabrication.formats asks for it
         res = fabricate(tube, options, out_dir, directrix_splines=[(params.control_points, params.closed)],
-                        name=design.name, metrics=metrics)
+                        name=design.name, metrics=metrics, sheet_writer=sheet_writer)
     except NotImplementedError as exc:
         return failed("fabrication_failed", f"fabrication files not written: {exc}")
     except OSError:  # a full disk or a read-only folder: exit 74, not a note

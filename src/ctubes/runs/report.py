@@ -16,8 +16,8 @@ import numpy as np
 from ctubes.io.atomic import atomic_write_bytes, atomic_write_text
 
 __all__ = [
-    "FEATURE_KEYS", "history_series", "report_html", "view_iframe", "VIEW_MAX_COORDINATES", "write_history_plot",
-    "write_report",
+    "FEATURE_KEYS", "history_png", "history_series", "report_html", "view_iframe", "VIEW_MAX_COORDINATES",
+    "write_history_plot", "write_report",
 ]
 
 
@@ -63,6 +63,11 @@ def history_series(records: list[dict]) -> tuple[list[int], dict[str, list[float
 
 def write_history_plot(records: list[dict], path, size=(7.0, 4.2)) -> None:
     """Plot every term (weighted values as recorded) and the objective on a log scale; PNG, atomically."""
+    atomic_write_bytes(path, history_png(records, size))
+
+
+def history_png(records: list[dict], size=(7.0, 4.2)) -> bytes:
+    """The PNG of :func:`write_history_plot`."""
     # the Agg canvas of this figure alone: no pyplot, no process-wide backend switch (it may run on a second thread)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -89,7 +94,7 @@ def write_history_plot(records: list[dict], path, size=(7.0, 4.2)) -> None:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def _img(out_dir: Path, name: str | None, alt: str) -> str:
