@@ -29,6 +29,7 @@ the paper's own formulation.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -125,6 +126,24 @@ def _curve_with_derivatives(directrix):
                             f"callables, received {type(directrix).__name__}")
 
 
+@functools.lru_cache(maxsize=16)
+def _jitted_curve_samples(directrix):
+    def x1(s):
+        return jax.jvp(directrix, (s,), (jnp.ones_like(s),))
+
+    return jax.jit(jax.vmap(x1))
+
+
+def _curve_samples(directrix, t) -> tuple[np.ndarray, np.ndarray]:
+    """``X (T, 3)`` and ``X' (T, 3)`` at the parameters ``t (T,)``: one jitted call for a jax-traceable curve."""
+    if callable(directrix):
+        X, dX = _jitted_curve_samples(directrix)(jnp.asarray(t, dtype=float))
+        return np.asarray(X, dtype=float), np.asarray(dX, dtype=float)
+    curve, _ = _curve_with_derivatives(directrix)
+    samples = [curve(s) for s in t]
+    return np.stack([x for x, _, _ in samples]), np.stack([dx for _, dx, _ in samples])
+
+
 def _normalize(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -203,13 +222,57 @@ def _initial_state(G0, x0, P0) -> np.ndarray:
     return np.concatenate([(D / l0[:, None]).ravel(), l0])
 
 
-def _rates_function(evaluate, planes, apex_at, N: int):
+def _traceable(f) -> bool:
+    """Whether ``f(t)`` can be traced by JAX (an apex function may also be plain numpy)."""
+    try:
+        jax.eval_shape(f, jnp.zeros(()))
+    except Exception:  # any failure to trace means: call it in Python
+        return False
+    return True
+
+
+@functools.lru_cache(maxsize=16)
+def _jitted_inputs(directrix, plane_normals, apex, N: int):
+    """One jitted ``s -> (X', P (N, 3), P' (N, 3), a)``, kept per (curve, planes, apex) so that repeated solves
+    of the same functions compile once."""
+    def one(s):
+        ds = jnp.ones_like(s)
+        (_, dx), (_, ddx) = jax.jvp(lambda r: jax.jvp(directrix, (r,), (jnp.ones_like(r),)), (s,), (ds,))
+        a = jnp.asarray(apex(s), dtype=float).reshape(()) if callable(apex) else jnp.zeros(())
+        if plane_normals is None:
+            return dx, jnp.broadcast_to(dx, (N, 3)), jnp.broadcast_to(ddx, (N, 3)), a
+        P, dP = jax.jvp(lambda r: jnp.broadcast_to(plane_normals(r), (N, 3)), (s,), (ds,))
+        return dx, P, dP, a
+
+    return jax.jit(one)
+
+
+def _fused_inputs(directrix, plane_normals, apex, N: int, evaluate, planes, apex_at):
+    """``f(s) -> (X', P (N, 3), P' (N, 3), a)`` for the right-hand side, in one jitted call where the curve, the
+    planes and the apex are jax-traceable (the solver evaluates it thousands of times: each dispatch counts,
+    and an eager apex function would be several)."""
+    if callable(directrix) and (plane_normals is None or callable(plane_normals)):
+        traced_apex = callable(apex) and _traceable(apex)
+        jitted = _jitted_inputs(directrix, plane_normals, apex if traced_apex else None, N)
+
+        def fused(s):
+            dx, P, dP, a = (np.asarray(v, dtype=float) for v in jitted(jnp.asarray(s, dtype=float)))
+            return dx, P, dP, (float(a) if traced_apex else apex_at(s))
+
+        return fused
+
+    def separate(s):
+        return (evaluate(s)[1], *planes(s), apex_at(s))
+
+    return separate
+
+
+def _rates_function(inputs, N: int):
     """The ODE's right-hand side ``rhs(s, y)``; raises :class:`_Degenerate` where the construction breaks down."""
 
     def rhs(s, y):
-        _, dx = evaluate(s)
-        P, dP = planes(s)
-        dR, dl, PT, s2 = _rates(dx, P, dP, apex_at(s), y[: 3 * N].reshape(N, 3), y[3 * N:])
+        dx, P, dP, a = inputs(s)
+        dR, dl, PT, s2 = _rates(dx, P, dP, a, y[: 3 * N].reshape(N, 3), y[3 * N:])
         if np.abs(PT).min() < PLANE_TANGENT_TOL:
             raise _Degenerate("construction plane contains the directrix tangent (P . T = 0)", s,
                               int(np.argmin(np.abs(PT))))
@@ -220,12 +283,12 @@ def _rates_function(evaluate, planes, apex_at, N: int):
     return rhs
 
 
-def _solution(sol, t, N: int, evaluate) -> SmoothCTube:
+def _solution(sol, t, N: int, directrix) -> SmoothCTube:
     """The :class:`SmoothCTube` of a finished ``solve_ivp`` run at the output parameters ``t``."""
     y = sol.y.T
     R = _normalize(y[:, : 3 * N].reshape(-1, N, 3))
     lengths = y[:, 3 * N:]
-    X = np.stack([evaluate(s)[0] for s in t])
+    X = _curve_samples(directrix, t)[0]
     vertices = X[:, None, :] + lengths[..., None] * R
     return SmoothCTube(t=t, directrix=X, vertices=vertices, rulings=R, lengths=lengths, nfev=int(sol.nfev),
                        dense=sol.sol)
@@ -300,7 +363,7 @@ def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=N
 
     y0 = _initial_state(G0, evaluate(t[0])[0], planes(t[0])[0])
 
-    rhs = _rates_function(evaluate, planes, apex_at, N)
+    rhs = _rates_function(_fused_inputs(directrix, plane_normals, apex, N, evaluate, planes, apex_at), N)
     try:
         sol = solve_ivp(rhs, (t[0], t[-1]), y0, method=method, t_eval=t, rtol=rtol, atol=atol, dense_output=True,
                         max_step=max_step)
@@ -308,7 +371,7 @@ def solve_smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=N
         raise DegenerateConstructionError(f"{exc.reason} at t = {exc.t:.6g}", i=exc.i) from None
     if sol.status != 0:
         raise DegenerateConstructionError(f"ODE solver failed: {sol.message}")
-    return _solution(sol, t, N, evaluate)
+    return _solution(sol, t, N, directrix)
 
 
 def smooth_ctube(directrix, generatrix, t_eval, plane_normals=None, apex=None, *, rtol: float = 1e-9,
@@ -355,6 +418,17 @@ def spline_curve(control_points, closed: bool):
     return (lambda t: spline(t)), (lambda t: d1(t)), (lambda t: d2(t))
 
 
+@functools.lru_cache(maxsize=16)
+def _jitted_frenet_derivatives(directrix):
+    """First three derivatives of the curve at ``t (T,)``, jitted once per curve."""
+    def derivatives(s):
+        d1 = jax.jacfwd(directrix)
+        d2 = jax.jacfwd(d1)
+        return d1(s), d2(s), jax.jacfwd(d2)(s)
+
+    return jax.jit(jax.vmap(derivatives))
+
+
 def frenet_frame(directrix, t) -> tuple[np.ndarray, ...]:
     """Frenet frame, curvature and torsion of a jax-traceable curve, per unit arc length.
 
@@ -376,14 +450,7 @@ def frenet_frame(directrix, t) -> tuple[np.ndarray, ...]:
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
 
-    def derivatives(s):
-        f = directrix
-        d1 = jax.jacfwd(f)
-        d2 = jax.jacfwd(d1)
-        d3 = jax.jacfwd(d2)
-        return d1(s), d2(s), d3(s)
-
-    d1, d2, d3 = (np.asarray(v) for v in jax.vmap(derivatives)(jnp.asarray(t)))
+    d1, d2, d3 = (np.asarray(v) for v in _jitted_frenet_derivatives(directrix)(jnp.asarray(t)))
     c = np.cross(d1, d2)
     cn = np.linalg.norm(c, axis=1)
     v = np.linalg.norm(d1, axis=1)
@@ -461,8 +528,7 @@ def developability_residual(solution: SmoothCTube, directrix, t, h: float | None
     (len(t), N) float array, in units of ``1 / t`` like ``R'``.
     """
     t = np.asarray(t, dtype=float)
-    curve, _ = _curve_with_derivatives(directrix)
-    T = _normalize(np.stack([curve(s)[1] for s in t]))
+    T = _normalize(_curve_samples(directrix, t)[1])
     R = solution.state(t)[0]
     if h is None:
         probe = 1e-4
@@ -497,13 +563,11 @@ def discrete_inputs(directrix, t, plane_normals=None, apex=None) -> tuple[np.nda
     a : (M,) float array
     """
     t = as_float_array("t", t, ("M",), min_sizes={0: 2})
-    curve, _ = _curve_with_derivatives(directrix)
-    X = np.stack([curve(s)[0] for s in t])
+    X, dX = _curve_samples(directrix, t)
     if plane_normals is None:
-        P = _normalize(np.stack([curve(s)[1] for s in t]))
+        P = _normalize(dX)
     else:
-        N = np.atleast_2d(np.asarray(_plane_sample(plane_normals, t[0]))).shape[0]
-        P = np.stack([np.broadcast_to(_plane_sample(plane_normals, s), (N, 3)) for s in t])
+        P = _plane_samples(plane_normals, t)
     apex_at = _apex_function(apex)
     h = np.linalg.norm(np.diff(X, axis=0), axis=1)
     b = 1.0 - np.array([apex_at(s) for s in 0.5 * (t[1:] + t[:-1])])
@@ -511,10 +575,16 @@ def discrete_inputs(directrix, t, plane_normals=None, apex=None) -> tuple[np.nda
     return X, P, a
 
 
-def _plane_sample(plane_normals, s):
+def _plane_samples(plane_normals, t) -> np.ndarray:
+    """``(M, N, 3)`` plane normals at the parameters ``t``: one jitted call for a jax-traceable function
+    (evaluated eagerly, a Frenet-frame normal costs dozens of small dispatches per sample)."""
     if callable(plane_normals):
-        return np.asarray(plane_normals(jnp.asarray(s, dtype=float)), dtype=float)
-    return np.asarray(plane_normals[0](s), dtype=float)
+        t0 = jnp.asarray(t[0], dtype=float)
+        N = int(np.prod(jax.eval_shape(plane_normals, t0).shape[:-1], dtype=int)) or 1
+        P = jax.jit(jax.vmap(lambda s: jnp.broadcast_to(plane_normals(s), (N, 3))))(jnp.asarray(t, dtype=float))
+        return np.asarray(P, dtype=float)
+    N = np.atleast_2d(np.asarray(plane_normals[0](t[0]), dtype=float)).shape[0]
+    return np.stack([np.broadcast_to(np.asarray(plane_normals[0](s), dtype=float), (N, 3)) for s in t])
 
 
 def discrete_tube(directrix, generatrix, M: int, plane_normals=None, apex=None, *, t_span=(0.0, 1.0),
