@@ -4,7 +4,9 @@ Starts the explorer on the trefoil lamp, opens it in Debian's headless Chromium 
 ``executable_path``), and for each configuration drags the rotation slider's thumb with the mouse in 12
 moves 60 ms apart and a control point's handle in 20 moves 50 ms apart. Each input is timed up to the
 frame after the page uploaded the new strip vertex buffers to WebGL (:mod:`ctubes.explorer.probe`),
-and split into legs:
+and split into legs. An input is matched causally: with the first update whose input reached the server after
+it, that update's message batch in the page, and the first strip upload after that batch (the first upload
+after the input may carry an earlier input's update when the page's frames are slower than the inputs):
 
 - server: input -> the server has built the tube and flushed the mesh messages;
 - to page: -> the batch reaches the page's main thread (waits while the main thread is busy drawing);
@@ -69,8 +71,7 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
             page.wait_for_timeout(1000)
             if server.state.revision <= revision:
                 raise RuntimeError("the rotation slider did not move (is the panel open?)")
-            sent = [t.sent_at for t in server.timings]
-            slider = probe.summary(probe.latencies(page.evaluate(probe.READ), M, sent))
+            slider = probe.summary(probe.latencies(page.evaluate(probe.READ), M, *probe.server_times(server.timings)))
             page.evaluate(probe.RESET)
             page.evaluate("() => window.__ctubesProbe.startFrames()")
             k = probe.visible_control_point(page, server)
@@ -78,7 +79,7 @@ def measure(sync_api, M: int, viewport: tuple[int, int], compositor: str) -> dic
             record = page.evaluate(probe.READ)
             if not moved.any():  # the handle was under the control panel (small viewports)
                 record["inputs"] = []
-            drag = probe.summary(probe.latencies(record, M, [t.sent_at for t in server.timings]))
+            drag = probe.summary(probe.latencies(record, M, *probe.server_times(server.timings)))
             ctx.close()
         legs = [1e3 * t.server_s for t in list(server.timings) if t.server_s is not None]
         return {"slider": slider, "drag": drag, "frame": probe.frame_interval(record),

@@ -733,3 +733,28 @@ def test_a_tube_from_the_core_shows_itself_in_jupyter_without_the_package_root_a
             "print(t._repr_html_()[:60])")
     shown = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert shown.startswith("<iframe srcdoc=")
+
+
+def test_page_latency_is_matched_with_the_update_the_input_caused():
+    """Inputs faster than the page's frames: the first upload after an input can carry an earlier input's update.
+
+    Page clock (ms since timeOrigin = 0): inputs at 0 and 30; the server received them at 2 and 32 and flushed
+    at 8 and 38; the batches reached the page at 9 and 40; strip uploads at 35 (the first update's) and 90.
+    """
+    from ctubes.explorer import probe
+
+    M = 4
+    record = {"timeOrigin": 0.0, "inputs": [0.0, 30.0], "batches": [9.0, 40.0],
+              "uploads": [[35.0, probe.strip_bytes(M), 37.0], [90.0, probe.strip_bytes(M), 92.0],
+                          [50.0, 12, 51.0]],  # not a strip's size: some other buffer
+              "frames": []}
+    sent, received = [0.008, 0.038], [0.002, 0.032]
+    causal = probe.latencies(record, M, sent, received)
+    assert [r.to_upload for r in causal] == [35.0, 60.0]
+    assert [r.to_server_sent for r in causal] == [8.0, 8.0] and [r.to_page for r in causal] == [1.0, 2.0]
+    # Matched with the first upload after it, the second input would reach the GPU in 5 ms, before its update
+    # was even flushed.
+    assert [r.to_upload for r in probe.latencies(record, M, sent)] == [35.0, 5.0]
+    # No update received after an input: the input is dropped.
+    assert [r.to_upload for r in probe.latencies(record, M, sent[:1], received[:1])] == [35.0]
+    assert probe.server_times([]) == ([], [])

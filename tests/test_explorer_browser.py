@@ -37,7 +37,7 @@ def read_latencies(page, explorer, M: int | None = None):
     """Each input since the last ``RESET`` -> the new tube drawn in the page (:mod:`ctubes.explorer.probe`)."""
     record = page.evaluate(probe.READ)
     M = explorer.state.tube.M if M is None else M
-    return probe.latencies(record, M, [t.sent_at for t in explorer.timings])
+    return probe.latencies(record, M, *probe.server_times(explorer.timings))
 
 
 def wait_drawn(page, M: int, count: int = 1, timeout: float = 30_000) -> None:

@@ -9,9 +9,10 @@ the compositor. :data:`PAGE_PROBE` is an init script that timestamps, on the pag
 - every message batch the page's main thread receives from viser's websocket worker;
 - every vertex-buffer upload, with its size and the start of the next frame.
 
-:func:`latencies` matches each input with the first strip-sized upload after it, and splits the time
-into legs with the server's send times (:class:`ctubes.explorer.server.UpdateTiming.sent_at`, on the
-same wall clock as the page's ``performance.timeOrigin``).
+:func:`latencies` matches each input with the update it caused: the first update whose input reached the
+server after it, that update's message batch in the page and the first strip-sized upload after the batch,
+and splits the time into legs (the server's times, :func:`server_times`, are on the same wall clock as the
+page's ``performance.timeOrigin``).
 
 Nothing here imports a browser driver: the strings are evaluated by playwright in the tests.
 """
@@ -25,7 +26,7 @@ import numpy as np
 
 __all__ = [
     "drag_control_point", "drag_slider", "frame_interval", "latencies", "Latency", "PAGE_PROBE", "READ", "RESET",
-    "screen_position", "strip_bytes", "summary", "visible_control_point",
+    "screen_position", "server_times", "strip_bytes", "summary", "visible_control_point",
 ]
 
 #: Init script (``BrowserContext.add_init_script``): must run before the page creates its WebGL context.
@@ -103,7 +104,7 @@ def strip_bytes(M: int) -> int:
     return 2 * int(M) * 3 * 4
 
 
-def latencies(record: dict, M: int, sent_at=()) -> list[Latency]:
+def latencies(record: dict, M: int, sent_at=(), received_at=None) -> list[Latency]:
     """Each input's :class:`Latency`, from a :data:`READ` record.
 
     Parameters
@@ -114,6 +115,12 @@ def latencies(record: dict, M: int, sent_at=()) -> list[Latency]:
         Rungs of the tube on screen (picks the strip-sized uploads).
     sent_at : sequence of float
         Server flush times, seconds since the epoch (:attr:`UpdateTiming.sent_at`).
+    received_at : sequence of float or None, optional
+        When each of those updates' input reached the server, seconds since the epoch (``sent_at - server_s``;
+        None for an update no input caused). Given, an input is matched causally: with the first update whose
+        input reached the server after it, that update's message batch in the page, and the first strip upload
+        after that batch. Without it, with the first strip upload after the input, which can carry an earlier
+        input's update when inputs come faster than updates (a lower bound).
 
     Returns
     -------
@@ -125,13 +132,21 @@ def latencies(record: dict, M: int, sent_at=()) -> list[Latency]:
     batches = sorted(record["batches"])
     size = strip_bytes(M)
     uploads = sorted((t, drawn) for t, nbytes, drawn in record["uploads"] if nbytes == size and drawn is not None)
+    caused = None if received_at is None else sorted(
+        (1e3 * float(r) - origin, 1e3 * float(ts) - origin) for r, ts in zip(received_at, sent_at, strict=True)
+        if r is not None)
     out = []
     for t in sorted(record["inputs"]):
-        upload = next(((tu, drawn) for tu, drawn in uploads if tu >= t), None)
+        if caused is None:
+            upload = next(((tu, drawn) for tu, drawn in uploads if tu >= t), None)
+            s = None if upload is None else next((ts for ts in sent if t <= ts <= upload[0]), None)
+            arrival = next((tb for tb in batches if s is not None and tb >= s), None)
+        else:
+            s = next((ts for tr, ts in caused if tr >= t), None)
+            arrival = next((tb for tb in batches if s is not None and tb >= s), None)
+            upload = next(((tu, drawn) for tu, drawn in uploads if arrival is not None and tu >= arrival), None)
         if upload is None:
             continue
-        s = next((ts for ts in sent if t <= ts <= upload[0]), None)
-        arrival = next((tb for tb in batches if s is not None and tb >= s), None)
         out.append(Latency(
             total=upload[1] - t,
             to_upload=upload[0] - t,
@@ -140,6 +155,14 @@ def latencies(record: dict, M: int, sent_at=()) -> list[Latency]:
             to_screen=None if arrival is None else upload[1] - arrival,
         ))
     return out
+
+
+def server_times(timings) -> tuple[list[float], list[float | None]]:
+    """``(sent_at, received_at)`` of the server's :class:`~ctubes.explorer.server.UpdateTiming` records, for
+    :func:`latencies`: when each update was flushed, and when the input it applied reached the server."""
+    timings = list(timings)
+    return ([t.sent_at for t in timings],
+            [None if t.server_s is None else t.sent_at - t.server_s for t in timings])
 
 
 def summary(rows: list[Latency]) -> dict:
