@@ -76,10 +76,14 @@ def _designs(args) -> list[str]:
         return [n for n, _ in ROWS] if args.all else [args.design]
     from ctubes.design import gallery, load_design, stages
     from ctubes.design.features import is_line_network
+    from ctubes.errors import DesignError
 
     names = []
     for name in gallery.names():
-        d = load_design(gallery.path(name))
+        try:
+            d = load_design(gallery.path(name))
+        except DesignError:  # a tube network (ctubes.design.network)
+            continue
         if stages(d) and not is_line_network(d):
             names.append(name)
     return names

@@ -3,8 +3,9 @@
 A design file's ``directrix.curve``, :func:`sample_curve`, ``TubeParams.from_curve`` and the explorer
 all name curves from :data:`CURVES`. Every curve maps ``t`` in ``[0, 1]`` to points ``(n, 3)``; closed
 curves satisfy ``curve(0) == curve(1)``. The knots, helix and conics (:mod:`ctubes.core.parametric`)
-are written with ``jax.numpy`` (``differentiable``: the smooth construction takes their derivatives
-with ``jax.jacfwd``); the gallery's own shapes (:mod:`ctubes.core.gallery_curves`) are plain numpy.
+trace with ``jax.numpy`` when given a JAX array (``differentiable``: the smooth construction takes
+their derivatives with ``jax.jacfwd``) and sample with numpy; the gallery's own shapes
+(:mod:`ctubes.core.gallery_curves`) are plain numpy.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 
 from ctubes import _jax  # noqa: F401  (float64)
@@ -31,7 +31,7 @@ __all__ = [
 class CurveSpec:
     """A named curve: its function, whether it is closed, and its parameters' defaults.
 
-    ``differentiable`` is True when ``function`` is written in ``jax.numpy`` (``jax.jacfwd`` works on it).
+    ``differentiable`` is True when ``function`` traces with ``jax.numpy`` (``jax.jacfwd`` works on it).
     """
 
     function: Callable
@@ -95,7 +95,7 @@ def sample_curve(name: str, count: int, **params) -> np.ndarray:
     """
     f, closed = curve_function(name, **params)
     t = np.arange(count) / count if closed else np.linspace(0.0, 1.0, count)
-    return np.asarray(f(jnp.asarray(t) if CURVES[name].differentiable else t), dtype=float)
+    return np.asarray(f(t), dtype=float)  # numpy throughout: no JAX dispatch or compile for a design's samples
 
 
 def load_polyline(path) -> np.ndarray:

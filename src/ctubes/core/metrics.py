@@ -1,11 +1,12 @@
 """Measures of a tube: planarity, closure (eqs. (6), (7)), gluing-edge lengths (eq. (8)).
 
-The closure and edge functions are pure ``jax.numpy`` so that the optimizer's
-objective terms reuse them; they accept numpy arrays too.
+The closure and edge functions compute with ``jax.numpy`` when given a JAX array (so they trace and
+differentiate) and with numpy otherwise: a tube's metrics cost no JAX dispatch or compile.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -19,6 +20,11 @@ __all__ = [
     "max_quad_nonplanarity", "narrowest_strip", "quad_nonplanarity",
     "signed_gluing_edge_lengths", "strip_edges", "strip_faces", "strips",
 ]
+
+
+def _xp(*arrays):
+    """``jax.numpy`` if any of ``arrays`` is a JAX array (or a tracer), else numpy."""
+    return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
 
 
 def strips(vertices, closed_generatrix: bool = True) -> np.ndarray:
@@ -102,24 +108,36 @@ def signed_gluing_edge_lengths(vertices, directrix):
     Returns
     -------
     (M - 1, N) array (jax if the inputs are jax arrays)
+
+    Examples
+    --------
+    >>> X = np.c_[np.zeros(3), np.zeros(3), [0.0, 1.0, 0.5]]        # the directrix goes up, then down
+    >>> G = np.array([[[1.0, 0, 0]], [[1.0, 0, 1]], [[1.0, 0, 1.5]]])  # the gluing curve goes up twice
+    >>> signed_gluing_edge_lengths(G, X).tolist()
+    [[1.0], [-0.5]]
     """
+    xp = _xp(vertices, directrix)
+    vertices, directrix = xp.asarray(vertices), xp.asarray(directrix)
     E = vertices[1:] - vertices[:-1]
-    lengths = jnp.linalg.norm(E, axis=-1)
+    lengths = xp.linalg.norm(E, axis=-1)
     T = directrix[1:] - directrix[:-1]
-    sign = jnp.sign(jnp.sum(E * T[:, None, :], axis=-1))
+    sign = xp.sign(xp.sum(E * T[:, None, :], axis=-1))
     return sign * lengths
 
 
 def bounding_box_diagonal(points):
     """Length of the bounding-box diagonal of ``points (..., 3)``: the B and D of eqs. (5)-(7)."""
-    p = points.reshape(-1, points.shape[-1])
-    return jnp.linalg.norm(jnp.max(p, axis=0) - jnp.min(p, axis=0))
+    xp = _xp(points)
+    p = xp.asarray(points).reshape(-1, points.shape[-1])
+    return xp.linalg.norm(xp.max(p, axis=0) - xp.min(p, axis=0))
 
 
 def chamfer_squared(A, B):
     """Symmetric squared chamfer distance ``d(A, B) = d_C(A, B) + d_C(B, A)`` of section 4.3.2."""
-    D2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
-    return jnp.mean(jnp.min(D2, axis=1)) + jnp.mean(jnp.min(D2, axis=0))
+    xp = _xp(A, B)
+    A, B = xp.asarray(A), xp.asarray(B)
+    D2 = xp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
+    return xp.mean(xp.min(D2, axis=1)) + xp.mean(xp.min(D2, axis=0))
 
 
 def closure_chamfer(vertices, D=None):
@@ -134,10 +152,11 @@ def closure_exact(vertices, shift: int = 0, D=None):
     ``shift = 0`` is eq. (7) itself; ``shift = k`` selects the defect angle ``2 pi k / N``
     for a regular N-gon.
     """
+    xp = _xp(vertices, D)
     D = bounding_box_diagonal(vertices[0]) if D is None else D
-    first = jnp.roll(vertices[0], -shift, axis=0)
+    first = xp.roll(vertices[0], -shift, axis=0)
     N = vertices.shape[1]
-    return jnp.sum((first - vertices[-1]) ** 2) / (2.0 * N * D**2)
+    return xp.sum((first - vertices[-1]) ** 2) / (2.0 * N * D**2)
 
 
 def closure_report(vertices) -> dict:
