@@ -123,7 +123,7 @@ def test_tube_stages_hand_their_variable_blocks_to_the_driver(monkeypatch):
     expected = [(b.name, b.offset, b.size) for b in Problem(params, stage).blocks]
     assert [n for n, _, _ in expected] == ["plane_normals", "apex"]
     assert captured["blocks"] == [slice(o, o + n) for _, o, n in expected]
-    assert captured["maxcor"] == solver.MAXCOR
-    monkeypatch.setattr(solver, "PRECONDITION", False)
+    assert captured["maxcor"] == solver.LBFGS.maxcor
+    monkeypatch.setattr(solver, "LBFGS", solver.LbfgsSettings(maxcor=7, block_scaling=False))
     solver.optimize(params, stage, progress=False)
-    assert captured["blocks"] is None
+    assert captured["blocks"] is None and captured["maxcor"] == 7

@@ -80,6 +80,10 @@ class SolveOptions:
         The variable blocks of ``x`` (a tube's control points, plane normals, apex, ...). With two or more,
         L-BFGS-B runs on scaled variables ``y = x / s`` with one scale per block (:func:`block_scales`);
         None (or one block) leaves ``x`` as it is. ``gtol`` still applies to the gradient over ``x``.
+    transforms : sequence of (slice, (n, n) array), optional
+        Linear changes of variables inside blocks: L-BFGS-B runs on ``z`` with ``x[sl] = B z[sl]`` (then the
+        block scale), so its first inverse-Hessian guess over ``x[sl]`` is ``B B^T`` instead of a multiple of the
+        identity (:func:`ctubes.optimize.precondition.smoothing_transform`).
     """
 
     max_iterations: int
@@ -94,6 +98,7 @@ class SolveOptions:
     backoff_gradient: str = "last"
     maxcor: int = DEFAULT_MAXCOR
     blocks: Sequence[slice] | None = None
+    transforms: Sequence[tuple] | None = None
 
 
 def block_scales(gradient, blocks: Sequence[slice] | None, limit: float = 1e3) -> np.ndarray:
@@ -308,16 +313,48 @@ class _Run:
         self.x0 = np.asarray(x0, dtype=float)
         self.f0, g0, self.v0 = problem.value_and_grad(self.x0)
         self.best = {"f": self.f0, "x": self.x0.copy(), "v": self.v0, "g": g0}
-        # L-BFGS-B sees y = x / scale (all ones unless the blocks' gradients differ, see block_scales)
-        self.scale = block_scales(g0, options.blocks) if np.isfinite(g0).all() else np.ones_like(self.x0)
-        self.scaled = bool(np.any(self.scale != 1.0))
+        # L-BFGS-B sees z with x = scale * (T z): T block-diagonal (options.transforms, identity elsewhere), the
+        # scale all ones unless the blocks' gradients (over T z) differ, see block_scales
+        self.transforms = [(sl, np.asarray(B, dtype=float)) for sl, B in options.transforms or ()]
+        self.scale = np.ones_like(self.x0)
+        if np.isfinite(g0).all():
+            self.scale = block_scales(self._transpose(g0), options.blocks)
+        self.scaled = bool(np.any(self.scale != 1.0)) or bool(self.transforms)
         self.evals, self.eval_time, self.nonfinite = 1, 0.0, 0
         self.k, self.stopped, self.gtol_reached = options.first_iteration, None, False
         self.last_g = np.zeros_like(self.x0)
         self.cache: dict = {}
 
+    def _transpose(self, v):
+        """``T^T v``."""
+        if not self.transforms:
+            return v
+        v = np.array(v, dtype=float)
+        for sl, B in self.transforms:
+            v[sl] = B.T @ v[sl]
+        return v
+
+    def x_of(self, z):
+        """``x = scale * (T z)``."""
+        if self.transforms:
+            z = np.array(z, dtype=float)
+            for sl, B in self.transforms:
+                z[sl] = B @ z[sl]
+        return z * self.scale
+
+    def z_of(self, x):
+        """The inverse of :meth:`x_of`."""
+        z = np.asarray(x, dtype=float) / self.scale
+        for sl, B in self.transforms:
+            z[sl] = np.linalg.solve(B, z[sl])
+        return z
+
+    def grad_z(self, g):
+        """The gradient over ``z``: ``T^T (scale * g)``."""
+        return self._transpose(g * self.scale)
+
     def fun(self, y):
-        x = y * self.scale
+        x = self.x_of(y)
         t0 = time.perf_counter()
         f, g, values = self.problem.value_and_grad(x)
         self.eval_time += time.perf_counter() - t0
@@ -326,7 +363,7 @@ class _Run:
             # back off: a huge value makes the line search shrink the step; keep a sane gradient
             self.nonfinite += 1
             big = abs(self.best["f"]) * 1e6 + 1e10 if np.isfinite(self.best["f"]) else 1e30
-            return big, (self.last_g if self.options.backoff_gradient == "last" else self.best["g"]) * self.scale
+            return big, self.grad_z(self.last_g if self.options.backoff_gradient == "last" else self.best["g"])
         self.last_g = g
         # the iteration callback asks for the accepted point, almost always among the last few evaluated
         self.cache[y.tobytes()] = (f, g, values)
@@ -334,12 +371,12 @@ class _Run:
             del self.cache[next(iter(self.cache))]
         if f < self.best["f"]:
             self.best.update(f=f, x=x.copy(), v=values, g=g)
-        return f, g * self.scale
+        return f, self.grad_z(g)
 
     def callback(self, intermediate_result):
         opts = self.options
         y = np.asarray(intermediate_result.x)
-        x = y * self.scale
+        x = self.x_of(y)
         hit = self.cache.get(y.tobytes())
         f, g, values = hit if hit is not None else self.problem.value_and_grad(x)
         self.k += 1
@@ -357,18 +394,23 @@ class _Run:
             self.stopped = "stopped by the callback"
             raise StopIteration
         if self.scaled and float(np.max(np.abs(g), initial=0.0)) <= opts.gtol:
-            # scipy tests the scaled gradient s * g; the stage's rule is on g itself
+            # scipy tests the gradient over z, T^T (s * g); the stage's rule is on g itself
             self.gtol_reached = True
             raise StopIteration
+
+    def _scipy_gtol(self) -> float:
+        """scipy's test is on ``max|T^T (s * g)|``: with a transform it is left to the callback (0); with scales
+        alone ``gtol * min(s)`` is never looser than the stage's rule, which the callback tests on ``g``."""
+        return 0.0 if self.transforms else self.options.gtol * float(self.scale.min())
 
     def solve(self, minimizer) -> tuple[str, str]:
         opts = self.options
         try:
             with single_threaded_blas():
-                res = minimizer(self.fun, self.x0 / self.scale, jac=True, method="L-BFGS-B", callback=self.callback,
+                res = minimizer(self.fun, self.z_of(self.x0), jac=True, method="L-BFGS-B", callback=self.callback,
                                 options={"maxiter": opts.max_iterations,
                                          "maxfun": max(15000, 20 * opts.max_iterations),
-                                         "gtol": opts.gtol * float(self.scale.min()), "ftol": opts.ftol,
+                                         "gtol": self._scipy_gtol(), "ftol": opts.ftol,
                                          "maxcor": opts.maxcor})
         except KeyboardInterrupt:
             return "interrupted", "interrupted (Ctrl-C); keeping the best state"

@@ -27,19 +27,43 @@ from ctubes.optimize.driver import (
 )
 from ctubes.optimize.objective import Problem
 from ctubes.optimize.params import TubeParams
+from ctubes.optimize.precondition import smoothing_transform
 from ctubes.optimize.stage import Stage
 
-__all__ = ["CHECKPOINT_EVERY", "CHECKPOINT_VERSION", "load_checkpoint", "optimize", "OptimizeResult", "run_stages",
-           "solve_stage"]
+__all__ = ["CHECKPOINT_EVERY", "CHECKPOINT_VERSION", "LBFGS", "LbfgsSettings", "load_checkpoint", "optimize",
+           "OptimizeResult", "run_stages", "solve_stage"]
 
 CHECKPOINT_VERSION = 1
 #: Seconds between two checkpoints of a running stage: a ``kill -9`` loses at most this much work (plus the
 #: iteration under way); ``--resume`` continues from the last one. Read at each call, so it can be changed.
 CHECKPOINT_EVERY = 5.0
-#: Tube stages run on block-scaled variables (:func:`ctubes.optimize.driver.block_scales`); read at each call.
-PRECONDITION = True
-#: L-BFGS memory of every stage (scipy's ``maxcor``); read at each call.
-MAXCOR = DEFAULT_MAXCOR
+
+
+@dataclass(frozen=True)
+class LbfgsSettings:
+    """How L-BFGS-B runs a stage: its memory and the changes of variables it runs on.
+
+    Attributes
+    ----------
+    maxcor : int
+        L-BFGS memory (scipy's ``maxcor``).
+    block_scaling : bool
+        Scale the problem's variable blocks (``problem.blocks``, each with ``offset`` and ``size``) to equal
+        initial gradient RMS (:func:`ctubes.optimize.driver.block_scales`).
+    smoothing : bool
+        Run a tube's free plane normals on the smoothing preconditioner of
+        :func:`ctubes.optimize.precondition.smoothing_transform` (when the stage smooths them, eq. (10)).
+    """
+
+    maxcor: int = DEFAULT_MAXCOR
+    block_scaling: bool = True
+    smoothing: bool = True
+
+
+#: The settings of every tube stage :func:`optimize` runs; read at each call (tests and benchmarks replace it).
+LBFGS = LbfgsSettings()
+#: What :func:`solve_stage` uses when given none (a network stage): scipy's plain L-BFGS-B.
+_PLAIN = LbfgsSettings(block_scaling=False, smoothing=False)
 
 
 @dataclass
@@ -210,9 +234,16 @@ def _blocks(problem) -> list[slice]:
     return [slice(b.offset, b.offset + b.size) for b in problem.blocks if b.size]
 
 
+def _variables_options(problem, lbfgs: LbfgsSettings) -> dict:
+    """The :class:`SolveOptions` fields ``lbfgs`` asks for: memory, blocks and transforms."""
+    transform = smoothing_transform(problem) if lbfgs.smoothing else None
+    return {"maxcor": lbfgs.maxcor, "blocks": _blocks(problem) if lbfgs.block_scaling else None,
+            "transforms": None if transform is None else [transform]}
+
+
 def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | None = None, progress: bool = True,
                 checkpoint_path=None, resume: bool = False, checkpoint_every: float | None = None, stream=None,
-                backoff_gradient: str = "last", minimizer: Callable = minimize, precondition: bool = False
+                backoff_gradient: str = "last", minimizer: Callable = minimize, lbfgs: LbfgsSettings | None = None
                 ) -> OptimizeResult:
     """Minimize one stage of any problem (Algorithm 2): compile, drive L-BFGS-B, checkpoint, report.
 
@@ -230,9 +261,8 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
         Where progress lines go (stderr).
     backoff_gradient : {"last", "best"}
         See :class:`ctubes.optimize.driver.SolveOptions`.
-    precondition : bool
-        Scale the problem's variable blocks (``problem.blocks``, each with ``offset`` and ``size``) to equal
-        initial gradient RMS (:func:`ctubes.optimize.driver.block_scales`).
+    lbfgs : LbfgsSettings, optional
+        Memory and preconditioning (default: scipy's plain L-BFGS-B, memory 10, no change of variables).
 
     Returns
     -------
@@ -264,7 +294,7 @@ def solve_stage(make_problem: Callable, initial, stage, *, callback: Callable | 
         on_iteration=save_checkpoint, progress=lambda k, f, gnorm, values, terms: bar.update(k, f, gnorm, values),
         should_stop=lambda k, x, info: callback is not None and callback(k, problem.params_from(x), info),
         first_iteration=start.iterations, history=start.history, t_start=t_start, backoff_gradient=backoff_gradient,
-        maxcor=MAXCOR, blocks=_blocks(problem) if precondition else None)
+        **_variables_options(problem, _PLAIN if lbfgs is None else lbfgs))
     run = minimize_lbfgsb(problem, options, x0, minimizer=minimizer)
     bar.update(run.iterations, run.f_best, float(np.linalg.norm(run.last_g)), run.values_best, force=True)
     result = OptimizeResult(
@@ -311,7 +341,7 @@ def optimize(params: TubeParams, stage: Stage, *, callback: Callable | None = No
         raise InvalidInputError(f"stage: expected Stage, received {type(stage).__name__}")
     return solve_stage(lambda initial: Problem(initial, stage), params, stage, callback=callback, progress=progress,
                        checkpoint_path=checkpoint_path, resume=resume, checkpoint_every=checkpoint_every,
-                       minimizer=minimize, precondition=PRECONDITION)  # looked up here so tests can patch them
+                       minimizer=minimize, lbfgs=LBFGS)  # looked up here so tests can patch them
 
 
 def _stage_checkpoint(path, index: int):
