@@ -99,6 +99,15 @@ def test_without_the_variable_a_process_that_has_matplotlib_already_wants_none(m
     assert sidecar.wanted() is False
 
 
+@pytest.mark.parametrize(("load", "expected"), [(0.3, True), (100.0, False)])
+def test_without_the_variable_a_sidecar_is_wanted_only_with_a_core_to_spare(monkeypatch, load, expected):
+    monkeypatch.delenv(sidecar.ENV, raising=False)
+    monkeypatch.setattr(sidecar, "_HEAVY", ("no_such_module_for_the_test",))
+    monkeypatch.setattr(sidecar.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(sidecar.os, "getloadavg", lambda: (load, load, load))
+    assert sidecar.wanted() is expected
+
+
 class _Answered:
     """Stands in for a Sidecar that has answered."""
 

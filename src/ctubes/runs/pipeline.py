@@ -35,6 +35,7 @@ from ctubes.design.network import is_network_design
 from ctubes.design.preflight import preflight
 from ctubes.design.schema import DesignError
 from ctubes.fabrication import fabricate, resolve_scale
+from ctubes.fabrication.cad import CAD_FORMATS
 from ctubes.io.atomic import atomic_write_text
 from ctubes.io.mesh import write_obj
 from ctubes.optimize import optimize
@@ -187,21 +188,23 @@ def _write_outputs(design, params, records, out_dir: Path, log, status, message,
     atomic_write_text(out_dir / "design.lock.toml", lock_text(design, params))
     files["lock"] = "design.lock.toml"
 
-    # The renders are drawn on a second thread while this one writes the strip files: nesting (spyrrow), numpy,
-    # Pillow and zlib let go of the GIL, so on two cores they overlap. That thread imports nothing (two threads
-    # importing matplotlib at once can find it half initialized): Pillow's file formats are loaded here first.
+    # The metrics (numpy and scipy: the self-intersection test) and the renders are computed on a second thread
+    # while this one lays out and writes the strip files: nesting (spyrrow), numpy, Pillow and zlib let go of the
+    # GIL, so on two cores they overlap. That thread imports nothing (two threads importing matplotlib at once can
+    # find it half initialized): Pillow's file formats are loaded here first.
     Image.preinit()
     if side is not None and records:
         side.submit([("history", "history", (records, out_dir / "history.png"), {})])
     pictures: dict = {"files": {}, "notes": []}
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ctubes-renders") as pool:
+        measuring = pool.submit(features.network_metrics if network else tube_metrics, tube)
         drawing = pool.submit(_render, tube, design, initial_params if records else None, out_dir, render_size,
                               pictures["files"], pictures["notes"])
         try:
             status, message, metrics, fab_summary, fab_files = _check_and_fabricate(
-                design, params, tube, network, out_dir, notes, log, status, message, fabrication, side)
+                design, params, tube, out_dir, notes, log, status, message, fabrication, side, measuring)
         finally:
-            wait([drawing])  # nothing writes into the folder once this returns, even on an error
+            wait([measuring, drawing])  # nothing writes into the folder once this returns, even on an error
         drawing.result()  # an OSError (a full disk) is raised here
     files.update(pictures["files"])  # in the order of the folder listing: renders, then the fabrication files
     if side is not None:
@@ -297,30 +300,37 @@ def _collect(side, records, fab_files: dict, fab_summary: dict, notes, log, stat
     return status, message, fab_summary, history_file, history_note
 
 
-def _check_and_fabricate(design, params, tube, network, out_dir, notes, log, status, message, fabrication,
-                         side=None):
-    """The tube's metrics (a warning for intersecting quads) and the strip files: ``(status, message, metrics,
-    fabrication summary, files)``."""
-    metrics = features.network_metrics(tube) if network else tube_metrics(tube)
+def _check_and_fabricate(design, params, tube, out_dir, notes, log, status, message, fabrication, side, measuring):
+    """The tube's metrics (``measuring``, their future; a warning for intersecting quads) and the strip files:
+    ``(status, message, metrics, fabrication summary, files)``.
+
+    The strip files are laid out while the metrics are computed: the warning still comes first in ``notes`` and
+    counts first in the status, as when the metrics came first.
+    """
     fab_summary, files = {"segments": None, "sheets": None}, {}
+    first = len(notes)
+    if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
+        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=measuring.result,
+                                 sheet_writer=None if side is None else side.submit)
+    metrics = measuring.result()
     if metrics.get("self_intersections"):
         warning = (f"the tube has {metrics['self_intersections']} pairs of intersecting quads "
                    "(ctubes.core.intersections): check the design before cutting")
-        notes.append(warning)
+        notes.insert(first, warning)
         log(f"warning: {warning}")
         if worst_status(status, "self_intersecting") == "self_intersecting":
             status, message = "self_intersecting", warning
-    if fabrication and design.doc["fabrication"]["enabled"]:  # a line network (Fig. 20) too
-        fab_summary = _fabricate(design, tube, out_dir, files, notes, log, params=params, metrics=metrics,
-                                 sheet_writer=None if side is None else side.submit)
-        if fab_summary.get("failed"):
-            status = worst_status(status, fab_summary["failed"])
-            message = fab_summary["message"]
+    if fab_summary.get("failed"):
+        status = worst_status(status, fab_summary["failed"])
+        message = fab_summary["message"]
     return status, message, metrics, fab_summary, files
 
 
 def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics, sheet_writer=None) -> dict:
-    """Write the strip files; a failure is ``{"failed": status, "message": ...}`` (no file was asked for in vain)."""
+    """Write the strip files; a failure is ``{"failed": status, "message": ...}`` (no file was asked for in vain).
+
+    ``metrics()`` gives the tube's metrics (for tube.3dm): asked for only if a CAD format is.
+    """
 
     none = {"segments": None, "sheets": None}
 
@@ -340,8 +350,9 @@ def _fabricate(design, tube, out_dir, files, notes, log, *, params, metrics, she
                                    f"wide, under fabrication.min_strip_width = {least:g} {options.units}; give the "
                                    "design a size ([units] target_length, tube_radius or scale) or lower "
                                    "min_strip_width")
+    # the spline, name and metrics go into tube.3dm when fabrication.formats asks for it
+    metrics = metrics() if set(options.formats) & set(CAD_FORMATS) else None
     try:
-        # the spline, name and metrics go into tube.3dm when fabrication.formats asks for it
         res = fabricate(tube, options, out_dir, directrix_splines=[(params.control_points, params.closed)],
                         name=design.name, metrics=metrics, sheet_writer=sheet_writer)
     except NotImplementedError as exc:

@@ -7,10 +7,10 @@ imports JAX, imports the libraries on the other core meanwhile, and writes the f
 (:data:`WRITERS`) while the run's own process writes the renders, the assembly map and the rest. The bytes are
 those the run's process would have written: the same functions run on the same data.
 
-Only the ``ctubes run`` command starts one (:func:`prestart`), and only in a process that has not imported the
-libraries already (:func:`wanted`); a run from Python (``run_design``, a sweep's worker, the explorer) writes
-in-process. ``CTUBES_SIDECAR=0`` turns the sidecar off, ``CTUBES_SIDECAR=1`` gives every run one. If the sidecar
-cannot start or dies, its jobs are run in-process instead.
+Only the ``ctubes run`` command starts one (:func:`prestart`), and only with a core to spare, in a process that has
+not imported the libraries already (:func:`wanted`); a run from Python (``run_design``, a sweep's worker, the
+explorer) writes in-process. ``CTUBES_SIDECAR=0`` turns the sidecar off, ``CTUBES_SIDECAR=1`` gives every run one.
+If the sidecar cannot start or dies, its jobs are run in-process instead.
 """
 
 from __future__ import annotations
@@ -44,12 +44,18 @@ _HEAVY = ("matplotlib", "fpdf", "ezdxf")
 
 
 def wanted() -> bool:
-    """Whether a sidecar would pay off here: on unless ``CTUBES_SIDECAR=0``, a one-core machine, or a process that
-    has imported matplotlib, fpdf2 or ezdxf already (then the libraries cost it nothing more)."""
+    """Whether a sidecar would pay off here: on unless ``CTUBES_SIDECAR=0``, a one-core machine, a machine busy
+    with more than a core's worth of work besides this run (load average over the cores plus one: no core would be
+    free for it, and its start costs 0.3 s of CPU), or a process that has imported matplotlib, fpdf2 or ezdxf already
+    (then the libraries cost it nothing more)."""
     setting = os.environ.get(ENV, "").strip()
     if setting in ("0", "1"):
         return setting == "1"
-    return (os.cpu_count() or 1) > 1 and not any(name in sys.modules for name in _HEAVY)
+    cores = os.cpu_count() or 1
+    with contextlib.suppress(OSError, AttributeError):  # no load average (Windows): assume a free core
+        if os.getloadavg()[0] > cores + 1:
+            return False
+    return cores > 1 and not any(name in sys.modules for name in _HEAVY)
 
 
 _early: list = []  # the sidecar prestart() started, until a run takes it
