@@ -7,7 +7,10 @@ design of each shape (sides x K: 12 shapes) compiles, the others of that shape r
 of the sweep (process start-up included), speed-up over 1 worker, the summed per-design run times, and the share
 of compile time in the run time of the designs that were not the first of their shape ("compile after first";
 target <= 10 %) and of those that were. Target: >= 1.8x on 2 workers on an otherwise idle 2-core machine; the load
-average is printed, since other processes on the machine take cores away.
+average is printed, since other processes on the machine take cores away. On a busy machine the CPU columns tell
+more than the wall times: "CPU s" is the CPU time of the whole sweep (this process and every worker process, all
+threads), "design CPU" the sum of the designs' own CPU seconds (``cpu_s`` of each row); with no work done twice
+and one thread per design, both stay the same from 1 to 2 workers.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -51,16 +55,22 @@ def _compile_shares(rows) -> tuple[float, float]:
     return share(later), share(first)
 
 
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the sweep's worker processes, once closed)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def run_config(name: str, out: Path, max_iterations: int, fabrication: bool) -> dict:
     cache = tempfile.mkdtemp(prefix=f"ctubes-bench-cache-{name}-")
     os.environ["CTUBES_CACHE_DIR"] = cache  # the workers start after this: they all share this empty cache
     load = os.getloadavg()[0]
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu_seconds()
     order: dict = {}
 
     res = run_sweep("trefoil-lamp", SweepSpec(grid=GRID), out / name, max_iterations=max_iterations,
                     fabrication=fabrication, quiet=True, html=False, **CONFIGS[name])
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
     # sweep.json is rewritten after each design: the run folders' result.json times give the finishing order
     for r in res.rows:
         order[r["id"]] = (out / name / r["run"] / "result.json").stat().st_mtime
@@ -68,6 +78,7 @@ def run_config(name: str, out: Path, max_iterations: int, fabrication: bool) -> 
     later, first = _compile_shares(rows)
     return {"config": name, "label": LABELS[name], "wall_s": wall, "designs": len(rows),
             "ok": sum(row_ok(r) for r in rows), "design_time_s": sum(r["time_s"] or 0 for r in rows),
+            "cpu_s": cpu, "design_cpu_s": sum(r.get("cpu_s") or 0 for r in rows),
             "compile_share_after_first": later, "compile_share_first": first, "load_before": load,
             "load_after": os.getloadavg()[0]}
 
@@ -90,14 +101,15 @@ def main(argv=None) -> int:
         print(f"  {r['label']}: {r['wall_s']:.1f} s, {r['ok']}/{r['designs']} usable (load {r['load_before']:.1f} -> "
               f"{r['load_after']:.1f})", file=sys.stderr)
     base = next((r["wall_s"] for r in results if r["config"] == "1"), None)
-    header = (f"{'configuration':<32} {'wall s':>8} {'speed-up':>9} {'design s':>9} {'compile after first':>20} "
-              f"{'compile first':>14} {'load':>10}")
+    header = (f"{'configuration':<32} {'wall s':>8} {'speed-up':>9} {'design s':>9} {'CPU s':>7} {'design CPU':>11} "
+              f"{'compile after first':>20} {'compile first':>14} {'load':>10}")
     print(header)
     print("-" * len(header))
     for r in results:
         r["speedup"] = base / r["wall_s"] if base else None
         speed = "-" if r["speedup"] is None else f"{r['speedup']:.2f}x"
-        print(f"{r['label']:<32} {r['wall_s']:>8.1f} {speed:>9} {r['design_time_s']:>9.1f} "
+        print(f"{r['label']:<32} {r['wall_s']:>8.1f} {speed:>9} {r['design_time_s']:>9.1f} {r['cpu_s']:>7.1f} "
+              f"{r['design_cpu_s']:>11.1f} "
               f"{100 * r['compile_share_after_first']:>19.1f}% {100 * r['compile_share_first']:>13.1f}% "
               f"{r['load_before']:>4.1f}-{r['load_after']:<4.1f}")
     if args.json:

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from ctubes.runs.sweep import bisect, run_sweep, sweep
-from ctubes.runs.sweep_exec import worker_env
+from ctubes.runs.sweep_exec import pick_task, shape_of, worker_env
 from ctubes.runs.sweep_spec import SweepSpec, parse_grid, parse_random, point_id, points, spec_from_table
 
 # Small trefoil lamps: 61 directrix vertices, 10 iterations, no fabrication: about a second a design.
@@ -87,6 +87,51 @@ def test_a_sweep_table_reads_like_the_flags():
         spec_from_table({"griid": {}})
     with pytest.raises(Exception, match="nothing to vary"):
         SweepSpec()
+
+
+def _simulate(tasks, workers: int) -> list:
+    """The local pool's choices (pick_task) on fake designs: ``(start, end, worker, shape)`` of each.
+
+    A design costs 1 in a process that ran its shape, 2 read from the disk cache, 6 compiled: what a sweep worker pays.
+    """
+    queue, mine, finished, runs = list(tasks), [set() for _ in range(workers)], set(), []
+    running = []  # (end, worker, shape)
+    now = 0.0
+    while queue or running:
+        for w in range(workers):
+            if not queue or any(rw == w for _, rw, _ in running):
+                continue
+            k = pick_task(queue, mine[w], finished, {s for _, _, s in running})
+            if k is not None:
+                shape = shape_of(queue.pop(k))
+                cost = 1 if shape in mine[w] else 2 if shape in finished else 6
+                running.append((now + cost, w, shape))
+                runs.append((now, now + cost, w, shape))
+                mine[w].add(shape)
+        end, w, shape = min(running)
+        running.remove((end, w, shape))
+        now = end
+        finished.add(shape)
+    return runs
+
+
+def test_the_local_pool_compiles_each_shape_once_and_keeps_shapes_on_their_worker():
+    grid = {"generatrix.circumradius": [0.2, 0.3], "generatrix.sides": [3, 4, 5], "directrix.K": [12, 18]}
+    assert shape_of({"point": points(SweepSpec(grid=grid))[0]}) == '{"directrix.K": 12, "generatrix.sides": 3}'
+    for order in (grid, dict(reversed(list(grid.items())))):  # radius slowest: shapes come twice; fastest: in pairs
+        tasks = [{"point": p} for p in points(SweepSpec(grid=order))]
+        runs = _simulate(tasks, workers=2)
+        assert len(runs) == len(tasks) == 12
+        first = {}
+        for start, end, _, shape in sorted(runs):
+            first.setdefault(shape, (start, end))
+            assert start >= first[shape][1] or (start, end) == first[shape]  # no second one while the first compiles
+        assert sum(end - start == 6 for start, end, _, _ in runs) == 6  # each of the 6 shapes compiled once
+        assert sum(end - start == 1 for start, end, _, _ in runs) == 6  # and its second design found it in memory
+        assert {w for _, _, w, _ in runs} == {0, 1}
+        assert max(end for _, end, _, _ in runs) == (6 * 6 + 6 * 1) / 2  # the compilations first: no idle worker
+    one_shape = _simulate([{"point": {"generatrix.circumradius": r}} for r in (0.2, 0.25, 0.3)], workers=2)
+    assert [end - start for start, end, _, _ in sorted(one_shape)] == [6, 1, 2]  # the 2nd waits for the 1st
 
 
 # --- running -----------------------------------------------------------------------------------------------

@@ -173,6 +173,7 @@ def _run_grid(source, spec, out_dir, backend, overrides, max_iterations, opts, q
                   if pid in previous and _same_values(previous[pid], p)}
     todo = [p for pid, p in zip(ids, pts, strict=True) if pid not in rows_by_id]
     result = SweepResult(rows=[], keys=spec.keys, out_dir=out_dir, backend=backend.name)
+    backend.start(len(todo))  # the workers start up while the designs load here
     tasks = _tasks(source, todo, out_dir, overrides, max_iterations, opts, resume, rows_by_id)
     bar = _progress(len(pts), quiet)
     bar.update(len(pts) - len(tasks))

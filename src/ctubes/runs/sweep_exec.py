@@ -154,6 +154,15 @@ def run_point(task: dict) -> dict:
     return row
 
 
+def _warm_up() -> None:
+    """A worker's one-time start (the run pipeline's imports, JAX's CPU backend) while the sweep loads its designs."""
+    import jax
+
+    import ctubes.runs.pipeline  # noqa: F401
+
+    jax.devices()
+
+
 def _is_main_thread() -> bool:
     import threading
     return threading.current_thread() is threading.main_thread()
@@ -182,6 +191,9 @@ class InProcess:
     """Run the designs one after the other in this process (``workers=0``): debugging, quick bisections."""
 
     name = "in-process"
+
+    def start(self, n: int) -> None:
+        pass
 
     def run(self, tasks):
         for task in tasks:
@@ -225,10 +237,10 @@ def pick_task(queue: list, mine: set, finished: set, compiling: set) -> int | No
     Returns
     -------
     int or None
-        A shape of ``mine`` first (nothing to compile), then the first design of a shape nobody has started
-        (its compile runs while the others work), then a shape finished elsewhere (read from the disk cache).
-        None when every task left is of a shape whose first design is still running elsewhere: starting one
-        would compile the same programs twice at once.
+        The first design of a shape nobody has started (the long compilations go first, side by side, and the
+        short designs after them fill in the end), then a shape of ``mine`` (nothing to compile), then a shape
+        finished elsewhere (read from the disk cache). None when every task left is of a shape whose first
+        design is still running elsewhere: starting one would compile the same programs twice at once.
 
     >>> q = [{"point": {"K": 12}}, {"point": {"K": 18}}, {"point": {"K": 12}}]
     >>> pick_task(q, mine=set(), finished=set(), compiling={shape_of(q[0])})
@@ -237,7 +249,8 @@ def pick_task(queue: list, mine: set, finished: set, compiling: set) -> int | No
     True
     """
     shapes = [shape_of(t) for t in queue]
-    for rule in (lambda s: s in mine, lambda s: s not in finished and s not in compiling, lambda s: s in finished):
+    for rule in (lambda s: s not in mine and s not in finished and s not in compiling, lambda s: s in mine,
+                 lambda s: s in finished):
         k = next((i for i, s in enumerate(shapes) if rule(s)), None)
         if k is not None:
             return k
@@ -278,9 +291,15 @@ class LocalPool:
             self._shapes[w] = set()
         return self._pools[w]
 
-    def _submit(self, w: int, task: dict):
+    def _submit(self, w: int, task: dict, fn=run_point):
         with _environment(self._env):  # the executor starts its process on demand, at submit
-            return self._pool(w).submit(run_point, task)
+            return self._pool(w).submit(fn, task)
+
+    def start(self, n: int) -> None:
+        """Start the processes ``n`` designs will use (at most ``workers``) now: they import while the designs load."""
+        for w in range(min(n, self.workers)):
+            if self._pools[w] is None:
+                self._submit(w, None, fn=_warm_up_task)
 
     def _start(self, queue: list, running: dict, attempts: dict) -> None:
         """Give every free worker the task :func:`pick_task` chooses for it."""
@@ -330,6 +349,10 @@ class LocalPool:
                 self._pools[w] = None
 
 
+def _warm_up_task(_) -> None:
+    _warm_up()
+
+
 def _lost(task, why: str) -> dict:
     return {"id": task["id"], "status": "error", "exit_code": EXIT_OPTIMIZATION, "error": f"design lost: {why}",
             "time_s": None, "artifacts": {}}
@@ -369,11 +392,16 @@ class DaskBackend:
         self.client = client
         self._futures = []
 
+    def start(self, n: int) -> None:
+        """Nothing: a Dask worker runs only what the scheduler gives it."""
+
     def run(self, tasks):
         """Yield ``(task, row)`` as tasks finish; a task whose worker died is run again by the scheduler.
 
         The first design of each shape (:func:`shape_of`) goes first, at priority 1; the others of a shape are
-        submitted when its first has finished, so that two workers never compile the same programs at once.
+        submitted when its first has finished, so that two workers never compile the same programs at once, and
+        preferably to the worker that ran it (a loose restriction: its programs are in that process's memory; an
+        idle worker may still steal them, and a lost worker's designs go elsewhere).
         """
         from distributed import as_completed
 
@@ -382,8 +410,9 @@ class DaskBackend:
         for t in tasks:
             waiting.setdefault(shape_of(t), []).append(t)
 
-        def submit(t, priority):
-            f = self.client.submit(run_point, t, key=f"ctubes-sweep-{t['id']}-{stamp}", pure=False, priority=priority)
+        def submit(t, priority, where=None):
+            f = self.client.submit(run_point, t, key=f"ctubes-sweep-{t['id']}-{stamp}", pure=False, priority=priority,
+                                   workers=where or None, allow_other_workers=bool(where))
             futures[f] = t
             self._futures.append(f)
             return f
@@ -392,12 +421,21 @@ class DaskBackend:
         pending = as_completed([submit(ts[0], 1) for ts in waiting.values()])
         for f in pending:
             task = futures[f]
-            for t in waiting.pop(shape_of(task), [None])[1:]:
-                pending.add(submit(t, 0))
+            later = waiting.pop(shape_of(task), [None])[1:]
+            where = self._where(f) if later else None
+            for t in later:
+                pending.add(submit(t, 0, where))
             try:
                 yield task, f.result()
             except Exception as exc:  # noqa: BLE001  (KilledWorker and the like: the design is a failed row)
                 yield task, _lost(task, f"{type(exc).__name__}: {exc}")
+
+    def _where(self, future) -> list:
+        """The worker that holds ``future``'s result, i.e. that ran it (empty if it is gone)."""
+        try:
+            return sorted(self.client.who_has([future]).get(future.key, ()))
+        except Exception:  # noqa: BLE001  (a lost worker or scheduler: no preference)
+            return []
 
     def close(self, cancel: bool = False) -> None:
         if cancel and self._futures:
