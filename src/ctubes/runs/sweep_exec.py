@@ -43,6 +43,7 @@ WORKER_ENV = {
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
     "JAX_PLATFORMS": "cpu",
+    "CTUBES_SIDECAR": "0",  # no second writer process per design (ctubes.runs.sidecar), even if the user asks for one
 }
 
 # Columns a sweep row takes from a run's result.json, in order.
