@@ -4,6 +4,7 @@ own process, failures reported as they would be there, and a fallback when it ca
 from __future__ import annotations
 
 import errno
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,8 +21,7 @@ COLORS = {"cut": "#ff0000", "cut_inner": "#0000ff", "score": "#00aa00", "engrave
 RECORDS = [{"history": [{"objective": 2.0, "terms": {"closure": 1.0}}, {"objective": 1.0, "terms": {"closure": 0.5}}]}]
 
 
-@pytest.fixture(scope="module")
-def drawings():
+def _drawings():
     """Two small hand-made sheets (no tube, no JAX) and options asking for every sheet format."""
     square = np.array([[10.0, 10.0], [40.0, 10.0], [40.0, 40.0], [10.0, 40.0]])
     sheets = [SheetDrawing(k, 100.0, 80.0, outlines=[square + k], circles=[(20.0, 20.0, 2.0)], cut_lines=[square[:2]],
@@ -33,6 +33,11 @@ def drawings():
     return sheets, options
 
 
+@pytest.fixture(scope="module")
+def drawings():
+    return _drawings()
+
+
 def test_every_sheet_writer_is_one_the_sidecar_knows():
     assert set(SHEET_WRITERS) <= set(WRITERS)
     for name in SHEET_WRITERS:
@@ -40,6 +45,7 @@ def test_every_sheet_writer_is_one_the_sidecar_knows():
 
 
 def _same_bytes_and_failures(tmp_path, sheets, options):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     here, there = tmp_path / "here", tmp_path / "there"
     files = _write_sheets(sheets, options, here)
     (tmp_path / "a_file").write_text("not a folder")
@@ -60,7 +66,8 @@ def _same_bytes_and_failures(tmp_path, sheets, options):
 
 
 def test_the_sidecar_writes_the_bytes_this_process_writes_and_sends_back_what_failed(tmp_path, drawings):
-    _same_bytes_and_failures(tmp_path, *drawings)
+    sheets, options = drawings
+    _same_bytes_and_failures(tmp_path, sheets, replace(options, formats=("svg", "png")))  # every format: -m slow
 
 
 @pytest.mark.slow
@@ -69,6 +76,8 @@ def test_the_sidecar_writes_a_tube_s_sheets_as_this_process_does(tmp_path):
     tube = ctubes.build_tube(X, ctubes.regular_polygon(4, 0.2))
     options = FabricationOptions(scale=40, formats=("svg", "dxf", "pdf", "png"), per_sheet_files=True)
     _same_bytes_and_failures(tmp_path, plan(tube, options)["drawings"], options)
+    sheets, options = _drawings()
+    _same_bytes_and_failures(tmp_path / "hand-made", sheets, options)
 
 
 def test_a_sidecar_that_cannot_start_leaves_the_jobs_to_this_process(tmp_path, monkeypatch, drawings):
@@ -83,6 +92,18 @@ def test_a_sidecar_that_cannot_start_leaves_the_jobs_to_this_process(tmp_path, m
     side.submit(jobs)
     assert side.wait() == {key: None for key, *_ in jobs}
     assert all(args[0].is_file() for _, _, args, _ in jobs)
+
+
+def test_a_sidecar_that_dies_leaves_the_jobs_to_this_process_and_no_partial_file(tmp_path, drawings):
+    sheets, options = drawings
+    side = Sidecar()
+    side._proc.kill()
+    jobs = sheet_jobs(sheets, options, tmp_path)
+    (tmp_path / ".strips.pdf.abc123.tmp").write_bytes(b"half a PDF")
+    side.submit(jobs)
+    assert side.wait() == {key: None for key, *_ in jobs}
+    assert all(args[0].is_file() for _, _, args, _ in jobs)
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 @pytest.mark.parametrize(("setting", "expected"), [("0", False), ("1", True)])

@@ -136,8 +136,8 @@ class Sidecar:
     def wait(self) -> dict:
         """``{key: None or the exception it raised}`` for every job submitted, once all are done."""
         jobs, self._jobs = self._jobs, []
-        answer = None
-        if self._proc is not None:
+        answer, ran = None, self._proc is not None
+        if ran:
             self._queue.put(None)
             try:
                 out = self._proc.stdout.read()
@@ -147,6 +147,8 @@ class Sidecar:
             finally:
                 self.close()
         if not isinstance(answer, dict) or set(answer) != {key for key, *_ in jobs}:
+            if ran:
+                _remove_partial_files(jobs)
             answer = {key: _attempt(name, args, kwargs) for key, name, args, kwargs in jobs}
         return answer
 
@@ -167,6 +169,15 @@ class Sidecar:
     def __del__(self):  # a run that failed before wait(): no process left behind
         with contextlib.suppress(Exception):
             self.close()
+
+
+def _remove_partial_files(jobs) -> None:
+    """The temporary files a sidecar that died left beside the files of ``jobs`` (``ctubes.io.atomic`` names)."""
+    for _, _, args, _ in jobs:
+        if args and isinstance(args[0], Path):
+            for tmp in args[0].parent.glob(f".{args[0].name}.*.tmp"):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
 
 
 def _attempt(name: str, args: tuple, kwargs: dict):
