@@ -7,11 +7,12 @@ curves: they are the rows this benchmark has always measured).
     python benchmarks/table1.py [--json FILE] [--only fig9] [--max-iterations N] [--no-gallery]
 
 Each row: design, iterations, the reference implementation's iterations on the same design (issue 17, measured
-with the authors' code on this machine; "*" marks its cap), evaluations, K, M, N, variables, terms (equation
-numbers), wall time of the whole optimization (compilation included), compile time, mean value-and-gradient
-time, final objective, closure error, defect angle, and the acceptance checks of issue 3. After the benchmark's
-own designs come the gallery designs issue 17 compared (Fig. 14, 15, 16, 19), as shipped. Numbers taken on a
-loaded machine are inflated; re-run to compare. Run twice to see warm-cache times.
+with the authors' code on this machine; "*" marks its cap), the paper's Table 1 iterations, evaluations, K, M,
+N, variables, terms (equation numbers), wall time of the whole optimization (compilation included), compile
+time, mean value-and-gradient time, final objective, closure error, defect angle, and the acceptance checks of
+issue 3. After the benchmark's own designs come the gallery designs issue 17 compared (Fig. 14, 15, 16, 19) and
+Fig. 11's gallery variant, as shipped. Numbers taken on a loaded machine are inflated; re-run to compare. Run
+twice to see warm-cache times.
 
 Iteration counts of the non-convex rows (Fig. 9 (2), Fig. 10) are chaotic: a change of the start in the 12th
 digit moves them by a factor of 2 or more (issue 17), so compare medians over repeated changes, not one run.
@@ -45,15 +46,24 @@ DESIGNS_DIR = Path(__file__).resolve().parent / "table1"
 ROWS = (("fig9-1", None), ("fig9-2", None), ("fig9-3", None), ("fig9-4", "fig9-3"), ("fig10-planar", None),
         ("fig10-nonplanar", None), ("fig11", None), ("fig12-r0.2", None), ("fig12-r0.205", None),
         ("fig12-r0.25", None))
-#: Gallery designs (ctubes/examples) issue 17 compared with the reference, run as shipped after the rows above.
-GALLERY = ("fig14-klein-bottle", "fig15-rocking-chair", "fig16-bridge-repulsion", "fig16-bridge-tangency",
-           "fig19-accordion")
+#: Gallery designs (ctubes/examples) issue 17 compared with the reference, run as shipped after the rows above
+#: (and Fig. 11's gallery variant, whose objective block scaling moved to another local minimum).
+GALLERY = ("fig11-scaling", "fig14-klein-bottle", "fig15-rocking-chair", "fig16-bridge-repulsion",
+           "fig16-bridge-tangency", "fig19-accordion")
 #: Iterations of the reference implementation on each design (issue 17's table; "*": stopped at its cap).
 REFERENCE_ITERATIONS = {
     "fig9-1": "13", "fig9-2": "290", "fig9-3": "214", "fig9-4": "1000*", "fig10-planar": "783",
     "fig10-nonplanar": "963", "fig11": "397", "fig12-r0.205": "1427", "fig14-klein-bottle": "1000*",
     "fig15-rocking-chair": "1000*", "fig16-bridge-repulsion": "28", "fig16-bridge-tangency": "134",
     "fig19-accordion": "3",
+}
+#: Iterations the paper's Table 1 lists for the same figures ("*": its cap). Its designs' weights are not
+#: published, so these compare orders of magnitude, not counts: Fig. 10 (center) is the planar row, (right) the
+#: non-planar one; Fig. 12's rows are not matched to its top and bottom results.
+PAPER_ITERATIONS = {
+    "fig9-1": "9", "fig9-2": "47", "fig9-3": "203", "fig9-4": "1000*", "fig10-planar": "1459",
+    "fig10-nonplanar": "1254", "fig11": "416", "fig14-klein-bottle": "829", "fig15-rocking-chair": "1000*",
+    "fig16-bridge-repulsion": "82", "fig16-bridge-tangency": "158", "fig19-accordion": "69",
 }
 
 
@@ -157,6 +167,7 @@ def run_design(row: Row, results: dict) -> dict:
         "design": row.name,
         "iterations": sum(r.iterations for r in stage_results),
         "reference_iterations": REFERENCE_ITERATIONS.get(row.name),
+        "paper_iterations": PAPER_ITERATIONS.get(row.name),
         "evaluations": sum(r.evaluations for r in stage_results),
         "K": final.params.K, "M": final.params.M, "N": final.params.N,
         "variables": ", ".join(SHORT[v] for v in stage.variables),
@@ -262,9 +273,9 @@ def _fmt(v, spec):
 
 
 def print_table(rows, stream=sys.stdout):
-    head = (f"{'design':22s} {'iters':>6s} {'ref':>6s} {'evals':>6s} {'K':>4s} {'M':>4s} {'N':>2s} {'vars':>6s} "
-            f"{'terms':>10s} {'time s':>7s} {'comp s':>7s} {'eval ms':>7s} {'objective':>10s} {'closure':>9s} "
-            f"{'defect':>8s}  checks")
+    head = (f"{'design':22s} {'iters':>6s} {'ref':>6s} {'paper':>6s} {'evals':>6s} {'K':>4s} {'M':>4s} {'N':>2s} "
+            f"{'vars':>6s} {'terms':>10s} {'time s':>7s} {'comp s':>7s} {'eval ms':>7s} {'objective':>10s} "
+            f"{'closure':>9s} {'defect':>8s}  checks")
     print(head, file=stream)
     print("-" * len(head), file=stream)
     for r in rows:
@@ -275,6 +286,7 @@ def print_table(rows, stream=sys.stdout):
             continue
         checks = " ".join(("ok " if v else "FAIL ") + k for k, v in r["checks"].items())
         print(f"{r['design']:22s} {r['iterations']:6d} {r.get('reference_iterations') or '-':>6s} "
+              f"{r.get('paper_iterations') or '-':>6s} "
               f"{r['evaluations']:6d} {r['K']:4d} {r['M']:4d} {r['N']:2d} "
               f"{r['variables']:>6s} {r['terms']:>10s} {r['time_s']:7.2f} {r['compile_s']:7.2f} {r['eval_ms']:7.3f} "
               f"{r['objective']:10.3e} {_fmt(r['closure_error'], '9.2e')} {_fmt(r['defect_angle_deg'], '8.2f')}  "
