@@ -46,13 +46,20 @@ def rss_bytes(pid: int | None = None) -> int:
     return 0
 
 
+#: The random session's window. Chromium draws WebGL on the CPU here, at a cost in proportion to the canvas' pixels,
+#: and the page draws throughout the session: at 480×360 the session took 41-51 s and 29-36 s of Chromium's CPU,
+#: at 960×720 70-73 s and 43 s (load 13-15). The session is about the server; the other tests keep 960×720.
+SESSION_VIEWPORT = (480, 360)
+
+
 @contextlib.contextmanager
-def chromium_context():
+def chromium_context(viewport=(960, 720)):
     """Headless Chromium with the page probe and the GUI driver (:data:`PAGE_GUI`) in every page."""
     profile = tempfile.mkdtemp(prefix="ctubes-chromium-")
     with sync_api.sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=ARGS, headless=True,
-                                                   viewport={"width": 960, "height": 720}, accept_downloads=True)
+                                                   viewport={"width": viewport[0], "height": viewport[1]},
+                                                   accept_downloads=True)
         ctx.add_init_script(probe.PAGE_PROBE)
         ctx.add_init_script(PAGE_GUI)
         yield ctx
@@ -636,6 +643,6 @@ def _raster_nesting():
 
 
 if __name__ == "__main__" and sys.argv[1:2] == ["--gui-session"]:  # the session's own process (see the test)
-    with _raster_nesting(), chromium_context() as _context:
+    with _raster_nesting(), chromium_context(SESSION_VIEWPORT) as _context:
         _found = gui_session(_context, sys.argv[2])
     Path(sys.argv[3]).write_text(json.dumps(_found))
