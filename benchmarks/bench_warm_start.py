@@ -5,8 +5,8 @@
 Each run is a new Python process that imports ctubes, loads the design, builds the
 :class:`ctubes.optimize.Problem`, and evaluates the objective once. It prints the median of
 each phase: ``problem`` (building the Problem: spline matrix, term data, k-d trees, device
-arrays), ``load`` (``Problem.compile()``: the exported program deserialized and XLA's
-executable read from the persistent cache, or traced and compiled when cold), ``first``
+arrays), ``load`` (``Problem.compile()``: the saved executable loaded, :mod:`ctubes.optimize.exported`,
+or traced, lowered and compiled when cold), ``first``
 (the first value-and-gradient after it) and ``to first value`` = problem + load + first
 (wall; also as CPU time of all threads, less inflated by load), the target of issue 17
 (<= 50 ms for fig9-1 with warm caches). ``--cold`` runs each process with an empty cache

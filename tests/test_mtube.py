@@ -117,3 +117,24 @@ def test_defect_angle_predicts_mtube_closure_shift():
     r = np.linalg.norm(G0, axis=1).mean()
     D = np.ptp(tube.vertices[0], axis=0).max()
     assert 0.5 < report["closure_error"] / (2 * r * np.sin(np.radians(240 - report["defect_angle_deg"]) / 2) / D) < 2
+
+
+def test_closure_measures_use_numpy_for_numpy_and_trace_for_jax():
+    """A tube's metrics run no JAX; eqs. (6) and (7) still trace and differentiate for JAX arrays."""
+    from ctubes.core.metrics import closure_chamfer, closure_exact, closure_report, signed_gluing_edge_lengths
+
+    X = ctubes.sample_spline(ctubes.sample_curve("trefoil", 12), 61, closed=True)
+    tube = ctubes.build_tube(X, ctubes.regular_polygon(4, 0.3))
+    V = tube.vertices
+    for f in (closure_chamfer, closure_exact):
+        numpy_value, jax_value = f(V), f(jnp.asarray(V))
+        assert not isinstance(numpy_value, jax.Array) and isinstance(jax_value, jax.Array)
+        assert float(jax_value) == pytest.approx(float(numpy_value), rel=1e-12)
+    lengths = signed_gluing_edge_lengths(V, X)
+    assert type(lengths) is np.ndarray and lengths.shape == (60, 4)
+    report = closure_report(V)
+    assert report["exact_best"] == pytest.approx(float(closure_exact(V, report["best_shift"])), rel=1e-15)
+    # gradient of eq. (7) in the last cross-section: (G_last - G_first) / (N D^2) with D fixed
+    D = float(jnp.linalg.norm(jnp.max(V[0], axis=0) - jnp.min(V[0], axis=0)))
+    g = jax.grad(lambda W: closure_exact(W, 0, D))(jnp.asarray(V))
+    np.testing.assert_allclose(np.asarray(g[-1]), (V[-1] - V[0]) / (4 * D**2), rtol=1e-12)

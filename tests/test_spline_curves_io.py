@@ -53,6 +53,25 @@ def test_trefoil_matches_section_4_3_1():
     np.testing.assert_allclose(np.asarray(f(np.array([t])))[0], expected, atol=1e-14)
 
 
+@pytest.mark.parametrize("name", ["trefoil", "figure_eight", "torus_knot", "helix", "circle", "ellipse"])
+def test_parametric_curves_sample_with_numpy_and_trace_with_jax(name):
+    """Sampling a design's curve runs no JAX (no compile at load); a JAX argument or tracer still traces."""
+    import jax
+    import jax.numpy as jnp
+
+    from ctubes.core.curves import CURVES
+
+    f = CURVES[name].function
+    t = np.linspace(0.0, 1.0, 7)
+    sampled = f(t)
+    assert type(sampled) is np.ndarray and sampled.shape == (7, 3)
+    np.testing.assert_allclose(np.asarray(f(jnp.asarray(t))), sampled, rtol=0, atol=1e-14)
+    assert isinstance(f(jnp.asarray(t)), jax.Array)
+    h = 1e-6  # forward mode through the curve (the smooth construction's X'), against a central difference
+    central = (f(0.3 + h) - f(0.3 - h)) / (2 * h)
+    np.testing.assert_allclose(np.asarray(jax.jacfwd(f)(0.3)), central, rtol=1e-6, atol=1e-6)
+
+
 def test_unknown_curve_and_parameter():
     with pytest.raises(InvalidInputError, match="unknown curve 'trefoi'"):
         sample_curve("trefoi", 10)
