@@ -42,12 +42,25 @@ def test_the_factor_inverts_the_shifted_gram_matrix_with_largest_singular_value_
 
 
 def test_a_transform_only_where_the_stage_smooths_free_normals():
-    problem = _trefoil_problem([Term("closure"), Term("normal_smoothness", 0.1)])
-    sl, B = smoothing_transform(problem)
-    assert (sl.start, sl.stop) == (0, problem.x0.size) and B.shape == (problem.x0.size,) * 2
+    problem = _trefoil_problem([Term("closure"), Term("normal_smoothness", 0.1)], Symmetry("rotation", 3))
+    sl, B, k = smoothing_transform(problem)
+    assert (sl.start, sl.stop, k) == (0, problem.x0.size, 1) and B.shape == (problem.x0.size,) * 2
     assert smoothing_transform(_trefoil_problem([Term("closure")])) is None
     assert smoothing_transform(_trefoil_problem([Term("closure"), Term("normal_smoothness", 0.0)])) is None
     assert smoothing_transform(problem, max_size=problem.x0.size - 1) is None
+    # a stage leaning on the gluing-edge barrier of eq. (8) (Fig. 10's fold-over repair) keeps plain variables
+    barrier = [Term("closure"), Term("normal_smoothness", 0.1), Term("gluing_edges", 100.0)]
+    assert smoothing_transform(_trefoil_problem(barrier, Symmetry("rotation", 3))) is None
+
+
+def test_without_symmetry_the_factor_acts_on_rows_and_equals_the_dense_one():
+    # no symmetry: every component of a row is expanded alike, so B = B_rows (x) I_3 exactly
+    problem = _trefoil_problem([Term("closure"), Term("normal_smoothness", 0.1)])
+    sl, B_rows, k = smoothing_transform(problem)
+    block = problem.blocks[0]
+    assert k == 3 and B_rows.shape == (block.size // 3,) * 2
+    H = second_difference_gram(block.expansion, block.base0.shape, block.free, problem.closed)
+    assert np.allclose(np.kron(B_rows, np.eye(3)), smoothing_factor(H), atol=1e-12)
 
 
 class Chain:
@@ -75,7 +88,7 @@ def test_the_transform_reaches_the_same_minimum_in_fewer_iterations_and_reports_
     H = chain.L.T @ chain.L
     options = dict(max_iterations=5000, gtol=1e-10, ftol=0.0)
     plain = minimize_lbfgsb(chain, SolveOptions(**options))
-    pre = minimize_lbfgsb(chain, SolveOptions(**options, transforms=[(slice(0, 60), smoothing_factor(H, 1e-4))]))
+    pre = minimize_lbfgsb(chain, SolveOptions(**options, transforms=[(slice(0, 60), smoothing_factor(H, 1e-4), 1)]))
     assert pre.status == "converged" and np.abs(pre.g_best).max() <= 1e-10
     exact = np.linalg.solve(H + chain.eps * np.eye(60), chain.eps * chain.m)
     assert np.allclose(pre.x_best, exact, atol=1e-4) and np.allclose(plain.x_best, exact, atol=1e-4)
@@ -95,8 +108,8 @@ def test_tube_stages_hand_the_smoothing_transform_to_the_driver(monkeypatch):
     params = TubeParams.from_curve("trefoil", 9, 25, regular_polygon(3, 0.3))
     stage = Stage("s", ["plane_normals"], terms=[Term("closure"), Term("normal_smoothness", 0.1)], max_iterations=2)
     solver.optimize(params, stage, progress=False)
-    [(sl, B)] = captured["transforms"]
-    assert B.shape == (sl.stop - sl.start,) * 2
+    [(sl, B, k)] = captured["transforms"]
+    assert B.shape == ((sl.stop - sl.start) // k,) * 2
     monkeypatch.setattr(solver, "LBFGS", solver.LbfgsSettings(smoothing=False))
     solver.optimize(params, stage, progress=False)
     assert captured["transforms"] is None

@@ -80,10 +80,11 @@ class SolveOptions:
         The variable blocks of ``x`` (a tube's control points, plane normals, apex, ...). With two or more,
         L-BFGS-B runs on scaled variables ``y = x / s`` with one scale per block (:func:`block_scales`);
         None (or one block) leaves ``x`` as it is. ``gtol`` still applies to the gradient over ``x``.
-    transforms : sequence of (slice, (n, n) array), optional
-        Linear changes of variables inside blocks: L-BFGS-B runs on ``z`` with ``x[sl] = B z[sl]`` (then the
-        block scale), so its first inverse-Hessian guess over ``x[sl]`` is ``B B^T`` instead of a multiple of the
-        identity (:func:`ctubes.optimize.precondition.smoothing_transform`).
+    transforms : sequence of (slice, (m, m) array, k), optional
+        Linear changes of variables inside blocks: L-BFGS-B runs on ``z`` with ``x[sl] = (B (x) I_k) z[sl]``
+        (``x[sl]`` as ``m`` rows of ``k`` values, ``B`` acting on the rows; then the block scale), so its first
+        inverse-Hessian guess over ``x[sl]`` is ``B B^T (x) I_k`` instead of a multiple of the identity
+        (:func:`ctubes.optimize.precondition.smoothing_transform`).
     """
 
     max_iterations: int
@@ -315,7 +316,7 @@ class _Run:
         self.best = {"f": self.f0, "x": self.x0.copy(), "v": self.v0, "g": g0}
         # L-BFGS-B sees z with x = scale * (T z): T block-diagonal (options.transforms, identity elsewhere), the
         # scale all ones unless the blocks' gradients (over T z) differ, see block_scales
-        self.transforms = [(sl, np.asarray(B, dtype=float)) for sl, B in options.transforms or ()]
+        self.transforms = [(sl, np.asarray(B, dtype=float), int(k)) for sl, B, k in options.transforms or ()]
         self.scale = np.ones_like(self.x0)
         if np.isfinite(g0).all():
             self.scale = block_scales(self._transpose(g0), options.blocks)
@@ -330,23 +331,23 @@ class _Run:
         if not self.transforms:
             return v
         v = np.array(v, dtype=float)
-        for sl, B in self.transforms:
-            v[sl] = B.T @ v[sl]
+        for sl, B, k in self.transforms:
+            v[sl] = (B.T @ v[sl].reshape(-1, k)).ravel()
         return v
 
     def x_of(self, z):
         """``x = scale * (T z)``."""
         if self.transforms:
             z = np.array(z, dtype=float)
-            for sl, B in self.transforms:
-                z[sl] = B @ z[sl]
+            for sl, B, k in self.transforms:
+                z[sl] = (B @ z[sl].reshape(-1, k)).ravel()
         return z * self.scale
 
     def z_of(self, x):
         """The inverse of :meth:`x_of`."""
         z = np.asarray(x, dtype=float) / self.scale
-        for sl, B in self.transforms:
-            z[sl] = np.linalg.solve(B, z[sl])
+        for sl, B, k in self.transforms:
+            z[sl] = np.linalg.solve(B, z[sl].reshape(-1, k)).ravel()
         return z
 
     def grad_z(self, g):
