@@ -90,6 +90,27 @@ def test_split_respects_max_length_and_fits():
     assert ranges[0][0] == 0 and ranges[-1][1] == 300
 
 
+def test_split_never_ends_in_a_sliver_where_near_equal_segments_fit():
+    """A strip straight, then curling: equal lengths do not fit (the curled part needs shorter segments), and the
+    greedy cuts from one end left a last segment of 2 quads, too small to hold a label. The cuts are moved towards
+    equal lengths within what fits: the same number of segments, none under 30 quads."""
+    kappa = np.zeros(157)
+    kappa[50:141] = 0.1192
+    theta = np.concatenate([[0.0], np.cumsum(kappa)])
+    tangent = np.c_[np.cos(theta), np.sin(theta)]
+    mid = np.concatenate([[[0.0, 0.0]], np.cumsum(tangent[:-1], axis=0)])
+    normal = np.c_[-tangent[:, 1], tangent[:, 0]]
+    R = np.stack([mid - 2.5 * normal, mid + 2.5 * normal], axis=1)
+    greedy = split_chain(R, 30, 20, balance=False)
+    assert len(greedy) == 5 and greedy[-1][1] - greedy[-1][0] <= 2
+    ranges = split_chain(R, 30, 20)
+    assert len(ranges) == 5 and ranges[0][0] == 0 and ranges[-1][1] == 157
+    assert all(a[1] == b[0] for a, b in zip(ranges[:-1], ranges[1:], strict=True))
+    assert min(q1 - q0 for q0, q1 in ranges) >= 30
+    for q0, q1 in ranges:
+        assert fit_angle(R[q0:q1 + 1].reshape(-1, 2), 30, 20) is not None
+
+
 def _sheet_check(parts, places, W, H, gap):
     placed = [transform(p, pl.angle, pl.offset) for p, pl in zip(parts, places, strict=True)]
     for P in placed:

@@ -153,6 +153,41 @@ class _Cutter:
             cuts.append(lo)
         return cuts
 
+    def backward(self, limit: float) -> list[int]:
+        """The greedy cuts from the far end: each segment, from the last, as long as fits."""
+        cuts = [self.Q]
+        while cuts[-1] > 0:
+            q1 = cuts[-1]
+            lo, hi = 0, q1 - 1  # the smallest q0 with quads q0 .. q1 - 1 fitting
+            if self.ok(0, q1, limit):
+                hi = 0
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if self.ok(mid, q1, limit):
+                    hi = mid
+                else:
+                    lo = mid + 1
+            cuts.append(hi)
+        return cuts[::-1]
+
+    def balanced(self, forward: list[int]) -> list[int] | None:
+        """Cuts as near equal lengths as fit, when :meth:`even` does not: each cut of the equal split is moved
+        into the range between the greedy cuts from the two ends, where the rest of the chain still fits in the
+        remaining segments. Without it the greedy split can end in a sliver of one quad that holds no label."""
+        back = self.backward(self.max_length)
+        n = len(forward) - 1
+        if len(back) != n + 1:
+            return None
+        s = self.s
+        even = np.searchsorted(s, s[-1] * np.arange(n + 1) / n)
+        cuts = [int(np.clip(e, min(b, f), max(b, f))) for e, b, f in zip(even, back, forward, strict=True)]
+        cuts[0], cuts[-1] = 0, self.Q
+        if any(b <= a for a, b in zip(cuts[:-1], cuts[1:], strict=True)):
+            return None
+        if all(self.ok(a, b, self.max_length) for a, b in zip(cuts[:-1], cuts[1:], strict=True)):
+            return cuts
+        return None
+
     def even(self, n: int) -> list[int] | None:
         """Cuts into ``n`` segments of equal length, or None if one of them does not fit."""
         s, Q = self.s, self.Q
@@ -214,5 +249,5 @@ def split_chain(rulings, width: float, height: float, *, rotation: str = "free",
         cuts = cutter.even(count) or cutter.greedy(min(max_length, s[-1] / count) if max_length > 0 else s[-1] / count)
         n = len(cuts) - 1
     if balance and n > 1:
-        cuts = cutter.even(n) or cuts
+        cuts = cutter.even(n) or cutter.balanced(cuts) or cuts
     return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
