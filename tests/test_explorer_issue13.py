@@ -173,6 +173,8 @@ def slow_compiles(monkeypatch, seconds: float = 3.0) -> None:
     real = Problem.compile
 
     def compile_slowly(self):
+        if self._compiled is not None:  # compiled: value_and_grad calls compile() at every evaluation
+            return real(self)
         time.sleep(seconds)
         return real(self) + seconds
 
@@ -184,6 +186,8 @@ def test_C_the_design_is_locked_while_optimizing_and_the_box_shows_the_state(bro
     with page_of(browser_context, name="C_edit_while_optimizing") as (page, explorer):
         r0 = explorer.state.page.radius
         show_tab(page, "Optimize")
+        type_into(page, "max iterations", 3)  # the lock is checked while compiling; the run itself need not be long
+        wait_for(lambda: explorer.state.page.max_iterations == 3, what="max iterations")
         page.get_by_role("button", name="Optimize", exact=True).click()
         page.wait_for_selector("#ctubes-optimize[data-status='running']", timeout=30_000)
         page.wait_for_selector("#ctubes-locked[data-locked='true']", timeout=10_000)  # said in the page
