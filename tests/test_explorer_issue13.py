@@ -293,7 +293,7 @@ def test_G_one_slow_slider_drag_is_one_undo_step(browser_context, monkeypatch):
         step = root.bounding_box()["width"] / (60 - 3)
         probe.drag_slider(page, thumb, steps=4, pixels=1.1 * step)
         wait_for(lambda: explorer.state.page.K >= K0 + 3, timeout=60, what="the dragged K")
-        page.wait_for_timeout(2500)
+        drained(explorer)  # every value of the drag applied, however slowly
         explorer._edits.submit(lambda: None)
         assert len(explorer.state._undo) == undo_before + 1
 
