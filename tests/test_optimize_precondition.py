@@ -101,7 +101,7 @@ def test_tube_stages_hand_the_smoothing_transform_to_the_driver(monkeypatch):
     real = solver.minimize_lbfgsb
 
     def spy(problem, options, x0, minimizer):
-        captured["transforms"] = options.transforms
+        captured["transforms"], captured["maxcor"] = options.transforms, options.maxcor
         return real(problem, options, x0, minimizer=minimizer)
 
     monkeypatch.setattr(solver, "minimize_lbfgsb", spy)
@@ -110,6 +110,7 @@ def test_tube_stages_hand_the_smoothing_transform_to_the_driver(monkeypatch):
     solver.optimize(params, stage, progress=False)
     [(sl, B, k)] = captured["transforms"]
     assert B.shape == ((sl.stop - sl.start) // k,) * 2
+    assert captured["maxcor"] == solver.LBFGS.smoothed_maxcor != solver.LBFGS.maxcor
     monkeypatch.setattr(solver, "LBFGS", solver.LbfgsSettings(smoothing=False))
     solver.optimize(params, stage, progress=False)
-    assert captured["transforms"] is None
+    assert captured["transforms"] is None and captured["maxcor"] == solver.LBFGS.maxcor

@@ -9,10 +9,10 @@ second-difference Gram matrix of the free normals, ``mu`` a small multiple of it
 waves as far as the short ones per step: a preconditioned L-BFGS whose initial inverse Hessian is that of the
 smoothness term plus a multiple of the identity.
 
-Measured (benchmarks/table1.py): Fig. 12's three rows converge at the same objective in 0.53-0.73x the
-iterations, Fig. 14 in 0.92x at a 0.97x objective; Fig. 9 (3) is not conditioned by the smoothness alone (the closure's stiff
-directions set its pace: it converges to J = 9.4e-4 in 2801 iterations against 5978, but both are at
-1.08e-3 after 1000).
+Measured (benchmarks/table1.py, with the memory of 50 such stages get,
+:class:`ctubes.optimize.solver.LbfgsSettings`): Fig. 12's three rows converge at the same objective in
+0.34-0.39x the iterations, Fig. 11 in 0.6x; at their caps Fig. 9 (3) reaches J = 9.63e-4 against 1.08e-3
+(its minimum is near 9.36e-4, 5978 plain iterations) and Fig. 9 (4) 1.19e-3 against 1.73e-3.
 """
 
 from __future__ import annotations

@@ -53,11 +53,19 @@ class LbfgsSettings:
     smoothing : bool
         Run a tube's free plane normals on the smoothing preconditioner of
         :func:`ctubes.optimize.precondition.smoothing_transform` (when the stage smooths them, eq. (10)).
+    smoothed_maxcor : int
+        L-BFGS memory of the stages that run on that preconditioner. With it the long waves of the smoothness no
+        longer set the pace; the closure's few stiff directions and their coupling to the normals do, and more
+        correction pairs capture them. Measured on Table 1 (memory 10 -> 50): Fig. 9 (3) J after 214 iterations
+        1.49e-3 -> 1.10e-3, at its cap of 1000 1.04e-3 -> 9.6e-4; Fig. 12's rows 0.5-0.8x the iterations at the
+        same J; Fig. 11 at the same J in fewer iterations. (Memory 50 everywhere stalled Fig. 9 (2) and broke
+        Fig. 10's fold-over check; those stages have no transform.)
     """
 
     maxcor: int = DEFAULT_MAXCOR
     block_scaling: bool = True
     smoothing: bool = True
+    smoothed_maxcor: int = 50
 
 
 #: The settings of every tube stage :func:`optimize` runs; read at each call (tests and benchmarks replace it).
@@ -237,7 +245,8 @@ def _blocks(problem) -> list[slice]:
 def _variables_options(problem, lbfgs: LbfgsSettings) -> dict:
     """The :class:`SolveOptions` fields ``lbfgs`` asks for: memory, blocks and transforms."""
     transform = smoothing_transform(problem) if lbfgs.smoothing else None
-    return {"maxcor": lbfgs.maxcor, "blocks": _blocks(problem) if lbfgs.block_scaling else None,
+    return {"maxcor": lbfgs.maxcor if transform is None else lbfgs.smoothed_maxcor,
+            "blocks": _blocks(problem) if lbfgs.block_scaling else None,
             "transforms": None if transform is None else [transform]}
 
 
