@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 import ctubes
 from ctubes.errors import CTubeError, InvalidInputError
 from ctubes.explorer.design import Page, example_design, resample_control_points
-from ctubes.explorer.edits import edit, with_K, with_M
+from ctubes.explorer.edits import edit, with_K, with_M, with_max_iterations
 from ctubes.explorer.flat import flat_view_png, layout, unroll_strip, unrolled_strips
 from ctubes.explorer.live_metrics import live_metrics, metrics_markdown, self_intersections
 from ctubes.explorer.pipeline import build
@@ -450,7 +450,8 @@ def test_server_export_and_sheet_layout_use_the_fabrication_pipeline(explorer, t
 
 
 def test_server_optimize_lowers_the_objective(explorer):
-    explorer.max_iterations.value = 15
+    # as the page's box does (a value set from Python is the server's own sync, which the page's handlers skip)
+    assert explorer.state.apply_page(lambda page: with_max_iterations(page, 15))
     explorer.update_every.value = 1
     assert explorer.start_optimize()
     assert not explorer.start_optimize()  # one run at a time

@@ -10,7 +10,7 @@ import pytest
 
 from ctubes.design import load_design, tube_params
 from ctubes.explorer.design import TubeNetworkDesignError
-from ctubes.explorer.edits import with_sides
+from ctubes.explorer.edits import with_max_iterations, with_sides
 from ctubes.explorer.live_metrics import live_metrics
 from ctubes.explorer.pipeline import build
 from ctubes.explorer.resolve import resolve_design
@@ -134,16 +134,18 @@ def test_beam_optimize_uses_only_per_vertex_terms_and_keeps_the_network(beam):
     assert not beam.start_optimize()  # a strip term would read the graph's vertices as a polygon
     assert "orientation&#x27; measures the strips of a polygon" in beam.optimize_html.content
     beam.state.undo()
+    # as the page's box does (a value set from Python is the server's own sync, which the page's handlers skip)
+    assert beam.state.apply_page(lambda page: with_max_iterations(page, 12))
     Q0 = beam.state.page.control_points.copy()
     beam.drag_to(4, Q0[4] + [0.0, 0.15, 0.0])  # away from the fitting target
     beam.state.commit_preview()
-    beam.max_iterations.value = 12
     beam.update_every.value = 1
     assert beam.start_optimize(), beam.optimize_html.content
     deadline = time.time() + 120
     while beam._opt_thread is not None and time.time() < deadline:
         time.sleep(0.1)
-    assert beam.optimize_status in {"converged", "max_iterations"}, beam.optimize_html.content
+    assert beam.optimize_status == "max_iterations", beam.optimize_html.content
+    assert "after 12 iterations" in beam.optimize_html.content
     history = beam.objective_history
     assert len(history) >= 2 and history[-1] < 0.9 * history[0]
     d, tube = beam.state.page, beam.state.tube
