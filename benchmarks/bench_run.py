@@ -43,6 +43,9 @@ def _child(design: str, out: str, profile: bool) -> int:
     import importlib
 
     t_start, c_start = time.perf_counter(), time.process_time()
+    from ctubes.runs.sidecar import prestart
+
+    prestart()  # as `ctubes run` does before it imports JAX (the wrappers below import the pipeline first)
     from ctubes.cli import main
 
     timings: dict[str, float] = {}

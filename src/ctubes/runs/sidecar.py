@@ -44,16 +44,18 @@ _HEAVY = ("matplotlib", "fpdf", "ezdxf")
 
 
 def wanted() -> bool:
-    """Whether a sidecar would pay off here: on unless ``CTUBES_SIDECAR=0``, a one-core machine, a machine busy
-    with more than a core's worth of work besides this run (load average over the cores plus one: no core would be
-    free for it, and its start costs 0.3 s of CPU), or a process that has imported matplotlib, fpdf2 or ezdxf already
-    (then the libraries cost it nothing more)."""
+    """Whether a sidecar would pay off here: on unless ``CTUBES_SIDECAR=0``, a one-core machine, a machine so busy
+    that no core would be free for it (load average over twice the cores; it costs 0.3 to 0.5 s of CPU more in
+    all), or a process that has imported matplotlib, fpdf2 or ezdxf already (then they cost it nothing more).
+
+    Measured on 2 cores, warm, whole ``ctubes run``: at load 3 the sidecar took the default run from 4.8 to 3.6 s;
+    at load 8 to 13 it made no difference to the wall time."""
     setting = os.environ.get(ENV, "").strip()
     if setting in ("0", "1"):
         return setting == "1"
     cores = os.cpu_count() or 1
     with contextlib.suppress(OSError, AttributeError):  # no load average (Windows): assume a free core
-        if os.getloadavg()[0] > cores + 1:
+        if os.getloadavg()[0] > 2 * cores:
             return False
     return cores > 1 and not any(name in sys.modules for name in _HEAVY)
 
