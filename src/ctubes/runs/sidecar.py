@@ -48,8 +48,9 @@ def wanted() -> bool:
     that no core would be free for it (load average over twice the cores; it costs 0.3 to 0.5 s of CPU more in
     all), or a process that has imported matplotlib, fpdf2 or ezdxf already (then they cost it nothing more).
 
-    Measured on 2 cores, warm, whole ``ctubes run``: at load 3 the sidecar took the default run from 4.8 to 3.6 s;
-    at load 8 to 13 it made no difference to the wall time."""
+    Measured on 2 cores busy with other work, warm default ``ctubes run``, medians: the outputs 2.6 -> 2.0 s at
+    load 3.2-3.7, the whole process 4.8 -> 3.6 s once at load 3.0-3.6 and 5.2 -> 5.4 s once at load 3.2-3.7 (its
+    imports then compete with the run's for the one core left); no difference at load 8-13."""
     setting = os.environ.get(ENV, "").strip()
     if setting in ("0", "1"):
         return setting == "1"
