@@ -35,10 +35,13 @@ from ctubes.runs.outcome import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OPTIMIZAT
 __all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "pick_task",
            "row_ok", "run_point", "shape_of"]
 
-# One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process.
-# (XLA reads only ``--flags`` here: a bare ``intra_op_parallelism_threads=1``, as this once had, is ignored.)
+# One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process,
+# and XLA's compiler splits a program into parallel LLVM modules, compiled on short-lived threads (a cold trefoil
+# lamp: 2.8 s of CPU in 1.85 s of wall time when a core is free; split count 1: 2.7 s in 2.7 s), so that two workers
+# compiling at once would fight for the cores. (XLA reads only ``--flags``: a bare ``intra_op_parallelism_threads=1``,
+# as this once had, is ignored.)
 WORKER_ENV = {
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false --xla_cpu_parallel_codegen_split_count=1",
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
