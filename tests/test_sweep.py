@@ -134,6 +134,15 @@ def test_the_local_pool_compiles_each_shape_once_and_keeps_shapes_on_their_worke
     assert [end - start for start, end, _, _ in sorted(one_shape)] == [6, 1, 2]  # the 2nd waits for the 1st
 
 
+def test_workers_that_fill_the_cores_are_pinned_one_to_each(monkeypatch):
+    from ctubes.runs import sweep_exec
+
+    monkeypatch.setattr(sweep_exec.os, "sched_getaffinity", lambda pid: {2, 5}, raising=False)
+    assert [sweep_exec._worker_core(w, 2) for w in range(2)] == [2, 5]
+    assert [sweep_exec._worker_core(w, 3) for w in range(3)] == [2, 5, 2]
+    assert sweep_exec._worker_core(0, 1) is None  # a core to spare: XLA's compile threads may use it
+
+
 # --- running -----------------------------------------------------------------------------------------------
 
 

@@ -35,13 +35,12 @@ from ctubes.runs.outcome import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OPTIMIZAT
 __all__ = ["COLUMNS", "METRICS", "WORKER_ENV", "DaskBackend", "InProcess", "LocalPool", "metrics_row", "pick_task",
            "row_ok", "run_point", "shape_of"]
 
-# One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process,
-# and XLA's compiler splits a program into parallel LLVM modules, compiled on short-lived threads (a cold trefoil
-# lamp: 2.8 s of CPU in 1.85 s of wall time when a core is free; split count 1: 2.7 s in 2.7 s), so that two workers
-# compiling at once would fight for the cores. (XLA reads only ``--flags``: a bare ``intra_op_parallelism_threads=1``,
-# as this once had, is ignored.)
+# One thread per design: XLA's Eigen pool and BLAS would otherwise each start one thread per core in every process.
+# (XLA reads only ``--flags``: a bare ``intra_op_parallelism_threads=1``, as this once had, is ignored.) XLA's
+# compiler still runs part of a compilation on other threads, whatever --xla_cpu_parallel_codegen_split_count says
+# (a cold trefoil lamp: 2.6-2.9 s of CPU in 1.7-1.9 s of wall time on a free machine); see _worker_core.
 WORKER_ENV = {
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false --xla_cpu_parallel_codegen_split_count=1",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
@@ -172,8 +171,25 @@ def _is_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def _init_worker() -> None:
+def _init_worker(core=None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if core is not None:
+        with contextlib.suppress(AttributeError, OSError):  # no sched_setaffinity (macOS, Windows): not pinned
+            os.sched_setaffinity(0, {core})
+
+
+def _worker_core(w: int, workers: int):
+    """The core worker ``w`` is pinned to when the workers fill the cores, else None (free to use any).
+
+    XLA compiles partly on other threads: with a core to spare that makes a compilation faster, but with as many
+    workers as cores the threads only fight the other workers (pinned, the same cold design takes 2.5 s of CPU in
+    2.5 s of wall time, unpinned 2.6-2.9 s of CPU).
+    """
+    try:
+        cores = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return None
+    return cores[w % len(cores)] if workers >= len(cores) > 1 else None
 
 
 @contextlib.contextmanager
@@ -291,7 +307,8 @@ class LocalPool:
     def _pool(self, w: int) -> ProcessPoolExecutor:
         if self._pools[w] is None:
             with _environment(self._env):
-                self._pools[w] = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_init_worker)
+                self._pools[w] = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_init_worker,
+                                                     initargs=(_worker_core(w, self.workers),))
             self._shapes[w] = set()
         return self._pools[w]
 
