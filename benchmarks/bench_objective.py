@@ -23,14 +23,15 @@ import time
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=300)
-    ap.add_argument("--threads", type=int, default=1, help="XLA CPU threads (0: JAX default)")
+    ap.add_argument("--threads", type=int, default=1, help="1: one XLA CPU thread (Eigen single-threaded); 0: JAX default")
     ap.add_argument("--only", nargs="*", help="design name prefixes")
     ap.add_argument("--sizes", nargs="*", type=int, default=[199, 1000, 1999, 10000],
                     help="directrix sizes M of the Fig. 9 (1) scaling table (none: skip it)")
     args = ap.parse_args(argv)
     if args.threads:
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false "
-                                   f"intra_op_parallelism_threads={args.threads}").strip()
+        # XLA's CPU client has no thread-count flag (a bare intra_op_parallelism_threads=N is ignored): one
+        # thread is what the Eigen switch gives
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
     import jax
     import jax.numpy as jnp
     import numpy as np
