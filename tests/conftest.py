@@ -6,9 +6,12 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import pytest  # noqa: E402
 
-#: Workers of the whole test run. Each JAX-bound test keeps one core busy, so one worker per core; more than four
-#: would mostly add collections (about 5 s of CPU each) and compilations of the same functions.
+#: Workers of the whole test run: two per core, at most four. Many tests wait more than they compute (a browser
+#: drawing in software, a child process, a server's reply), so a worker per core leaves the cores idle: on the
+#: 2-core machine the default run took 302 s on 2 workers, 179 s on 4 and 184 s on 6 (1.6 cores busy). More
+#: workers mostly add collections (about 5 s of CPU each) and compilations of the same functions.
 MAX_WORKERS = 4
+WORKERS_PER_CORE = 2
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -41,7 +44,8 @@ def pytest_xdist_auto_num_workers(config):
         return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
     if config.args_source is not pytest.Config.ArgsSource.TESTPATHS:
         return 0
-    workers = min(MAX_WORKERS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = min(MAX_WORKERS, WORKERS_PER_CORE * cores)
     return workers if workers > 1 else 0
 
 
