@@ -34,10 +34,16 @@ if not Path(CHROMIUM).exists():
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
 
 def read_latencies(page, explorer, M: int | None = None):
-    """Each input since the last ``RESET`` -> the new tube drawn in the page (:mod:`ctubes.explorer.probe`)."""
+    """Each input since the last ``RESET`` -> the new tube drawn in the page (:mod:`ctubes.explorer.probe`).
+
+    Matched causally (each input with the update its value caused) where the server knows which input an update
+    applied. On a loaded machine the one update of a slider gesture can be one whose input time the server did not
+    keep (an earlier update took it): then no input matches causally, and the rows are the lower bounds of the
+    first strip upload after each input, which still show that the page drew the new tube after the input.
+    """
     record = page.evaluate(probe.READ)
     M = explorer.state.tube.M if M is None else M
-    return probe.latencies(record, M, *probe.server_times(explorer.timings))
+    return probe.latencies(record, M, *probe.server_times(explorer.timings)) or probe.latencies(record, M)
 
 
 def wait_drawn(page, M: int, count: int = 1, timeout: float = 30_000) -> None:
