@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import jax.monitoring
 import pytest
@@ -122,7 +123,10 @@ def test_stopping_the_server_abandons_the_warm_up_before_its_next_compilation(mo
             assert first.wait(30), "the warm-up did not start when the page opened"
         finally:
             ws.close()
-        warm = explorer._warm_thread
+        warm, deadline = explorer._warm_thread, time.monotonic() + 10
+        while warm is None and time.monotonic() < deadline:  # the thread can announce itself before it is stored
+            time.sleep(0.01)
+            warm = explorer._warm_thread
         explorer.stop()
         assert not warm.is_alive()
         assert len(done) < 1000

@@ -555,8 +555,8 @@ def serve(design_or_params=None, host: str = "127.0.0.1", port: int = 0, open_br
     Parameters are those of :func:`start`. Returns after Ctrl-C, with the server stopped.
     """
     server = start(design_or_params, host=host, port=port, open_browser=open_browser, out_dir=out_dir, warm_up=True)
-    print(f"ctubes explorer: {server.url}  (Ctrl-C to stop)", flush=True)
-    try:
+    try:  # the print too: a Ctrl-C right after the URL appears can still land inside it
+        print(f"ctubes explorer: {server.url}  (Ctrl-C to stop)", flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
