@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from _solver_spy import spy_on_driver_options
 from ctubes import regular_polygon
 from ctubes.optimize import Problem, Stage, Symmetry, Term, TubeParams, solver
 from ctubes.optimize.driver import SolveOptions, minimize_lbfgsb
@@ -97,14 +98,7 @@ def test_the_transform_reaches_the_same_minimum_in_fewer_iterations_and_reports_
 
 
 def test_tube_stages_hand_the_smoothing_transform_to_the_driver(monkeypatch):
-    captured = {}
-    real = solver.minimize_lbfgsb
-
-    def spy(problem, options, x0, minimizer):
-        captured["transforms"], captured["maxcor"] = options.transforms, options.maxcor
-        return real(problem, options, x0, minimizer=minimizer)
-
-    monkeypatch.setattr(solver, "minimize_lbfgsb", spy)
+    captured = spy_on_driver_options(monkeypatch, "transforms", "maxcor")
     params = TubeParams.from_curve("trefoil", 9, 25, regular_polygon(3, 0.3))
     stage = Stage("s", ["plane_normals"], terms=[Term("closure"), Term("normal_smoothness", 0.1)], max_iterations=2)
     solver.optimize(params, stage, progress=False)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from _solver_spy import spy_on_driver_options
 from ctubes.optimize import solver
 from ctubes.optimize.driver import DEFAULT_MAXCOR, SolveOptions, block_scales, minimize_lbfgsb
 
@@ -109,14 +110,7 @@ def test_tube_stages_hand_their_variable_blocks_to_the_driver(monkeypatch):
     from ctubes import regular_polygon
     from ctubes.optimize import Problem, Stage, Term, TubeParams
 
-    captured = {}
-    real = solver.minimize_lbfgsb
-
-    def spy(problem, options, x0, minimizer):
-        captured["blocks"], captured["maxcor"] = options.blocks, options.maxcor
-        return real(problem, options, x0, minimizer=minimizer)
-
-    monkeypatch.setattr(solver, "minimize_lbfgsb", spy)
+    captured = spy_on_driver_options(monkeypatch, "blocks", "maxcor")
     params = TubeParams.from_curve("trefoil", 9, 25, regular_polygon(3, 0.3))
     stage = Stage("s", ["plane_normals", "apex"], terms=[Term("closure"), Term("unit_normals")], max_iterations=2)
     solver.optimize(params, stage, progress=False)
