@@ -169,6 +169,7 @@ class ExplorerServer:
             self.state.subscribe(self._render)
         self.scene.set_camera_default(self.server.initial_camera, self.state.tube.directrix)
         self._warm_thread = None
+        self._warm_lock = threading.Lock()  # stop() must see a warm-up thread that has started, or none starts
         self._stopping = threading.Event()  # stop(): the warm-up ends before its next compilation
         if warm_up:
             # Warm the kernels of the common shapes (sides 3-8 at this M) once a page has opened.
@@ -186,11 +187,12 @@ class ExplorerServer:
 
     # -- lifecycle ---------------------------------------------------------------------------------
     def _start_warm_up(self) -> None:
-        if self._warm_thread is None:
-            d = self.state.page
-            pause = self._quiet_pause
-            self._warm_thread = start_warm_up(d.M, d.N, then=lambda: warm_sides(self.state.design, pause=pause),
-                                              pause=pause)
+        with self._warm_lock:  # a page connecting while stop() runs: no warm-up that stop() would not wait for
+            if self._warm_thread is None and not self._stopping.is_set():
+                d = self.state.page
+                pause = self._quiet_pause
+                self._warm_thread = start_warm_up(d.M, d.N, pause=pause,
+                                                  then=lambda: warm_sides(self.state.design, pause=pause))
 
     def _quiet_pause(self, quiet_s: float = WARM_UP_QUIET_S, longest_s: float = 30.0) -> None:
         # The warm-up gives way to the page: it compiles only once no input has arrived for quiet_s seconds
@@ -214,8 +216,10 @@ class ExplorerServer:
             return max(0.1, deadline - time.monotonic())
 
         self.optimizer.stop(timeout=left())
-        if self._warm_thread is not None:
-            self._warm_thread.join(timeout=120)  # XLA aborts the process if it exits mid-compilation
+        with self._warm_lock:
+            warm = self._warm_thread
+        if warm is not None:
+            warm.join(timeout=120)  # XLA aborts the process if it exits mid-compilation
         self._edits.shutdown()
         self._metrics_worker.stop(timeout=left())
         self._flat_worker.stop(timeout=left())
