@@ -417,3 +417,29 @@ def test_strips_png_is_bounded_in_pixels_whatever_the_units(trefoil, monkeypatch
     data = pdf.png_bytes(drawings, colors, mm_per_unit=25.4)  # model units in inches
     with Image.open(io.BytesIO(data)) as im:
         assert im.size[0] * im.size[1] <= pdf.MAX_PNG_PIXELS * 1.01
+
+
+def test_a_sheet_caption_of_many_parts_wraps_to_its_thumbnail_and_stops_above_the_next(tmp_path):
+    """A sheet of 60 parts: its caption on the overview page was one line, longer than three thumbnails side by side
+    (found on a (2, 5) torus knot of 65 segments on 3 sheets). It wraps to the thumbnail's width and ends in "..."
+    before the row below."""
+    pypdf = pytest.importorskip("pypdf")
+    from fpdf import FPDF
+
+    from ctubes.fabrication.printing import _caption
+
+    pdf = FPDF(unit="mm")
+    pdf.add_page()
+    pdf.set_font("Helvetica", size=7)
+    text = "sheet 1: " + ", ".join(f"A{k}" for k in range(1, 61))
+    x, y, width, bottom = 20.0, 50.0, 80.0, 60.0
+    assert pdf.get_string_width(text) > 3 * width
+    _caption(pdf, text, x, y, width, bottom)
+    pdf.output(str(tmp_path / "c.pdf"))
+    lines = []
+    pypdf.PdfReader(tmp_path / "c.pdf").pages[0].extract_text(
+        visitor_text=lambda t, cm, tm, font, size: lines.append((t.strip(), tm[5])) if t.strip() else None)
+    assert 2 <= len(lines) <= int((bottom - y) // 3.0)
+    assert lines[0][0].startswith("sheet 1: A1, A2") and lines[-1][0].endswith("...")
+    assert all(pdf.get_string_width(t) <= width for t, _ in lines)
+    assert all(297.0 - ty / 72 * 25.4 <= bottom for _, ty in lines)  # baselines above the next row (y down, mm)

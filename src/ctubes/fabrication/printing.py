@@ -253,7 +253,8 @@ def _overview(pdf: FPDF, sheets, colors: dict, mm: float, page: str, total: int)
         _Pen(pdf, colors, k, cx, cy + k * s.height, detail=False).sheet(s)
         pdf.set_text_color(0, 0, 0)
         pdf.set_font("Helvetica", size=7)
-        pdf.text(cx, cy + k * s.height + 4, f"sheet {s.index + 1}: {', '.join(assembly_order(s.parts))}")
+        _caption(pdf, f"sheet {s.index + 1}: {', '.join(assembly_order(s.parts))}", cx, cy + k * s.height + 1.2,
+                 cw - 6, cy + ch - 1.0)
     order = assembly_order([p for s in sheets for p in s.parts])
     pdf.set_font("Helvetica", size=8)
     pdf.set_xy(_MARGIN, ph - 32)
@@ -262,6 +263,22 @@ def _overview(pdf: FPDF, sheets, colors: dict, mm: float, page: str, total: int)
                    "where every part goes. Print at 100 % (actual size); the square on every page measures "
                    f"{CHECK_MM:g} mm.")
     _footer(pdf, pw, ph, f"overview - page 1 of {total}")
+
+
+def _caption(pdf: FPDF, text: str, x: float, y: float, width: float, bottom: float, line: float = 3.0) -> None:
+    """``text`` wrapped to ``width`` from ``(x, y)`` (mm, y down), cut short with "..." above ``bottom``: a sheet of
+    many parts has a caption longer than its thumbnail is wide, which ran into the next sheet's (the whole order is
+    on the page anyway, under "Assembly order")."""
+    lines = pdf.multi_cell(width, line, text, dry_run=True, output="LINES")
+    room = max(1, int((bottom - y) // line))
+    if len(lines) > room:
+        lines = lines[:room]
+        last = lines[-1].rstrip(", ")
+        while last and pdf.get_string_width(last + " ...") > width:
+            last = last[:last.rfind(",")] if "," in last else last[:-1]
+        lines[-1] = last + " ..."
+    pdf.set_xy(x, y)
+    pdf.multi_cell(width, line, "\n".join(lines))
 
 
 def _legend(pdf: FPDF, colors: dict, x: float, y: float) -> None:
