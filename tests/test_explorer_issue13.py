@@ -269,7 +269,9 @@ def test_F_stop_while_compiling_cancels_at_once(browser_context, monkeypatch):
         thread = explorer._opt_thread
         assert not explorer.optimizer.running
         assert thread is not None and thread.is_alive()  # the compilation goes on, abandoned: Stop did not wait
-        assert page.get_by_role("button", name="Optimize", exact=True).is_enabled()
+        # the status and the buttons are separate GUI updates: under load the page can show one before the other
+        optimize = page.get_by_role("button", name="Optimize", exact=True)
+        wait_for(optimize.is_enabled, timeout=5, what="Optimize enabled again after Stop")
         print(f"\nStop while compiling -> 'stopped' shown in the page: {1e3 * elapsed:.0f} ms")
         thread.join(timeout=120)
         assert not explorer.objective_history or explorer.state.error is None
